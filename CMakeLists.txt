@@ -1,0 +1,61 @@
+cmake_minimum_required(VERSION 3.25)
+project(robotteam VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+
+# CPU target. The default is the portable x86-64-v3 baseline (AVX2, FMA: every x86 server since
+# about 2015), so a binary built here runs on any such machine. ROBOTTEAM_NATIVE tunes for the
+# build machine itself (AVX-512 here) and must not be used for images that ship elsewhere.
+option(ROBOTTEAM_NATIVE "Compile for the build machine's own CPU (-march=native)" OFF)
+# The sanitizer build: AddressSanitizer + UndefinedBehaviorSanitizer on everything we compile.
+option(ROBOTTEAM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+# Only the parts that need neither gRPC nor OpenCV (core/, storage/ and their tests): the quick
+# build the sanitizer step of CI uses.
+option(ROBOTTEAM_UNIT_ONLY "Build only core/, storage/ and their unit tests" OFF)
+
+if(ROBOTTEAM_NATIVE)
+  add_compile_options(-march=native)
+else()
+  add_compile_options(-march=x86-64-v3)
+endif()
+if(ROBOTTEAM_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# Our own code is warning-free; generated protobuf code is not held to that.
+function(robotteam_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Werror)
+endfunction()
+
+find_package(Threads REQUIRED)
+find_package(nlohmann_json 3.11 REQUIRED)
+find_package(SQLite3 REQUIRED)
+find_package(GTest REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+if(NOT ROBOTTEAM_UNIT_ONLY)
+  find_package(Protobuf REQUIRED)
+  find_package(gRPC CONFIG REQUIRED)
+  find_package(spdlog REQUIRED)
+  find_package(CLI11 CONFIG REQUIRED)
+  find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs aruco calib3d highgui videoio)
+  find_package(benchmark REQUIRED)
+endif()
+
+enable_testing()
+include(GoogleTest)
+
+add_subdirectory(core)
+add_subdirectory(storage)
+if(NOT ROBOTTEAM_UNIT_ONLY)
+  add_subdirectory(proto)
+  add_subdirectory(services)
+  add_subdirectory(clients)
+endif()
+add_subdirectory(tests)

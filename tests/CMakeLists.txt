@@ -1,0 +1,7 @@
+# Every test binary registers its cases with CTest through gtest_discover_tests, so `ctest` runs
+# and reports each case by name.
+add_subdirectory(core)
+add_subdirectory(storage)
+if(NOT ROBOTTEAM_UNIT_ONLY)
+  add_subdirectory(services)
+endif()
