@@ -31,7 +31,8 @@ endif()
 
 # Our own code is warning-free; generated protobuf code is not held to that.
 function(robotteam_warnings target)
-  target_compile_options(${target} PRIVATE -Wall -Wextra -Werror)
+  # Designated initializers that leave fields at their defaults are intended, not a mistake.
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Werror -Wno-missing-field-initializers)
 endfunction()
 
 find_package(Threads REQUIRED)

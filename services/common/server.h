@@ -1,0 +1,158 @@
+// The bootstrap every robotteam service runs on: flags with environment overrides, logging,
+// health, reflection, bearer-token roles, optional TLS, message limits and graceful shutdown.
+//
+//   int main(int argc, char** argv) {
+//     server::BlockTerminationSignals();            // first, before any thread starts
+//     CLI::App app{"demostore"};
+//     server::ServerOptions options{.listen = "127.0.0.1:50051"};
+//     server::AddServerFlags(app, "DEMOSTORE", &options);
+//     CLI11_PARSE(app, argc, argv);
+//     server::ServiceHost host("demostore", options);
+//     MyService service(host.authorizer());         // handlers call RT_AUTHORIZE first
+//     host.AddService(&service, MyService::service_full_name());
+//     if (Status s = host.Start(); !s.ok()) { ... exit 1 ... }
+//     server::WaitForTerminationSignal(host);       // SIGTERM: drain, then return
+//   }
+//
+// Access rules live in the protos: every method declares `option (robotteam.v1.min_role)`, and
+// the host refuses to start a service with a method that does not. gRPC C++ 1.51's server
+// interceptors cannot fail a call with a status of their choosing, so each handler opens with
+// RT_AUTHORIZE, which looks the method's role up in a table the host built from those options.
+// Health (grpc.health.v1) and reflection need no token.
+#pragma once
+
+#include <grpcpp/grpcpp.h>
+
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <unordered_map>
+#include <vector>
+
+#include "core/status.h"
+#include "services/common/auth.h"
+
+namespace CLI {
+class App;
+}
+
+namespace robotteam::server {
+
+struct ServerOptions {
+  // HOST:PORT; port 0 picks a free one (see ServiceHost::port()).
+  std::string listen = "127.0.0.1:0";
+  // `TOKEN ROLE` lines; empty means open development mode (every caller is admin).
+  std::string token_file;
+  // PEM files; both set means TLS. A client CA also makes the server require client certificates.
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  std::string tls_client_ca_file;
+  // Largest message received or sent.
+  int max_message_bytes = 8 << 20;
+  // "text" or "json" (one JSON object a line).
+  std::string log_format = "text";
+  // trace, debug, info, warn, error.
+  std::string log_level = "info";
+  // On SIGTERM, calls in flight get this long to finish before they are cancelled.
+  double shutdown_grace_seconds = 10;
+};
+
+// The environment variable that overrides a flag: EnvName("DEMOSTORE", "db") == "ROBOTTEAM_DEMOSTORE_DB".
+std::string EnvName(std::string_view service_prefix, std::string_view flag);
+
+// Registers --listen, --token-file, --tls-cert, --tls-key, --tls-client-ca, --max-message-bytes,
+// --log-format, --log-level and --shutdown-grace, each overridable by EnvName(prefix, flag).
+void AddServerFlags(CLI::App& app, std::string_view service_prefix, ServerOptions* options);
+
+// Configures the default spdlog logger (stderr; text or JSON lines). INVALID_ARGUMENT for an
+// unknown format or level.
+Status InitLogging(std::string_view service_name, std::string_view format, std::string_view level);
+
+// One-to-one translation of status codes at the service edge.
+grpc::Status ToGrpc(const Status& status);
+Status FromGrpc(const grpc::Status& status);
+
+// Decides who may call what. Immutable once the host has started: any thread may call it.
+class Authorizer {
+ public:
+  // Checks the bearer token of the call against `method`'s role ("robotteam.v1.Trainer",
+  // "CreateTrainingJob"). UNAUTHENTICATED without a token or with an unknown one;
+  // PERMISSION_DENIED when the role is too low; INTERNAL for a method the host does not know.
+  grpc::Status Authorize(const grpc::ServerContextBase& context, std::string_view service,
+                         std::string_view method) const;
+  // The caller's role (kAdmin in open mode, kNone without a valid token).
+  Role CallerRole(const grpc::ServerContextBase& context) const;
+  bool open_mode() const { return !tokens_.has_value(); }
+
+ private:
+  friend class ServiceHost;
+  std::optional<TokenTable> tokens_;
+  std::unordered_map<std::string, Role> method_roles_;  // "pkg.Service/Method" -> role
+};
+
+// Opens a handler: returns the authorization failure, if any, from the enclosing method.
+#define RT_AUTHORIZE(authorizer, context, service_class, method)                             \
+  do {                                                                                       \
+    ::grpc::Status rt_auth_ = (authorizer).Authorize(*(context),                             \
+                                                     service_class::service_full_name(), \
+                                                     method);                                \
+    if (!rt_auth_.ok()) return rt_auth_;                                                     \
+  } while (false)
+
+class ServiceHost {
+ public:
+  ServiceHost(std::string name, ServerOptions options);
+  ~ServiceHost();  // shuts down if still running
+  ServiceHost(const ServiceHost&) = delete;
+  ServiceHost& operator=(const ServiceHost&) = delete;
+
+  // Before Start. The service must outlive the host. `full_name` is the proto service name
+  // (Service::service_full_name()).
+  void AddService(grpc::Service* service, std::string_view full_name);
+  // Called once when shutdown begins, before in-flight calls are drained: ends long-lived
+  // streams (watches, event streams) so that they do not hold the drain to its deadline.
+  void OnShutdown(std::function<void()> hook);
+
+  // Loads the token file, checks every method declares a role, binds and starts serving.
+  // Errors: INVALID_ARGUMENT (bad option or file), FAILED_PRECONDITION (a method without a
+  // role), UNAVAILABLE (the address cannot be bound). Every added service starts SERVING in
+  // health, unless SetServing said otherwise before Start.
+  [[nodiscard]] Status Start();
+
+  // The port actually bound (useful with port 0); 0 before Start.
+  int port() const { return port_; }
+  // "host:port" with the bound port.
+  std::string address() const;
+  const Authorizer& authorizer() const { return authorizer_; }
+  // Health status of one service (its full name) and of the server as a whole ("").
+  void SetServing(std::string_view service, bool serving);
+  grpc::Server* server() { return server_.get(); }
+
+  // Runs the shutdown hooks, stops accepting calls, lets in-flight ones finish within the grace
+  // period, then cancels the rest. Idempotent; safe from any thread but a handler's own.
+  void Shutdown();
+  // Blocks until the server has shut down.
+  void Wait();
+
+ private:
+  std::string name_;
+  ServerOptions options_;
+  Authorizer authorizer_;
+  std::vector<std::pair<grpc::Service*, std::string>> services_;
+  std::vector<std::function<void()>> shutdown_hooks_;
+  std::unordered_map<std::string, bool> initial_serving_;
+  std::unique_ptr<grpc::Server> server_;
+  std::once_flag shutdown_once_;
+  int port_ = 0;
+};
+
+// Blocks SIGINT and SIGTERM in this thread and every thread started after it, so that only
+// WaitForTerminationSignal receives them. Call first thing in main.
+void BlockTerminationSignals();
+// Waits for SIGINT or SIGTERM, logs it, shuts the host down gracefully and returns the signal.
+int WaitForTerminationSignal(ServiceHost& host);
+
+}  // namespace robotteam::server

@@ -1,0 +1,340 @@
+// The demonstration store: workspaces, structures, demonstrations and the model registry, in one
+// SQLite file.
+//
+//   StatusOr<std::unique_ptr<Store>> store = Store::Open("/var/lib/robotteam/demostore.db");
+//   if (!store.ok()) return store.status();   // e.g. "database ... has schema version 7; ..."
+//
+//   StatusOr<SubmitResult> r = (*store)->SubmitDemonstration("default", demo, "req-42");
+//   if (!r.ok()) return r.status();           // INVALID_ARGUMENT "step 3: CUBE at ...: ..."
+//   int64_t id = r->record.id;                // r->duplicate: "req-42" was seen before
+//
+//   DemoFilter filter;                        // workspace "default", everything in it
+//   filter.demonstrators = {"p07"};
+//   RT_RETURN_IF_ERROR((*store)->ForEachDemonstration(filter, [&](const DemonstrationRecord& d) {
+//     Train(d.demo);
+//     return true;                            // false stops early
+//   }));
+//
+// Durability and concurrency. The file is in WAL mode with synchronous=FULL: every commit waits
+// for the WAL to reach the disk, so a write that returned OK survives a process crash and also a
+// power loss (with synchronous=NORMAL, the WAL default, the last commits can be lost on power
+// loss, which would break "every acknowledged demonstration is there"). Foreign keys are
+// enforced. Every write is one transaction (BEGIN IMMEDIATE) on the single writer connection,
+// which a mutex guards, so the store's own writers queue on the mutex and never see SQLITE_BUSY;
+// another process holding the write lock is waited for up to 5 s (busy_timeout), after which the
+// call fails with UNAVAILABLE. Reads run on a small pool of read-only connections, concurrently
+// with each other and with the writer; each read call sees one consistent snapshot.
+//
+// Thread safety: a Store may be used from any number of threads at once; every method is
+// thread-safe. The Store must outlive the calls in progress (including ForEachDemonstration).
+//
+// Errors. Besides the ones each method lists, a SQLite failure is returned with the operation
+// named: "insert demonstration: database or disk is full" as RESOURCE_EXHAUSTED (SQLITE_FULL),
+// UNAVAILABLE for BUSY after the timeout, DATA_LOSS for a corrupt file, INTERNAL otherwise. On any
+// error, a write has changed nothing.
+//
+// A workspace id "" means "default" in every call.
+//
+// Schema. Numbered migrations (store.cc) run at Open inside a transaction each; PRAGMA
+// user_version records the last one applied. Action ids are stored relative to their workspace's
+// spec, so a workspace's spec never changes once created.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/demonstration.h"
+#include "core/order_agreement.h"
+#include "core/status.h"
+#include "core/structure.h"
+#include "core/workspace.h"
+
+namespace robotteam::storage {
+
+namespace internal {
+class Connection;
+class WorkspaceCache;
+}  // namespace internal
+
+struct WorkspaceRecord {
+  std::string id;  // [a-z0-9-]{1,40}, e.g. "default", "paper3"
+  WorkspaceSpec spec;
+  std::string display_name;
+};
+
+struct StructureRecord {
+  int64_t id = 0;
+  std::string workspace_id;
+  Structure structure;
+  std::string label;  // the label it was first created with (e.g. "s017"); may be empty
+  int block_count = 0;
+  int64_t demonstration_count = 0;  // demonstrations referencing it now
+  int64_t create_time_ms = 0;       // Unix ms
+};
+
+struct DemonstrationRecord {
+  int64_t id = 0;
+  std::string workspace_id;
+  int64_t structure_id = 0;  // the row in structures
+  Demonstration demo;        // demo.structure_id holds the label this demonstration came with
+  int64_t create_time_ms = 0;
+  std::string client_request_id;  // empty if none was given
+};
+
+// Which demonstrations: all conditions hold at once; an empty list or an unset bound means no
+// condition. At most 10,000 values in the lists together.
+struct DemoFilter {
+  std::string workspace_id = "default";  // empty means "default"
+  std::vector<int64_t> structure_ids;
+  std::vector<int64_t> exclude_structure_ids;
+  std::vector<std::string> demonstrators;
+  std::vector<DemoSource> sources;
+  std::optional<int64_t> start_ms, end_ms;  // create_time_ms in [start_ms, end_ms)
+};
+
+struct StructureFilter {
+  std::string workspace_id = "default";  // empty means "default"
+  enum class Presence { kAll, kWith, kWithout } presence = Presence::kAll;  // demonstrations
+  int min_blocks = 0, max_blocks = 0;  // block_count bounds, inclusive; 0 = no bound
+};
+
+// Keyset pagination in ascending id order: a page holds the items with id > after_id.
+struct Page {
+  int page_size = 50;   // <= 0 means 50; above 1000 means 1000
+  int64_t after_id = 0;  // the previous page's next_after_id (0: from the start)
+};
+
+template <typename T>
+struct PageResult {
+  std::vector<T> items;
+  int64_t next_after_id = 0;  // pass as Page::after_id for the next page; 0 = this is the last
+  int64_t total = 0;          // items matching the filter on all pages
+};
+
+struct ModelRecord {
+  int64_t version = 0;  // assigned by PutModel: 1, 2, 3, ... across all workspaces
+  std::string workspace_id = "default";
+  int64_t create_time_ms = 0;  // 0 in PutModel: the store's clock
+  std::string training_job;
+  std::string metrics, architecture;  // opaque serialized bytes, stored as given
+  int64_t artifact_size = 0;          // bytes; 0 in PutModel: taken from the artifact
+  std::string artifact_sha256;        // lower-case hex of the artifact's SHA-256
+  bool production = false;
+  int64_t promote_time_ms = 0;  // the last time it was promoted; 0 = never
+};
+
+struct SubmitResult {
+  DemonstrationRecord record;
+  bool duplicate = false;  // an earlier submit had the same client_request_id: record is that one
+};
+
+struct StoreOptions {
+  // Idle read-only connections kept open for reuse. More are opened on demand when all are busy
+  // (reads never wait for each other); the surplus is closed when returned.
+  int max_idle_readers = 4;
+  // Unix ms for create and promote times; the system clock when empty. For tests.
+  std::function<int64_t()> clock;
+};
+
+class Store {
+ public:
+  // The schema version this build writes and reads.
+  static constexpr int kSchemaVersion = 1;
+
+  // Opens the SQLite file at `path`, creating it (and nothing else: the folder must exist) if
+  // missing, and applies the migrations it lacks. Errors:
+  //   INVALID_ARGUMENT "database path: ..."  for "" or ":memory:" (the pool needs a real file)
+  //   FAILED_PRECONDITION "database /p has schema version 7; this build knows up to 1; upgrade
+  //     robotteam"  (the file is not touched)
+  //   DATA_LOSS "database /p is not a SQLite database (file is not a database)"
+  //   FAILED_PRECONDITION "open /p: unable to open database file" (missing folder, permissions)
+  static StatusOr<std::unique_ptr<Store>> Open(const std::string& path, StoreOptions options = {});
+  ~Store();
+  Store(const Store&) = delete;
+  Store& operator=(const Store&) = delete;
+
+  const std::string& path() const { return path_; }
+
+  // ---- Workspaces. "default" (WorkspaceSpec::Default()) and "paper3"
+  // (WorkspaceSpec::PaperThreeTypes()) always exist. Workspaces are never changed or deleted.
+
+  // NOT_FOUND "workspace \"x\" not found".
+  StatusOr<WorkspaceRecord> GetWorkspace(const std::string& id);
+  // All workspaces, ascending id.
+  StatusOr<std::vector<WorkspaceRecord>> ListWorkspaces();
+  // Creates a workspace. Idempotent: an existing one with an equal spec is returned as stored
+  // (its display name kept). INVALID_ARGUMENT "workspace id \"X\": must match [a-z0-9-]{1,40}";
+  // ALREADY_EXISTS "workspace \"x\" already exists with a different spec: 3x3x5 [...]".
+  StatusOr<WorkspaceRecord> CreateWorkspace(const WorkspaceRecord& workspace);
+
+  // ---- Structures, unique per workspace by canonical grid.
+
+  // Creates a structure, or returns the existing one with the same grid in that workspace (with
+  // its first label). Errors: NOT_FOUND for the workspace; INVALID_ARGUMENT "wrong workspace: ..."
+  // when structure.spec() is not the workspace's spec; INVALID_ARGUMENT "structure: <reason>"
+  // from Structure::Validate ("structure: the structure has no blocks").
+  StatusOr<StructureRecord> CreateStructure(const std::string& workspace_id,
+                                            const Structure& structure, const std::string& label);
+  // NOT_FOUND "structure 4 not found".
+  StatusOr<StructureRecord> GetStructure(int64_t id);
+  // Matching structures, ascending id, a page at a time. NOT_FOUND for the workspace.
+  StatusOr<PageResult<StructureRecord>> ListStructures(const StructureFilter& filter,
+                                                       const Page& page);
+  // Deletes a structure. With demonstrations referencing it: FAILED_PRECONDITION "structure 4 has
+  // 12 demonstrations; delete them first or force", unless `force`, which deletes them too (in
+  // the same transaction). NOT_FOUND "structure 4 not found".
+  Status DeleteStructure(int64_t id, bool force);
+
+  // ---- Demonstrations.
+
+  // Validates and stores one demonstration, creating its structure if the workspace does not
+  // have it yet (labelled demo.structure_id). Checks, each INVALID_ARGUMENT, nothing stored:
+  //   "client_request_id: 130 characters, at most 128"
+  //   "wrong workspace: the structure is in a 3x3x5 [CUBE x, CYLINDER o, PRISM v] workspace,
+  //    \"default\" is 3x3x5 [CUBE x, CYLINDER o]"
+  //   "demonstrator: must not be empty"
+  //   "source: must be AR_TABLET, SIMULATOR or SYNTHETIC, got UNSPECIFIED"
+  //   and ValidateDemonstration's ("structure: ...", "the demonstration has no actions",
+  //   "step 3: CUBE at (level 0, row 1, col 2): the cell is already filled", "after step 12 ...").
+  // NOT_FOUND for the workspace. A non-empty client_request_id makes the call idempotent: if a
+  // demonstration was stored with it before, nothing is stored and that one is returned with
+  // duplicate = true (the new content is not compared; ids are global, across workspaces).
+  StatusOr<SubmitResult> SubmitDemonstration(const std::string& workspace_id,
+                                             const Demonstration& demo,
+                                             const std::string& client_request_id);
+
+  struct BatchItem {
+    Demonstration demo;
+    std::string client_request_id;  // may be empty
+    int64_t line = 0;               // how errors name the item: "line 12: ..."
+  };
+  struct BatchOutcome {
+    int64_t stored = 0;      // newly stored
+    int64_t duplicates = 0;  // already stored under their client_request_id
+    // Items refused, with the item's line and the error without a "line N: " prefix (each-item
+    // mode only; all-or-nothing returns the first error instead).
+    std::vector<std::pair<int64_t, Status>> errors;
+    // One per item, in item order: the stored (or earlier duplicate) id; 0 for a refused item.
+    std::vector<int64_t> ids;
+  };
+  // Several demonstrations in ONE transaction, validated as SubmitDemonstration does; items
+  // repeating a client_request_id (also within the batch) are duplicates. all_or_nothing: the
+  // first invalid item (in order) fails the call with its error prefixed by its line
+  // ("line 12: step 3: ...") and nothing is stored. Otherwise invalid items are listed in
+  // `errors` and the valid ones stored. Either way a SQLite failure fails the whole batch and
+  // stores nothing. NOT_FOUND for the workspace.
+  StatusOr<BatchOutcome> SubmitBatch(const std::string& workspace_id,
+                                     const std::vector<BatchItem>& items, bool all_or_nothing);
+  // NOT_FOUND "demonstration 5 not found".
+  StatusOr<DemonstrationRecord> GetDemonstration(int64_t id);
+  // Matching demonstrations, ascending id, a page at a time. INVALID_ARGUMENT for a filter with
+  // too many values; NOT_FOUND for the workspace.
+  StatusOr<PageResult<DemonstrationRecord>> ListDemonstrations(const DemoFilter& filter,
+                                                               const Page& page);
+  // NOT_FOUND "demonstration 5 not found". Its structure stays.
+  Status DeleteDemonstration(int64_t id);
+  // Calls visit for every matching demonstration in ascending id order, stepping one statement
+  // (memory stays flat however many match), all from one snapshot: writes that commit meanwhile
+  // are not seen. visit returning false stops early (OK). visit may call this Store (it runs on
+  // its own read connection), but a long visit keeps the snapshot open, which holds back WAL
+  // checkpoints. Errors as ListDemonstrations, or DATA_LOSS for an undecodable row.
+  Status ForEachDemonstration(const DemoFilter& filter,
+                              const std::function<bool(const DemonstrationRecord&)>& visit);
+  // How many demonstrations match. Errors as ListDemonstrations.
+  StatusOr<int64_t> CountDemonstrations(const DemoFilter& filter);
+
+  // ---- Model registry. Versions are global and ascending; at most one production model per
+  // workspace.
+
+  // Stores a new version of a model with its artifact. Checks (INVALID_ARGUMENT):
+  //   "artifact checksum mismatch: the record says X, the artifact's SHA-256 is Y"
+  //   "artifact size mismatch: the record says 10, the artifact has 12 bytes" (if size given)
+  // NOT_FOUND for the workspace. `promote` makes it the workspace's production model in the same
+  // transaction. meta.version and meta.production are ignored. Returns the stored record.
+  StatusOr<ModelRecord> PutModel(const ModelRecord& meta, const std::string& artifact,
+                                 bool promote);
+  // NOT_FOUND "model version 7 not found".
+  StatusOr<ModelRecord> GetModel(int64_t version);
+  // NOT_FOUND "no production model for workspace \"default\"" (or for the workspace itself).
+  StatusOr<ModelRecord> GetProductionModel(const std::string& workspace_id);
+  // The artifact bytes, checked against the stored SHA-256 (DATA_LOSS "model version 7: artifact
+  // checksum mismatch" if the file was damaged). NOT_FOUND as GetModel.
+  StatusOr<std::string> ReadArtifact(int64_t version);
+  // A workspace's models, ascending version, a page at a time (Page::after_id is a version).
+  StatusOr<PageResult<ModelRecord>> ListModels(const std::string& workspace_id, const Page& page);
+  // Makes `version` its workspace's only production model (the previous one is demoted) and
+  // returns it. Promoting the production model again changes nothing. NOT_FOUND as GetModel.
+  StatusOr<ModelRecord> PromoteModel(int64_t version);
+
+  // ---- Statistics.
+
+  struct StructureStatistics {
+    int64_t structure_id = 0;
+    std::string label;
+    int block_count = 0;
+    OrderAgreement agreement;  // over its matching demonstrations; .demonstrations is the count
+  };
+  struct Statistics {
+    int64_t demonstrations = 0;
+    int64_t state_action_pairs = 0;  // the sum of the action counts (Algorithm 1's pairs)
+    std::map<std::string, int64_t> by_source;        // DemoSourceName -> demonstrations
+    std::map<std::string, int64_t> by_demonstrator;  // demonstrator -> demonstrations
+    std::map<int, int64_t> by_block_count;  // the structure's block count -> demonstrations
+    // Every structure with at least one matching demonstration, ascending id.
+    std::vector<StructureStatistics> per_structure;
+    // Over the structures with at least 2 matching demonstrations, each counted once (an
+    // unweighted mean); both 0 when there are none.
+    int64_t structures_compared = 0;
+    double mean_pairwise_order_agreement = 0;
+    double mean_modal_order_share = 0;
+  };
+  // Statistics over the matching demonstrations, from one snapshot; the order agreement is
+  // core/order_agreement.h's measure. Errors as ListDemonstrations.
+  StatusOr<Statistics> ComputeStatistics(const DemoFilter& filter);
+
+  // ---- Maintenance.
+
+  // OK when PRAGMA integrity_check says "ok"; otherwise DATA_LOSS "integrity check: <the first
+  // problems>". Reads the whole file: slow on a large database.
+  Status IntegrityCheck();
+
+  // The writer connection's settings, for diagnostics and tests.
+  struct Settings {
+    std::string journal_mode;  // "wal"
+    bool foreign_keys = false;
+    int synchronous = 0;  // 2 = FULL
+    int64_t busy_timeout_ms = 0;
+    int schema_version = 0;
+  };
+  StatusOr<Settings> ReadSettings();
+
+ private:
+  class ReadLease;
+  Store(std::string path, StoreOptions options, std::unique_ptr<internal::Connection> writer);
+
+  int64_t NowMs() const;
+  // A read-only connection for the caller's exclusive use until the lease goes away.
+  StatusOr<ReadLease> AcquireReader();
+  void ReleaseReader(std::unique_ptr<internal::Connection> conn);
+  // The workspace `id` ("" = "default"): from the cache, else read on a reader connection.
+  StatusOr<WorkspaceRecord> Workspace(const std::string& id);
+
+  const std::string path_;
+  const StoreOptions options_;
+  const std::unique_ptr<internal::WorkspaceCache> workspaces_;  // thread-safe itself
+
+  std::mutex write_mu_;  // guards writer_ and so every write transaction
+  std::unique_ptr<internal::Connection> writer_;
+
+  std::mutex read_mu_;  // guards idle_readers_
+  std::vector<std::unique_ptr<internal::Connection>> idle_readers_;
+};
+
+}  // namespace robotteam::storage
