@@ -13,13 +13,6 @@ std::string Count(size_t n, const char* singular, const char* plural) {
   return std::to_string(n) + " " + (n == 1 ? singular : plural);
 }
 
-std::string QuoteSymbol(char c) {
-  const auto u = static_cast<unsigned char>(c);
-  if (u >= 0x20 && u < 0x7f) return std::string("'") + c + "'";
-  static constexpr char kHex[] = "0123456789abcdef";
-  return std::string("byte 0x") + kHex[u >> 4] + kHex[u & 15];
-}
-
 // "'.', 'x' or 'o'": what a cell of this spec may hold.
 std::string ExpectedSymbols(const WorkspaceSpec& spec) {
   std::string out = "'.'";

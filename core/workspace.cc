@@ -8,14 +8,6 @@ namespace {
 
 bool IsNameChar(char c) { return (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_'; }
 
-// A character for a message: 'q' when printable, otherwise its byte value.
-std::string QuoteChar(char c) {
-  const auto u = static_cast<unsigned char>(c);
-  if (u >= 0x20 && u < 0x7f) return std::string("'") + c + "'";
-  static constexpr char kHex[] = "0123456789abcdef";
-  return std::string("byte 0x") + kHex[u >> 4] + kHex[u & 15];
-}
-
 Status CheckExtent(const char* field, int value) {
   if (value >= 1 && value <= WorkspaceSpec::kMaxExtent) return Status::Ok();
   return Status::InvalidArgument(std::string(field) + ": " + std::to_string(value) +
@@ -58,15 +50,15 @@ StatusOr<WorkspaceSpec> WorkspaceSpec::Create(int levels, int rows, int cols,
     }
     const auto u = static_cast<unsigned char>(t.symbol);
     if (u < 0x20 || u >= 0x7f) {
-      return Status::InvalidArgument(named + ": symbol " + QuoteChar(t.symbol) +
+      return Status::InvalidArgument(named + ": symbol " + QuoteSymbol(t.symbol) +
                                      " is not printable ASCII");
     }
     if (t.symbol == '.' || t.symbol == '|' || t.symbol == '/' || t.symbol == ' ') {
-      return Status::InvalidArgument(named + ": symbol " + QuoteChar(t.symbol) +
+      return Status::InvalidArgument(named + ": symbol " + QuoteSymbol(t.symbol) +
                                      " is reserved by the text form");
     }
     if (rep->by_symbol[u] >= 0) {
-      return Status::InvalidArgument(named + ": symbol " + QuoteChar(t.symbol) +
+      return Status::InvalidArgument(named + ": symbol " + QuoteSymbol(t.symbol) +
                                      " is already used by " +
                                      types[static_cast<size_t>(rep->by_symbol[u])].name);
     }
@@ -122,6 +114,13 @@ bool operator==(const WorkspaceSpec& a, const WorkspaceSpec& b) {
   if (a.rep_ == b.rep_) return true;  // the common case: copies of one spec
   return a.rep_->levels == b.rep_->levels && a.rep_->rows == b.rep_->rows &&
          a.rep_->cols == b.rep_->cols && a.rep_->types == b.rep_->types;
+}
+
+std::string QuoteSymbol(char c) {
+  const auto u = static_cast<unsigned char>(c);
+  if (u >= 0x20 && u < 0x7f) return std::string("'") + c + "'";
+  static constexpr char kHex[] = "0123456789abcdef";
+  return std::string("byte 0x") + kHex[u >> 4] + kHex[u & 15];
 }
 
 std::string DescribeCell(const Cell& c) {

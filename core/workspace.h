@@ -135,4 +135,7 @@ class WorkspaceSpec {
 // "(level 0, row 1, col 2)".
 std::string DescribeCell(const Cell& c);
 
+// A character for messages: "'x'" when printable ASCII, otherwise its byte value ("byte 0x09").
+std::string QuoteSymbol(char c);
+
 }  // namespace robotteam

@@ -86,6 +86,12 @@ TEST(WorkspaceSpecTest, DescribeNamesBlockAndCell) {
   EXPECT_EQ(DescribeCell(Cell{0, 1, 2}), "(level 0, row 1, col 2)");
 }
 
+TEST(WorkspaceSpecTest, QuoteSymbolShowsUnprintableBytesByValue) {
+  EXPECT_EQ(QuoteSymbol('x'), "'x'");
+  EXPECT_EQ(QuoteSymbol('\t'), "byte 0x09");
+  EXPECT_EQ(QuoteSymbol(static_cast<char>(0xff)), "byte 0xff");
+}
+
 TEST(WorkspaceSpecTest, CreateAcceptsCustomLayout) {
   StatusOr<WorkspaceSpec> spec = WorkspaceSpec::Create(2, 4, 16, {{"CUBE", 'x'}, {"ARCH_2", 'A'}});
   ASSERT_TRUE(spec.ok()) << spec.status().ToString();

@@ -1,0 +1,3 @@
+add_executable(rtctl main.cc)
+target_link_libraries(rtctl PRIVATE rt_server rt_core CLI11::CLI11)
+robotteam_warnings(rtctl)

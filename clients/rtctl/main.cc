@@ -1,0 +1,541 @@
+// rtctl: the command line for people and scripts over the robotteam services.
+//
+//   rtctl health                          # is every configured service serving?
+//   rtctl import demos.jsonl              # all or nothing; prints how many were stored
+//   rtctl export --out all.jsonl          # the interchange format back
+//   rtctl stats --json                    # proto3 JSON (field names as in the protos)
+//
+// Exit codes (also in `rtctl --help`): 0 success; 1 the service refused or failed the request;
+// 2 usage error; 3 a service could not be reached (UNAVAILABLE or deadline); 4 invalid input
+// (a bad file or argument: INVALID_ARGUMENT); 5 not found; 6 permission (UNAUTHENTICATED or
+// PERMISSION_DENIED).
+#include <google/protobuf/util/json_util.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <random>
+
+#include "core/generate.h"
+#include "core/jsonl.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "robotteam/v1/demostore.grpc.pb.h"
+#include "services/common/client.h"
+#include "services/common/convert.h"
+#include "services/common/server.h"
+
+namespace robotteam::rtctl {
+namespace {
+
+namespace v1 = robotteam::v1;
+
+enum ExitCode { kOk = 0, kFailed = 1, kUsage = 2, kUnreachable = 3, kInvalid = 4, kNotFound = 5,
+                kDenied = 6 };
+
+struct Globals {
+  std::string store = "127.0.0.1:50051";
+  std::string trainer = "127.0.0.1:50052";
+  std::string predictor = "127.0.0.1:50053";
+  std::string gateway = "127.0.0.1:50054";
+  std::string token;
+  std::string tls_ca;
+  bool json = false;
+  double timeout_s = 30;
+};
+
+// A command's failure: what to print and which exit code it means.
+struct Failure {
+  int code;
+  std::string message;
+};
+
+int ExitCodeFor(StatusCode code) {
+  switch (code) {
+    case StatusCode::kOk: return kOk;
+    case StatusCode::kUnavailable:
+    case StatusCode::kDeadlineExceeded: return kUnreachable;
+    case StatusCode::kInvalidArgument:
+    case StatusCode::kOutOfRange: return kInvalid;
+    case StatusCode::kNotFound: return kNotFound;
+    case StatusCode::kUnauthenticated:
+    case StatusCode::kPermissionDenied: return kDenied;
+    default: return kFailed;
+  }
+}
+
+Failure Fail(const Status& s, std::string_view what) {
+  return {ExitCodeFor(s.code()), std::string(what) + ": " + s.ToString()};
+}
+Failure Fail(const grpc::Status& s, std::string_view what) {
+  return Fail(server::FromGrpc(s), what);
+}
+
+std::string ToJson(const google::protobuf::Message& message) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.always_print_primitive_fields = true;
+  options.preserve_proto_field_names = true;
+  std::string out;
+  (void)google::protobuf::util::MessageToJsonString(message, &out, options);
+  return out;
+}
+
+class Client {
+ public:
+  explicit Client(const Globals& g) : g_(g) {}
+
+  server::ChannelOptions Options(const std::string& address) const {
+    return {.address = address, .token = g_.token, .tls_ca_file = g_.tls_ca,
+            .max_message_bytes = 64 << 20};
+  }
+  std::unique_ptr<v1::DemonstrationStore::Stub> Store() const {
+    return v1::DemonstrationStore::NewStub(server::MakeChannel(Options(g_.store)));
+  }
+  void Prepare(grpc::ClientContext* ctx, const std::string& address, double timeout_s = 0) const {
+    server::PrepareContext(ctx, Options(address),
+                           std::chrono::milliseconds(static_cast<int64_t>(
+                               1000 * (timeout_s > 0 ? timeout_s : g_.timeout_s))));
+  }
+  StatusOr<WorkspaceSpec> Spec(const std::string& workspace) const {
+    grpc::ClientContext ctx;
+    Prepare(&ctx, g_.store);
+    v1::GetWorkspaceRequest request;
+    request.set_name(workspace);
+    v1::Workspace w;
+    grpc::Status s = Store()->GetWorkspace(&ctx, request, &w);
+    if (!s.ok()) return server::FromGrpc(s);
+    return convert::SpecFromProto(w.spec());
+  }
+  const Globals& globals() const { return g_; }
+
+ private:
+  const Globals& g_;
+};
+
+// Progress on stderr: a rewritten line on a terminal, a plain line every `every` items elsewhere.
+class Progress {
+ public:
+  Progress(std::string label, int64_t every) : label_(std::move(label)), every_(every),
+                                               tty_(isatty(STDERR_FILENO) != 0) {}
+  void Update(int64_t done) {
+    if (tty_) {
+      fprintf(stderr, "\r%s: %lld", label_.c_str(), static_cast<long long>(done));
+    } else if (done % every_ == 0) {
+      fprintf(stderr, "%s: %lld\n", label_.c_str(), static_cast<long long>(done));
+    }
+  }
+  void Done() {
+    if (tty_) fprintf(stderr, "\n");
+  }
+
+ private:
+  std::string label_;
+  int64_t every_;
+  bool tty_;
+};
+
+// ---- health
+
+std::optional<Failure> Health(const Client& client, const std::vector<std::string>& services) {
+  const Globals& g = client.globals();
+  const std::vector<std::pair<std::string, std::string>> all = {
+      {"store", g.store}, {"trainer", g.trainer}, {"predictor", g.predictor},
+      {"gateway", g.gateway}};
+  bool all_serving = true;
+  bool any_unreachable = false;
+  for (const auto& [name, address] : all) {
+    if (!services.empty() && std::find(services.begin(), services.end(), name) == services.end()) {
+      continue;
+    }
+    auto stub = grpc::health::v1::Health::NewStub(server::MakeChannel(client.Options(address)));
+    grpc::ClientContext ctx;
+    client.Prepare(&ctx, address, 5);
+    grpc::health::v1::HealthCheckResponse response;
+    grpc::Status s = stub->Check(&ctx, {}, &response);
+    std::string state = s.ok() ? grpc::health::v1::HealthCheckResponse::ServingStatus_Name(
+                                     response.status())
+                               : "UNREACHABLE (" + s.error_message() + ")";
+    if (!s.ok()) any_unreachable = true;
+    if (!s.ok() || response.status() != grpc::health::v1::HealthCheckResponse::SERVING) {
+      all_serving = false;
+    }
+    if (g.json) {
+      printf("{\"service\":\"%s\",\"address\":\"%s\",\"status\":\"%s\"}\n", name.c_str(),
+             address.c_str(), s.ok() ? state.c_str() : "UNREACHABLE");
+    } else {
+      printf("%-10s %-22s %s\n", name.c_str(), address.c_str(), state.c_str());
+    }
+  }
+  if (all_serving) return std::nullopt;
+  return Failure{any_unreachable ? kUnreachable : kFailed, "not every service is serving"};
+}
+
+// ---- import
+
+std::optional<Failure> Import(const Client& client, const std::string& path,
+                              const std::string& workspace, bool each_item) {
+  std::ifstream in(path);
+  if (!in) return Failure{kInvalid, "cannot read " + path};
+  StatusOr<WorkspaceSpec> spec = client.Spec(workspace);
+  if (!spec.ok()) return Fail(spec.status(), "workspace " + workspace);
+
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store, 3600);
+  v1::BatchSubmitDemonstrationsResponse response;
+  auto stub = client.Store();
+  auto writer = stub->BatchSubmitDemonstrations(&ctx, &response);
+  JsonlReader reader(in, *spec);
+  Progress progress("import " + path, 10000);
+  Demonstration demo;
+  int64_t sent = 0;
+  while (true) {
+    StatusOr<bool> next = reader.Next(&demo);
+    if (!next.ok()) {
+      if (!each_item) {
+        // Nothing of the file may be stored: abandon the whole batch.
+        ctx.TryCancel();
+        writer->Finish().ok();
+        progress.Done();
+        return Fail(next.status(), path + " (nothing stored)");
+      }
+      fprintf(stderr, "%s: skipped: %s\n", path.c_str(), next.status().message().c_str());
+      continue;
+    }
+    if (!*next) break;
+    v1::BatchSubmitDemonstrationsRequest request;
+    request.set_mode(each_item ? v1::EACH_ITEM : v1::ALL_OR_NOTHING);
+    request.set_line(reader.line());
+    auto* d = request.mutable_item()->mutable_demonstration();
+    convert::DemonstrationToProto(demo, d);
+    d->set_workspace(workspace);
+    if (!writer->Write(request)) break;
+    progress.Update(++sent);
+  }
+  writer->WritesDone();
+  grpc::Status s = writer->Finish();
+  progress.Done();
+  if (!s.ok()) return Fail(s, path + " (nothing stored)");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(response).c_str());
+  } else {
+    printf("stored %lld demonstrations from %s (%lld already there)\n",
+           static_cast<long long>(response.stored()), path.c_str(),
+           static_cast<long long>(response.duplicates()));
+    for (const auto& e : response.errors()) printf("  refused: %s\n", e.message().c_str());
+  }
+  return std::nullopt;
+}
+
+// ---- export
+
+std::optional<Failure> Export(const Client& client, const std::string& out_path,
+                              const v1::DemonstrationFilter& filter) {
+  std::ofstream file;
+  if (!out_path.empty()) {
+    file.open(out_path, std::ios::trunc);
+    if (!file) return Failure{kInvalid, "cannot write " + out_path};
+  }
+  std::ostream& out = out_path.empty() ? std::cout : file;
+  StatusOr<WorkspaceSpec> spec = client.Spec(filter.workspace());
+  if (!spec.ok()) return Fail(spec.status(), "workspace");
+  JsonlWriter writer(out);
+  auto stub = client.Store();
+  v1::ListDemonstrationsRequest request;
+  *request.mutable_filter() = filter;
+  request.set_page_size(1000);
+  int64_t written = 0;
+  do {
+    grpc::ClientContext ctx;
+    client.Prepare(&ctx, client.globals().store);
+    v1::ListDemonstrationsResponse page;
+    grpc::Status s = stub->ListDemonstrations(&ctx, request, &page);
+    if (!s.ok()) return Fail(s, "list demonstrations");
+    for (const auto& d : page.demonstrations()) {
+      StatusOr<Demonstration> demo = convert::DemonstrationFromProto(*spec, d);
+      if (!demo.ok()) return Fail(demo.status(), d.name());
+      if (Status w = writer.Write(*demo); !w.ok()) return Fail(w, "write");
+      ++written;
+    }
+    request.set_page_token(page.next_page_token());
+  } while (!request.page_token().empty());
+  out.flush();
+  if (!out_path.empty()) {
+    fprintf(stderr, "exported %lld demonstrations to %s\n", static_cast<long long>(written),
+            out_path.c_str());
+  }
+  return std::nullopt;
+}
+
+// ---- stats
+
+std::optional<Failure> Stats(const Client& client, const v1::DemonstrationFilter& filter,
+                             bool per_structure) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store, 300);
+  v1::GetStatisticsRequest request;
+  *request.mutable_filter() = filter;
+  v1::Statistics stats;
+  grpc::Status s = client.Store()->GetStatistics(&ctx, request, &stats);
+  if (!s.ok()) return Fail(s, "statistics");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(stats).c_str());
+    return std::nullopt;
+  }
+  printf("demonstrations      %lld\n", static_cast<long long>(stats.demonstrations()));
+  printf("structures          %lld\n", static_cast<long long>(stats.structures()));
+  printf("demonstrators       %lld\n", static_cast<long long>(stats.demonstrators()));
+  printf("state-action pairs  %lld\n", static_cast<long long>(stats.state_action_pairs()));
+  printf("by source          ");
+  for (const auto& [k, v] : std::map<std::string, int64_t>(stats.by_source().begin(),
+                                                           stats.by_source().end())) {
+    printf(" %s=%lld", k.c_str(), static_cast<long long>(v));
+  }
+  printf("\nby block count     ");
+  std::map<int, int64_t> blocks;
+  for (const auto& [k, v] : stats.by_block_count()) blocks[std::stoi(k)] = v;
+  for (const auto& [k, v] : blocks) printf(" %d:%lld", k, static_cast<long long>(v));
+  printf("\norder agreement     %.3f pairwise, %.3f modal share (mean over structures with 2+ "
+         "demonstrations)\n",
+         stats.mean_pairwise_order_agreement(), stats.mean_modal_order_share());
+  if (per_structure) {
+    printf("\n%-16s %-6s %-8s %-9s %-7s %s\n", "structure", "demos", "orders", "pairwise",
+           "modal", "grid");
+    for (const auto& p : stats.per_structure()) {
+      printf("%-16s %-6lld %-8lld %-9.3f %-7.3f %s\n", p.structure().c_str(),
+             static_cast<long long>(p.demonstrations()),
+             static_cast<long long>(p.distinct_orders()), p.pairwise_order_agreement(),
+             p.modal_order_share(), p.grid().c_str());
+    }
+  }
+  return std::nullopt;
+}
+
+// ---- structures / demos
+
+std::optional<Failure> ListStructures(const Client& client, const std::string& workspace,
+                                      int page_size) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store);
+  v1::ListStructuresRequest request;
+  request.set_workspace(workspace);
+  request.set_page_size(page_size);
+  v1::ListStructuresResponse response;
+  grpc::Status s = client.Store()->ListStructures(&ctx, request, &response);
+  if (!s.ok()) return Fail(s, "list structures");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(response).c_str());
+    return std::nullopt;
+  }
+  printf("%-16s %-8s %-6s %-6s %s\n", "name", "label", "blocks", "demos", "grid");
+  for (const auto& st : response.structures()) {
+    printf("%-16s %-8s %-6d %-6lld %s\n", st.name().c_str(), st.label().c_str(), st.block_count(),
+           static_cast<long long>(st.demonstration_count()), st.grid().c_str());
+  }
+  printf("(%d of %lld)\n", response.structures_size(), static_cast<long long>(response.total_size()));
+  return std::nullopt;
+}
+
+std::optional<Failure> ListDemos(const Client& client, const v1::DemonstrationFilter& filter,
+                                 int page_size) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store);
+  v1::ListDemonstrationsRequest request;
+  *request.mutable_filter() = filter;
+  request.set_page_size(page_size);
+  v1::ListDemonstrationsResponse response;
+  grpc::Status s = client.Store()->ListDemonstrations(&ctx, request, &response);
+  if (!s.ok()) return Fail(s, "list demonstrations");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(response).c_str());
+    return std::nullopt;
+  }
+  printf("%-20s %-16s %-10s %-10s %s\n", "name", "structure", "person", "source", "actions");
+  for (const auto& d : response.demonstrations()) {
+    printf("%-20s %-16s %-10s %-10s %d\n", d.name().c_str(), d.structure().c_str(),
+           d.demonstrator().c_str(), v1::DemoSource_Name(d.source()).c_str(), d.actions_size());
+  }
+  printf("(%d of %lld)\n", response.demonstrations_size(),
+         static_cast<long long>(response.total_size()));
+  return std::nullopt;
+}
+
+// ---- synth
+
+// Random valid structures and, per demonstrator, uniformly random valid orders: a data set with
+// no human regularity, for smoke tests and the ingest path. (Human-like demonstrators with
+// personal strategies are a separate generator.)
+std::optional<Failure> Synth(const std::string& out_path, int structures, int demonstrators,
+                             int per_structure, uint64_t seed, double fill) {
+  std::ofstream file(out_path, std::ios::trunc);
+  if (!file) return Failure{kInvalid, "cannot write " + out_path};
+  std::mt19937_64 rng(seed);
+  JsonlWriter writer(file);
+  const WorkspaceSpec& spec = WorkspaceSpec::Default();
+  for (int s = 0; s < structures; ++s) {
+    Structure structure = RandomValidStructure(spec, rng, fill);
+    for (int k = 0; k < per_structure; ++k) {
+      Demonstration d;
+      char id[16];
+      snprintf(id, sizeof id, "s%03d", s);
+      d.structure_id = id;
+      d.structure = structure;
+      char person[16];
+      snprintf(person, sizeof person, "p%02d", UniformInt(rng, demonstrators));
+      d.demonstrator = person;
+      d.source = DemoSource::kSynthetic;
+      d.actions = RandomValidOrder(structure, rng);
+      if (Status w = writer.Write(d); !w.ok()) return Fail(w, out_path);
+    }
+  }
+  fprintf(stderr, "wrote %d demonstrations of %d structures to %s (seed %llu)\n",
+          structures * per_structure, structures, out_path.c_str(),
+          static_cast<unsigned long long>(seed));
+  return std::nullopt;
+}
+
+void AddFilterFlags(CLI::App* cmd, v1::DemonstrationFilter* filter, std::vector<std::string>* demonstrators,
+                    std::vector<std::string>* structures) {
+  cmd->add_option("--demonstrator", *demonstrators, "Only these demonstrators");
+  cmd->add_option("--structure", *structures, "Only these structures (structures/{id})");
+  cmd->add_option_function<std::string>(
+      "--workspace", [filter](const std::string& w) { filter->set_workspace(w); },
+      "Workspace (workspaces/{id}); default workspaces/default");
+}
+
+int Run(int argc, char** argv) {
+  Globals g;
+  CLI::App app{"rtctl: the robotteam command line"};
+  app.require_subcommand(1);
+  app.footer(
+      "Exit codes: 0 ok; 1 the service failed the request; 2 usage; 3 service unreachable; "
+      "4 invalid input; 5 not found; 6 unauthenticated or permission denied.\n"
+      "Addresses and the token may also come from ROBOTTEAM_STORE, ROBOTTEAM_TRAINER, "
+      "ROBOTTEAM_PREDICTOR, ROBOTTEAM_GATEWAY and ROBOTTEAM_TOKEN.");
+  app.add_option("--store", g.store, "Demonstration store address")
+      ->envname("ROBOTTEAM_STORE")->capture_default_str();
+  app.add_option("--trainer", g.trainer, "Trainer address")
+      ->envname("ROBOTTEAM_TRAINER")->capture_default_str();
+  app.add_option("--predictor", g.predictor, "Predictor address")
+      ->envname("ROBOTTEAM_PREDICTOR")->capture_default_str();
+  app.add_option("--gateway", g.gateway, "Robot gateway address")
+      ->envname("ROBOTTEAM_GATEWAY")->capture_default_str();
+  app.add_option("--token", g.token, "Bearer token")->envname("ROBOTTEAM_TOKEN");
+  app.add_option("--tls-ca", g.tls_ca, "PEM CA bundle: use TLS and verify servers against it")
+      ->envname("ROBOTTEAM_TLS_CA");
+  app.add_option("--timeout", g.timeout_s, "Deadline of each call, seconds")->capture_default_str();
+  app.add_flag("--json", g.json, "Machine-readable output (proto3 JSON, proto field names)");
+
+  Client client(g);
+  std::optional<Failure> failure;
+  std::function<void()> action;
+
+  std::vector<std::string> health_services;
+  auto* health = app.add_subcommand("health", "Health of the services (all by default)");
+  health->add_option("services", health_services, "store, trainer, predictor, gateway");
+  health->callback([&] { action = [&] { failure = Health(client, health_services); }; });
+
+  std::string import_path, import_workspace = "workspaces/default";
+  bool each_item = false;
+  auto* import = app.add_subcommand(
+      "import", "Load an interchange JSONL file; a bad line fails the whole file");
+  import->add_option("file", import_path, "JSONL file")->required()->check(CLI::ExistingFile);
+  import->add_option("--workspace", import_workspace, "Target workspace")->capture_default_str();
+  import->add_flag("--each-item", each_item,
+                   "Store the good lines and report the bad ones instead of refusing the file");
+  import->callback([&] {
+    action = [&] { failure = Import(client, import_path, import_workspace, each_item); };
+  });
+
+  v1::DemonstrationFilter filter;
+  std::vector<std::string> demonstrators, structures;
+  std::string export_path;
+  auto* exp = app.add_subcommand("export", "Write demonstrations as interchange JSONL");
+  exp->add_option("--out", export_path, "File (default: standard output)");
+  AddFilterFlags(exp, &filter, &demonstrators, &structures);
+  exp->callback([&] {
+    action = [&] {
+      for (auto& d : demonstrators) filter.add_demonstrators(d);
+      for (auto& s : structures) filter.add_structures(s);
+      failure = Export(client, export_path, filter);
+    };
+  });
+
+  bool per_structure = false;
+  auto* stats = app.add_subcommand("stats", "Counts and how much demonstrators agree on orders");
+  stats->add_flag("--per-structure", per_structure, "One line per structure");
+  AddFilterFlags(stats, &filter, &demonstrators, &structures);
+  stats->callback([&] {
+    action = [&] {
+      for (auto& d : demonstrators) filter.add_demonstrators(d);
+      for (auto& s : structures) filter.add_structures(s);
+      failure = Stats(client, filter, per_structure);
+    };
+  });
+
+  int page_size = 50;
+  std::string list_workspace;
+  auto* structs = app.add_subcommand("structures", "Structures in the store");
+  auto* structs_list = structs->add_subcommand("list", "List structures");
+  structs->require_subcommand(1);
+  structs_list->add_option("--page-size", page_size)->capture_default_str();
+  structs_list->add_option("--workspace", list_workspace);
+  structs_list->callback([&] {
+    action = [&] { failure = ListStructures(client, list_workspace, page_size); };
+  });
+
+  auto* demos = app.add_subcommand("demos", "Demonstrations in the store");
+  demos->require_subcommand(1);
+  auto* demos_list = demos->add_subcommand("list", "List demonstrations");
+  demos_list->add_option("--page-size", page_size)->capture_default_str();
+  AddFilterFlags(demos_list, &filter, &demonstrators, &structures);
+  demos_list->callback([&] {
+    action = [&] {
+      for (auto& d : demonstrators) filter.add_demonstrators(d);
+      for (auto& s : structures) filter.add_structures(s);
+      failure = ListDemos(client, filter, page_size);
+    };
+  });
+
+  std::string synth_out;
+  int synth_structures = 300, synth_people = 50, synth_per = 3;
+  uint64_t synth_seed = 1;
+  double synth_fill = 0.5;
+  auto* synth = app.add_subcommand(
+      "synth", "Write random valid structures with uniformly random valid orders (JSONL)");
+  synth->add_option("--out", synth_out, "JSONL file")->required();
+  synth->add_option("--structures", synth_structures)->capture_default_str();
+  synth->add_option("--demonstrators", synth_people)->capture_default_str();
+  synth->add_option("--per-structure", synth_per, "Demonstrations per structure")
+      ->capture_default_str();
+  synth->add_option("--seed", synth_seed)->capture_default_str();
+  synth->add_option("--fill", synth_fill, "Density of the structures, (0, 1]")
+      ->check(CLI::Range(0.01, 1.0))->capture_default_str();
+  synth->callback([&] {
+    action = [&] {
+      failure = Synth(synth_out, synth_structures, synth_people, synth_per, synth_seed, synth_fill);
+    };
+  });
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return kUsage;
+  }
+  if (action) action();
+  if (failure) {
+    fprintf(stderr, "rtctl: %s\n", failure->message.c_str());
+    return failure->code;
+  }
+  return kOk;
+}
+
+}  // namespace
+}  // namespace robotteam::rtctl
+
+int main(int argc, char** argv) { return robotteam::rtctl::Run(argc, argv); }

@@ -1,0 +1,48 @@
+// demostore: the DemonstrationStore service on a SQLite file.
+//
+//   demostore --db /var/lib/robotteam/demostore.db --listen 127.0.0.1:50051
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+
+#include "services/common/server.h"
+#include "services/demostore/demostore_service.h"
+#include "storage/store.h"
+
+int main(int argc, char** argv) {
+  using namespace robotteam;
+  server::BlockTerminationSignals();
+
+  CLI::App app{"demostore: demonstrations, structures and the model registry, on SQLite"};
+  server::ServerOptions options;
+  options.listen = "127.0.0.1:50051";
+  server::AddServerFlags(app, "DEMOSTORE", &options);
+  std::string db = "demostore.db";
+  app.add_option("--db", db, "SQLite database file (created if missing)")
+      ->envname(server::EnvName("DEMOSTORE", "db"))
+      ->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+
+  if (Status s = server::InitLogging("demostore", options.log_format, options.log_level);
+      !s.ok()) {
+    fprintf(stderr, "demostore: %s\n", s.ToString().c_str());
+    return 2;
+  }
+  StatusOr<std::unique_ptr<storage::Store>> store = storage::Store::Open(db);
+  if (!store.ok()) {
+    spdlog::error("cannot open the database: {}", store.status().ToString());
+    return 1;
+  }
+  spdlog::info("database {} (schema version {})", db, storage::Store::kSchemaVersion);
+
+  server::ServiceHost host("demostore", options);
+  demostore::DemostoreService service(**store, host.authorizer());
+  host.AddService(&service, v1::DemonstrationStore::service_full_name());
+  host.OnShutdown([&service] { service.Shutdown(); });
+  if (Status s = host.Start(); !s.ok()) {
+    spdlog::error("cannot start: {}", s.ToString());
+    return 1;
+  }
+  server::WaitForTerminationSignal(host);
+  return 0;
+}
