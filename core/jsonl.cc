@@ -58,8 +58,8 @@ Status GetIndex(const Json& obj, const char* name, int limit, int* out) {
                             ? it->get<std::uint64_t>() < static_cast<std::uint64_t>(limit)
                             : (it->get<std::int64_t>() >= 0 && it->get<std::int64_t>() < limit);
   if (!in_range) {
-    return Status::InvalidArgument("field " + Quoted(name) + ": " + it->dump() +
-                                   " is outside 0.." + std::to_string(limit - 1));
+    return Status::InvalidArgument("field " + Quoted(name) + ": " + it->dump() + " is outside 0.." +
+                                   std::to_string(limit - 1));
   }
   *out = static_cast<int>(it->get<std::int64_t>());
   return Status::Ok();

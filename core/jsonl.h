@@ -40,7 +40,8 @@ namespace robotteam {
 //   "grid: character 3 (level 0, row 0, col 3): unknown block symbol ..." (also grid validity)
 //   "field \"demonstrator\": must not be empty"
 //   "field \"source\": unknown source \"TABLET\" (expected AR_TABLET, SIMULATOR or SYNTHETIC)"
-//   "step 2: missing field \"row\""           "step 2: field \"row\": expected an integer, got string"
+//   "step 2: missing field \"row\""
+//   "step 2: field \"row\": expected an integer, got string"
 //   "step 2: field \"row\": 7 is outside 0..2"
 //   "step 2: field \"block\": unknown block \"SPHERE\" (expected CUBE or CYLINDER)"
 //   and the replay errors of ValidateDemonstration ("step 4: ...", "after step 12 ...").

@@ -5,8 +5,9 @@
 
 namespace robotteam {
 
-Status ReplayDemonstration(const Demonstration& d,
-                           const std::function<void(const State&, int action_id, int step)>& visit) {
+Status ReplayDemonstration(
+    const Demonstration& d,
+    const std::function<void(const State&, int action_id, int step)>& visit) {
   if (Status s = d.structure.Validate(); !s.ok()) return s.WithContext("structure");
   if (d.actions.empty()) return Status::InvalidArgument("the demonstration has no actions");
   State state(d.structure);

@@ -32,9 +32,10 @@ struct StateActionPair {
 // (steps numbered from 1) before applying it. The checks, in this order, each INVALID_ARGUMENT:
 //   structure invalid        -> "structure: <reason of Structure::Validate>"
 //   no actions               -> "the demonstration has no actions"
-//   an action is not valid   -> "step 3: CUBE at (level 0, row 1, col 2): the cell is already filled"
-//   actions end too early    -> "after step 12 the structure is incomplete: 3 blocks missing,
-//                                first CUBE at (level 1, row 0, col 0)"
+//   an action is not valid   -> "step 3: CUBE at (level 0, row 1, col 2): the cell is
+//                                already filled"
+//   actions end too early    -> "after step 12 the structure is incomplete: 3 blocks
+//                                missing, first CUBE at (level 1, row 0, col 0)"
 // On an invalid step, visit has been called for the steps before it only.
 Status ReplayDemonstration(const Demonstration& d,
                            const std::function<void(const State&, int action_id, int step)>& visit);

@@ -77,7 +77,8 @@ void State::FillValidActionMask(uint8_t* out) const {
   for (int ci = 0; ci < cc; ++ci) {
     const int8_t t = target[static_cast<size_t>(ci)];
     if (t == Structure::kEmpty || built[static_cast<size_t>(ci)] != Structure::kEmpty) continue;
-    if (ci >= per_level && built[static_cast<size_t>(ci - per_level)] == Structure::kEmpty) continue;
+    if (ci >= per_level && built[static_cast<size_t>(ci - per_level)] == Structure::kEmpty)
+      continue;
     out[static_cast<size_t>(t) * static_cast<size_t>(cc) + static_cast<size_t>(ci)] = 1;
   }
 }

@@ -72,8 +72,8 @@ StatusOr<Structure> Structure::Parse(const WorkspaceSpec& spec, std::string_view
         if (!block) {
           return Status::InvalidArgument(
               "character " + std::to_string(row_start + col) + " " +
-              DescribeCell(Cell{static_cast<int>(level), static_cast<int>(row),
-                                static_cast<int>(col)}) +
+              DescribeCell(
+                  Cell{static_cast<int>(level), static_cast<int>(row), static_cast<int>(col)}) +
               ": unknown block symbol " + QuoteSymbol(c) + " (expected " + ExpectedSymbols(spec) +
               ")");
         }

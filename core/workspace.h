@@ -1,12 +1,13 @@
 // The workspace: the grid blocks are placed in, the block types, and the action space.
 //
-//   const WorkspaceSpec& spec = WorkspaceSpec::Default();       // 3x3x5, CUBE 'x', CYLINDER 'o'
+//   const WorkspaceSpec& spec = WorkspaceSpec::Default();   // 3x3x5, CUBE 'x', CYLINDER 'o'
 //   Action a{Cell{0, 1, 2}, *spec.BlockByName("CUBE")};
-//   int id = spec.ActionId(a);                                   // 0 <= id < spec.action_count()
+//   int id = spec.ActionId(a);                              // 0 <= id < spec.action_count()
 //   assert(spec.ActionAt(id) == a);
-//   std::cout << spec.Describe(a);                               // "CUBE at (level 0, row 1, col 2)"
+//   std::cout << spec.Describe(a);                          // "CUBE at (level 0, row 1, col 2)"
 //
-//   StatusOr<WorkspaceSpec> custom = WorkspaceSpec::Create(2, 4, 4, {{"CUBE", 'x'}, {"PRISM", 'v'}});
+//   StatusOr<WorkspaceSpec> custom =
+//       WorkspaceSpec::Create(2, 4, 4, {{"CUBE", 'x'}, {"PRISM", 'v'}});
 //
 // Sizes and block types are data (interchange.md), never constants: everything that walks cells or
 // actions asks the spec. A WorkspaceSpec is an immutable value; copies share one read-only

@@ -125,16 +125,18 @@ template <typename T>
 void ReluBackward(const T* output, T* grad, int64_t n);
 
 // Inverted dropout at training time: each element is kept with probability 1 - rate and then
-// scaled by 1 / (1 - rate), so that inference needs no rescaling (and no dropout at all). `keep`
-// receives 1 for kept elements, 0 for dropped ones. Draws come from the raw engine output (not
-// std::bernoulli_distribution, which differs between standard libraries), one 32-bit half of a
-// draw per element, so a seed gives the same mask everywhere. Precondition: 0 <= rate < 1;
-// rate 0 keeps everything and draws nothing.
+// scaled by 1 / (1 - rate), so that inference needs no rescaling (and no dropout at all).
+//
+// DropoutMask draws the mask: keep[i] = 1 for kept elements, 0 for dropped ones. It uses the raw
+// engine output (not std::bernoulli_distribution, which differs between standard libraries), one
+// 32-bit half of a draw per element, so a seed gives the same mask everywhere. The mask is drawn
+// apart from applying it so that a minibatch split across threads gets the same mask as one
+// thread would. Precondition: 0 <= rate < 1; rate 0 keeps everything and draws nothing.
+void DropoutMask(int64_t n, float rate, std::mt19937_64& rng, uint8_t* keep);
+// x[i] *= keep[i] / (1 - rate). This is the forward pass and, applied to the gradient, also the
+// backward pass (the layer is linear in x for a fixed mask).
 template <typename T>
-void DropoutForward(T* x, int64_t n, float rate, std::mt19937_64& rng, uint8_t* keep);
-// grad *= keep / (1 - rate).
-template <typename T>
-void DropoutBackward(const uint8_t* keep, float rate, T* grad, int64_t n);
+void DropoutApply(const uint8_t* keep, float rate, T* x, int64_t n);
 
 // Softmax cross-entropy over `classes` logits per sample.
 //

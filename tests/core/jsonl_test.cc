@@ -36,8 +36,8 @@ constexpr const char* kLoose =
 std::string OneBlockLine(int col, const char* demonstrator = "p01") {
   std::string grid = ".....";
   grid[static_cast<size_t>(col)] = 'x';
-  return std::string(R"({"grid": ")") + grid + R"(/...../.....", "demonstrator": ")" + demonstrator +
-         R"(", "source": "SYNTHETIC", "actions": [{"level": 0, "row": 0, "col": )" +
+  return std::string(R"({"grid": ")") + grid + R"(/...../.....", "demonstrator": ")" +
+         demonstrator + R"(", "source": "SYNTHETIC", "actions": [{"level": 0, "row": 0, "col": )" +
          std::to_string(col) + R"(, "block": "CUBE"}]})";
 }
 
@@ -200,7 +200,8 @@ TEST(JsonlTest, LastLineWithoutNewlineIsRead) {
 }
 
 TEST(JsonlTest, ReaderErrorNamesLineAndContinuesAfterIt) {
-  std::istringstream in(OneBlockLine(0) + "\n\n" + R"({"grid": "x"})" + "\n" + OneBlockLine(4) + "\n");
+  std::istringstream in(OneBlockLine(0) + "\n\n" + R"({"grid": "x"})" + "\n" + OneBlockLine(4) +
+                        "\n");
   JsonlReader reader(in, Spec());
   Demonstration d;
   ASSERT_TRUE(*reader.Next(&d));
@@ -341,16 +342,18 @@ std::string Step2(const std::string& action) {
 INSTANTIATE_TEST_SUITE_P(
     All, JsonlErrorTest,
     ::testing::Values(
-        ErrorCase{R"({"grid": "xx)",
-                  "not valid JSON: parse error at line 1, column 13: syntax error while parsing value - "
-                  "invalid string: missing closing quote; last read: '\"xx'"},
+        ErrorCase{
+            R"({"grid": "xx)",
+            "not valid JSON: parse error at line 1, column 13: syntax error while parsing value - "
+            "invalid string: missing closing quote; last read: '\"xx'"},
         ErrorCase{"[1, 2]", "expected a JSON object, got array"},
         ErrorCase{"42", "expected a JSON object, got 42"},
         ErrorCase{With("grid", ""), "missing field \"grid\""},
         ErrorCase{With("grid", "12"), "field \"grid\": expected a string, got 12"},
         ErrorCase{With("grid", "null"), "field \"grid\": expected a string, got null"},
         ErrorCase{With("grid", R"("xx.q./...../.....")"),
-                  "grid: character 3 (level 0, row 0, col 3): unknown block symbol 'q' (expected '.', 'x' or 'o')"},
+                  "grid: character 3 (level 0, row 0, col 3): unknown block symbol 'q' (expected "
+                  "'.', 'x' or 'o')"},
         ErrorCase{With("grid", R"("")"), "grid: empty text"},
         ErrorCase{With("grid", R"("xx.../...../.....|..o../...../.....")"),
                   "grid: CYLINDER at (level 1, row 0, col 2) has nothing beneath it"},
@@ -358,12 +361,15 @@ INSTANTIATE_TEST_SUITE_P(
         ErrorCase{With("structure_id", "7"), "field \"structure_id\": expected a string, got 7"},
         ErrorCase{With("demonstrator", ""), "missing field \"demonstrator\""},
         ErrorCase{With("demonstrator", R"("")"), "field \"demonstrator\": must not be empty"},
-        ErrorCase{With("demonstrator", "[]"), "field \"demonstrator\": expected a string, got array"},
+        ErrorCase{With("demonstrator", "[]"),
+                  "field \"demonstrator\": expected a string, got array"},
         ErrorCase{With("source", ""), "missing field \"source\""},
         ErrorCase{With("source", R"("TABLET")"),
-                  "field \"source\": unknown source \"TABLET\" (expected AR_TABLET, SIMULATOR or SYNTHETIC)"},
+                  "field \"source\": unknown source \"TABLET\" (expected AR_TABLET, SIMULATOR or "
+                  "SYNTHETIC)"},
         ErrorCase{With("source", R"("UNSPECIFIED")"),
-                  "field \"source\": unknown source \"UNSPECIFIED\" (expected AR_TABLET, SIMULATOR or SYNTHETIC)"},
+                  "field \"source\": unknown source \"UNSPECIFIED\" (expected AR_TABLET, SIMULATOR "
+                  "or SYNTHETIC)"},
         ErrorCase{With("source", "2"), "field \"source\": expected a string, got 2"},
         ErrorCase{With("actions", ""), "missing field \"actions\""},
         ErrorCase{With("actions", "{}"), "field \"actions\": expected an array, got object"},
@@ -377,19 +383,27 @@ INSTANTIATE_TEST_SUITE_P(
                   "step 2: missing field \"col\""},
         ErrorCase{With("actions", Step2(R"({"level": 1, "row": 0, "col": 0})")),
                   "step 2: missing field \"block\""},
-        ErrorCase{With("actions", Step2(R"({"level": 1, "row": 7, "col": 0, "block": "CYLINDER"})")),
-                  "step 2: field \"row\": 7 is outside 0..2"},
-        ErrorCase{With("actions", Step2(R"({"level": -1, "row": 0, "col": 0, "block": "CYLINDER"})")),
-                  "step 2: field \"level\": -1 is outside 0..2"},
-        ErrorCase{With("actions", Step2(R"({"level": 1, "row": 0, "col": 5, "block": "CYLINDER"})")),
-                  "step 2: field \"col\": 5 is outside 0..4"},
-        ErrorCase{With("actions",
-                       Step2(R"({"level": 1, "row": 0, "col": 18446744073709551615, "block": "CYLINDER"})")),
-                  "step 2: field \"col\": 18446744073709551615 is outside 0..4"},
-        ErrorCase{With("actions", Step2(R"({"level": 1.0, "row": 0, "col": 0, "block": "CYLINDER"})")),
-                  "step 2: field \"level\": expected an integer, got 1.0"},
-        ErrorCase{With("actions", Step2(R"({"level": "1", "row": 0, "col": 0, "block": "CYLINDER"})")),
-                  "step 2: field \"level\": expected an integer, got string"},
+        ErrorCase{
+            With("actions", Step2(R"({"level": 1, "row": 7, "col": 0, "block": "CYLINDER"})")),
+            "step 2: field \"row\": 7 is outside 0..2"},
+        ErrorCase{
+            With("actions", Step2(R"({"level": -1, "row": 0, "col": 0, "block": "CYLINDER"})")),
+            "step 2: field \"level\": -1 is outside 0..2"},
+        ErrorCase{
+            With("actions", Step2(R"({"level": 1, "row": 0, "col": 5, "block": "CYLINDER"})")),
+            "step 2: field \"col\": 5 is outside 0..4"},
+        ErrorCase{
+            With(
+                "actions",
+                Step2(
+                    R"({"level": 1, "row": 0, "col": 18446744073709551615, "block": "CYLINDER"})")),
+            "step 2: field \"col\": 18446744073709551615 is outside 0..4"},
+        ErrorCase{
+            With("actions", Step2(R"({"level": 1.0, "row": 0, "col": 0, "block": "CYLINDER"})")),
+            "step 2: field \"level\": expected an integer, got 1.0"},
+        ErrorCase{
+            With("actions", Step2(R"({"level": "1", "row": 0, "col": 0, "block": "CYLINDER"})")),
+            "step 2: field \"level\": expected an integer, got string"},
         ErrorCase{With("actions", Step2(R"({"level": 1, "row": 0, "col": 0, "block": "SPHERE"})")),
                   "step 2: field \"block\": unknown block \"SPHERE\" (expected CUBE or CYLINDER)"},
         ErrorCase{With("actions", Step2(R"({"level": 1, "row": 0, "col": 0, "block": 1})")),
@@ -403,16 +417,18 @@ INSTANTIATE_TEST_SUITE_P(
         ErrorCase{With("actions", R"([{"level": 1, "row": 0, "col": 0, "block": "CYLINDER"}])"),
                   "step 1: CYLINDER at (level 1, row 0, col 0): nothing beneath it yet"},
         ErrorCase{With("actions", R"([{"level": 0, "row": 0, "col": 0, "block": "CUBE"}])"),
-                  "after step 1 the structure is incomplete: 2 blocks missing, first CUBE at (level 0, row 0, col 1)"}));
+                  "after step 1 the structure is incomplete: 2 blocks missing, first CUBE at "
+                  "(level 0, row 0, col 1)"}));
 
 // The brief's example: a bad step deep into a long file.
 TEST(JsonlTest, ErrorOnLineTwelveStepFour) {
   std::string input;
   for (int i = 0; i < 11; ++i) input += OneBlockLine(i % 5) + "\n";
-  input += R"({"grid": "xxxx./...../.....", "demonstrator": "p", "source": "AR_TABLET", "actions": [)"
-           R"({"level": 0, "row": 0, "col": 0, "block": "CUBE"}, {"level": 0, "row": 0, "col": 1, "block": "CUBE"}, )"
-           R"({"level": 0, "row": 0, "col": 2, "block": "CUBE"}, {"level": 0, "row": 0, "col": 2, "block": "CUBE"}]})"
-           "\n";
+  input +=
+      R"({"grid": "xxxx./...../.....", "demonstrator": "p", "source": "AR_TABLET", "actions": [)"
+      R"({"level": 0, "row": 0, "col": 0, "block": "CUBE"}, {"level": 0, "row": 0, "col": 1, "block": "CUBE"}, )"
+      R"({"level": 0, "row": 0, "col": 2, "block": "CUBE"}, {"level": 0, "row": 0, "col": 2, "block": "CUBE"}]})"
+      "\n";
   std::istringstream in(input);
   JsonlReader reader(in, Spec());
   Demonstration d;

@@ -82,10 +82,12 @@ TEST(ReplayTest, SkippedBlockLeavesStructureIncomplete) {
   Status s = ValidateDemonstration(d);
   EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(s.message(),
-            "after step 2 the structure is incomplete: 1 block missing, first CUBE at (level 0, row 0, col 1)");
+            "after step 2 the structure is incomplete: 1 block missing, first CUBE at (level 0, "
+            "row 0, col 1)");
   d.actions.resize(1);
   EXPECT_EQ(ValidateDemonstration(d).message(),
-            "after step 1 the structure is incomplete: 2 blocks missing, first CUBE at (level 0, row 0, col 1)");
+            "after step 1 the structure is incomplete: 2 blocks missing, first CUBE at (level 0, "
+            "row 0, col 1)");
 }
 
 TEST(ReplayTest, RepeatedActionIsAlreadyFilled) {
@@ -126,7 +128,8 @@ TEST(ReplayTest, CellOutsideWorkspaceIsRejected) {
 TEST(ReplayTest, UnknownBlockTypeIsRejected) {
   Demonstration d = SmallDemo();
   d.actions[0].block = 2;
-  EXPECT_EQ(ValidateDemonstration(d).message(), "step 1: block type 2 unknown at (level 0, row 0, col 0)");
+  EXPECT_EQ(ValidateDemonstration(d).message(),
+            "step 1: block type 2 unknown at (level 0, row 0, col 0)");
 }
 
 TEST(ReplayTest, EmptySequenceIsRejected) {
@@ -158,7 +161,8 @@ TEST(ReplayTest, VisitIsNotCalledForTheFailingStep) {
 
 TEST(ReplayTest, PaperThreeTypeLayoutEndToEnd) {
   const WorkspaceSpec& spec = WorkspaceSpec::PaperThreeTypes();
-  StatusOr<Structure> s = Structure::ParseValid(spec, "xxvvx/o...o/xxvxx|v...v/...../o...o|o...o/...../v...v");
+  StatusOr<Structure> s =
+      Structure::ParseValid(spec, "xxvvx/o...o/xxvxx|v...v/...../o...o|o...o/...../v...v");
   ASSERT_TRUE(s.ok()) << s.status().ToString();
   Demonstration d;
   d.structure = *s;

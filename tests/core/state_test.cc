@@ -96,7 +96,8 @@ INSTANTIATE_TEST_SUITE_P(
 TEST(StateTest, CheckRejectsBlockWithNothingBeneath) {
   State st = SmallState();
   Status s = st.Check(Action{Cell{1, 0, 0}, kCylinder});
-  EXPECT_EQ(s, Status::InvalidArgument("CYLINDER at (level 1, row 0, col 0): nothing beneath it yet"));
+  EXPECT_EQ(s,
+            Status::InvalidArgument("CYLINDER at (level 1, row 0, col 0): nothing beneath it yet"));
   EXPECT_FALSE(st.CanApply(st.spec().ActionId(Action{Cell{1, 0, 0}, kCylinder})));
 }
 
@@ -140,10 +141,10 @@ TEST(StateTest, EncodingMarksNeededAndPlaced) {
   st.ApplyUnchecked(spec.ActionId(Action{Cell{0, 0, 0}, kCube}));
   std::vector<int8_t> e = st.Encoding();
   ASSERT_EQ(e.size(), 90u);
-  EXPECT_EQ(e[0], -1);                                   // cube placed at (0,0,0)
-  EXPECT_EQ(e[1], 1);                                    // cube still needed at (0,0,1)
-  EXPECT_EQ(e[45 + 15], 1);                              // cylinder needed at (1,0,0)
-  EXPECT_EQ(e[45 + 0], 0);                               // no cylinder at (0,0,0)
+  EXPECT_EQ(e[0], -1);       // cube placed at (0,0,0)
+  EXPECT_EQ(e[1], 1);        // cube still needed at (0,0,1)
+  EXPECT_EQ(e[45 + 15], 1);  // cylinder needed at (1,0,0)
+  EXPECT_EQ(e[45 + 0], 0);   // no cylinder at (0,0,0)
   EXPECT_EQ(std::count(e.begin(), e.end(), 0), 87);
   std::vector<float> f(90, 99.0f);
   st.Encode(f.data());
@@ -182,11 +183,11 @@ TEST(StatePropertyTest, MaskMatchesCheckAndEncodingMatchesDefinition) {
         for (int id = 0; id < n; ++id) {
           const Action a = spec->ActionAt(id);
           const bool allowed = mask[static_cast<size_t>(id)] == 1;
-          ASSERT_EQ(allowed, st.Check(a).ok()) << target.ToText() << " step " << step << " "
-                                               << spec->Describe(a);
+          ASSERT_EQ(allowed, st.Check(a).ok())
+              << target.ToText() << " step " << step << " " << spec->Describe(a);
           ASSERT_EQ(allowed, st.CanApply(id));
           if (!allowed) continue;
-          ASSERT_EQ(target.BlockAt(a.cell), a.block);          // in the target, right type
+          ASSERT_EQ(target.BlockAt(a.cell), a.block);           // in the target, right type
           ASSERT_EQ(st.built().BlockAt(a.cell), std::nullopt);  // not filled
           if (a.cell.level > 0) {                               // supported
             ASSERT_NE(st.built().BlockAt(Cell{a.cell.level - 1, a.cell.row, a.cell.col}),
@@ -199,7 +200,7 @@ TEST(StatePropertyTest, MaskMatchesCheckAndEncodingMatchesDefinition) {
           const int8_t v = enc[static_cast<size_t>(id)];
           const int block = id / cc;
           const int ci = id % cc;
-          const int8_t want = st.built().cells()[static_cast<size_t>(ci)] == block   ? -1
+          const int8_t want = st.built().cells()[static_cast<size_t>(ci)] == block ? -1
                               : (target.cells()[static_cast<size_t>(ci)] == block &&
                                  st.built().cells()[static_cast<size_t>(ci)] == Structure::kEmpty)
                                   ? 1

@@ -23,7 +23,8 @@ TEST(StatusTest, ToStringPutsCodeNameBeforeMessage) {
 }
 
 TEST(StatusTest, WithContextPrefixesMessageAndKeepsCode) {
-  Status s = Status::InvalidArgument("cell already filled").WithContext("step 3").WithContext("line 12");
+  Status s =
+      Status::InvalidArgument("cell already filled").WithContext("step 3").WithContext("line 12");
   EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(s.message(), "line 12: step 3: cell already filled");
   EXPECT_TRUE(Status::Ok().WithContext("line 1").ok());

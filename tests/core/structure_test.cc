@@ -53,7 +53,8 @@ TEST(StructureTest, OneLevelExampleMeansUpperLevelsEmpty) {
 }
 
 TEST(StructureTest, TrailingEmptyLevelsAreOptionalButMiddleOnesKept) {
-  StatusOr<Structure> full = Structure::Parse(Spec(), "x..../...../.....|...../...../.....|...../...../.....");
+  StatusOr<Structure> full =
+      Structure::Parse(Spec(), "x..../...../.....|...../...../.....|...../...../.....");
   StatusOr<Structure> short_form = Structure::Parse(Spec(), "x..../...../.....");
   ASSERT_TRUE(full.ok());
   ASSERT_TRUE(short_form.ok());
@@ -61,13 +62,15 @@ TEST(StructureTest, TrailingEmptyLevelsAreOptionalButMiddleOnesKept) {
   EXPECT_EQ(full->ToText(), "x..../...../.....");
   // A block on level 2 needs all three levels written, including the empty-looking middle one
   // (invalid, but the text form still round-trips).
-  StatusOr<Structure> gap = Structure::Parse(Spec(), "x..../...../.....|...../...../.....|x..../...../.....");
+  StatusOr<Structure> gap =
+      Structure::Parse(Spec(), "x..../...../.....|...../...../.....|x..../...../.....");
   ASSERT_TRUE(gap.ok());
   EXPECT_EQ(gap->ToText(), "x..../...../.....|...../...../.....|x..../...../.....");
 }
 
 TEST(StructureTest, ParsesThreeTypeLayout) {
-  StatusOr<Structure> s = Structure::ParseValid(WorkspaceSpec::PaperThreeTypes(), "xov../...../.....|v..../...../.....");
+  StatusOr<Structure> s = Structure::ParseValid(WorkspaceSpec::PaperThreeTypes(),
+                                                "xov../...../.....|v..../...../.....");
   ASSERT_TRUE(s.ok()) << s.status().ToString();
   EXPECT_EQ(s->BlockAt(Cell{0, 0, 2}), 2);
   EXPECT_EQ(s->BlockAt(Cell{1, 0, 0}), 2);
@@ -75,8 +78,9 @@ TEST(StructureTest, ParsesThreeTypeLayout) {
   // 'v' is not a symbol of the default spec.
   StatusOr<Structure> d = Structure::Parse(Spec(), "xov../...../.....");
   ASSERT_FALSE(d.ok());
-  EXPECT_EQ(d.status().message(),
-            "character 2 (level 0, row 0, col 2): unknown block symbol 'v' (expected '.', 'x' or 'o')");
+  EXPECT_EQ(
+      d.status().message(),
+      "character 2 (level 0, row 0, col 2): unknown block symbol 'v' (expected '.', 'x' or 'o')");
 }
 
 // Every syntax error, with where it is.
@@ -106,17 +110,22 @@ INSTANTIATE_TEST_SUITE_P(
         SyntaxCase{"xxxxx/...../.....|", "level 1 has 1 row, the workspace has 3"},
         SyntaxCase{"xxxxx/x..x/xxxxx", "level 0, row 1 has 4 cells, the workspace has 5 columns"},
         SyntaxCase{"xxxxx/x...x/xxxxx ", "level 0, row 2 has 6 cells, the workspace has 5 columns"},
-        SyntaxCase{"xxxxx/x...x/xxxxx|//", "level 1, row 0 has 0 cells, the workspace has 5 columns"},
+        SyntaxCase{"xxxxx/x...x/xxxxx|//",
+                   "level 1, row 0 has 0 cells, the workspace has 5 columns"},
         SyntaxCase{"xxxxx/xq..x/xxxxx",
-                   "character 7 (level 0, row 1, col 1): unknown block symbol 'q' (expected '.', 'x' or 'o')"},
+                   "character 7 (level 0, row 1, col 1): unknown block symbol 'q' (expected '.', "
+                   "'x' or 'o')"},
         SyntaxCase{"xxxxx/x...x/xxxxx|o...o/...X./o...o",
-                   "character 27 (level 1, row 1, col 3): unknown block symbol 'X' (expected '.', 'x' or 'o')"},
+                   "character 27 (level 1, row 1, col 3): unknown block symbol 'X' (expected '.', "
+                   "'x' or 'o')"},
         SyntaxCase{"xxxxx/x...x/xxxx\t",
-                   "character 16 (level 0, row 2, col 4): unknown block symbol byte 0x09 (expected '.', 'x' or 'o')"},
+                   "character 16 (level 0, row 2, col 4): unknown block symbol byte 0x09 (expected "
+                   "'.', 'x' or 'o')"},
         SyntaxCase{"\xc3\xa9xxxx/...../.....",
                    "level 0, row 0 has 6 cells, the workspace has 5 columns"},
         SyntaxCase{"\xc3xxxx/...../.....",
-                   "character 0 (level 0, row 0, col 0): unknown block symbol byte 0xc3 (expected '.', 'x' or 'o')"}));
+                   "character 0 (level 0, row 0, col 0): unknown block symbol byte 0xc3 (expected "
+                   "'.', 'x' or 'o')"}));
 
 TEST(StructureTest, ThreeTypeErrorListsAllSymbols) {
   StatusOr<Structure> s = Structure::Parse(WorkspaceSpec::PaperThreeTypes(), "q");

@@ -12,3 +12,17 @@ add_executable(demostore_tests demostore_test.cc)
 target_link_libraries(demostore_tests PRIVATE rt_demostore rt_test_util GTest::gmock GTest::gtest_main)
 robotteam_warnings(demostore_tests)
 gtest_discover_tests(demostore_tests DISCOVERY_TIMEOUT 60)
+
+add_executable(demostore_crash_tests demostore_crash_test.cc)
+target_link_libraries(demostore_crash_tests PRIVATE rt_storage rt_server rt_test_util GTest::gmock GTest::gtest_main)
+target_compile_definitions(demostore_crash_tests PRIVATE DEMOSTORE_BINARY="$<TARGET_FILE:demostore>")
+add_dependencies(demostore_crash_tests demostore)
+robotteam_warnings(demostore_crash_tests)
+gtest_discover_tests(demostore_crash_tests DISCOVERY_TIMEOUT 60)
+
+# rtctl against a real demostore process: import/export round trip of a 300-structure file, and
+# a file with one bad line refused whole.
+add_test(NAME RtctlStore.ImportExportRoundTripAndBadLine
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/rtctl_store_test.sh
+    $<TARGET_FILE:demostore> $<TARGET_FILE:rtctl>)
+set_tests_properties(RtctlStore.ImportExportRoundTripAndBadLine PROPERTIES TIMEOUT 300)

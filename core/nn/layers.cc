@@ -1,0 +1,321 @@
+#include "core/nn/layers.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include <Eigen/Core>
+
+namespace robotteam::nn {
+namespace {
+
+template <typename T>
+using MatrixMap = Eigen::Map<Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>;
+template <typename T>
+using ConstMatrixMap =
+    Eigen::Map<const Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>;
+template <typename T>
+using RowMap = Eigen::Map<Eigen::Matrix<T, 1, Eigen::Dynamic>>;
+template <typename T>
+using ConstRowMap = Eigen::Map<const Eigen::Matrix<T, 1, Eigen::Dynamic>>;
+// Elementwise work goes through Eigen arrays, which are vectorized at any optimization level
+// (the default RelWithDebInfo build is -O2, where GCC 12 barely vectorizes plain loops).
+template <typename T>
+using ArrayMap = Eigen::Map<Eigen::Array<T, Eigen::Dynamic, 1>>;
+template <typename T>
+using ConstArrayMap = Eigen::Map<const Eigen::Array<T, Eigen::Dynamic, 1>>;
+
+// The im2col buffer of one chunk of samples is kept near this many bytes so that it stays in the
+// L2 cache (1 MB a core here) between being written and being packed by the GEMM; measured at
+// 4..16 samples of the paper's second convolution, GEMM speed does not depend on the chunk.
+constexpr int64_t kIm2colChunkBytes = 768 * 1024;
+
+}  // namespace
+
+template <typename T>
+Conv3d<T>::Conv3d(const Conv3dShape& shape) : shape_(shape) {
+  assert(shape.in_channels > 0 && shape.out_channels > 0 && shape.levels > 0 && shape.rows > 0 &&
+         shape.cols > 0);
+  const int64_t row_bytes = int64_t{shape_.positions()} * shape_.patch_size() * int64_t{sizeof(T)};
+  chunk_samples_ = static_cast<int>(std::max<int64_t>(1, kIm2colChunkBytes / row_bytes));
+  neighbours_.resize(static_cast<size_t>(shape_.positions()) * 27);
+  const int L = shape_.levels, R = shape_.rows, C = shape_.cols;
+  for (int l = 0; l < L; ++l) {
+    for (int r = 0; r < R; ++r) {
+      for (int c = 0; c < C; ++c) {
+        const int p = (l * R + r) * C + c;
+        int k = 0;
+        for (int dl = -1; dl <= 1; ++dl) {
+          for (int dr = -1; dr <= 1; ++dr) {
+            for (int dc = -1; dc <= 1; ++dc, ++k) {
+              const int ll = l + dl, rr = r + dr, cc = c + dc;
+              const bool inside = ll >= 0 && ll < L && rr >= 0 && rr < R && cc >= 0 && cc < C;
+              neighbours_[static_cast<size_t>(p) * 27 + static_cast<size_t>(k)] =
+                  inside ? (ll * R + rr) * C + cc : -1;
+            }
+          }
+        }
+      }
+    }
+  }
+}
+
+template <typename T>
+int Conv3d<T>::ChunkSamples(int batch) const {
+  return std::min(batch, chunk_samples_);
+}
+
+template <typename T>
+int64_t Conv3d<T>::ScratchSize(int batch) const {
+  // One chunk of im2col rows and, for Backward, one chunk of their gradients.
+  return 2 * int64_t{ChunkSamples(std::max(batch, 1))} * shape_.positions() * shape_.patch_size();
+}
+
+template <typename T>
+void Conv3d<T>::Im2col(const T* input, int n, T* cols) const {
+  const int P = shape_.positions();
+  const int ci = shape_.in_channels;
+  const size_t bytes = sizeof(T) * static_cast<size_t>(ci);
+  for (int s = 0; s < n; ++s) {
+    const T* in = input + int64_t{s} * P * ci;
+    for (int p = 0; p < P; ++p) {
+      const int* nb = &neighbours_[static_cast<size_t>(p) * 27];
+      T* row = cols + (int64_t{s} * P + p) * 27 * ci;
+      for (int k = 0; k < 27; ++k) {
+        if (nb[k] >= 0) {
+          std::memcpy(row + k * ci, in + int64_t{nb[k]} * ci, bytes);
+        } else {
+          std::memset(row + k * ci, 0, bytes);
+        }
+      }
+    }
+  }
+}
+
+template <typename T>
+void Conv3d<T>::Col2im(const T* cols, int n, T* grad_input) const {
+  const int P = shape_.positions();
+  const int ci = shape_.in_channels;
+  std::fill(grad_input, grad_input + int64_t{n} * P * ci, T(0));
+  for (int s = 0; s < n; ++s) {
+    T* gin = grad_input + int64_t{s} * P * ci;
+    for (int p = 0; p < P; ++p) {
+      const int* nb = &neighbours_[static_cast<size_t>(p) * 27];
+      const T* row = cols + (int64_t{s} * P + p) * 27 * ci;
+      for (int k = 0; k < 27; ++k) {
+        if (nb[k] < 0) continue;
+        ArrayMap<T>(gin + int64_t{nb[k]} * ci, ci) += ConstArrayMap<T>(row + k * ci, ci);
+      }
+    }
+  }
+}
+
+template <typename T>
+void Conv3d<T>::Forward(const T* input, int batch, const T* kernel, const T* bias, T* output,
+                        T* scratch) const {
+  const int P = shape_.positions();
+  const int K = shape_.patch_size();
+  const int co = shape_.out_channels;
+  const int chunk = ChunkSamples(batch);
+  ConstMatrixMap<T> w(kernel, K, co);
+  ConstRowMap<T> b(bias, co);
+  for (int s0 = 0; s0 < batch; s0 += chunk) {
+    const int n = std::min(chunk, batch - s0);
+    Im2col(input + int64_t{s0} * P * shape_.in_channels, n, scratch);
+    ConstMatrixMap<T> cols(scratch, int64_t{n} * P, K);
+    MatrixMap<T> y(output + int64_t{s0} * P * co, int64_t{n} * P, co);
+    // Bias first, then an accumulating GEMM: the bias costs no extra pass over y.
+    y.rowwise() = b;
+    y.noalias() += cols * w;
+  }
+}
+
+template <typename T>
+void Conv3d<T>::Backward(const T* input, const T* grad_output, int batch, const T* kernel,
+                         T* grad_kernel, T* grad_bias, T* grad_input, T* scratch) const {
+  const int P = shape_.positions();
+  const int K = shape_.patch_size();
+  const int ci = shape_.in_channels;
+  const int co = shape_.out_channels;
+  const int chunk = ChunkSamples(batch);
+  T* cols_buf = scratch;
+  T* dcols_buf = scratch + int64_t{chunk} * P * K;
+  ConstMatrixMap<T> w(kernel, K, co);
+  MatrixMap<T> dw(grad_kernel, K, co);
+  RowMap<T> db(grad_bias, co);
+  ConstMatrixMap<T> dy_all(grad_output, int64_t{batch} * P, co);
+  db.noalias() = dy_all.colwise().sum();
+  dw.setZero();
+  for (int s0 = 0; s0 < batch; s0 += chunk) {
+    const int n = std::min(chunk, batch - s0);
+    Im2col(input + int64_t{s0} * P * ci, n, cols_buf);
+    ConstMatrixMap<T> cols(cols_buf, int64_t{n} * P, K);
+    ConstMatrixMap<T> dy(grad_output + int64_t{s0} * P * co, int64_t{n} * P, co);
+    dw.noalias() += cols.transpose() * dy;
+    if (grad_input != nullptr) {
+      MatrixMap<T> dcols(dcols_buf, int64_t{n} * P, K);
+      dcols.noalias() = dy * w.transpose();
+      Col2im(dcols_buf, n, grad_input + int64_t{s0} * P * ci);
+    }
+  }
+}
+
+template <typename T>
+void Dense<T>::Forward(const T* input, int batch, const T* kernel, const T* bias,
+                       T* output) const {
+  ConstMatrixMap<T> w(kernel, in_, out_);
+  ConstRowMap<T> b(bias, out_);
+  if (batch <= 2) {
+    // Matrix-vector: memory-bound on W (2.9 MB for the paper's first dense layer, beyond L2), so
+    // read only the rows whose input is non-zero, four at a time to keep the sum in registers.
+    for (int s = 0; s < batch; ++s) {
+      const T* x = input + int64_t{s} * in_;
+      RowMap<T> y(output + int64_t{s} * out_, out_);
+      y = b;
+      int idx[4];
+      int m = 0;
+      for (int i = 0; i < in_; ++i) {
+        if (x[i] == T(0)) continue;
+        idx[m++] = i;
+        if (m == 4) {
+          y.noalias() += x[idx[0]] * w.row(idx[0]) + x[idx[1]] * w.row(idx[1]) +
+                         x[idx[2]] * w.row(idx[2]) + x[idx[3]] * w.row(idx[3]);
+          m = 0;
+        }
+      }
+      for (int j = 0; j < m; ++j) y.noalias() += x[idx[j]] * w.row(idx[j]);
+    }
+    return;
+  }
+  ConstMatrixMap<T> x(input, batch, in_);
+  MatrixMap<T> y(output, batch, out_);
+  y.rowwise() = b;
+  y.noalias() += x * w;
+}
+
+template <typename T>
+void Dense<T>::Backward(const T* input, const T* grad_output, int batch, const T* kernel,
+                        T* grad_kernel, T* grad_bias, T* grad_input) const {
+  ConstMatrixMap<T> x(input, batch, in_);
+  ConstMatrixMap<T> dy(grad_output, batch, out_);
+  MatrixMap<T> dw(grad_kernel, in_, out_);
+  RowMap<T> db(grad_bias, out_);
+  dw.noalias() = x.transpose() * dy;
+  db.noalias() = dy.colwise().sum();
+  if (grad_input != nullptr) {
+    ConstMatrixMap<T> w(kernel, in_, out_);
+    MatrixMap<T> dx(grad_input, batch, in_);
+    dx.noalias() = dy * w.transpose();
+  }
+}
+
+template <typename T>
+void ReluForward(T* x, int64_t n) {
+  ArrayMap<T> a(x, n);
+  a = a.max(T(0));
+}
+
+template <typename T>
+void ReluBackward(const T* output, T* grad, int64_t n) {
+  ArrayMap<T> g(grad, n);
+  g = (ConstArrayMap<T>(output, n) > T(0)).select(g, T(0));
+}
+
+void DropoutMask(int64_t n, float rate, std::mt19937_64& rng, uint8_t* keep) {
+  assert(rate >= 0 && rate < 1);
+  if (rate <= 0) {
+    std::fill(keep, keep + n, uint8_t{1});
+    return;
+  }
+  // Keep when a uniform 32-bit value is at or above rate * 2^32.
+  const auto threshold = static_cast<uint64_t>(std::ldexp(static_cast<double>(rate), 32));
+  for (int64_t i = 0; i < n; i += 2) {
+    const uint64_t bits = rng();
+    keep[i] = (bits & 0xffffffffu) >= threshold ? 1 : 0;
+    if (i + 1 < n) keep[i + 1] = (bits >> 32) >= threshold ? 1 : 0;
+  }
+}
+
+template <typename T>
+void DropoutApply(const uint8_t* keep, float rate, T* x, int64_t n) {
+  const T scale = T(1) / (T(1) - static_cast<T>(rate));
+  for (int64_t i = 0; i < n; ++i) x[i] = keep[i] ? x[i] * scale : T(0);
+}
+
+template <typename T>
+void Softmax(const T* logits, int n, const uint8_t* valid_mask, T* probs) {
+  T max = -std::numeric_limits<T>::infinity();
+  for (int j = 0; j < n; ++j) {
+    if (valid_mask == nullptr || valid_mask[j]) max = std::max(max, logits[j]);
+  }
+  if (max == -std::numeric_limits<T>::infinity()) {  // nothing valid
+    std::fill(probs, probs + n, T(0));
+    return;
+  }
+  T sum = 0;
+  for (int j = 0; j < n; ++j) {
+    const T e = (valid_mask == nullptr || valid_mask[j]) ? std::exp(logits[j] - max) : T(0);
+    probs[j] = e;
+    sum += e;
+  }
+  const T inv = T(1) / sum;
+  for (int j = 0; j < n; ++j) probs[j] *= inv;
+}
+
+template <typename T>
+T SoftmaxCrossEntropyForward(const T* logits, int batch, int classes, const int* targets,
+                             const uint8_t* valid_masks, T* probs) {
+  T total = 0;
+  for (int s = 0; s < batch; ++s) {
+    const T* z = logits + int64_t{s} * classes;
+    const uint8_t* mask = valid_masks ? valid_masks + int64_t{s} * classes : nullptr;
+    const int t = targets[s];
+    assert(t >= 0 && t < classes);
+    Softmax(z, classes, mask, probs + int64_t{s} * classes);
+    if (mask != nullptr && !mask[t]) {
+      total += std::numeric_limits<T>::infinity();
+      continue;
+    }
+    // -log p[t] = log(sum exp(z - max)) - (z[t] - max), computed from the logits rather than
+    // from p[t] so that a confident wrong answer gives a large finite loss, not log(0).
+    T max = -std::numeric_limits<T>::infinity();
+    for (int j = 0; j < classes; ++j) {
+      if (mask == nullptr || mask[j]) max = std::max(max, z[j]);
+    }
+    T sum = 0;
+    for (int j = 0; j < classes; ++j) {
+      if (mask == nullptr || mask[j]) sum += std::exp(z[j] - max);
+    }
+    total += std::log(sum) - (z[t] - max);
+  }
+  return total;
+}
+
+template <typename T>
+void SoftmaxCrossEntropyBackward(const T* probs, int batch, int classes, const int* targets,
+                                 T scale, T* grad_logits) {
+  for (int s = 0; s < batch; ++s) {
+    const T* p = probs + int64_t{s} * classes;
+    T* g = grad_logits + int64_t{s} * classes;
+    for (int j = 0; j < classes; ++j) g[j] = scale * p[j];
+    g[targets[s]] -= scale;
+  }
+}
+
+#define RT_NN_INSTANTIATE(T)                                                                  \
+  template class Conv3d<T>;                                                                   \
+  template class Dense<T>;                                                                    \
+  template void ReluForward<T>(T*, int64_t);                                                  \
+  template void ReluBackward<T>(const T*, T*, int64_t);                                       \
+  template void DropoutApply<T>(const uint8_t*, float, T*, int64_t);                          \
+  template void Softmax<T>(const T*, int, const uint8_t*, T*);                                \
+  template T SoftmaxCrossEntropyForward<T>(const T*, int, int, const int*, const uint8_t*, T*); \
+  template void SoftmaxCrossEntropyBackward<T>(const T*, int, int, const int*, T, T*);
+
+RT_NN_INSTANTIATE(float)
+RT_NN_INSTANTIATE(double)
+#undef RT_NN_INSTANTIATE
+
+}  // namespace robotteam::nn

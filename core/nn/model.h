@@ -1,0 +1,213 @@
+// The paper's network: a stack of 3x3x3 convolutions with ReLU, then dense layers with ReLU (and
+// optional dropout), then a dense layer with one logit per action, trained with softmax
+// cross-entropy.
+//
+//   nn::Architecture arch = nn::Architecture::ForWorkspace(WorkspaceSpec::Default());
+//   StatusOr<nn::Model> model = nn::Model::Create(arch, /*seed=*/42);
+//   if (!model.ok()) return model.status();
+//   model->set_threads(2);
+//
+//   nn::Adam adam({.learning_rate = 1e-3});
+//   std::mt19937_64 rng(7);                       // dropout draws
+//   float loss = model->TrainStep(inputs, targets, /*batch=*/64, adam, rng);
+//
+//   std::vector<float> x(model->input_size()), probs(model->output_size());
+//   state.Encode(x.data());
+//   std::vector<uint8_t> valid = state.ValidActionMask();
+//   model->Probabilities(x.data(), valid.data(), probs.data());   // 0 on invalid actions
+//
+// Inputs are State::Encode's layout, [input_channels][levels][rows][cols] per sample (the block
+// types first; extra channels, such as history, after them); outputs are indexed like action ids
+// (block * cell_count + cell). The model computes in T: BasicModel<float> (Model) trains and
+// serves; BasicModel<double> exists for the finite-difference gradient checks.
+//
+// Speed: the convolutions are im2col + Eigen GEMM; every buffer is allocated once per batch size
+// and reused, so a training step or a forward pass does not allocate after the first call. A
+// training step splits its minibatch into threads() contiguous shards (shard i on thread i), each
+// computing its gradient sum, then adds them in shard order: the result is bit-identical for the
+// same seed, data and thread count (a different thread count changes the rounding only).
+//
+// Thread-safety: const methods (Forward, Probabilities, Loss, Parameters, ...) may run
+// concurrently from any number of threads on one model; each thread uses its own thread_local
+// scratch, and they never use the model's training threads. Non-const methods (TrainStep,
+// ComputeGradients, SetParameters, set_threads, mutable_flat_parameters) need exclusive access.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <random>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/nn/layers.h"
+#include "core/nn/optimizer.h"
+#include "core/nn/tensor.h"
+#include "core/status.h"
+#include "core/workspace.h"
+
+namespace robotteam::nn {
+
+// The shape of the network; part of a training config and of a model artifact.
+struct Architecture {
+  std::vector<int> conv_channels{32, 64};  // output channels of each 3x3x3 convolution
+  std::vector<int> dense_units{256};       // width of each hidden dense layer
+  // Dropout rate after each hidden dense layer's ReLU, at training time only (not after the
+  // convolutions, where neighbouring cells carry the same information). 0 disables it.
+  float dropout = 0;
+  int input_channels = 0;  // block types plus any extra channels
+  int levels = 0;
+  int rows = 0;
+  int cols = 0;
+  int outputs = 0;  // logits: one per action
+
+  // The paper's network for a workspace: input channels = block types (+ extra), outputs = all
+  // actions (90 for the default workspace, 135 with three block types).
+  static Architecture ForWorkspace(const WorkspaceSpec& spec, int extra_input_channels = 0);
+
+  // OK, or INVALID_ARGUMENT naming the field: "conv_channels[1]: 0 is not in 1..4096",
+  // "dropout: 1 is not in [0, 1)", "levels: 0 is not in 1..64", ...; also when the network would
+  // exceed 2^28 parameters.
+  Status Validate() const;
+
+  // "input 2x3x3x5, conv 32-64, dense 256, dropout 0, outputs 90".
+  std::string ToString() const;
+
+  friend bool operator==(const Architecture&, const Architecture&) = default;
+};
+
+template <typename T>
+class BasicModel {
+ public:
+  using Scalar = T;
+
+  // Validates `arch` and initializes the weights: He initialization (normal with standard
+  // deviation sqrt(2 / fan_in), fan_in = 27 * in_channels for a convolution and the input width
+  // for a dense layer, the output layer included), drawn from a std::mt19937_64 seeded with
+  // `seed` through core/generate.h's portable UniformDouble; biases 0. The same seed gives the
+  // same weights on every platform. Errors: those of Architecture::Validate.
+  static StatusOr<BasicModel> Create(const Architecture& arch, uint64_t seed);
+
+  // Copies carry the architecture, weights and thread count; not the scratch buffers.
+  BasicModel(const BasicModel& other);
+  BasicModel& operator=(const BasicModel& other);
+  BasicModel(BasicModel&&) noexcept;
+  BasicModel& operator=(BasicModel&&) noexcept;
+  ~BasicModel();
+
+  const Architecture& architecture() const { return arch_; }
+  int input_size() const { return input_size_; }    // input_channels * levels * rows * cols
+  int output_size() const { return arch_.outputs; }
+
+  // Threads for TrainStep/ComputeGradients (clamped to >= 1; default 1). Inference always runs
+  // on the calling thread.
+  void set_threads(int threads);
+  int threads() const { return threads_; }
+
+  // Inference (no dropout): logits[batch][outputs] for inputs[batch][input_size()]. Large batches
+  // run in chunks of 64 samples, so memory stays bounded. Precondition: batch >= 0.
+  void Forward(const T* inputs, int batch, T* logits) const;
+
+  // The action distribution of one state: softmax over all outputs, or, when valid_mask is not
+  // null (output_size() bytes, non-zero = valid, e.g. State::ValidActionMask), over the valid
+  // actions only, giving exactly 0 to the others. If no action is valid, all are 0.
+  void Probabilities(const T* input, const uint8_t* valid_mask, T* probs) const;
+  // The same for a batch; valid_masks is null or batch x outputs bytes.
+  void Probabilities(const T* inputs, int batch, const uint8_t* valid_masks, T* probs) const;
+
+  // Mean negative log-likelihood of the targets (inference mode), e.g. for validation. With
+  // valid_masks (batch x outputs bytes, or null) it is the masked softmax's. Preconditions as
+  // for TrainStep.
+  double Loss(const T* inputs, const int* targets, int batch,
+              const uint8_t* valid_masks = nullptr) const;
+
+  // One minibatch step: forward (with dropout drawn from rng), softmax cross-entropy against
+  // targets (action ids; with valid_masks, the masked softmax), backward, then one optimizer
+  // update. Returns the mean loss before the update. Preconditions: batch >= 1, every target in
+  // [0, outputs). Draws from rng only when dropout > 0 (batch * sum(dense_units) / 2 draws).
+  double TrainStep(const T* inputs, const int* targets, int batch, BasicOptimizer<T>& optimizer,
+                   std::mt19937_64& rng, const uint8_t* valid_masks = nullptr);
+
+  // TrainStep without the update: fills flat_gradients() with the gradient of the mean loss and
+  // returns that loss. For gradient checks and for callers with their own update.
+  double ComputeGradients(const T* inputs, const int* targets, int batch, std::mt19937_64& rng,
+                          const uint8_t* valid_masks = nullptr);
+
+  // The weights by name, in layer order: conv{i}/kernel [3,3,3,in,out] and conv{i}/bias [out]
+  // for each convolution, dense{j}/kernel [in,out] and dense{j}/bias [out] for each hidden dense
+  // layer, logits/kernel [in,outputs] and logits/bias [outputs]. A dense layer after the
+  // convolutions reads the last volume flattened as [levels][rows][cols][channels].
+  std::vector<NamedTensor> Parameters() const;
+  // Replaces every weight; the tensors may come in any order. INVALID_ARGUMENT, leaving the model
+  // unchanged, when a tensor is missing, unexpected or given twice, has another shape
+  // ("tensor conv0/kernel: shape [3,3,3,2,16] does not match the architecture's [3,3,3,2,32]"),
+  // has a value count that does not match its shape, or holds a NaN or infinity.
+  Status SetParameters(const std::vector<NamedTensor>& tensors);
+
+  // All weights as one vector, tensors in the order of Parameters(), each row-major. Writing
+  // through the mutable view changes the model (tests perturb single weights this way).
+  std::span<const T> flat_parameters() const { return params_; }
+  std::span<T> mutable_flat_parameters() { return params_; }
+  // The gradient computed by the last TrainStep or ComputeGradients, laid out as the weights.
+  std::span<const T> flat_gradients() const { return grads_; }
+
+  int64_t parameter_count() const { return static_cast<int64_t>(params_.size()); }
+  // FLOPs (multiply-adds x 2) of one sample's forward pass, counting the convolutions' products
+  // with the zero padding, since the GEMMs perform them: 6.66 M for the paper-sized net.
+  double ForwardFlops() const;
+  // The same for one sample's forward plus backward pass: each layer's backward costs twice its
+  // forward (weight gradient and input gradient), except the first layer's, which needs no input
+  // gradient.
+  double TrainingFlops() const;
+
+ private:
+  struct TensorInfo {
+    std::string name;
+    std::vector<int64_t> shape;
+    int64_t offset = 0;  // into params_
+    int64_t size = 0;
+    int fan_in = 0;  // > 0 for kernels (He init), 0 for biases
+  };
+  struct Buffers;  // per-thread activations, gradients and scratch
+  struct Runtime;  // training threads and their buffers
+
+  BasicModel() = default;
+  void Build(const Architecture& arch);
+  const T* Kernel(int layer) const { return params_.data() + tensors_[2 * layer].offset; }
+  const T* Bias(int layer) const { return params_.data() + tensors_[2 * layer + 1].offset; }
+  void ReserveBuffers(Buffers& buf, int batch, bool training) const;
+  // Forward pass of n samples into `logits` (which may be buf's own); keep masks (dropout) are
+  // null at inference.
+  void ForwardPass(const T* inputs, int n, Buffers& buf, const uint8_t* const* keep,
+                   T* logits) const;
+  // One shard of a training step: forward, loss, backward into `grads` (the sum over the shard
+  // of each sample's gradient times `scale`). Returns the shard's summed loss.
+  T ShardGradients(const T* inputs, const int* targets, const uint8_t* masks, int n,
+                   const uint8_t* const* keep, T scale, Buffers& buf, T* grads) const;
+  // Computes every shard's gradient; afterwards, shard 0's is in grads_ and the others in the
+  // runtime's buffers, not yet added (TrainStep adds them while it updates).
+  double ShardedGradients(const T* inputs, const int* targets, int batch, std::mt19937_64& rng,
+                          const uint8_t* valid_masks);
+  // grads_[begin, end) += the other shards' gradients, in shard order.
+  void ReduceGradients(int64_t begin, int64_t end);
+  Runtime& runtime();
+
+  Architecture arch_;
+  int positions_ = 0;
+  int input_size_ = 0;
+  std::vector<Conv3d<T>> convs_;
+  std::vector<Dense<T>> denses_;  // hidden layers, then the output layer
+  std::vector<TensorInfo> tensors_;
+  std::vector<T> params_;
+  std::vector<T> grads_;
+  int threads_ = 1;
+  int shards_used_ = 1;  // shards of the last ShardedGradients
+  std::unique_ptr<Runtime> runtime_;  // created on the first training step
+};
+
+using Model = BasicModel<float>;
+
+extern template class BasicModel<float>;
+extern template class BasicModel<double>;
+
+}  // namespace robotteam::nn
