@@ -175,6 +175,7 @@ class BasicModel {
   void Build(const Architecture& arch);
   const T* Kernel(int layer) const { return params_.data() + tensors_[2 * layer].offset; }
   const T* Bias(int layer) const { return params_.data() + tensors_[2 * layer + 1].offset; }
+  static Buffers& InferenceBuffers();
   void ReserveBuffers(Buffers& buf, int batch, bool training) const;
   // Forward pass of n samples into `logits` (which may be buf's own); keep masks (dropout) are
   // null at inference.

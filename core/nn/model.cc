@@ -1,0 +1,573 @@
+#include "core/nn/model.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <map>
+#include <numbers>
+#include <utility>
+
+#include <Eigen/Core>
+
+#include "core/generate.h"
+#include "core/nn/thread_pool.h"
+
+namespace robotteam::nn {
+namespace {
+
+constexpr int kMaxExtent = 64;
+constexpr int kMaxChannels = 4096;
+constexpr int kMaxUnits = 65536;
+constexpr int kMaxOutputs = 1 << 20;
+constexpr int64_t kMaxParameters = int64_t{1} << 28;
+// Inference runs in chunks of this many samples: big enough for efficient GEMMs, small enough
+// that a thread's scratch stays a few MB whatever batch a caller passes.
+constexpr int kInferenceChunk = 64;
+
+Status CheckRange(const std::string& field, double value, double lo, double hi) {
+  if (value >= lo && value <= hi) return Status::Ok();
+  auto fmt = [](double v) {
+    std::string s = std::to_string(v);
+    s.erase(s.find_last_not_of('0') + 1);
+    if (!s.empty() && s.back() == '.') s.pop_back();
+    return s;
+  };
+  return Status::InvalidArgument(field + ": " + fmt(value) + " is not in " + fmt(lo) + ".." +
+                                 fmt(hi));
+}
+
+template <typename V>
+void Grow(V& v, int64_t n) {
+  if (static_cast<int64_t>(v.size()) < n) v.resize(static_cast<size_t>(n));
+}
+
+// A standard normal draw from the raw engine (Box-Muller on core/generate.h's UniformDouble), so
+// that a seed names the same weights with every standard library.
+double StandardNormal(std::mt19937_64& rng) {
+  const double u1 = 1.0 - UniformDouble(rng);  // in (0, 1]: log is finite
+  const double u2 = UniformDouble(rng);
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
+}
+
+std::string Join(const std::vector<int>& v) {
+  std::string s;
+  for (size_t i = 0; i < v.size(); ++i) s += (i ? "-" : "") + std::to_string(v[i]);
+  return s.empty() ? "none" : s;
+}
+
+}  // namespace
+
+Architecture Architecture::ForWorkspace(const WorkspaceSpec& spec, int extra_input_channels) {
+  Architecture a;
+  a.input_channels = spec.type_count() + extra_input_channels;
+  a.levels = spec.levels();
+  a.rows = spec.rows();
+  a.cols = spec.cols();
+  a.outputs = spec.action_count();
+  return a;
+}
+
+Status Architecture::Validate() const {
+  RT_RETURN_IF_ERROR(CheckRange("input_channels", input_channels, 1, kMaxChannels));
+  RT_RETURN_IF_ERROR(CheckRange("levels", levels, 1, kMaxExtent));
+  RT_RETURN_IF_ERROR(CheckRange("rows", rows, 1, kMaxExtent));
+  RT_RETURN_IF_ERROR(CheckRange("cols", cols, 1, kMaxExtent));
+  RT_RETURN_IF_ERROR(CheckRange("outputs", outputs, 1, kMaxOutputs));
+  for (size_t i = 0; i < conv_channels.size(); ++i) {
+    RT_RETURN_IF_ERROR(CheckRange("conv_channels[" + std::to_string(i) + "]", conv_channels[i],
+                                  1, kMaxChannels));
+  }
+  for (size_t i = 0; i < dense_units.size(); ++i) {
+    RT_RETURN_IF_ERROR(
+        CheckRange("dense_units[" + std::to_string(i) + "]", dense_units[i], 1, kMaxUnits));
+  }
+  if (!(dropout >= 0 && dropout < 1)) {  // also rejects NaN
+    return Status::InvalidArgument("dropout: " + std::to_string(dropout) + " is not in [0, 1)");
+  }
+  const int64_t positions = int64_t{levels} * rows * cols;
+  int64_t params = 0;
+  int64_t width = input_channels;
+  for (int c : conv_channels) {
+    params += 27 * width * c + c;
+    width = c;
+  }
+  width *= positions;
+  for (int u : dense_units) {
+    params += width * u + u;
+    width = u;
+  }
+  params += width * outputs + outputs;
+  if (params > kMaxParameters) {
+    return Status::InvalidArgument("the network would have " + std::to_string(params) +
+                                   " parameters, more than " + std::to_string(kMaxParameters));
+  }
+  return Status::Ok();
+}
+
+std::string Architecture::ToString() const {
+  std::string d = std::to_string(dropout);
+  d.erase(d.find_last_not_of('0') + 1);
+  if (d.back() == '.') d.pop_back();
+  return "input " + std::to_string(input_channels) + "x" + std::to_string(levels) + "x" +
+         std::to_string(rows) + "x" + std::to_string(cols) + ", conv " + Join(conv_channels) +
+         ", dense " + Join(dense_units) + ", dropout " + d + ", outputs " +
+         std::to_string(outputs);
+}
+
+// Activations of every layer (kept for the backward pass), gradient ping-pong buffers and the
+// convolutions' scratch, for up to `capacity` samples. Grown, never shrunk.
+template <typename T>
+struct BasicModel<T>::Buffers {
+  std::vector<T> x0;  // the input transposed to channels-last
+  std::vector<std::vector<T>> conv_out;
+  std::vector<std::vector<T>> dense_out;
+  std::vector<T> logits;
+  std::vector<T> probs;
+  std::vector<T> grad_a;
+  std::vector<T> grad_b;
+  std::vector<T> scratch;
+};
+
+template <typename T>
+struct BasicModel<T>::Runtime {
+  std::unique_ptr<ThreadPool> pool;  // null for one thread
+  std::vector<Buffers> shards;
+  std::vector<std::vector<T>> shard_grads;  // shards 1.. (shard 0 writes grads_ directly)
+  std::vector<std::vector<uint8_t>> keep;   // dropout masks, per hidden dense layer
+  std::vector<std::vector<const uint8_t*>> shard_keep;  // per shard: its part of each mask
+  std::vector<double> shard_loss;
+};
+
+template <typename T>
+StatusOr<BasicModel<T>> BasicModel<T>::Create(const Architecture& arch, uint64_t seed) {
+  RT_RETURN_IF_ERROR(arch.Validate());
+  BasicModel m;
+  m.Build(arch);
+  std::mt19937_64 rng(seed);
+  for (const TensorInfo& t : m.tensors_) {
+    if (t.fan_in == 0) continue;  // biases stay 0
+    const double stddev = std::sqrt(2.0 / t.fan_in);
+    T* p = m.params_.data() + t.offset;
+    for (int64_t i = 0; i < t.size; ++i) p[i] = static_cast<T>(stddev * StandardNormal(rng));
+  }
+  return m;
+}
+
+template <typename T>
+void BasicModel<T>::Build(const Architecture& arch) {
+  arch_ = arch;
+  positions_ = arch.levels * arch.rows * arch.cols;
+  input_size_ = arch.input_channels * positions_;
+  int64_t offset = 0;
+  auto add = [&](std::string name, std::vector<int64_t> shape, int fan_in) {
+    TensorInfo t{std::move(name), std::move(shape), offset, 0, fan_in};
+    t.size = ShapeElementCount(t.shape);
+    offset += t.size;
+    tensors_.push_back(std::move(t));
+  };
+  int width = arch.input_channels;
+  for (size_t i = 0; i < arch.conv_channels.size(); ++i) {
+    const int out = arch.conv_channels[i];
+    convs_.emplace_back(Conv3dShape{width, out, arch.levels, arch.rows, arch.cols});
+    const std::string n = "conv" + std::to_string(i);
+    add(n + "/kernel", {3, 3, 3, width, out}, 27 * width);
+    add(n + "/bias", {out}, 0);
+    width = out;
+  }
+  width *= positions_;
+  for (size_t j = 0; j <= arch.dense_units.size(); ++j) {
+    const bool last = j == arch.dense_units.size();
+    const int out = last ? arch.outputs : arch.dense_units[j];
+    denses_.emplace_back(width, out);
+    const std::string n = last ? "logits" : "dense" + std::to_string(j);
+    add(n + "/kernel", {width, out}, width);
+    add(n + "/bias", {out}, 0);
+    width = out;
+  }
+  params_.assign(static_cast<size_t>(offset), T(0));
+  grads_.assign(static_cast<size_t>(offset), T(0));
+}
+
+template <typename T>
+BasicModel<T>::BasicModel(const BasicModel& o)
+    : arch_(o.arch_),
+      positions_(o.positions_),
+      input_size_(o.input_size_),
+      convs_(o.convs_),
+      denses_(o.denses_),
+      tensors_(o.tensors_),
+      params_(o.params_),
+      grads_(o.grads_.size(), T(0)),
+      threads_(o.threads_) {}
+
+template <typename T>
+BasicModel<T>& BasicModel<T>::operator=(const BasicModel& o) {
+  if (this != &o) *this = BasicModel(o);
+  return *this;
+}
+
+template <typename T>
+BasicModel<T>::BasicModel(BasicModel&&) noexcept = default;
+template <typename T>
+BasicModel<T>& BasicModel<T>::operator=(BasicModel&&) noexcept = default;
+template <typename T>
+BasicModel<T>::~BasicModel() = default;
+
+template <typename T>
+void BasicModel<T>::set_threads(int threads) {
+  threads = std::max(threads, 1);
+  if (threads == threads_) return;
+  threads_ = threads;
+  runtime_.reset();  // rebuilt with the new pool on the next step
+}
+
+template <typename T>
+typename BasicModel<T>::Runtime& BasicModel<T>::runtime() {
+  if (!runtime_) {
+    runtime_ = std::make_unique<Runtime>();
+    if (threads_ > 1) runtime_->pool = std::make_unique<ThreadPool>(threads_);
+    runtime_->shards.resize(static_cast<size_t>(threads_));
+    runtime_->shard_grads.resize(static_cast<size_t>(threads_ - 1));
+    runtime_->keep.resize(arch_.dense_units.size());
+    runtime_->shard_keep.assign(static_cast<size_t>(threads_),
+                                std::vector<const uint8_t*>(arch_.dense_units.size()));
+    runtime_->shard_loss.resize(static_cast<size_t>(threads_));
+  }
+  return *runtime_;
+}
+
+template <typename T>
+void BasicModel<T>::ReserveBuffers(Buffers& buf, int batch, bool training) const {
+  const int64_t n = batch;
+  Grow(buf.x0, n * input_size_);
+  if (buf.conv_out.size() < convs_.size()) buf.conv_out.resize(convs_.size());
+  if (buf.dense_out.size() + 1 < denses_.size()) buf.dense_out.resize(denses_.size() - 1);
+  int64_t widest = input_size_;
+  int64_t scratch = 0;
+  for (size_t i = 0; i < convs_.size(); ++i) {
+    Grow(buf.conv_out[i], n * convs_[i].output_size());
+    widest = std::max(widest, convs_[i].output_size());
+    scratch = std::max(scratch, convs_[i].ScratchSize(batch));
+  }
+  for (size_t j = 0; j + 1 < denses_.size(); ++j) {
+    Grow(buf.dense_out[j], n * denses_[j].out());
+    widest = std::max<int64_t>(widest, denses_[j].out());
+  }
+  Grow(buf.scratch, scratch);
+  Grow(buf.logits, n * arch_.outputs);
+  Grow(buf.probs, n * arch_.outputs);
+  if (training) {
+    widest = std::max<int64_t>(widest, arch_.outputs);
+    Grow(buf.grad_a, n * widest);
+    Grow(buf.grad_b, n * widest);
+  }
+}
+
+template <typename T>
+void BasicModel<T>::ForwardPass(const T* inputs, int n, Buffers& buf, const uint8_t* const* keep,
+                                T* logits) const {
+  // [channels][positions] -> [positions][channels], per sample.
+  const int ci = arch_.input_channels;
+  const int P = positions_;
+  for (int s = 0; s < n; ++s) {
+    const T* in = inputs + int64_t{s} * input_size_;
+    T* out = buf.x0.data() + int64_t{s} * input_size_;
+    for (int c = 0; c < ci; ++c) {
+      for (int p = 0; p < P; ++p) out[p * ci + c] = in[c * P + p];
+    }
+  }
+  const T* a = buf.x0.data();
+  for (size_t i = 0; i < convs_.size(); ++i) {
+    T* y = buf.conv_out[i].data();
+    const int layer = static_cast<int>(i);
+    convs_[i].Forward(a, n, Kernel(layer), Bias(layer), y, buf.scratch.data());
+    ReluForward(y, n * convs_[i].output_size());
+    a = y;
+  }
+  const int first_dense = static_cast<int>(convs_.size());
+  for (size_t j = 0; j + 1 < denses_.size(); ++j) {
+    T* y = buf.dense_out[j].data();
+    const int layer = first_dense + static_cast<int>(j);
+    denses_[j].Forward(a, n, Kernel(layer), Bias(layer), y);
+    const int64_t count = int64_t{n} * denses_[j].out();
+    ReluForward(y, count);
+    if (keep != nullptr && arch_.dropout > 0) DropoutApply(keep[j], arch_.dropout, y, count);
+    a = y;
+  }
+  const int out_layer = first_dense + static_cast<int>(denses_.size()) - 1;
+  denses_.back().Forward(a, n, Kernel(out_layer), Bias(out_layer), logits);
+}
+
+template <typename T>
+typename BasicModel<T>::Buffers& BasicModel<T>::InferenceBuffers() {
+  // One per thread (and scalar type), shared by every model: that is what makes the const
+  // methods safe to call concurrently without locks, and it is grown only to the largest model.
+  static thread_local Buffers buf;
+  return buf;
+}
+
+template <typename T>
+void BasicModel<T>::Forward(const T* inputs, int batch, T* logits) const {
+  Buffers& buf = InferenceBuffers();
+  for (int s0 = 0; s0 < batch; s0 += kInferenceChunk) {
+    const int n = std::min(kInferenceChunk, batch - s0);
+    ReserveBuffers(buf, n, /*training=*/false);
+    ForwardPass(inputs + int64_t{s0} * input_size_, n, buf, nullptr,
+                logits + int64_t{s0} * arch_.outputs);
+  }
+}
+
+template <typename T>
+void BasicModel<T>::Probabilities(const T* input, const uint8_t* valid_mask, T* probs) const {
+  Probabilities(input, 1, valid_mask, probs);
+}
+
+template <typename T>
+void BasicModel<T>::Probabilities(const T* inputs, int batch, const uint8_t* valid_masks,
+                                  T* probs) const {
+  Forward(inputs, batch, probs);
+  const int o = arch_.outputs;
+  for (int s = 0; s < batch; ++s) {
+    T* row = probs + int64_t{s} * o;
+    Softmax(row, o, valid_masks ? valid_masks + int64_t{s} * o : nullptr, row);
+  }
+}
+
+template <typename T>
+double BasicModel<T>::Loss(const T* inputs, const int* targets, int batch,
+                           const uint8_t* valid_masks) const {
+  Buffers& buf = InferenceBuffers();
+  double total = 0;
+  const int o = arch_.outputs;
+  for (int s0 = 0; s0 < batch; s0 += kInferenceChunk) {
+    const int n = std::min(kInferenceChunk, batch - s0);
+    ReserveBuffers(buf, n, /*training=*/false);
+    ForwardPass(inputs + int64_t{s0} * input_size_, n, buf, nullptr, buf.logits.data());
+    total += SoftmaxCrossEntropyForward(buf.logits.data(), n, o, targets + s0,
+                                        valid_masks ? valid_masks + int64_t{s0} * o : nullptr,
+                                        buf.probs.data());
+  }
+  return batch > 0 ? total / batch : 0.0;
+}
+
+template <typename T>
+T BasicModel<T>::ShardGradients(const T* inputs, const int* targets, const uint8_t* masks, int n,
+                                const uint8_t* const* keep, T scale, Buffers& buf,
+                                T* grads) const {
+  ForwardPass(inputs, n, buf, keep, buf.logits.data());
+  const int o = arch_.outputs;
+  const T loss =
+      SoftmaxCrossEntropyForward(buf.logits.data(), n, o, targets, masks, buf.probs.data());
+  T* g = buf.grad_a.data();      // dL/d(output of the layer being undone)
+  T* other = buf.grad_b.data();  // receives dL/d(its input)
+  SoftmaxCrossEntropyBackward(buf.probs.data(), n, o, targets, scale, g);
+
+  auto grad_of = [&](int layer, int which) { return grads + tensors_[2 * layer + which].offset; };
+  const int first_dense = static_cast<int>(convs_.size());
+  for (int j = static_cast<int>(denses_.size()) - 1; j >= 0; --j) {
+    const int layer = first_dense + j;
+    const T* in = j > 0 ? buf.dense_out[j - 1].data()
+                        : (convs_.empty() ? buf.x0.data() : buf.conv_out.back().data());
+    const bool need_input_grad = j > 0 || !convs_.empty();
+    denses_[j].Backward(in, g, n, Kernel(layer), grad_of(layer, 0), grad_of(layer, 1),
+                        need_input_grad ? other : nullptr);
+    if (!need_input_grad) break;
+    std::swap(g, other);
+    if (j > 0) {
+      const int64_t count = int64_t{n} * denses_[j - 1].out();
+      if (keep != nullptr && arch_.dropout > 0) DropoutApply(keep[j - 1], arch_.dropout, g, count);
+      // Where dropout zeroed the stored output the gradient is already 0, so the post-dropout
+      // values give the ReLU's mask.
+      ReluBackward(buf.dense_out[j - 1].data(), g, count);
+    } else {
+      ReluBackward(buf.conv_out.back().data(), g, int64_t{n} * convs_.back().output_size());
+    }
+  }
+  for (int i = static_cast<int>(convs_.size()) - 1; i >= 0; --i) {
+    const T* in = i > 0 ? buf.conv_out[i - 1].data() : buf.x0.data();
+    convs_[i].Backward(in, g, n, Kernel(i), grad_of(i, 0), grad_of(i, 1), i > 0 ? other : nullptr,
+                       buf.scratch.data());
+    if (i == 0) break;
+    std::swap(g, other);
+    ReluBackward(buf.conv_out[i - 1].data(), g, int64_t{n} * convs_[i - 1].output_size());
+  }
+  return loss;
+}
+
+template <typename T>
+double BasicModel<T>::ShardedGradients(const T* inputs, const int* targets, int batch,
+                                       std::mt19937_64& rng, const uint8_t* valid_masks) {
+  assert(batch >= 1);
+  Runtime& rt = runtime();
+  // Dropout masks for the whole batch, drawn here in sample order so they do not depend on the
+  // split.
+  const bool dropout = arch_.dropout > 0;
+  if (dropout) {
+    for (size_t j = 0; j < rt.keep.size(); ++j) {
+      const int64_t count = int64_t{batch} * arch_.dense_units[j];
+      Grow(rt.keep[j], count);
+      DropoutMask(count, arch_.dropout, rng, rt.keep[j].data());
+    }
+  }
+  const int shards = std::min(threads_, batch);
+  shards_used_ = shards;
+  const T scale = T(1) / static_cast<T>(batch);
+  const int o = arch_.outputs;
+  auto work = [&](int s) {
+    // Contiguous shards, the first batch % shards one sample larger.
+    const int base = batch / shards, extra = batch % shards;
+    const int begin = s * base + std::min(s, extra);
+    const int n = base + (s < extra ? 1 : 0);
+    Buffers& buf = rt.shards[static_cast<size_t>(s)];
+    ReserveBuffers(buf, n, /*training=*/true);
+    T* grads = grads_.data();
+    if (s > 0) {
+      std::vector<T>& g = rt.shard_grads[static_cast<size_t>(s - 1)];
+      Grow(g, parameter_count());
+      grads = g.data();
+    }
+    std::vector<const uint8_t*>& keep = rt.shard_keep[static_cast<size_t>(s)];
+    for (size_t j = 0; j < keep.size(); ++j) {
+      keep[j] = dropout ? rt.keep[j].data() + int64_t{begin} * arch_.dense_units[j] : nullptr;
+    }
+    rt.shard_loss[static_cast<size_t>(s)] = static_cast<double>(ShardGradients(
+        inputs + int64_t{begin} * input_size_, targets + begin,
+        valid_masks ? valid_masks + int64_t{begin} * o : nullptr, n, dropout ? keep.data() : nullptr,
+        scale, buf, grads));
+  };
+  if (shards == 1) {
+    work(0);
+  } else {
+    rt.pool->Run(shards, work);
+  }
+  double loss = 0;
+  for (int s = 0; s < shards; ++s) loss += rt.shard_loss[static_cast<size_t>(s)];
+  return loss / batch;
+}
+
+template <typename T>
+void BasicModel<T>::ReduceGradients(int64_t begin, int64_t end) {
+  if (shards_used_ <= 1) return;
+  Runtime& rt = *runtime_;
+  Eigen::Map<Eigen::Array<T, Eigen::Dynamic, 1>> out(grads_.data() + begin, end - begin);
+  for (int s = 1; s < shards_used_; ++s) {
+    const T* g = rt.shard_grads[static_cast<size_t>(s - 1)].data();
+    out += Eigen::Map<const Eigen::Array<T, Eigen::Dynamic, 1>>(g + begin, end - begin);
+  }
+}
+
+template <typename T>
+double BasicModel<T>::ComputeGradients(const T* inputs, const int* targets, int batch,
+                                       std::mt19937_64& rng, const uint8_t* valid_masks) {
+  const double loss = ShardedGradients(inputs, targets, batch, rng, valid_masks);
+  ReduceGradients(0, parameter_count());
+  shards_used_ = 1;
+  return loss;
+}
+
+template <typename T>
+double BasicModel<T>::TrainStep(const T* inputs, const int* targets, int batch,
+                                BasicOptimizer<T>& optimizer, std::mt19937_64& rng,
+                                const uint8_t* valid_masks) {
+  const double loss = ShardedGradients(inputs, targets, batch, rng, valid_masks);
+  const int64_t count = parameter_count();
+  optimizer.BeginStep(count);
+  // Each thread adds up and applies its own range of parameters; ranges are multiples of 16
+  // elements (a cache line of floats) so that threads never write the same line.
+  const int parts = threads_;
+  const int64_t per = ((count + parts - 1) / parts + 15) / 16 * 16;
+  auto update = [&](int t) {
+    const int64_t begin = std::min(count, t * per);
+    const int64_t end = std::min(count, begin + per);
+    ReduceGradients(begin, end);
+    optimizer.Update(params_.data(), grads_.data(), begin, end);
+  };
+  if (parts == 1) {
+    update(0);
+  } else {
+    runtime_->pool->Run(parts, update);
+  }
+  shards_used_ = 1;
+  return loss;
+}
+
+template <typename T>
+std::vector<NamedTensor> BasicModel<T>::Parameters() const {
+  std::vector<NamedTensor> out;
+  out.reserve(tensors_.size());
+  for (const TensorInfo& t : tensors_) {
+    NamedTensor nt{t.name, t.shape, {}};
+    nt.values.resize(static_cast<size_t>(t.size));
+    for (int64_t i = 0; i < t.size; ++i) {
+      nt.values[static_cast<size_t>(i)] = static_cast<float>(params_[static_cast<size_t>(t.offset + i)]);
+    }
+    out.push_back(std::move(nt));
+  }
+  return out;
+}
+
+template <typename T>
+Status BasicModel<T>::SetParameters(const std::vector<NamedTensor>& tensors) {
+  std::map<std::string, const NamedTensor*, std::less<>> given;
+  for (const NamedTensor& t : tensors) {
+    if (!given.emplace(t.name, &t).second) {
+      return Status::InvalidArgument("tensor " + t.name + " is given twice");
+    }
+  }
+  for (const TensorInfo& info : tensors_) {
+    auto it = given.find(info.name);
+    if (it == given.end()) {
+      return Status::InvalidArgument("tensor " + info.name + " (shape " +
+                                     ShapeToString(info.shape) + ") is missing");
+    }
+    const NamedTensor& t = *it->second;
+    if (t.shape != info.shape) {
+      return Status::InvalidArgument("tensor " + info.name + ": shape " + ShapeToString(t.shape) +
+                                     " does not match the architecture's " +
+                                     ShapeToString(info.shape));
+    }
+    if (static_cast<int64_t>(t.values.size()) != info.size) {
+      return Status::InvalidArgument("tensor " + info.name + ": " +
+                                     std::to_string(t.values.size()) + " values for shape " +
+                                     ShapeToString(t.shape) + " (" + std::to_string(info.size) +
+                                     " expected)");
+    }
+    for (size_t i = 0; i < t.values.size(); ++i) {
+      if (!std::isfinite(t.values[i])) {
+        return Status::InvalidArgument("tensor " + info.name + ": value " + std::to_string(i) +
+                                       " is not finite");
+      }
+    }
+    given.erase(it);
+  }
+  if (!given.empty()) {
+    return Status::InvalidArgument("unexpected tensor " + given.begin()->first +
+                                   " (not part of " + arch_.ToString() + ")");
+  }
+  for (const NamedTensor& t : tensors) {
+    for (const TensorInfo& info : tensors_) {
+      if (info.name != t.name) continue;
+      std::copy(t.values.begin(), t.values.end(), params_.begin() + info.offset);
+    }
+  }
+  return Status::Ok();
+}
+
+template <typename T>
+double BasicModel<T>::ForwardFlops() const {
+  double f = 0;
+  for (const Conv3d<T>& c : convs_) f += c.shape().Flops();
+  for (const Dense<T>& d : denses_) f += d.Flops();
+  return f;
+}
+
+template <typename T>
+double BasicModel<T>::TrainingFlops() const {
+  const double first = convs_.empty() ? denses_.front().Flops() : convs_.front().shape().Flops();
+  return 3 * ForwardFlops() - first;
+}
+
+template class BasicModel<float>;
+template class BasicModel<double>;
+
+}  // namespace robotteam::nn
