@@ -917,6 +917,14 @@ Status Store::DeleteStructure(int64_t id, bool force) {
 
 // ---- Demonstrations ----
 
+struct Store::PendingSubmit {
+  const WorkspaceRecord* workspace;
+  const Demonstration* demo;
+  const std::string* client_request_id;
+  StatusOr<SubmitResult> result = Status::Internal("submit: not run");
+  bool done = false;  // guarded by queue_mu_
+};
+
 StatusOr<SubmitResult> Store::SubmitDemonstration(const std::string& workspace_id,
                                                   const Demonstration& demo,
                                                   const std::string& client_request_id) {
@@ -924,14 +932,67 @@ StatusOr<SubmitResult> Store::SubmitDemonstration(const std::string& workspace_i
   if (!ws.ok()) return ws.status();
   RT_RETURN_IF_ERROR(CheckSubmission(*ws, demo, client_request_id));
 
+  PendingSubmit mine{&*ws, &demo, &client_request_id};
+  std::unique_lock<std::mutex> lock(queue_mu_);
+  queue_.push_back(&mine);
+  while (!mine.done) {
+    if (committing_) {
+      queue_cv_.wait(lock);
+      continue;
+    }
+    // Lead: take everything queued (at least this one) and store it in one transaction.
+    committing_ = true;
+    std::vector<PendingSubmit*> group;
+    group.swap(queue_);
+    lock.unlock();
+    CommitGroup(group);
+    lock.lock();
+    for (PendingSubmit* p : group) p->done = true;
+    committing_ = false;
+    queue_cv_.notify_all();
+  }
+  return std::move(mine.result);
+}
+
+void Store::CommitGroup(const std::vector<PendingSubmit*>& group) {
+  auto fail_all = [&](const Status& s) {
+    for (PendingSubmit* p : group) p->result = s;
+  };
   std::lock_guard<std::mutex> lock(write_mu_);
   StatusOr<Transaction> txn = Transaction::Begin(*writer_, Transaction::kImmediate);
-  if (!txn.ok()) return txn.status();
-  StatusOr<SubmitResult> result =
-      InsertDemo(*writer_, *workspaces_, *ws, demo, client_request_id, NowMs());
-  if (!result.ok()) return result.status();
-  if (!result->duplicate) RT_RETURN_IF_ERROR(txn->Commit());
-  return result;
+  if (!txn.ok()) return fail_all(txn.status());
+  const int64_t now = NowMs();
+  // A savepoint per item when there are several, so that one item's failure undoes only it.
+  const bool savepoints = group.size() > 1;
+  for (PendingSubmit* p : group) {
+    if (savepoints) {
+      if (Status s = writer_->Exec("SAVEPOINT submit", "submit: savepoint"); !s.ok()) {
+        return fail_all(s);
+      }
+    }
+    p->result = InsertDemo(*writer_, *workspaces_, *p->workspace, *p->demo,
+                           *p->client_request_id, now);
+    if (!savepoints) {
+      if (!p->result.ok()) return;  // the transaction rolls back: nothing of it stays
+      break;
+    }
+    if (p->result.ok()) {
+      if (Status s = writer_->Exec("RELEASE submit", "submit: release"); !s.ok()) {
+        return fail_all(s);
+      }
+    } else if (sqlite3_get_autocommit(writer_->db()) != 0) {
+      // SQLite rolled the whole transaction back (e.g. disk full): nothing of the group stays.
+      return fail_all(p->result.status());
+    } else if (Status s = writer_->Exec("ROLLBACK TO submit; RELEASE submit", "submit: rollback");
+               !s.ok()) {
+      return fail_all(s);
+    }
+  }
+  if (Status s = txn->Commit(); !s.ok()) {
+    for (PendingSubmit* p : group) {
+      if (p->result.ok()) p->result = s;
+    }
+  }
 }
 
 StatusOr<Store::BatchOutcome> Store::SubmitBatch(const std::string& workspace_id,

@@ -22,7 +22,10 @@
 // enforced. Every write is one transaction (BEGIN IMMEDIATE) on the single writer connection,
 // which a mutex guards, so the store's own writers queue on the mutex and never see SQLITE_BUSY;
 // another process holding the write lock is waited for up to 5 s (busy_timeout), after which the
-// call fails with UNAVAILABLE. Reads run on a small pool of read-only connections, concurrently
+// call fails with UNAVAILABLE. Single submits that arrive while another commit is in progress
+// are stored together in the next transaction (group commit: one disk flush for all of them, each
+// acknowledged only after that flush), so concurrent submitters are not limited to one flush
+// each. Reads run on a small pool of read-only connections, concurrently
 // with each other and with the writer; each read call sees one consistent snapshot.
 //
 // Thread safety: a Store may be used from any number of threads at once; every method is
@@ -40,6 +43,7 @@
 // spec, so a workspace's spec never changes once created.
 #pragma once
 
+#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -206,6 +210,9 @@ class Store {
   // NOT_FOUND for the workspace. A non-empty client_request_id makes the call idempotent: if a
   // demonstration was stored with it before, nothing is stored and that one is returned with
   // duplicate = true (the new content is not compared; ids are global, across workspaces).
+  // Concurrent calls may share one transaction (group commit); each returns only after its
+  // demonstration is durable, and a failure of one never stores or fails another, except a
+  // failed commit, which all in the group report.
   StatusOr<SubmitResult> SubmitDemonstration(const std::string& workspace_id,
                                              const Demonstration& demo,
                                              const std::string& client_request_id);
@@ -325,6 +332,10 @@ class Store {
   void ReleaseReader(std::unique_ptr<internal::Connection> conn);
   // The workspace `id` ("" = "default"): from the cache, else read on a reader connection.
   StatusOr<WorkspaceRecord> Workspace(const std::string& id);
+  // Group commit of single submits: one submitter at a time (the leader) takes every queued
+  // submit and stores them in one transaction, a savepoint each, while the others wait.
+  struct PendingSubmit;
+  void CommitGroup(const std::vector<PendingSubmit*>& group);
 
   const std::string path_;
   const StoreOptions options_;
@@ -335,6 +346,11 @@ class Store {
 
   std::mutex read_mu_;  // guards idle_readers_
   std::vector<std::unique_ptr<internal::Connection>> idle_readers_;
+
+  std::mutex queue_mu_;  // guards queue_, committing_ and PendingSubmit::done
+  std::condition_variable queue_cv_;
+  std::vector<PendingSubmit*> queue_;  // submits waiting for the next group
+  bool committing_ = false;            // a leader is storing a group
 };
 
 }  // namespace robotteam::storage

@@ -32,6 +32,48 @@ using ConstArrayMap = Eigen::Map<const Eigen::Array<T, Eigen::Dynamic, 1>>;
 // 4..16 samples of the paper's second convolution, GEMM speed does not depend on the chunk.
 constexpr int64_t kIm2colChunkBytes = 768 * 1024;
 
+// The sparse paths gather (kernel row, input value) pairs into lists of at most this many, on the
+// stack, before multiplying them out.
+constexpr int kPairChunk = 256;
+
+// y[col, col + kBlock) += sum_j vals[j] * w[rows[j]][col, col + kBlock), the sums held in
+// registers across all the rows; Eigen's fixed-size arrays compile to unrolled SIMD code.
+template <typename T, int kBlock>
+void AccumulateBlock(const T* w, int n, int col, const int* rows, const T* vals, int count,
+                     T* y) {
+  using Block = Eigen::Array<T, kBlock, 1>;
+  Block acc = Eigen::Map<const Block>(y + col);
+  for (int j = 0; j < count; ++j) {
+    acc += vals[j] * Eigen::Map<const Block>(w + int64_t{rows[j]} * n + col);
+  }
+  Eigen::Map<Block>(y + col) = acc;
+}
+
+// y[0, n) += sum_j vals[j] * w[rows[j]][0, n) for a row-major w with n columns: the inner loop of
+// the sparse paths. Columns go in blocks of 64 floats (8 AVX registers: enough independent sums
+// to hide the FMA latency, and each row of a 64-channel kernel is read once), then 32, 16 and a
+// remainder.
+template <typename T>
+void AccumulateRows(const T* w, int n, const int* rows, const T* vals, int count, T* y) {
+  constexpr int kWide = 64 * 4 / static_cast<int>(sizeof(T));  // 64 floats or 32 doubles
+  int col = 0;
+  for (; col + kWide <= n; col += kWide) AccumulateBlock<T, kWide>(w, n, col, rows, vals, count, y);
+  if (col + kWide / 2 <= n) {
+    AccumulateBlock<T, kWide / 2>(w, n, col, rows, vals, count, y);
+    col += kWide / 2;
+  }
+  if (col + kWide / 4 <= n) {
+    AccumulateBlock<T, kWide / 4>(w, n, col, rows, vals, count, y);
+    col += kWide / 4;
+  }
+  if (col < n) {
+    ArrayMap<T> tail(y + col, n - col);
+    for (int j = 0; j < count; ++j) {
+      tail += vals[j] * ConstArrayMap<T>(w + int64_t{rows[j]} * n + col, n - col);
+    }
+  }
+}
+
 }  // namespace
 
 template <typename T>
@@ -133,6 +175,56 @@ void Conv3d<T>::Forward(const T* input, int batch, const T* kernel, const T* bia
 }
 
 template <typename T>
+int64_t Conv3d<T>::IndexScratchSize() const {
+  // Per input position: its count of non-zero channels and their indices.
+  return int64_t{shape_.positions()} * (shape_.in_channels + 1);
+}
+
+template <typename T>
+void Conv3d<T>::ForwardSparse(const T* input, int batch, const T* kernel, const T* bias,
+                              T* output, int* index_scratch) const {
+  const int P = shape_.positions();
+  const int ci = shape_.in_channels;
+  const int co = shape_.out_channels;
+  int* nz_count = index_scratch;
+  int* nz_channel = nz_count + P;
+  for (int s = 0; s < batch; ++s) {
+    const T* in = input + int64_t{s} * P * ci;
+    for (int q = 0; q < P; ++q) {
+      int m = 0;
+      for (int c = 0; c < ci; ++c) {  // branch-free, as in Dense::ForwardSparse
+        nz_channel[int64_t{q} * ci + m] = c;
+        m += in[int64_t{q} * ci + c] != T(0);
+      }
+      nz_count[q] = m;
+    }
+    for (int p = 0; p < P; ++p) {
+      T* y = output + (int64_t{s} * P + p) * co;
+      std::copy(bias, bias + co, y);
+      const int* nb = &neighbours_[static_cast<size_t>(p) * 27];
+      int rows[kPairChunk];
+      T vals[kPairChunk];
+      int m = 0;
+      for (int k = 0; k < 27; ++k) {
+        const int q = nb[k];
+        if (q < 0) continue;
+        const int* chans = nz_channel + int64_t{q} * ci;
+        const T* xq = in + int64_t{q} * ci;
+        for (int j = 0; j < nz_count[q]; ++j) {
+          rows[m] = k * ci + chans[j];
+          vals[m] = xq[chans[j]];
+          if (++m == kPairChunk) {
+            AccumulateRows(kernel, co, rows, vals, m, y);
+            m = 0;
+          }
+        }
+      }
+      AccumulateRows(kernel, co, rows, vals, m, y);
+    }
+  }
+}
+
+template <typename T>
 void Conv3d<T>::Backward(const T* input, const T* grad_output, int batch, const T* kernel,
                          T* grad_kernel, T* grad_bias, T* grad_input, T* scratch) const {
   const int P = shape_.positions();
@@ -167,32 +259,35 @@ void Dense<T>::Forward(const T* input, int batch, const T* kernel, const T* bias
                        T* output) const {
   ConstMatrixMap<T> w(kernel, in_, out_);
   ConstRowMap<T> b(bias, out_);
-  if (batch <= 2) {
-    // Matrix-vector: memory-bound on W (2.9 MB for the paper's first dense layer, beyond L2), so
-    // read only the rows whose input is non-zero, four at a time to keep the sum in registers.
-    for (int s = 0; s < batch; ++s) {
-      const T* x = input + int64_t{s} * in_;
-      RowMap<T> y(output + int64_t{s} * out_, out_);
-      y = b;
-      int idx[4];
-      int m = 0;
-      for (int i = 0; i < in_; ++i) {
-        if (x[i] == T(0)) continue;
-        idx[m++] = i;
-        if (m == 4) {
-          y.noalias() += x[idx[0]] * w.row(idx[0]) + x[idx[1]] * w.row(idx[1]) +
-                         x[idx[2]] * w.row(idx[2]) + x[idx[3]] * w.row(idx[3]);
-          m = 0;
-        }
-      }
-      for (int j = 0; j < m; ++j) y.noalias() += x[idx[j]] * w.row(idx[j]);
-    }
-    return;
-  }
   ConstMatrixMap<T> x(input, batch, in_);
   MatrixMap<T> y(output, batch, out_);
   y.rowwise() = b;
   y.noalias() += x * w;
+}
+
+template <typename T>
+void Dense<T>::ForwardSparse(const T* input, int batch, const T* kernel, const T* bias,
+                             T* output) const {
+  for (int s = 0; s < batch; ++s) {
+    const T* x = input + int64_t{s} * in_;
+    T* y = output + int64_t{s} * out_;
+    std::copy(bias, bias + out_, y);
+    int rows[kPairChunk];
+    T vals[kPairChunk];
+    int m = 0;
+    for (int i = 0; i < in_; ++i) {
+      // Branch-free compaction: whether an activation is 0 is a coin flip, which a branch
+      // predictor cannot learn.
+      rows[m] = i;
+      vals[m] = x[i];
+      m += x[i] != T(0);
+      if (m == kPairChunk) {
+        AccumulateRows(kernel, out_, rows, vals, m, y);
+        m = 0;
+      }
+    }
+    AccumulateRows(kernel, out_, rows, vals, m, y);
+  }
 }
 
 template <typename T>

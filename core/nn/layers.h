@@ -73,6 +73,15 @@ class Conv3d {
   void Forward(const T* input, int batch, const T* kernel, const T* bias, T* output,
                T* scratch) const;
 
+  // The same result as Forward (up to rounding) computed directly, per output position, from the
+  // non-zero inputs only: it skips the zero padding (half the products on a 3x3x5 volume) and the
+  // zeros a ReLU or an empty cell leaves (about half of the rest), and reads the kernel from L2.
+  // For one state this is several times faster than im2col + GEMM; for large batches the GEMM
+  // wins. `index_scratch` holds IndexScratchSize() ints.
+  void ForwardSparse(const T* input, int batch, const T* kernel, const T* bias, T* output,
+                     int* index_scratch) const;
+  int64_t IndexScratchSize() const;
+
   // Given dL/d(output), writes dL/d(kernel), dL/d(bias) and, unless grad_input is null (the first
   // layer does not need it), dL/d(input). `input` is the one Forward saw.
   void Backward(const T* input, const T* grad_output, int batch, const T* kernel, T* grad_kernel,
@@ -104,9 +113,12 @@ class Dense {
   int64_t kernel_size() const { return int64_t{in_} * out_; }
   double Flops() const { return 2.0 * in_ * out_; }  // one sample
 
-  // For one or two samples the product is a matrix-vector product that streams W from memory;
-  // those rows skip the zero inputs (after a ReLU about half of them), which halves the traffic.
   void Forward(const T* input, int batch, const T* kernel, const T* bias, T* output) const;
+  // The same (up to rounding), one sample at a time, reading only the rows of W whose input is
+  // non-zero (after a ReLU about half). For one sample the product is a matrix-vector product
+  // that streams W from memory (2.9 MB for the paper's first dense layer, beyond L2), so this
+  // halves the time; for more than a couple of samples the GEMM, reading W once, wins.
+  void ForwardSparse(const T* input, int batch, const T* kernel, const T* bias, T* output) const;
   // Writes dL/dW, dL/db and, unless grad_input is null, dL/dx.
   void Backward(const T* input, const T* grad_output, int batch, const T* kernel, T* grad_kernel,
                 T* grad_bias, T* grad_input) const;

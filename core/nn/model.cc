@@ -23,6 +23,11 @@ constexpr int64_t kMaxParameters = int64_t{1} << 28;
 // Inference runs in chunks of this many samples: big enough for efficient GEMMs, small enough
 // that a thread's scratch stays a few MB whatever batch a caller passes.
 constexpr int kInferenceChunk = 64;
+// Up to these batch sizes inference uses the layers' sparse paths (measured crossovers on the
+// paper-sized net with half its activations zero; beyond them the GEMMs are faster). Training
+// always uses the GEMMs, whose speed does not depend on the data.
+constexpr int kSparseConvMaxBatch = 8;
+constexpr int kSparseDenseMaxBatch = 4;
 
 Status CheckRange(const std::string& field, double value, double lo, double hi) {
   if (value >= lo && value <= hi) return Status::Ok();
@@ -51,7 +56,10 @@ double StandardNormal(std::mt19937_64& rng) {
 
 std::string Join(const std::vector<int>& v) {
   std::string s;
-  for (size_t i = 0; i < v.size(); ++i) s += (i ? "-" : "") + std::to_string(v[i]);
+  for (size_t i = 0; i < v.size(); ++i) {
+    if (i > 0) s += '-';
+    s += std::to_string(v[i]);
+  }
   return s.empty() ? "none" : s;
 }
 
@@ -126,6 +134,7 @@ struct BasicModel<T>::Buffers {
   std::vector<T> grad_a;
   std::vector<T> grad_b;
   std::vector<T> scratch;
+  std::vector<int> index_scratch;  // the convolutions' sparse path
 };
 
 template <typename T>
@@ -244,11 +253,14 @@ void BasicModel<T>::ReserveBuffers(Buffers& buf, int batch, bool training) const
   if (buf.dense_out.size() + 1 < denses_.size()) buf.dense_out.resize(denses_.size() - 1);
   int64_t widest = input_size_;
   int64_t scratch = 0;
+  int64_t index_scratch = 0;
   for (size_t i = 0; i < convs_.size(); ++i) {
     Grow(buf.conv_out[i], n * convs_[i].output_size());
     widest = std::max(widest, convs_[i].output_size());
     scratch = std::max(scratch, convs_[i].ScratchSize(batch));
+    index_scratch = std::max(index_scratch, convs_[i].IndexScratchSize());
   }
+  if (!training) Grow(buf.index_scratch, index_scratch);
   for (size_t j = 0; j + 1 < denses_.size(); ++j) {
     Grow(buf.dense_out[j], n * denses_[j].out());
     widest = std::max<int64_t>(widest, denses_[j].out());
@@ -264,8 +276,10 @@ void BasicModel<T>::ReserveBuffers(Buffers& buf, int batch, bool training) const
 }
 
 template <typename T>
-void BasicModel<T>::ForwardPass(const T* inputs, int n, Buffers& buf, const uint8_t* const* keep,
-                                T* logits) const {
+void BasicModel<T>::ForwardPass(const T* inputs, int n, Buffers& buf, bool training,
+                                const uint8_t* const* keep, T* logits) const {
+  const bool sparse_conv = !training && n <= kSparseConvMaxBatch;
+  const bool sparse_dense = !training && n <= kSparseDenseMaxBatch;
   // [channels][positions] -> [positions][channels], per sample.
   const int ci = arch_.input_channels;
   const int P = positions_;
@@ -280,7 +294,11 @@ void BasicModel<T>::ForwardPass(const T* inputs, int n, Buffers& buf, const uint
   for (size_t i = 0; i < convs_.size(); ++i) {
     T* y = buf.conv_out[i].data();
     const int layer = static_cast<int>(i);
-    convs_[i].Forward(a, n, Kernel(layer), Bias(layer), y, buf.scratch.data());
+    if (sparse_conv) {
+      convs_[i].ForwardSparse(a, n, Kernel(layer), Bias(layer), y, buf.index_scratch.data());
+    } else {
+      convs_[i].Forward(a, n, Kernel(layer), Bias(layer), y, buf.scratch.data());
+    }
     ReluForward(y, n * convs_[i].output_size());
     a = y;
   }
@@ -288,14 +306,22 @@ void BasicModel<T>::ForwardPass(const T* inputs, int n, Buffers& buf, const uint
   for (size_t j = 0; j + 1 < denses_.size(); ++j) {
     T* y = buf.dense_out[j].data();
     const int layer = first_dense + static_cast<int>(j);
-    denses_[j].Forward(a, n, Kernel(layer), Bias(layer), y);
+    if (sparse_dense) {
+      denses_[j].ForwardSparse(a, n, Kernel(layer), Bias(layer), y);
+    } else {
+      denses_[j].Forward(a, n, Kernel(layer), Bias(layer), y);
+    }
     const int64_t count = int64_t{n} * denses_[j].out();
     ReluForward(y, count);
     if (keep != nullptr && arch_.dropout > 0) DropoutApply(keep[j], arch_.dropout, y, count);
     a = y;
   }
   const int out_layer = first_dense + static_cast<int>(denses_.size()) - 1;
-  denses_.back().Forward(a, n, Kernel(out_layer), Bias(out_layer), logits);
+  if (sparse_dense) {
+    denses_.back().ForwardSparse(a, n, Kernel(out_layer), Bias(out_layer), logits);
+  } else {
+    denses_.back().Forward(a, n, Kernel(out_layer), Bias(out_layer), logits);
+  }
 }
 
 template <typename T>
@@ -312,7 +338,7 @@ void BasicModel<T>::Forward(const T* inputs, int batch, T* logits) const {
   for (int s0 = 0; s0 < batch; s0 += kInferenceChunk) {
     const int n = std::min(kInferenceChunk, batch - s0);
     ReserveBuffers(buf, n, /*training=*/false);
-    ForwardPass(inputs + int64_t{s0} * input_size_, n, buf, nullptr,
+    ForwardPass(inputs + int64_t{s0} * input_size_, n, buf, /*training=*/false, nullptr,
                 logits + int64_t{s0} * arch_.outputs);
   }
 }
@@ -342,7 +368,8 @@ double BasicModel<T>::Loss(const T* inputs, const int* targets, int batch,
   for (int s0 = 0; s0 < batch; s0 += kInferenceChunk) {
     const int n = std::min(kInferenceChunk, batch - s0);
     ReserveBuffers(buf, n, /*training=*/false);
-    ForwardPass(inputs + int64_t{s0} * input_size_, n, buf, nullptr, buf.logits.data());
+    ForwardPass(inputs + int64_t{s0} * input_size_, n, buf, /*training=*/false, nullptr,
+                buf.logits.data());
     total += SoftmaxCrossEntropyForward(buf.logits.data(), n, o, targets + s0,
                                         valid_masks ? valid_masks + int64_t{s0} * o : nullptr,
                                         buf.probs.data());
@@ -354,7 +381,7 @@ template <typename T>
 T BasicModel<T>::ShardGradients(const T* inputs, const int* targets, const uint8_t* masks, int n,
                                 const uint8_t* const* keep, T scale, Buffers& buf,
                                 T* grads) const {
-  ForwardPass(inputs, n, buf, keep, buf.logits.data());
+  ForwardPass(inputs, n, buf, /*training=*/true, keep, buf.logits.data());
   const int o = arch_.outputs;
   const T loss =
       SoftmaxCrossEntropyForward(buf.logits.data(), n, o, targets, masks, buf.probs.data());

@@ -21,8 +21,11 @@
 // (block * cell_count + cell). The model computes in T: BasicModel<float> (Model) trains and
 // serves; BasicModel<double> exists for the finite-difference gradient checks.
 //
-// Speed: the convolutions are im2col + Eigen GEMM; every buffer is allocated once per batch size
-// and reused, so a training step or a forward pass does not allocate after the first call. A
+// Speed: training runs the convolutions as im2col + Eigen GEMM; inference of a few states uses
+// the layers' sparse paths instead, which skip zero padding and zero activations (see layers.h),
+// so results for one state and for a batch differ in the last bits. Every buffer is allocated
+// once per batch size and reused, so a training step or a forward pass does not allocate after
+// the first call. A
 // training step splits its minibatch into threads() contiguous shards (shard i on thread i), each
 // computing its gradient sum, then adds them in shard order: the result is bit-identical for the
 // same seed, data and thread count (a different thread count changes the rounding only).
@@ -177,9 +180,10 @@ class BasicModel {
   const T* Bias(int layer) const { return params_.data() + tensors_[2 * layer + 1].offset; }
   static Buffers& InferenceBuffers();
   void ReserveBuffers(Buffers& buf, int batch, bool training) const;
-  // Forward pass of n samples into `logits` (which may be buf's own); keep masks (dropout) are
-  // null at inference.
-  void ForwardPass(const T* inputs, int n, Buffers& buf, const uint8_t* const* keep,
+  // Forward pass of n samples into `logits` (which may be buf's own). Training uses the GEMM
+  // paths and applies the dropout masks `keep` (null: none); inference uses the sparse paths for
+  // small batches.
+  void ForwardPass(const T* inputs, int n, Buffers& buf, bool training, const uint8_t* const* keep,
                    T* logits) const;
   // One shard of a training step: forward, loss, backward into `grads` (the sum over the shard
   // of each sample's gradient times `scale`). Returns the shard's summed loss.

@@ -1,1 +1,244 @@
-int main() { return 0; }
+// nn_benchmark: the speed of core/nn beside Eigen's own GEMM on the same threads.
+//
+//   cmake -S . -B build-rel -DCMAKE_BUILD_TYPE=Release -DROBOTTEAM_UNIT_ONLY=ON
+//   cmake --build build-rel -j2 --target nn_benchmark
+//   build-rel/core/nn/nn_benchmark [--threads 2] [--batch 64] [--steps 300] [--pairs 5000]
+//                                  [--epochs 0] [--forwards 20000]
+//
+// Prints, for the paper-sized model on the default workspace (2 block types, 90 actions):
+//   - training samples/s at the batch size, and the GFLOP/s that makes (forward + backward
+//     FLOPs counted densely, padding included, as the GEMMs compute them);
+//   - minor page faults per training step (should be 0: buffers are reused);
+//   - one-state forward latency p50/p99 (Model::Forward with batch 1);
+//   - Eigen's float GEMM on 1024x1024x1024, on one thread and split by columns over the same
+//     threads (Eigen without OpenMP is single-threaded, so this is how its kernel would use
+//     them), and the ratio of training GFLOP/s to it;
+//   - with --epochs N, an N-epoch run over --pairs random (state, action) pairs in shuffled
+//     minibatches, timed end to end (issue 4's goal: 5,000 pairs x 30 epochs in under 60 s).
+// Timed figures are the median of several repetitions, because the machine is shared.
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/generate.h"
+#include "core/nn/model.h"
+#include "core/nn/thread_pool.h"
+#include "core/state.h"
+
+namespace robotteam::nn {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+long MinorFaults() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_minflt;
+}
+
+struct Options {
+  int threads = 2;
+  int batch = 64;
+  int steps = 300;
+  int pairs = 5000;
+  int epochs = 0;
+  int forwards = 20000;
+};
+
+Options Parse(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string flag = argv[i];
+    const int v = std::atoi(argv[i + 1]);
+    if (flag == "--threads") o.threads = std::max(1, v);
+    else if (flag == "--batch") o.batch = std::max(1, v);
+    else if (flag == "--steps") o.steps = std::max(10, v);
+    else if (flag == "--pairs") o.pairs = std::max(1, v);
+    else if (flag == "--epochs") o.epochs = std::max(0, v);
+    else if (flag == "--forwards") o.forwards = std::max(100, v);
+    else {
+      std::fprintf(stderr, "unknown flag %s\n", flag.c_str());
+      std::exit(2);
+    }
+  }
+  return o;
+}
+
+// Random (state, action) pairs from random structures and orders, like a replay set.
+void MakePairs(int count, std::vector<float>* inputs, std::vector<int>* targets) {
+  const WorkspaceSpec& spec = WorkspaceSpec::Default();
+  std::mt19937_64 rng(12345);
+  inputs->clear();
+  targets->clear();
+  std::vector<float> x(static_cast<size_t>(spec.action_count()));
+  while (static_cast<int>(targets->size()) < count) {
+    Structure s = RandomValidStructure(spec, rng, 0.6);
+    State state(s);
+    for (const Action& a : RandomValidOrder(s, rng)) {
+      if (static_cast<int>(targets->size()) == count) break;
+      state.Encode(x.data());
+      inputs->insert(inputs->end(), x.begin(), x.end());
+      const int id = spec.ActionId(a);
+      targets->push_back(id);
+      state.ApplyUnchecked(id);
+    }
+  }
+}
+
+// GFLOP/s of C = A * B for n x n x n, each of `threads` threads computing its share of C's
+// columns with Eigen's single-threaded GEMM.
+double EigenGemm(int n, int threads, ThreadPool& pool) {
+  using M = Eigen::MatrixXf;
+  M a = M::Random(n, n), b = M::Random(n, n), c(n, n);
+  auto once = [&] {
+    pool.Run(threads, [&](int t) {
+      const int begin = n * t / threads, end = n * (t + 1) / threads;
+      c.middleCols(begin, end - begin).noalias() = a * b.middleCols(begin, end - begin);
+    });
+  };
+  once();
+  std::vector<double> rates;
+  for (int rep = 0; rep < 7; ++rep) {
+    const auto t0 = Clock::now();
+    once();
+    rates.push_back(2.0 * n * n * n / Seconds(t0, Clock::now()) / 1e9);
+  }
+  return Median(rates);
+}
+
+int Main(int argc, char** argv) {
+  const Options o = Parse(argc, argv);
+  const Architecture arch = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  StatusOr<Model> created = Model::Create(arch, 1);
+  if (!created.ok()) {
+    std::fprintf(stderr, "%s\n", created.status().ToString().c_str());
+    return 1;
+  }
+  Model model = *std::move(created);
+  model.set_threads(o.threads);
+#if defined(__AVX512F__)
+  const char* isa = "AVX-512";
+#elif defined(__AVX2__)
+  const char* isa = "AVX2+FMA";
+#else
+  const char* isa = "SSE";
+#endif
+  double load[1] = {0};
+  if (getloadavg(load, 1) != 1) load[0] = -1;
+  std::printf("model: %s, %lld parameters, %.3f MFLOP forward / %.3f MFLOP forward+backward a sample\n",
+              arch.ToString().c_str(), static_cast<long long>(model.parameter_count()),
+              model.ForwardFlops() / 1e6, model.TrainingFlops() / 1e6);
+  std::printf("threads: %d, Eigen SIMD: %s, load average before: %.2f\n", o.threads, isa, load[0]);
+
+  std::vector<float> inputs;
+  std::vector<int> targets;
+  MakePairs(std::max(o.pairs, o.batch), &inputs, &targets);
+  const int n_pairs = static_cast<int>(targets.size());
+
+  // Training throughput at a fixed batch size.
+  Adam adam;
+  std::mt19937_64 rng(1);
+  const int batches = n_pairs / o.batch;
+  auto step = [&](int i) {
+    const int b = i % batches;
+    model.TrainStep(inputs.data() + static_cast<size_t>(b) * o.batch * 90,
+                    targets.data() + static_cast<size_t>(b) * o.batch, o.batch, adam, rng);
+  };
+  for (int i = 0; i < 20; ++i) step(i);  // warm-up: buffers, caches, Adam state
+  const int reps = 5;
+  const int per_rep = std::max(1, o.steps / reps);
+  std::vector<double> step_times;
+  const long faults0 = MinorFaults();
+  for (int r = 0; r < reps; ++r) {
+    const auto t0 = Clock::now();
+    for (int i = 0; i < per_rep; ++i) step(i);
+    step_times.push_back(Seconds(t0, Clock::now()) / per_rep);
+  }
+  const double faults_per_step = static_cast<double>(MinorFaults() - faults0) / (reps * per_rep);
+  const double t_step = Median(step_times);
+  const double train_gflops = model.TrainingFlops() * o.batch / t_step / 1e9;
+  std::printf("training: batch %d, %.2f ms/step, %.0f samples/s, %.1f GFLOP/s, %.2f minor page "
+              "faults/step\n",
+              o.batch, t_step * 1e3, o.batch / t_step, train_gflops, faults_per_step);
+
+  // One-state forward latency.
+  std::vector<float> logits(90);
+  std::vector<double> lat;
+  lat.reserve(static_cast<size_t>(o.forwards));
+  for (int i = 0; i < 200; ++i) model.Forward(inputs.data() + (i % n_pairs) * 90, 1, logits.data());
+  for (int i = 0; i < o.forwards; ++i) {
+    const float* x = inputs.data() + static_cast<size_t>(i % n_pairs) * 90;
+    const auto t0 = Clock::now();
+    model.Forward(x, 1, logits.data());
+    lat.push_back(Seconds(t0, Clock::now()) * 1e6);
+  }
+  std::sort(lat.begin(), lat.end());
+  std::printf("forward, one state: p50 %.1f us, p99 %.1f us (%d calls)\n", lat[lat.size() / 2],
+              lat[lat.size() * 99 / 100], o.forwards);
+
+  // Eigen's own large GEMM on the same threads.
+  ThreadPool pool(o.threads);
+  const double gemm1 = EigenGemm(1024, 1, pool);
+  const double gemm_n = o.threads > 1 ? EigenGemm(1024, o.threads, pool) : gemm1;
+  std::printf("Eigen float GEMM 1024^3: %.1f GFLOP/s on 1 thread, %.1f GFLOP/s on %d threads\n",
+              gemm1, gemm_n, o.threads);
+  std::printf("training / GEMM on %d threads: %.0f %%\n", o.threads, 100 * train_gflops / gemm_n);
+
+  if (o.epochs > 0) {
+    StatusOr<Model> fresh = Model::Create(arch, 2);
+    Model m = *std::move(fresh);
+    m.set_threads(o.threads);
+    Adam opt;
+    std::mt19937_64 shuffle_rng(3);
+    std::vector<int> order(static_cast<size_t>(n_pairs));
+    std::vector<float> bx(static_cast<size_t>(o.batch) * 90);
+    std::vector<int> by(static_cast<size_t>(o.batch));
+    double last_loss = 0;
+    const auto t0 = Clock::now();
+    for (int e = 0; e < o.epochs; ++e) {
+      for (int i = 0; i < n_pairs; ++i) order[static_cast<size_t>(i)] = i;
+      for (int i = n_pairs - 1; i > 0; --i) std::swap(order[i], order[UniformInt(shuffle_rng, i + 1)]);
+      double sum = 0;
+      int count = 0;
+      for (int b0 = 0; b0 < n_pairs; b0 += o.batch) {
+        const int n = std::min(o.batch, n_pairs - b0);
+        for (int j = 0; j < n; ++j) {
+          const int src = order[static_cast<size_t>(b0 + j)];
+          std::memcpy(bx.data() + j * 90, inputs.data() + static_cast<size_t>(src) * 90,
+                      90 * sizeof(float));
+          by[j] = targets[src];
+        }
+        sum += m.TrainStep(bx.data(), by.data(), n, opt, rng) * n;
+        count += n;
+      }
+      last_loss = sum / count;
+    }
+    std::printf("run: %d pairs x %d epochs (batch %d) in %.1f s, last epoch's mean loss %.3f\n",
+                n_pairs, o.epochs, o.batch, Seconds(t0, Clock::now()), last_loss);
+  }
+  if (getloadavg(load, 1) == 1) std::printf("load average after: %.2f\n", load[0]);
+  return 0;
+}
+
+}  // namespace
+}  // namespace robotteam::nn
+
+int main(int argc, char** argv) { return robotteam::nn::Main(argc, argv); }

@@ -3,6 +3,7 @@ add_executable(storage_tests
   store_demonstrations_test.cc
   store_models_test.cc
   store_open_test.cc
+  store_sqlite_test.cc
   store_statistics_test.cc
   store_structures_test.cc
 )

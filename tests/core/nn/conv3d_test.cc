@@ -77,13 +77,16 @@ std::vector<double> NaiveConv(const Conv3dShape& s, const std::vector<double>& i
   return out;
 }
 
+// Both paths, GEMM and sparse, on volumes with every kind of border; 70 output channels cover
+// the sparse kernel's 32-, 16-wide blocks and remainder (for double).
 TEST(NnConv3dTest, ForwardMatchesTheDirectFormulaOnSeveralVolumes) {
   std::mt19937_64 rng(1);
-  for (Conv3dShape s : {Conv3dShape{3, 2, 2, 3, 4}, Conv3dShape{2, 5, 3, 3, 5},
+  for (Conv3dShape s : {Conv3dShape{3, 2, 2, 3, 4}, Conv3dShape{2, 70, 3, 3, 5},
                         Conv3dShape{1, 1, 1, 1, 1}, Conv3dShape{4, 3, 1, 2, 7}}) {
     Conv3d<double> conv(s);
     const int batch = 2;
     std::vector<double> in = RandomVector(batch * conv.input_size(), rng);
+    for (size_t i = 0; i < in.size(); i += 3) in[i] = 0;  // zeros for the sparse path to skip
     std::vector<double> k = RandomVector(s.kernel_size(), rng);
     std::vector<double> b = RandomVector(s.out_channels, rng);
     std::vector<double> out(batch * conv.output_size());
@@ -91,6 +94,10 @@ TEST(NnConv3dTest, ForwardMatchesTheDirectFormulaOnSeveralVolumes) {
     conv.Forward(in.data(), batch, k.data(), b.data(), out.data(), scratch.data());
     std::vector<double> want = NaiveConv(s, in, batch, k, b);
     for (size_t i = 0; i < out.size(); ++i) ASSERT_NEAR(out[i], want[i], 1e-12) << i;
+    std::vector<int> index_scratch(conv.IndexScratchSize());
+    std::vector<double> sparse(out.size());
+    conv.ForwardSparse(in.data(), batch, k.data(), b.data(), sparse.data(), index_scratch.data());
+    for (size_t i = 0; i < out.size(); ++i) ASSERT_NEAR(sparse[i], want[i], 1e-12) << i;
   }
 }
 

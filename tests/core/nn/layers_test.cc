@@ -56,21 +56,20 @@ TEST(NnDenseTest, GradientsMatchFiniteDifferences) {
   EXPECT_LT(MaxRelativeError(b, db, loss), 1e-4);
 }
 
-// Batches of one or two take the sparse matrix-vector path; it must give what the GEMM gives.
-TEST(NnDenseTest, SingleSamplePathSkippingZerosMatchesTheBatchedProduct) {
-  Dense<float> dense(37, 11);
+// The sparse path (rows of zero inputs skipped) must give what the GEMM gives. 75 outputs: the
+// 64-, 16-wide blocks and a remainder of the accumulation kernel.
+TEST(NnDenseTest, SparsePathSkippingZerosMatchesTheGemm) {
+  Dense<float> dense(37, 75);
   std::mt19937_64 rng(2);
-  std::vector<float> x(4 * 37), w(37 * 11), b(11);
+  std::vector<float> x(4 * 37), w(37 * 75), b(75);
   std::uniform_real_distribution<float> u(-1.0f, 1.0f);
   for (float& v : x) v = std::max(0.0f, u(rng));  // about half zeros, as after a ReLU
   for (float& v : w) v = u(rng);
   for (float& v : b) v = u(rng);
-  std::vector<float> batched(4 * 11), single(11);
-  dense.Forward(x.data(), 4, w.data(), b.data(), batched.data());
-  for (int s = 0; s < 4; ++s) {
-    dense.Forward(x.data() + s * 37, 1, w.data(), b.data(), single.data());
-    for (int j = 0; j < 11; ++j) EXPECT_NEAR(single[j], batched[s * 11 + j], 1e-5);
-  }
+  std::vector<float> gemm(4 * 75), sparse(4 * 75);
+  dense.Forward(x.data(), 4, w.data(), b.data(), gemm.data());
+  dense.ForwardSparse(x.data(), 4, w.data(), b.data(), sparse.data());
+  for (int i = 0; i < 4 * 75; ++i) EXPECT_NEAR(sparse[i], gemm[i], 1e-5) << i;
 }
 
 TEST(NnReluTest, BackwardMatchesFiniteDifferences) {
@@ -87,6 +86,7 @@ TEST(NnReluTest, BackwardMatchesFiniteDifferences) {
   std::vector<double> g = r;
   ReluBackward(y.data(), g.data(), 50);
   EXPECT_LT(MaxRelativeError(x, g, loss), 1e-4);
+  loss();
   for (int i = 0; i < 50; ++i) EXPECT_EQ(y[i], std::max(x[i], 0.0));
 }
 
@@ -110,8 +110,8 @@ TEST(NnSoftmaxCrossEntropyTest, GradientMatchesFiniteDifferencesWithAndWithoutMa
   for (double& v : z) v *= 3;
   const int targets[batch] = {2, 0, 6};
   std::vector<uint8_t> mask(batch * classes, 1);
-  mask[1] = mask[3] = mask[8] = mask[20] = 0;  // never a target
-  for (const uint8_t* m : {static_cast<const uint8_t*>(nullptr), mask.data()}) {
+  mask[1] = mask[3] = mask[8] = mask[19] = 0;  // never a target (2, 7 + 0, 14 + 6)
+  for (const uint8_t* m : {static_cast<const uint8_t*>(nullptr), static_cast<const uint8_t*>(mask.data())}) {
     std::vector<double> probs(z.size());
     auto loss = [&] {
       return SoftmaxCrossEntropyForward(z.data(), batch, classes, targets, m, probs.data()) / batch;
@@ -122,7 +122,7 @@ TEST(NnSoftmaxCrossEntropyTest, GradientMatchesFiniteDifferencesWithAndWithoutMa
     EXPECT_LT(MaxRelativeError(z, g, loss), 1e-4);
     if (m != nullptr) {
       EXPECT_EQ(g[1], 0.0);  // invalid actions get no gradient
-      EXPECT_EQ(g[20], 0.0);
+      EXPECT_EQ(g[19], 0.0);
     }
   }
 }

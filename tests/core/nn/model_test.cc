@@ -1,1 +1,326 @@
+#include "core/nn/model.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <set>
+#include <vector>
+
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
+
+#include "core/generate.h"
+#include "core/state.h"
+
+namespace robotteam::nn {
+namespace {
+
+using ::testing::HasSubstr;
+
+// `count` (state, action) pairs, each from its own random structure at a random step of a random
+// valid order, so no two states are alike: a data set that can be fitted exactly.
+struct Data {
+  std::vector<float> inputs;
+  std::vector<int> targets;
+  std::vector<uint8_t> masks;
+};
+Data RandomPairs(const WorkspaceSpec& spec, int count, uint64_t seed, int extra_channels = 0) {
+  std::mt19937_64 rng(seed);
+  Data d;
+  const int per = (spec.type_count() + extra_channels) * spec.cell_count();
+  std::set<std::vector<float>> seen;
+  while (static_cast<int>(d.targets.size()) < count) {
+    Structure s = RandomValidStructure(spec, rng, 0.6);
+    std::vector<Action> order = RandomValidOrder(s, rng);
+    State state(s);
+    const int step = UniformInt(rng, static_cast<int>(order.size()));
+    for (int i = 0; i < step; ++i) state.ApplyUnchecked(spec.ActionId(order[i]));
+    std::vector<float> x(per, 0.0f);
+    state.Encode(x.data());
+    for (int i = spec.action_count(); i < per; ++i) x[i] = (i % 3) * 0.5f;  // "history"
+    if (!seen.insert(x).second) continue;
+    d.inputs.insert(d.inputs.end(), x.begin(), x.end());
+    d.targets.push_back(spec.ActionId(order[step]));
+    std::vector<uint8_t> m = state.ValidActionMask();
+    d.masks.insert(d.masks.end(), m.begin(), m.end());
+  }
+  return d;
+}
+
+template <typename T>
+std::vector<T> ToScalar(const std::vector<float>& v) {
+  return std::vector<T>(v.begin(), v.end());
+}
+
+double Top1(const Model& m, const Data& d) {
+  const int n = static_cast<int>(d.targets.size());
+  std::vector<float> logits(static_cast<size_t>(n) * m.output_size());
+  m.Forward(d.inputs.data(), n, logits.data());
+  int right = 0;
+  for (int i = 0; i < n; ++i) {
+    const float* row = logits.data() + static_cast<size_t>(i) * m.output_size();
+    right += std::max_element(row, row + m.output_size()) - row == d.targets[i];
+  }
+  return static_cast<double>(right) / n;
+}
+
+TEST(NnModelTest, ThePaperNetHasTheExpectedTensorsAndCosts) {
+  const Architecture arch = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  EXPECT_EQ(arch.ToString(), "input 2x3x3x5, conv 32-64, dense 256, dropout 0, outputs 90");
+  StatusOr<Model> m = Model::Create(arch, 1);
+  ASSERT_TRUE(m.ok()) << m.status().ToString();
+  std::vector<NamedTensor> p = m->Parameters();
+  ASSERT_EQ(p.size(), 8u);
+  EXPECT_EQ(p[0].name, "conv0/kernel");
+  EXPECT_EQ(p[0].shape, (std::vector<int64_t>{3, 3, 3, 2, 32}));
+  EXPECT_EQ(p[2].shape, (std::vector<int64_t>{3, 3, 3, 32, 64}));
+  EXPECT_EQ(p[4].name, "dense0/kernel");
+  EXPECT_EQ(p[4].shape, (std::vector<int64_t>{45 * 64, 256}));
+  EXPECT_EQ(p[6].name, "logits/kernel");
+  EXPECT_EQ(p[7].shape, (std::vector<int64_t>{90}));
+  EXPECT_EQ(m->parameter_count(), 817786);
+  EXPECT_NEAR(m->ForwardFlops(), 6.6528e6, 1e3);
+  EXPECT_EQ(m->input_size(), 90);
+  // Three block types: 135 actions.
+  StatusOr<Model> m3 = Model::Create(Architecture::ForWorkspace(WorkspaceSpec::PaperThreeTypes()), 1);
+  ASSERT_TRUE(m3.ok());
+  EXPECT_EQ(m3->output_size(), 135);
+}
+
+TEST(NnModelTest, InvalidArchitecturesAreRejectedNamingTheField) {
+  Architecture a = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  a.conv_channels = {32, 0};
+  EXPECT_THAT(Model::Create(a, 1).status().message(), HasSubstr("conv_channels[1]: 0"));
+  a = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  a.dropout = 1.0f;
+  EXPECT_EQ(Model::Create(a, 1).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(Model::Create(a, 1).status().message(), HasSubstr("dropout"));
+  a = Architecture{};
+  EXPECT_THAT(Model::Create(a, 1).status().message(), HasSubstr("input_channels: 0"));
+  a = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  a.dense_units = {65536, 65536};
+  EXPECT_THAT(Model::Create(a, 1).status().message(), HasSubstr("parameters"));
+}
+
+TEST(NnModelTest, HeInitializationHasTheRightSpread) {
+  StatusOr<Model> m = Model::Create(Architecture::ForWorkspace(WorkspaceSpec::Default()), 7);
+  ASSERT_TRUE(m.ok());
+  for (const NamedTensor& t : m->Parameters()) {
+    double sum = 0, sq = 0;
+    for (float v : t.values) {
+      sum += v;
+      sq += double{v} * v;
+    }
+    const double n = static_cast<double>(t.values.size());
+    if (t.shape.size() == 1) {  // bias
+      EXPECT_EQ(sq, 0.0) << t.name;
+      continue;
+    }
+    const int64_t fan_in = t.shape.size() == 5 ? 27 * t.shape[3] : t.shape[0];
+    const double want = std::sqrt(2.0 / static_cast<double>(fan_in));
+    const double mean = sum / n, stddev = std::sqrt(sq / n - mean * mean);
+    EXPECT_NEAR(stddev / want, 1.0, 0.05) << t.name;
+    EXPECT_NEAR(mean / want, 0.0, 0.05) << t.name;
+  }
+}
+
+// The whole network in double: conv 2->3->4 over 3x3x5, dense 5, 90 logits, every weight
+// checked against central differences of the mean loss.
+TEST(NnModelTest, WholeNetGradientMatchesFiniteDifferences) {
+  Architecture a = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  a.conv_channels = {3, 4};
+  a.dense_units = {5};
+  StatusOr<BasicModel<double>> m = BasicModel<double>::Create(a, 3);
+  ASSERT_TRUE(m.ok());
+  // Non-zero biases: with the initial zeros, a cell whose neighbourhood is empty has a
+  // pre-activation of exactly 0, a ReLU kink where central differences see half a slope.
+  std::vector<NamedTensor> p = m->Parameters();
+  std::mt19937_64 init(4);
+  for (NamedTensor& t : p) {
+    if (t.shape.size() != 1) continue;
+    for (float& v : t.values) v = static_cast<float>(UniformDouble(init) * 0.4 - 0.2);
+  }
+  ASSERT_TRUE(m->SetParameters(p).ok());
+  const Data d = RandomPairs(WorkspaceSpec::Default(), 3, 11);
+  const std::vector<double> x = ToScalar<double>(d.inputs);
+  for (const uint8_t* masks : {static_cast<const uint8_t*>(nullptr), d.masks.data()}) {
+    std::mt19937_64 rng(1);
+    m->ComputeGradients(x.data(), d.targets.data(), 3, rng, masks);
+    const std::vector<double> analytic(m->flat_gradients().begin(), m->flat_gradients().end());
+    std::span<double> w = m->mutable_flat_parameters();
+    const double h = 1e-6;
+    double worst = 0;
+    for (size_t i = 0; i < w.size(); ++i) {
+      const double saved = w[i];
+      w[i] = saved + h;
+      const double plus = m->Loss(x.data(), d.targets.data(), 3, masks);
+      w[i] = saved - h;
+      const double minus = m->Loss(x.data(), d.targets.data(), 3, masks);
+      w[i] = saved;
+      const double numeric = (plus - minus) / (2 * h);
+      const double denom = std::max({std::abs(numeric), std::abs(analytic[i]), 1e-4});
+      worst = std::max(worst, std::abs(numeric - analytic[i]) / denom);
+    }
+    EXPECT_LT(worst, 1e-4) << (masks ? "masked" : "unmasked");
+  }
+}
+
+TEST(NnModelTest, OverfitsATinyDataSetToFullTop1) {
+  const Data d = RandomPairs(WorkspaceSpec::Default(), 16, 5);
+  StatusOr<Model> m = Model::Create(Architecture::ForWorkspace(WorkspaceSpec::Default()), 2);
+  ASSERT_TRUE(m.ok());
+  Adam adam({.learning_rate = 1e-3});
+  std::mt19937_64 rng(3);
+  int steps = 0;
+  double loss = 0;
+  while (Top1(*m, d) < 1.0 && steps < 300) {
+    loss = m->TrainStep(d.inputs.data(), d.targets.data(), 16, adam, rng);
+    ++steps;
+  }
+  EXPECT_EQ(Top1(*m, d), 1.0) << "after " << steps << " steps, loss " << loss;
+  EXPECT_LT(steps, 300);
+}
+
+std::vector<float> TrainFlat(uint64_t seed, int threads, const Data& d) {
+  Architecture a = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  a.conv_channels = {8, 16};
+  a.dense_units = {32};
+  a.dropout = 0.25f;  // so the dropout draws are covered too
+  StatusOr<Model> m = Model::Create(a, seed);
+  EXPECT_TRUE(m.ok());
+  m->set_threads(threads);
+  Adam adam;
+  std::mt19937_64 rng(seed + 100);
+  const int n = static_cast<int>(d.targets.size());
+  for (int step = 0; step < 5; ++step) m->TrainStep(d.inputs.data(), d.targets.data(), n, adam, rng);
+  return std::vector<float>(m->flat_parameters().begin(), m->flat_parameters().end());
+}
+
+TEST(NnModelTest, SameSeedAndThreadCountGiveBitIdenticalWeights) {
+  const Data d = RandomPairs(WorkspaceSpec::Default(), 37, 8);  // odd: unequal shards
+  for (int threads : {1, 2}) {
+    const std::vector<float> a = TrainFlat(1, threads, d), b = TrainFlat(1, threads, d);
+    ASSERT_EQ(a.size(), b.size());
+    EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(float)), 0) << threads;
+    const std::vector<float> c = TrainFlat(2, threads, d);
+    EXPECT_NE(a, c) << threads;
+  }
+}
+
+// Splitting the batch across threads changes only the rounding of the gradient sum.
+TEST(NnModelTest, ThreadedGradientsMatchSingleThreaded) {
+  const Data d = RandomPairs(WorkspaceSpec::Default(), 9, 9);
+  StatusOr<Model> one = Model::Create(Architecture::ForWorkspace(WorkspaceSpec::Default()), 4);
+  ASSERT_TRUE(one.ok());
+  Model two = *one;
+  two.set_threads(2);
+  std::mt19937_64 r1(0), r2(0);
+  const double l1 = one->ComputeGradients(d.inputs.data(), d.targets.data(), 9, r1);
+  const double l2 = two.ComputeGradients(d.inputs.data(), d.targets.data(), 9, r2);
+  EXPECT_NEAR(l1, l2, 1e-5);
+  std::span<const float> g1 = one->flat_gradients(), g2 = two.flat_gradients();
+  double scale = 0;
+  for (float g : g1) scale = std::max(scale, double{std::abs(g)});
+  for (size_t i = 0; i < g1.size(); ++i) ASSERT_NEAR(g1[i], g2[i], 1e-4 * scale) << i;
+  // And the training loss is the inference loss (no dropout here).
+  EXPECT_NEAR(l1, one->Loss(d.inputs.data(), d.targets.data(), 9), 1e-5);
+}
+
+TEST(NnModelTest, SetParametersRejectsAWrongShapeNamingTheTensor) {
+  const Architecture arch = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  StatusOr<Model> m = Model::Create(arch, 1);
+  ASSERT_TRUE(m.ok());
+  Architecture narrow = arch;
+  narrow.conv_channels = {16, 64};
+  StatusOr<Model> other = Model::Create(narrow, 1);
+  ASSERT_TRUE(other.ok());
+  const std::vector<float> before(m->flat_parameters().begin(), m->flat_parameters().end());
+  Status s = m->SetParameters(other->Parameters());
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("conv0/kernel"));
+  EXPECT_THAT(s.message(), HasSubstr("[3,3,3,2,16]"));
+  EXPECT_THAT(s.message(), HasSubstr("[3,3,3,2,32]"));
+  EXPECT_TRUE(std::equal(before.begin(), before.end(), m->flat_parameters().begin()));
+
+  std::vector<NamedTensor> p = m->Parameters();
+  p[3].values.pop_back();
+  EXPECT_THAT(m->SetParameters(p).message(), HasSubstr("conv1/bias: 63 values"));
+  p = m->Parameters();
+  p[5].values[2] = std::nanf("");
+  EXPECT_THAT(m->SetParameters(p).message(), HasSubstr("dense0/bias: value 2 is not finite"));
+  p = m->Parameters();
+  p.pop_back();
+  EXPECT_THAT(m->SetParameters(p).message(), HasSubstr("logits/bias"));
+  p = m->Parameters();
+  p.push_back({"extra/kernel", {1}, {0.0f}});
+  EXPECT_THAT(m->SetParameters(p).message(), HasSubstr("unexpected tensor extra/kernel"));
+}
+
+TEST(NnModelTest, SetParametersRoundTripsInAnyOrder) {
+  const Architecture arch = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  StatusOr<Model> a = Model::Create(arch, 1), b = Model::Create(arch, 2);
+  ASSERT_TRUE(a.ok() && b.ok());
+  std::vector<NamedTensor> p = a->Parameters();
+  std::reverse(p.begin(), p.end());
+  ASSERT_TRUE(b->SetParameters(p).ok());
+  EXPECT_TRUE(std::equal(a->flat_parameters().begin(), a->flat_parameters().end(),
+                         b->flat_parameters().begin()));
+}
+
+TEST(NnModelTest, MaskedProbabilitiesAreZeroOnInvalidActionsAndSumToOne) {
+  StatusOr<Model> m = Model::Create(Architecture::ForWorkspace(WorkspaceSpec::Default()), 6);
+  ASSERT_TRUE(m.ok());
+  const Data d = RandomPairs(WorkspaceSpec::Default(), 4, 2);
+  std::vector<float> probs(90), all(90);
+  for (int s = 0; s < 4; ++s) {
+    const float* x = d.inputs.data() + s * 90;
+    const uint8_t* mask = d.masks.data() + s * 90;
+    m->Probabilities(x, mask, probs.data());
+    m->Probabilities(x, nullptr, all.data());
+    double sum = 0, sum_all = 0;
+    for (int i = 0; i < 90; ++i) {
+      if (mask[i]) {
+        EXPECT_GT(probs[i], 0.0f) << i;
+      } else {
+        EXPECT_EQ(probs[i], 0.0f) << i;
+      }
+      sum += probs[i];
+      sum_all += all[i];
+    }
+    EXPECT_NEAR(sum, 1.0, 1e-5);
+    EXPECT_NEAR(sum_all, 1.0, 1e-5);
+  }
+}
+
+TEST(NnModelTest, ExtraInputChannelsBeyondTheBlockTypesTrain) {
+  const WorkspaceSpec& spec = WorkspaceSpec::Default();
+  const Architecture a = Architecture::ForWorkspace(spec, /*extra_input_channels=*/2);
+  EXPECT_EQ(a.input_channels, 4);
+  StatusOr<Model> m = Model::Create(a, 1);
+  ASSERT_TRUE(m.ok());
+  EXPECT_EQ(m->input_size(), 4 * 45);
+  const Data d = RandomPairs(spec, 8, 3, 2);
+  Sgd sgd;
+  std::mt19937_64 rng(1);
+  const double first = m->TrainStep(d.inputs.data(), d.targets.data(), 8, sgd, rng);
+  double last = first;
+  for (int i = 0; i < 20; ++i) last = m->TrainStep(d.inputs.data(), d.targets.data(), 8, sgd, rng);
+  EXPECT_LT(last, first);
+}
+
+TEST(NnModelTest, ForwardIsConsistentAcrossBatchSizesAndCopies) {
+  StatusOr<Model> m = Model::Create(Architecture::ForWorkspace(WorkspaceSpec::Default()), 9);
+  ASSERT_TRUE(m.ok());
+  const Data d = RandomPairs(WorkspaceSpec::Default(), 70, 4);  // more than one inference chunk
+  std::vector<float> batched(70 * 90), single(90);
+  m->Forward(d.inputs.data(), 70, batched.data());
+  const Model copy = *m;
+  for (int s : {0, 33, 69}) {
+    copy.Forward(d.inputs.data() + s * 90, 1, single.data());
+    for (int i = 0; i < 90; ++i) EXPECT_NEAR(single[i], batched[s * 90 + i], 1e-4);
+  }
+}
+
+}  // namespace
+}  // namespace robotteam::nn
