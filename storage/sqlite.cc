@@ -178,8 +178,7 @@ StatusOr<Statement> Connection::Prepare(std::string_view sql, std::string_view o
   return Statement(stmt, std::string(op));
 }
 
-StatusOr<Connection::StatementLease> Connection::Cached(std::string_view sql,
-                                                        std::string_view op) {
+StatusOr<Connection::StatementLease> Connection::Cached(std::string_view sql, std::string_view op) {
   auto it = cache_.find(std::string(sql));
   if (it == cache_.end()) {
     sqlite3_stmt* stmt = nullptr;
@@ -218,9 +217,9 @@ StatusOr<std::string> Connection::QueryText(const char* sql, std::string_view op
 // ---- Transaction ----
 
 StatusOr<Transaction> Transaction::Begin(Connection& conn, Kind kind) {
-  RT_RETURN_IF_ERROR(conn.Exec(kind == kImmediate ? "BEGIN IMMEDIATE" : "BEGIN DEFERRED",
-                               kind == kImmediate ? "begin write transaction"
-                                                  : "begin read transaction"));
+  RT_RETURN_IF_ERROR(
+      conn.Exec(kind == kImmediate ? "BEGIN IMMEDIATE" : "BEGIN DEFERRED",
+                kind == kImmediate ? "begin write transaction" : "begin read transaction"));
   return Transaction(&conn);
 }
 

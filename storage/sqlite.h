@@ -2,9 +2,10 @@
 //
 //   StatusOr<std::unique_ptr<Connection>> db = Connection::Open(path, SQLITE_OPEN_READWRITE);
 //   StatusOr<Transaction> txn = Transaction::Begin(**db, Transaction::kImmediate);
-//   StatusOr<Statement*> insert = (*db)->Cached("INSERT INTO t(a, b) VALUES (?, ?)", "insert t");
+//   StatusOr<Connection::StatementLease> insert =
+//       (*db)->Cached("INSERT INTO t (a, b) VALUES (?, ?)", "insert t");   // prepared once
 //   (*insert)->Bind(1, int64_t{7}).Bind(2, "text");
-//   RT_RETURN_IF_ERROR((*insert)->Run());
+//   RT_RETURN_IF_ERROR((*insert)->Run());                   // reset when the lease goes away
 //   RT_RETURN_IF_ERROR(txn->Commit());
 //
 // Values only ever reach SQL through Bind; statements are constant text (or built from constant
@@ -50,9 +51,11 @@ class Statement {
   // Parameters are 1-based. A failed bind is remembered and returned by the next Step/Run.
   Statement& Bind(int index, int64_t value);
   Statement& Bind(int index, int value) { return Bind(index, static_cast<int64_t>(value)); }
-  Statement& Bind(int index, std::string_view text);   // TEXT (copied)
+  Statement& Bind(int index, std::string_view text);  // TEXT (copied)
   Statement& Bind(int index, const char* text) { return Bind(index, std::string_view(text)); }
-  Statement& Bind(int index, const std::string& text) { return Bind(index, std::string_view(text)); }
+  Statement& Bind(int index, const std::string& text) {
+    return Bind(index, std::string_view(text));
+  }
   Statement& BindBlob(int index, std::string_view bytes);  // BLOB (copied), empty is a 0-byte blob
   Statement& BindNull(int index);
 

@@ -178,8 +178,8 @@ Status DecodeActionIds(std::string_view blob, int action_count, std::vector<int>
   if (blob.size() % 2 != 0) return Status::DataLoss("actions: odd blob length");
   ids->reserve(blob.size() / 2);
   for (size_t i = 0; i < blob.size(); i += 2) {
-    const int id = static_cast<unsigned char>(blob[i]) |
-                   (static_cast<unsigned char>(blob[i + 1]) << 8);
+    const int id =
+        static_cast<unsigned char>(blob[i]) | (static_cast<unsigned char>(blob[i + 1]) << 8);
     if (id >= action_count) {
       return Status::DataLoss("actions: step " + std::to_string(i / 2 + 1) + ": action id " +
                               std::to_string(id) + " outside 0.." +
@@ -318,9 +318,9 @@ StatusOr<WorkspaceRecord> DecodeWorkspace(const Statement& row) {
   const std::string id(row.Text(0));
   StatusOr<std::vector<BlockType>> types = DecodeBlockTypes(row.Text(4));
   if (!types.ok()) return types.status().WithContext("workspace " + Quoted(id));
-  StatusOr<WorkspaceSpec> spec = WorkspaceSpec::Create(
-      static_cast<int>(row.Int(1)), static_cast<int>(row.Int(2)), static_cast<int>(row.Int(3)),
-      std::move(*types));
+  StatusOr<WorkspaceSpec> spec =
+      WorkspaceSpec::Create(static_cast<int>(row.Int(1)), static_cast<int>(row.Int(2)),
+                            static_cast<int>(row.Int(3)), std::move(*types));
   if (!spec.ok()) {
     return Status::DataLoss("workspace " + Quoted(id) +
                             ": stored spec is invalid: " + spec.status().message());
@@ -434,10 +434,9 @@ Status CheckSpec(const WorkspaceRecord& workspace, const WorkspaceSpec& spec) {
 Status CheckSubmission(const WorkspaceRecord& workspace, const Demonstration& demo,
                        const std::string& client_request_id) {
   if (client_request_id.size() > kMaxClientRequestIdChars) {
-    return Status::InvalidArgument("client_request_id: " +
-                                   std::to_string(client_request_id.size()) +
-                                   " characters, at most " +
-                                   std::to_string(kMaxClientRequestIdChars));
+    return Status::InvalidArgument(
+        "client_request_id: " + std::to_string(client_request_id.size()) + " characters, at most " +
+        std::to_string(kMaxClientRequestIdChars));
   }
   RT_RETURN_IF_ERROR(CheckSpec(workspace, demo.structure.spec()));
   if (demo.demonstrator.empty()) {
@@ -449,9 +448,8 @@ Status CheckSubmission(const WorkspaceRecord& workspace, const Demonstration& de
     case DemoSource::kSynthetic:
       break;
     default:
-      return Status::InvalidArgument(
-          "source: must be AR_TABLET, SIMULATOR or SYNTHETIC, got " +
-          std::string(DemoSourceName(demo.source)));
+      return Status::InvalidArgument("source: must be AR_TABLET, SIMULATOR or SYNTHETIC, got " +
+                                     std::string(DemoSourceName(demo.source)));
   }
   return ValidateDemonstration(demo);
 }
@@ -501,8 +499,7 @@ namespace {
 
 using internal::WorkspaceCache;
 
-StatusOr<StructureRecord> LoadStructure(Connection& conn, WorkspaceCache& workspaces,
-                                        int64_t id) {
+StatusOr<StructureRecord> LoadStructure(Connection& conn, WorkspaceCache& workspaces, int64_t id) {
   Sql sql(kStructureColumns);
   (sql += " WHERE s.id = ").Value(id);
   StatusOr<Statement> stmt = PrepareSql(conn, sql, "read structure");
@@ -522,8 +519,8 @@ StatusOr<int64_t> FindOrInsertStructure(Connection& w, const std::string& worksp
                                         int64_t now_ms) {
   const std::string grid = structure.ToText();
   {
-    StatusOr<Connection::StatementLease> find = w.Cached(
-        "SELECT id FROM structures WHERE workspace_id = ? AND grid = ?", "find structure");
+    StatusOr<Connection::StatementLease> find =
+        w.Cached("SELECT id FROM structures WHERE workspace_id = ? AND grid = ?", "find structure");
     if (!find.ok()) return find.status();
     (*find)->Bind(1, workspace_id).Bind(2, grid);
     StatusOr<bool> row = (*find)->Step();
@@ -551,9 +548,8 @@ StatusOr<SubmitResult> InsertDemo(Connection& w, WorkspaceCache& workspaces,
                                   const WorkspaceRecord& workspace, const Demonstration& demo,
                                   const std::string& client_request_id, int64_t now_ms) {
   if (!client_request_id.empty()) {
-    StatusOr<Connection::StatementLease> find =
-        w.Cached(std::string(kDemoColumns) + " WHERE d.client_request_id = ?",
-                 "find client_request_id");
+    StatusOr<Connection::StatementLease> find = w.Cached(
+        std::string(kDemoColumns) + " WHERE d.client_request_id = ?", "find client_request_id");
     if (!find.ok()) return find.status();
     (*find)->Bind(1, client_request_id);
     StatusOr<bool> row = (*find)->Step();
@@ -614,8 +610,7 @@ class Store::ReadLease {
   ~ReadLease() {
     if (conn_ != nullptr) store_->ReleaseReader(std::move(conn_));
   }
-  ReadLease(ReadLease&& other) noexcept
-      : store_(other.store_), conn_(std::move(other.conn_)) {}
+  ReadLease(ReadLease&& other) noexcept : store_(other.store_), conn_(std::move(other.conn_)) {}
   ReadLease& operator=(ReadLease&&) = delete;
   ReadLease(const ReadLease&) = delete;
   ReadLease& operator=(const ReadLease&) = delete;
@@ -730,8 +725,7 @@ StatusOr<std::unique_ptr<Store>> Store::Open(const std::string& path, StoreOptio
   }
   if (*version == 0) {
     // Version 0 is a new, empty file; one with tables belongs to something else.
-    StatusOr<int64_t> tables =
-        w.QueryInt("SELECT COUNT(*) FROM sqlite_schema", "read schema");
+    StatusOr<int64_t> tables = w.QueryInt("SELECT COUNT(*) FROM sqlite_schema", "read schema");
     if (!tables.ok()) return tables.status().WithContext("database " + path);
     if (*tables > 0) {
       return Status::FailedPrecondition("database " + path +
@@ -743,8 +737,10 @@ StatusOr<std::unique_ptr<Store>> Store::Open(const std::string& path, StoreOptio
   StatusOr<std::string> mode = w.QueryText("PRAGMA journal_mode = WAL", "set journal mode");
   if (!mode.ok()) return mode.status().WithContext("database " + path);
   if (*mode != "wal") {
-    return Status::FailedPrecondition("database " + path + ": cannot use WAL mode (journal mode "
-                                      "is " + *mode + ")");
+    return Status::FailedPrecondition("database " + path +
+                                      ": cannot use WAL mode (journal mode "
+                                      "is " +
+                                      *mode + ")");
   }
   RT_RETURN_IF_ERROR(w.Exec("PRAGMA foreign_keys = ON; PRAGMA synchronous = FULL;",
                             "database " + path + ": set pragmas"));
@@ -790,9 +786,9 @@ StatusOr<WorkspaceRecord> Store::CreateWorkspace(const WorkspaceRecord& workspac
   StatusOr<WorkspaceRecord> existing = workspaces_->Get(*writer_, id);
   if (existing.ok()) {
     if (existing->spec == workspace.spec) return existing;
-    return Status::AlreadyExists("workspace " + Quoted(id) +
-                                 " already exists with a different spec: " +
-                                 existing->spec.ToString());
+    return Status::AlreadyExists(
+        "workspace " + Quoted(id) +
+        " already exists with a different spec: " + existing->spec.ToString());
   }
   if (existing.status().code() != StatusCode::kNotFound) return existing.status();
 
@@ -970,8 +966,8 @@ void Store::CommitGroup(const std::vector<PendingSubmit*>& group) {
         return fail_all(s);
       }
     }
-    p->result = InsertDemo(*writer_, *workspaces_, *p->workspace, *p->demo,
-                           *p->client_request_id, now);
+    p->result =
+        InsertDemo(*writer_, *workspaces_, *p->workspace, *p->demo, *p->client_request_id, now);
     if (!savepoints) {
       if (!p->result.ok()) return;  // the transaction rolls back: nothing of it stays
       break;
@@ -1021,8 +1017,8 @@ StatusOr<Store::BatchOutcome> Store::SubmitBatch(const std::string& workspace_id
       outcome.errors.emplace_back(items[i].line, checks[i]);
       continue;
     }
-    StatusOr<SubmitResult> r = InsertDemo(*writer_, *workspaces_, *ws, items[i].demo,
-                                          items[i].client_request_id, now);
+    StatusOr<SubmitResult> r =
+        InsertDemo(*writer_, *workspaces_, *ws, items[i].demo, items[i].client_request_id, now);
     if (!r.ok()) return r.status().WithContext(line_of(items[i]));
     outcome.ids[i] = r->record.id;
     ++(r->duplicate ? outcome.duplicates : outcome.stored);
@@ -1155,9 +1151,9 @@ namespace {
 Status SetProduction(Connection& w, const std::string& workspace_id, int64_t version,
                      int64_t now_ms) {
   {
-    StatusOr<Connection::StatementLease> demote = w.Cached(
-        "UPDATE models SET production = 0 WHERE workspace_id = ? AND production = 1",
-        "demote model");
+    StatusOr<Connection::StatementLease> demote =
+        w.Cached("UPDATE models SET production = 0 WHERE workspace_id = ? AND production = 1",
+                 "demote model");
     if (!demote.ok()) return demote.status();
     (*demote)->Bind(1, workspace_id);
     RT_RETURN_IF_ERROR((*demote)->Run());

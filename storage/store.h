@@ -24,9 +24,9 @@
 // another process holding the write lock is waited for up to 5 s (busy_timeout), after which the
 // call fails with UNAVAILABLE. Single submits that arrive while another commit is in progress
 // are stored together in the next transaction (group commit: one disk flush for all of them, each
-// acknowledged only after that flush), so concurrent submitters are not limited to one flush
-// each. Reads run on a small pool of read-only connections, concurrently
-// with each other and with the writer; each read call sees one consistent snapshot.
+// acknowledged only after that flush), so concurrent submitters do not wait for one flush each.
+// Reads run on a small pool of read-only connections, concurrently with each other and with the
+// writer; each read call sees one consistent snapshot.
 //
 // Thread safety: a Store may be used from any number of threads at once; every method is
 // thread-safe. The Store must outlive the calls in progress (including ForEachDemonstration).
@@ -104,14 +104,14 @@ struct DemoFilter {
 };
 
 struct StructureFilter {
-  std::string workspace_id = "default";  // empty means "default"
+  std::string workspace_id = "default";                                     // empty means "default"
   enum class Presence { kAll, kWith, kWithout } presence = Presence::kAll;  // demonstrations
   int min_blocks = 0, max_blocks = 0;  // block_count bounds, inclusive; 0 = no bound
 };
 
 // Keyset pagination in ascending id order: a page holds the items with id > after_id.
 struct Page {
-  int page_size = 50;   // <= 0 means 50; above 1000 means 1000
+  int page_size = 50;    // <= 0 means 50; above 1000 means 1000
   int64_t after_id = 0;  // the previous page's next_after_id (0: from the start)
 };
 
@@ -158,6 +158,8 @@ class Store {
   //   FAILED_PRECONDITION "database /p has schema version 7; this build knows up to 1; upgrade
   //     robotteam"  (the file is not touched)
   //   DATA_LOSS "database /p is not a SQLite database (file is not a database)"
+  //   FAILED_PRECONDITION "database /p has tables but no robotteam schema version; it belongs to
+  //     something else"  (a SQLite file of another program)
   //   FAILED_PRECONDITION "open /p: unable to open database file" (missing folder, permissions)
   static StatusOr<std::unique_ptr<Store>> Open(const std::string& path, StoreOptions options = {});
   ~Store();
@@ -290,8 +292,8 @@ class Store {
   };
   struct Statistics {
     int64_t demonstrations = 0;
-    int64_t state_action_pairs = 0;  // the sum of the action counts (Algorithm 1's pairs)
-    std::map<std::string, int64_t> by_source;        // DemoSourceName -> demonstrations
+    int64_t state_action_pairs = 0;            // the sum of the action counts (Algorithm 1's pairs)
+    std::map<std::string, int64_t> by_source;  // DemoSourceName -> demonstrations
     std::map<std::string, int64_t> by_demonstrator;  // demonstrator -> demonstrations
     std::map<int, int64_t> by_block_count;  // the structure's block count -> demonstrations
     // Every structure with at least one matching demonstration, ascending id.

@@ -4,9 +4,17 @@
 #include <cassert>
 #include <cmath>
 #include <cstring>
+#include <cstdint>
 #include <limits>
+#include <type_traits>
 
 #include <Eigen/Core>
+
+// Gemm below drives Eigen's GEMM through its internal entry point, whose signature is Eigen 3.4's
+// (the version the top-level CMakeLists requires).
+static_assert(EIGEN_VERSION_AT_LEAST(3, 4, 0) && !EIGEN_VERSION_AT_LEAST(3, 5, 0),
+              "core/nn/layers.cc: check Gemm against this Eigen version's "
+              "general_matrix_matrix_product");
 
 namespace robotteam::nn {
 namespace {
@@ -27,9 +35,80 @@ using ArrayMap = Eigen::Map<Eigen::Array<T, Eigen::Dynamic, 1>>;
 template <typename T>
 using ConstArrayMap = Eigen::Map<const Eigen::Array<T, Eigen::Dynamic, 1>>;
 
+// sums[j] = sum_i m[i][j] for a row-major rows x cols matrix, adding row after row. Not
+// colwise().sum(): Eigen reduces the SIMD-aligned columns in another order than the rest, so the
+// result would depend on the buffer's address.
+template <typename T>
+void ColumnSums(const T* m, int64_t rows, int cols, T* sums) {
+  ArrayMap<T> out(sums, cols);
+  out.setZero();
+  for (int64_t i = 0; i < rows; ++i) out += ConstArrayMap<T>(m + i * cols, cols);
+}
+
+template <typename V>
+void Grow(V& v, int64_t n) {
+  if (static_cast<int64_t>(v.size()) < n) v.resize(static_cast<size_t>(n));
+}
+
+// Eigen's blocking descriptor with the packing buffers supplied by us instead of allocated by
+// Eigen (which would malloc and free up to a few MB on every product).
+template <typename T>
+class ReusedBlocking : public Eigen::internal::level3_blocking<T, T> {
+ public:
+  ReusedBlocking(Eigen::Index mc, Eigen::Index nc, Eigen::Index kc, T* block_a, T* block_b) {
+    this->m_mc = mc;
+    this->m_nc = nc;
+    this->m_kc = kc;
+    this->m_blockA = block_a;
+    this->m_blockB = block_b;
+  }
+};
+
+// C[m][n] = (accumulate ? C : 0) + op(A) * op(B), all row-major with leading dimensions lda,
+// ldb, ldc; op(A) is A[m][k], or, if a_transposed, the transpose of A[k][m] (likewise B). This is
+// what `c.noalias() += a * b` on Eigen maps does, except that the packing buffers come from a
+// per-thread vector that only ever grows, so that a training step allocates nothing.
+template <typename T>
+void Gemm(bool accumulate, int64_t m, int64_t n, int64_t k, const T* a, int64_t lda,
+          bool a_transposed, const T* b, int64_t ldb, bool b_transposed, T* c, int64_t ldc) {
+  using Eigen::Index;
+  namespace ei = Eigen::internal;
+  if (!accumulate) {
+    for (int64_t i = 0; i < m; ++i) std::fill(c + i * ldc, c + i * ldc + n, T(0));
+  }
+  if (m == 0 || n == 0 || k == 0) return;
+  // Eigen computes a row-major product as the column-major product C^T = B^T A^T, so its
+  // blocking is that of an n x m result (gemm_blocking_space<RowMajor, ...> does the same).
+  Index kc = k, mc = n, nc = m;
+  ei::computeProductBlockingSizes<T, T, 1>(kc, mc, nc, Index{1});
+  const Index size_a = kc * mc, size_b = kc * nc;
+  // Aligned to 64 bytes: the GEBP kernel uses aligned loads on the packed blocks.
+  constexpr Index kAlign = 64 / sizeof(T);
+  static thread_local std::vector<T> pack;
+  Grow(pack, size_a + size_b + 3 * kAlign);
+  auto align = [](T* p) {
+    return reinterpret_cast<T*>((reinterpret_cast<uintptr_t>(p) + 63) & ~uintptr_t{63});
+  };
+  T* block_a = align(pack.data());
+  T* block_b = align(block_a + size_a + kAlign);
+  ReusedBlocking<T> blocking(mc, nc, kc, block_a, block_b);
+  auto run = [&](auto a_order, auto b_order) {
+    ei::general_matrix_matrix_product<Index, T, decltype(a_order)::value, false, T,
+                                      decltype(b_order)::value, false, Eigen::RowMajor, 1>::
+        run(m, n, k, a, lda, b, ldb, c, 1, ldc, T(1), blocking, nullptr);
+  };
+  using Row = std::integral_constant<int, Eigen::RowMajor>;
+  using Col = std::integral_constant<int, Eigen::ColMajor>;
+  // A row-major matrix read transposed is a column-major one with the same leading dimension.
+  if (!a_transposed && !b_transposed) run(Row{}, Row{});
+  if (!a_transposed && b_transposed) run(Row{}, Col{});
+  if (a_transposed && !b_transposed) run(Col{}, Row{});
+  if (a_transposed && b_transposed) run(Col{}, Col{});
+}
+
 // The im2col buffer of one chunk of samples is kept near this many bytes so that it stays in the
-// L2 cache (1 MB a core here) between being written and being packed by the GEMM; measured at
-// 4..16 samples of the paper's second convolution, GEMM speed does not depend on the chunk.
+// L2 cache (1 MB a core here) between being written and being packed by the GEMM. Measured on
+// the paper's net: 0.4 to 1.5 MB train equally fast, 4 MB (past L2) about 7 % slower.
 constexpr int64_t kIm2colChunkBytes = 768 * 1024;
 
 // The sparse paths gather (kernel row, input value) pairs into lists of at most this many, on the
@@ -161,16 +240,14 @@ void Conv3d<T>::Forward(const T* input, int batch, const T* kernel, const T* bia
   const int K = shape_.patch_size();
   const int co = shape_.out_channels;
   const int chunk = ChunkSamples(batch);
-  ConstMatrixMap<T> w(kernel, K, co);
   ConstRowMap<T> b(bias, co);
   for (int s0 = 0; s0 < batch; s0 += chunk) {
     const int n = std::min(chunk, batch - s0);
     Im2col(input + int64_t{s0} * P * shape_.in_channels, n, scratch);
-    ConstMatrixMap<T> cols(scratch, int64_t{n} * P, K);
-    MatrixMap<T> y(output + int64_t{s0} * P * co, int64_t{n} * P, co);
+    T* out = output + int64_t{s0} * P * co;
     // Bias first, then an accumulating GEMM: the bias costs no extra pass over y.
-    y.rowwise() = b;
-    y.noalias() += cols * w;
+    MatrixMap<T>(out, int64_t{n} * P, co).rowwise() = b;
+    Gemm(true, int64_t{n} * P, co, K, scratch, K, false, kernel, co, false, out, co);
   }
 }
 
@@ -234,21 +311,15 @@ void Conv3d<T>::Backward(const T* input, const T* grad_output, int batch, const 
   const int chunk = ChunkSamples(batch);
   T* cols_buf = scratch;
   T* dcols_buf = scratch + int64_t{chunk} * P * K;
-  ConstMatrixMap<T> w(kernel, K, co);
-  MatrixMap<T> dw(grad_kernel, K, co);
-  RowMap<T> db(grad_bias, co);
-  ConstMatrixMap<T> dy_all(grad_output, int64_t{batch} * P, co);
-  db.noalias() = dy_all.colwise().sum();
-  dw.setZero();
+  ColumnSums(grad_output, int64_t{batch} * P, co, grad_bias);
   for (int s0 = 0; s0 < batch; s0 += chunk) {
     const int n = std::min(chunk, batch - s0);
     Im2col(input + int64_t{s0} * P * ci, n, cols_buf);
-    ConstMatrixMap<T> cols(cols_buf, int64_t{n} * P, K);
-    ConstMatrixMap<T> dy(grad_output + int64_t{s0} * P * co, int64_t{n} * P, co);
-    dw.noalias() += cols.transpose() * dy;
+    const T* dy = grad_output + int64_t{s0} * P * co;
+    const int64_t rows = int64_t{n} * P;
+    Gemm(s0 > 0, K, co, rows, cols_buf, K, true, dy, co, false, grad_kernel, co);
     if (grad_input != nullptr) {
-      MatrixMap<T> dcols(dcols_buf, int64_t{n} * P, K);
-      dcols.noalias() = dy * w.transpose();
+      Gemm(false, rows, K, co, dy, co, false, kernel, co, true, dcols_buf, K);
       Col2im(dcols_buf, n, grad_input + int64_t{s0} * P * ci);
     }
   }
@@ -257,12 +328,8 @@ void Conv3d<T>::Backward(const T* input, const T* grad_output, int batch, const 
 template <typename T>
 void Dense<T>::Forward(const T* input, int batch, const T* kernel, const T* bias,
                        T* output) const {
-  ConstMatrixMap<T> w(kernel, in_, out_);
-  ConstRowMap<T> b(bias, out_);
-  ConstMatrixMap<T> x(input, batch, in_);
-  MatrixMap<T> y(output, batch, out_);
-  y.rowwise() = b;
-  y.noalias() += x * w;
+  MatrixMap<T>(output, batch, out_).rowwise() = ConstRowMap<T>(bias, out_);
+  Gemm(true, batch, out_, in_, input, in_, false, kernel, out_, false, output, out_);
 }
 
 template <typename T>
@@ -293,16 +360,10 @@ void Dense<T>::ForwardSparse(const T* input, int batch, const T* kernel, const T
 template <typename T>
 void Dense<T>::Backward(const T* input, const T* grad_output, int batch, const T* kernel,
                         T* grad_kernel, T* grad_bias, T* grad_input) const {
-  ConstMatrixMap<T> x(input, batch, in_);
-  ConstMatrixMap<T> dy(grad_output, batch, out_);
-  MatrixMap<T> dw(grad_kernel, in_, out_);
-  RowMap<T> db(grad_bias, out_);
-  dw.noalias() = x.transpose() * dy;
-  db.noalias() = dy.colwise().sum();
+  Gemm(false, in_, out_, batch, input, in_, true, grad_output, out_, false, grad_kernel, out_);
+  ColumnSums(grad_output, batch, out_, grad_bias);
   if (grad_input != nullptr) {
-    ConstMatrixMap<T> w(kernel, in_, out_);
-    MatrixMap<T> dx(grad_input, batch, in_);
-    dx.noalias() = dy * w.transpose();
+    Gemm(false, batch, in_, out_, grad_output, out_, false, kernel, out_, true, grad_input, in_);
   }
 }
 

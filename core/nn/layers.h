@@ -18,10 +18,15 @@
 // Model transposes its input once, which costs 90 floats a sample.) Matrices are row-major.
 //
 // Layers are templates on the scalar type: float for training and inference, double for the
-// finite-difference gradient checks. Nothing here allocates: buffers are the caller's, so a
-// training loop reuses them across steps. Backward passes overwrite (not accumulate) their
-// gradient outputs. Thread-safety: the layer objects are immutable after construction, so
-// concurrent calls are safe as long as they write to different buffers.
+// finite-difference gradient checks. Buffers are the caller's, so a training loop reuses them
+// across steps; the only memory the layers keep is the GEMMs' packing space, one buffer per
+// thread that grows to the largest product seen and is then reused, so nothing allocates after
+// warm-up. (Eigen's own products would malloc and free it on every call.) Backward passes
+// overwrite (not accumulate) their gradient outputs. Results do not depend on buffer addresses
+// (see CMakeLists.txt), so equal inputs give bit-equal outputs.
+//
+// Thread-safety: the layer objects are immutable after construction, so concurrent calls are
+// safe as long as they write to different buffers.
 #pragma once
 
 #include <cstdint>
@@ -64,26 +69,28 @@ class Conv3d {
   const Conv3dShape& shape() const { return shape_; }
   int64_t input_size() const { return int64_t{shape_.positions()} * shape_.in_channels; }
   int64_t output_size() const { return int64_t{shape_.positions()} * shape_.out_channels; }
-  // Elements of scratch that Forward and Backward need for `batch` samples (it is bounded: at
-  // most one chunk of samples).
+  // Elements of scratch that Forward and Backward need for `batch` samples (bounded whatever the
+  // batch: one chunk of im2col rows and their gradients).
   int64_t ScratchSize(int batch) const;
 
-  // output[batch][positions][out] from input[batch][positions][in]. Precondition: batch >= 1,
-  // scratch holds ScratchSize(batch) elements.
+  // output[batch][positions][out] from input[batch][positions][in]. Preconditions: batch >= 0,
+  // scratch holds ScratchSize(batch) elements, no buffer overlaps another.
   void Forward(const T* input, int batch, const T* kernel, const T* bias, T* output,
                T* scratch) const;
 
   // The same result as Forward (up to rounding) computed directly, per output position, from the
   // non-zero inputs only: it skips the zero padding (half the products on a 3x3x5 volume) and the
   // zeros a ReLU or an empty cell leaves (about half of the rest), and reads the kernel from L2.
-  // For one state this is several times faster than im2col + GEMM; for large batches the GEMM
-  // wins. `index_scratch` holds IndexScratchSize() ints.
+  // For one state it takes about two thirds of im2col + GEMM's time (measured; it is bound by
+  // reading the kernel rows); from a few dozen samples on the GEMM wins. `index_scratch` holds
+  // IndexScratchSize() ints.
   void ForwardSparse(const T* input, int batch, const T* kernel, const T* bias, T* output,
                      int* index_scratch) const;
   int64_t IndexScratchSize() const;
 
   // Given dL/d(output), writes dL/d(kernel), dL/d(bias) and, unless grad_input is null (the first
-  // layer does not need it), dL/d(input). `input` is the one Forward saw.
+  // layer does not need it), dL/d(input). `input` is the one Forward saw; `scratch` as for
+  // Forward.
   void Backward(const T* input, const T* grad_output, int batch, const T* kernel, T* grad_kernel,
                 T* grad_bias, T* grad_input, T* scratch) const;
 
@@ -116,8 +123,8 @@ class Dense {
   void Forward(const T* input, int batch, const T* kernel, const T* bias, T* output) const;
   // The same (up to rounding), one sample at a time, reading only the rows of W whose input is
   // non-zero (after a ReLU about half). For one sample the product is a matrix-vector product
-  // that streams W from memory (2.9 MB for the paper's first dense layer, beyond L2), so this
-  // halves the time; for more than a couple of samples the GEMM, reading W once, wins.
+  // that streams W from memory (2.9 MB for the paper's first dense layer, beyond L2), so skipping
+  // rows saves time; from about 8 samples on the GEMM, reading W once, wins.
   void ForwardSparse(const T* input, int batch, const T* kernel, const T* bias, T* output) const;
   // Writes dL/dW, dL/db and, unless grad_input is null, dL/dx.
   void Backward(const T* input, const T* grad_output, int batch, const T* kernel, T* grad_kernel,

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <utility>
@@ -360,8 +361,17 @@ void BasicModel<T>::Probabilities(const T* inputs, int batch, const uint8_t* val
 }
 
 template <typename T>
+bool BasicModel<T>::TargetsInRange(const int* targets, int batch) const {
+  for (int i = 0; i < batch; ++i) {
+    if (targets[i] < 0 || targets[i] >= arch_.outputs) return false;
+  }
+  return true;
+}
+
+template <typename T>
 double BasicModel<T>::Loss(const T* inputs, const int* targets, int batch,
                            const uint8_t* valid_masks) const {
+  if (!TargetsInRange(targets, batch)) return std::numeric_limits<double>::quiet_NaN();
   Buffers& buf = InferenceBuffers();
   double total = 0;
   const int o = arch_.outputs;
@@ -486,6 +496,9 @@ void BasicModel<T>::ReduceGradients(int64_t begin, int64_t end) {
 template <typename T>
 double BasicModel<T>::ComputeGradients(const T* inputs, const int* targets, int batch,
                                        std::mt19937_64& rng, const uint8_t* valid_masks) {
+  if (batch < 1 || !TargetsInRange(targets, batch)) {
+    return std::numeric_limits<double>::quiet_NaN();
+  }
   const double loss = ShardedGradients(inputs, targets, batch, rng, valid_masks);
   ReduceGradients(0, parameter_count());
   shards_used_ = 1;
@@ -496,6 +509,9 @@ template <typename T>
 double BasicModel<T>::TrainStep(const T* inputs, const int* targets, int batch,
                                 BasicOptimizer<T>& optimizer, std::mt19937_64& rng,
                                 const uint8_t* valid_masks) {
+  if (batch < 1 || !TargetsInRange(targets, batch)) {
+    return std::numeric_limits<double>::quiet_NaN();
+  }
   const double loss = ShardedGradients(inputs, targets, batch, rng, valid_masks);
   const int64_t count = parameter_count();
   optimizer.BeginStep(count);

@@ -9,7 +9,7 @@
 //
 //   nn::Adam adam({.learning_rate = 1e-3});
 //   std::mt19937_64 rng(7);                       // dropout draws
-//   float loss = model->TrainStep(inputs, targets, /*batch=*/64, adam, rng);
+//   double loss = model->TrainStep(inputs, targets, /*batch=*/64, adam, rng);  // mean, pre-update
 //
 //   std::vector<float> x(model->input_size()), probs(model->output_size());
 //   state.Encode(x.data());
@@ -23,17 +23,22 @@
 //
 // Speed: training runs the convolutions as im2col + Eigen GEMM; inference of a few states uses
 // the layers' sparse paths instead, which skip zero padding and zero activations (see layers.h),
-// so results for one state and for a batch differ in the last bits. Every buffer is allocated
-// once per batch size and reused, so a training step or a forward pass does not allocate after
-// the first call. A
-// training step splits its minibatch into threads() contiguous shards (shard i on thread i), each
-// computing its gradient sum, then adds them in shard order: the result is bit-identical for the
-// same seed, data and thread count (a different thread count changes the rounding only).
+// so a state's logits alone and in a large batch differ in the last bits. Buffers are allocated
+// for the largest batch seen and then reused, so after warm-up neither a training step nor a
+// forward pass allocates (glibc would otherwise hand out fresh, page-faulting mappings for the
+// large ones).
+//
+// Reproducibility: a training step splits its minibatch into threads() contiguous shards (shard
+// i on thread i, the first batch % threads shards one sample larger), each computing its
+// gradient sum; they are added in shard order and dropout masks are drawn for the whole batch
+// before the split. So the weights after N steps are bit-identical for the same seed, data and
+// thread count; another thread count changes only the rounding.
 //
 // Thread-safety: const methods (Forward, Probabilities, Loss, Parameters, ...) may run
-// concurrently from any number of threads on one model; each thread uses its own thread_local
-// scratch, and they never use the model's training threads. Non-const methods (TrainStep,
-// ComputeGradients, SetParameters, set_threads, mutable_flat_parameters) need exclusive access.
+// concurrently from any number of threads on one model: each thread uses its own thread_local
+// scratch (shared by all models of that scalar type), never the model's training threads.
+// Non-const methods (TrainStep, ComputeGradients, SetParameters, set_threads,
+// mutable_flat_parameters) need exclusive access, including from the const ones.
 #pragma once
 
 #include <cstdint>
@@ -119,15 +124,17 @@ class BasicModel {
   void Probabilities(const T* inputs, int batch, const uint8_t* valid_masks, T* probs) const;
 
   // Mean negative log-likelihood of the targets (inference mode), e.g. for validation. With
-  // valid_masks (batch x outputs bytes, or null) it is the masked softmax's. Preconditions as
-  // for TrainStep.
+  // valid_masks (batch x outputs bytes, or null) it is the masked softmax's: +infinity if a
+  // target is masked out. NaN if a target is outside [0, outputs).
   double Loss(const T* inputs, const int* targets, int batch,
               const uint8_t* valid_masks = nullptr) const;
 
   // One minibatch step: forward (with dropout drawn from rng), softmax cross-entropy against
-  // targets (action ids; with valid_masks, the masked softmax), backward, then one optimizer
-  // update. Returns the mean loss before the update. Preconditions: batch >= 1, every target in
-  // [0, outputs). Draws from rng only when dropout > 0 (batch * sum(dense_units) / 2 draws).
+  // targets (action ids; with valid_masks, batch x outputs bytes, the masked softmax), backward,
+  // then one optimizer update. Returns the mean loss before the update. If batch < 1 or a target
+  // is outside [0, outputs), returns NaN and changes nothing (checked first: bad data must not
+  // write out of bounds). Draws from rng only when dropout > 0 (one 64-bit draw per two hidden
+  // units of each sample).
   double TrainStep(const T* inputs, const int* targets, int batch, BasicOptimizer<T>& optimizer,
                    std::mt19937_64& rng, const uint8_t* valid_masks = nullptr);
 
@@ -156,7 +163,8 @@ class BasicModel {
 
   int64_t parameter_count() const { return static_cast<int64_t>(params_.size()); }
   // FLOPs (multiply-adds x 2) of one sample's forward pass, counting the convolutions' products
-  // with the zero padding, since the GEMMs perform them: 6.66 M for the paper-sized net.
+  // with the zero padding, since the GEMMs perform them, and not the bias additions: 6.65 M for
+  // the paper-sized net (toolchain.md's 6.66 M includes the biases).
   double ForwardFlops() const;
   // The same for one sample's forward plus backward pass: each layer's backward costs twice its
   // forward (weight gradient and input gradient), except the first layer's, which needs no input
@@ -179,6 +187,7 @@ class BasicModel {
   const T* Kernel(int layer) const { return params_.data() + tensors_[2 * layer].offset; }
   const T* Bias(int layer) const { return params_.data() + tensors_[2 * layer + 1].offset; }
   static Buffers& InferenceBuffers();
+  bool TargetsInRange(const int* targets, int batch) const;
   void ReserveBuffers(Buffers& buf, int batch, bool training) const;
   // Forward pass of n samples into `logits` (which may be buf's own). Training uses the GEMM
   // paths and applies the dropout masks `keep` (null: none); inference uses the sparse paths for

@@ -3,7 +3,7 @@
 //
 //   nn::Adam adam({.learning_rate = 1e-3, .weight_decay = 1e-4});
 //   for (...) {
-//     float loss = model.TrainStep(inputs, targets, batch, adam, rng);
+//     double loss = model.TrainStep(inputs, targets, batch, adam, rng);
 //   }
 //   adam.set_learning_rate(5e-4);   // e.g. a schedule between epochs
 //

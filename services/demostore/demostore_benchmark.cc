@@ -72,7 +72,7 @@ struct Server {
 };
 
 int Run(int argc, char** argv) {
-  int reps = 5, batch = 1000, demos = 20000, singles = 1000, threads = 4;
+  int reps = 5, batch = 1000, demos = 20000, singles = 1000, threads = 4, chunk = 1024;
   CLI::App app{"demostore ingest and replay benchmark"};
   app.add_option("--reps", reps)->capture_default_str();
   app.add_option("--batch", batch, "Demonstrations per batch")->capture_default_str();
@@ -80,6 +80,7 @@ int Run(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--singles", singles, "Single submits per repetition")->capture_default_str();
   app.add_option("--threads", threads, "Concurrent single-submit clients")->capture_default_str();
+  app.add_option("--chunk", chunk, "Replay pairs per chunk")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   server::InitLogging("bench", "text", "warn").ok();
 
@@ -130,11 +131,13 @@ int Run(int argc, char** argv) {
       start = Clock::now();
       grpc::ClientContext ctx;
       v1::StreamReplayRequest request;
-      request.set_chunk_size(4096);
+      request.set_chunk_size(chunk);
       auto reader = s.stub->StreamReplay(&ctx, request);
       v1::StreamReplayResponse m;
       int64_t pairs = 0;
-      while (reader->Read(&m)) pairs += m.chunk().pairs_size();
+      while (reader->Read(&m)) {
+        for (const auto& group : m.chunk().demonstrations()) pairs += group.pairs_size();
+      }
       if (!reader->Finish().ok()) abort();
       replay_rate.push_back(pairs / Seconds(start));
       pairs_streamed = pairs;
@@ -147,8 +150,8 @@ int Run(int argc, char** argv) {
          Median(batched_rate), batch, demos);
   printf("single submits   %8.0f demonstrations/s  (%d clients, synchronous=FULL commit each)\n",
          Median(single_rate), threads);
-  printf("replay stream    %8.0f pairs/s           (%lld pairs per repetition)\n",
-         Median(replay_rate), static_cast<long long>(pairs_streamed));
+  printf("replay stream    %8.0f pairs/s           (%lld pairs per repetition, chunks of %d)\n",
+         Median(replay_rate), static_cast<long long>(pairs_streamed), chunk);
   return 0;
 }
 

@@ -17,8 +17,8 @@ namespace {
 using server::ToGrpc;
 
 constexpr int kMaxPageSize = 1000;
-constexpr int kDefaultChunkPairs = 256;
-constexpr int kMaxChunkPairs = 4096;
+constexpr int kDefaultChunkPairs = 1024;
+constexpr int kMaxChunkPairs = 8192;
 // Well under any sensible --max-message-bytes.
 constexpr size_t kDownloadChunkBytes = 256 << 10;
 
@@ -398,31 +398,33 @@ grpc::Status DemostoreService::StreamReplay(grpc::ServerContext* ctx,
 
   message.Clear();
   auto* chunk = message.mutable_chunk();
+  int pairs_in_chunk = 0;
   std::vector<int8_t> encoding(spec.action_count());
   for (const auto& record : records) {
-    const std::string demonstration = convert::MakeName("demonstrations", record.id);
-    const std::string structure = convert::MakeName("structures", record.structure_id);
+    auto* group = chunk->add_demonstrations();
+    group->set_demonstration(convert::MakeName("demonstrations", record.id));
+    group->set_structure(convert::MakeName("structures", record.structure_id));
+    group->set_demonstrator(record.demo.demonstrator);
     Status replayed = ReplayDemonstration(
         record.demo, [&](const State& state, int action_id, int step) {
-          auto* pair = chunk->add_pairs();
+          auto* pair = group->add_pairs();
           state.Encode(encoding.data());
           pair->set_state(reinterpret_cast<const char*>(encoding.data()), encoding.size());
           pair->set_action(action_id);
-          pair->set_demonstration(demonstration);
           pair->set_step(step);
-          pair->set_structure(structure);
-          pair->set_demonstrator(record.demo.demonstrator);
         });
     if (!replayed.ok()) {
       // Stored demonstrations were validated on the way in; this is damage, not bad input.
-      return ToGrpc(Status::DataLoss(demonstration + ": " + replayed.message()));
+      return ToGrpc(Status::DataLoss(group->demonstration() + ": " + replayed.message()));
     }
-    if (chunk->pairs_size() >= chunk_pairs) {
+    pairs_in_chunk += group->pairs_size();
+    if (pairs_in_chunk >= chunk_pairs) {
       if (!writer->Write(message)) return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
-      chunk->clear_pairs();
+      chunk->clear_demonstrations();
+      pairs_in_chunk = 0;
     }
   }
-  if (chunk->pairs_size() > 0 && !writer->Write(message)) {
+  if (chunk->demonstrations_size() > 0 && !writer->Write(message)) {
     return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
   }
   return grpc::Status::OK;

@@ -30,7 +30,8 @@ TEST(Sha256Test, IncrementalEqualsOneShotAndResetsAfterFinish) {
   Sha256 h;
   EXPECT_EQ(h.FinishHex(), Sha256Hex(""));
   const std::string million(1000000, 'a');
-  for (size_t i = 0; i < million.size(); i += 4096) h.Update(std::string_view(million).substr(i, 4096));
+  for (size_t i = 0; i < million.size(); i += 4096)
+    h.Update(std::string_view(million).substr(i, 4096));
   EXPECT_EQ(h.FinishHex(), "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
   h.Update("ab");
   h.Update("");

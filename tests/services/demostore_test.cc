@@ -430,26 +430,28 @@ TEST_F(DemostoreTest, ReplayStreamsTheHeaderThenEveryPairInOrder) {
   EXPECT_EQ(messages[0].header().pairs(), actions);
   EXPECT_EQ(messages[0].header().workspace().cols(), 5);
   int64_t pairs = 0;
-  std::string last_demo;
-  int last_step = 0;
+  std::set<std::string> seen;
   for (size_t i = 1; i < messages.size(); ++i) {
     ASSERT_TRUE(messages[i].has_chunk());
-    for (const auto& p : messages[i].chunk().pairs()) {
-      ++pairs;
-      EXPECT_EQ(p.state().size(), 90u);
-      // The first state of a demonstration is the target: only +1 and 0 entries.
-      if (p.demonstration() != last_demo) {
-        EXPECT_EQ(p.step(), 1);
-        EXPECT_EQ(p.state().find(static_cast<char>(-1)), std::string::npos);
-      } else {
-        EXPECT_EQ(p.step(), last_step + 1);
+    for (const auto& group : messages[i].chunk().demonstrations()) {
+      EXPECT_TRUE(seen.insert(group.demonstration()).second) << "split or repeated";
+      EXPECT_EQ(group.demonstrator(), "p05");
+      EXPECT_THAT(group.structure(), ::testing::StartsWith("structures/"));
+      for (int k = 0; k < group.pairs_size(); ++k) {
+        const auto& p = group.pairs(k);
+        ++pairs;
+        EXPECT_EQ(p.step(), k + 1);
+        EXPECT_EQ(p.state().size(), 90u);
+        // The first state is the target alone: no -1 entries yet.
+        if (k == 0) {
+          EXPECT_EQ(p.state().find(static_cast<char>(-1)), std::string::npos);
+        }
+        // The action targets a cell its block type still needs.
+        EXPECT_EQ(p.state()[p.action()], 1);
       }
-      // The action targets a cell still needed by its block type.
-      EXPECT_EQ(p.state()[p.action()], 1);
-      last_demo = p.demonstration();
-      last_step = p.step();
     }
   }
+  EXPECT_EQ(seen.size(), 30u);
   EXPECT_EQ(pairs, actions);
   auto again = replay();
   ASSERT_EQ(again.size(), messages.size());

@@ -63,8 +63,9 @@ TEST_F(StoreTest, EachKindOfInvalidDemonstrationIsRefusedAndNothingStored) {
   cases.push_back({"misorder", with_actions({At(1, 0, 0, kCylinder), At(0, 0, 0, kCube)}),
                    "default",
                    "step 1: CYLINDER at (level 1, row 0, col 0): nothing beneath it yet"});
-  cases.push_back({"wrong type", with_actions({At(0, 0, 0, kCylinder)}), "default",
-                   "step 1: CYLINDER at (level 0, row 0, col 0): the structure needs a CUBE there"});
+  cases.push_back(
+      {"wrong type", with_actions({At(0, 0, 0, kCylinder)}), "default",
+       "step 1: CYLINDER at (level 0, row 0, col 0): the structure needs a CUBE there"});
   cases.push_back({"out of range", with_actions({At(3, 0, 0, kCube)}), "default",
                    "step 1: CUBE at (level 3, row 0, col 0): outside the 3x3x5 workspace"});
   cases.push_back({"unknown block", with_actions({At(0, 0, 0, 7)}), "default",
@@ -81,8 +82,8 @@ TEST_F(StoreTest, EachKindOfInvalidDemonstrationIsRefusedAndNothingStored) {
   unspecified.source = DemoSource::kUnspecified;
   cases.push_back({"unspecified source", unspecified, "default",
                    "source: must be AR_TABLET, SIMULATOR or SYNTHETIC, got UNSPECIFIED"});
-  const Demonstration paper =
-      MakeDemo("xv.../...../.....", "p01", DemoSource::kSimulator, WorkspaceSpec::PaperThreeTypes());
+  const Demonstration paper = MakeDemo("xv.../...../.....", "p01", DemoSource::kSimulator,
+                                       WorkspaceSpec::PaperThreeTypes());
   cases.push_back({"wrong workspace", paper, "default",
                    "wrong workspace: the structure is in a 3x3x5 [CUBE x, CYLINDER o, PRISM v] "
                    "workspace, \"default\" is 3x3x5 [CUBE x, CYLINDER o]"});
@@ -145,7 +146,8 @@ TEST_F(StoreTest, BatchAllOrNothingStoresNothingWhenOneItemIsBad) {
 
 TEST_F(StoreTest, BatchEachItemStoresTheGoodOnesAndReportsTheBad) {
   std::vector<Store::BatchItem> items;
-  for (int i = 0; i < 5; ++i) items.push_back({MakeDemo(NthGrid(i)), "b-" + std::to_string(i), i + 1});
+  for (int i = 0; i < 5; ++i)
+    items.push_back({MakeDemo(NthGrid(i)), "b-" + std::to_string(i), i + 1});
   items[2].demo.actions.clear();
   items.push_back({MakeDemo(NthGrid(9)), "b-0", 6});  // repeats line 1's request id
   StatusOr<Store::BatchOutcome> r = store_->SubmitBatch("default", items, false);
@@ -297,18 +299,24 @@ TEST_F(ListTest, ForEachVisitsInIdOrderFromOneSnapshotAndStopsEarly) {
   seen.clear();
   DemoFilter p1;
   p1.demonstrators = {"p1"};
-  ASSERT_TRUE(store_->ForEachDemonstration(p1, [&](const DemonstrationRecord& d) {
-    seen.push_back(d.id);
-    EXPECT_EQ(d.demo.demonstrator, "p1");
-    return true;
-  }).ok());
+  ASSERT_TRUE(store_
+                  ->ForEachDemonstration(p1,
+                                         [&](const DemonstrationRecord& d) {
+                                           seen.push_back(d.id);
+                                           EXPECT_EQ(d.demo.demonstrator, "p1");
+                                           return true;
+                                         })
+                  .ok());
   EXPECT_EQ(seen, Pick({0, 2}));
 
   seen.clear();
-  ASSERT_TRUE(store_->ForEachDemonstration({}, [&](const DemonstrationRecord& d) {
-    seen.push_back(d.id);
-    return seen.size() < 2;
-  }).ok());
+  ASSERT_TRUE(store_
+                  ->ForEachDemonstration({},
+                                         [&](const DemonstrationRecord& d) {
+                                           seen.push_back(d.id);
+                                           return seen.size() < 2;
+                                         })
+                  .ok());
   EXPECT_EQ(seen, Pick({0, 1}));
 }
 

@@ -42,10 +42,9 @@ TEST_F(StoreTest, PutModelStoresItAndItsArtifact) {
 TEST_F(StoreTest, PutModelRefusesAChecksumOrSizeMismatch) {
   ModelRecord meta = Meta("abc");
   StatusOr<ModelRecord> r = store_->PutModel(meta, "abd", false);
-  EXPECT_EQ(r.status(),
-            Status::InvalidArgument("artifact checksum mismatch: the record says \"" +
-                                    Sha256Hex("abc") + "\", the artifact's SHA-256 is " +
-                                    Sha256Hex("abd")));
+  EXPECT_EQ(r.status(), Status::InvalidArgument(
+                            "artifact checksum mismatch: the record says \"" + Sha256Hex("abc") +
+                            "\", the artifact's SHA-256 is " + Sha256Hex("abd")));
   meta.artifact_size = 4;
   EXPECT_EQ(store_->PutModel(meta, "abc", false).status(),
             Status::InvalidArgument(

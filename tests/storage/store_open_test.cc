@@ -63,9 +63,8 @@ TEST_F(StoreTest, GarbageFileIsRefusedAndLeftUntouched) {
   std::ofstream(garbage_path, std::ios::binary) << garbage;
   StatusOr<std::unique_ptr<Store>> store = Store::Open(garbage_path);
   ASSERT_FALSE(store.ok());
-  EXPECT_EQ(store.status(),
-            Status::DataLoss("database " + garbage_path +
-                             " is not a SQLite database (file is not a database)"));
+  EXPECT_EQ(store.status(), Status::DataLoss("database " + garbage_path +
+                                             " is not a SQLite database (file is not a database)"));
   EXPECT_EQ(ReadFile(garbage_path), garbage);
 }
 

@@ -1,6 +1,5 @@
 // The internal SQLite wrappers: error translation, transactions, bind errors.
 #include "storage/sqlite.h"
-
 #include "tests/storage/store_fixture.h"
 
 namespace robotteam::storage::testing {
@@ -64,8 +63,7 @@ TEST_F(SqliteWrapperTest, StatementErrorsNameTheOperation) {
   ASSERT_TRUE((*insert)->Run().ok());
   (*insert)->Reset();
   (*insert)->Bind(1, int64_t{5});
-  EXPECT_EQ((*insert)->Run(),
-            Status::Internal("insert row: UNIQUE constraint failed: t.x"));
+  EXPECT_EQ((*insert)->Run(), Status::Internal("insert row: UNIQUE constraint failed: t.x"));
   (*insert)->Reset();
   (*insert)->Bind(2, int64_t{6});  // no such parameter: reported by the next step
   EXPECT_EQ((*insert)->Run(),
@@ -83,8 +81,8 @@ TEST_F(StoreTest, ConcurrentRetriesOfOneRequestStoreItOnce) {
   for (int t = 0; t < kThreads; ++t) {
     threads.emplace_back([&, t] {
       for (int i = 0; i < kRequests; ++i) {
-        StatusOr<SubmitResult> r = store_->SubmitDemonstration(
-            "default", MakeDemo(NthGrid(i)), "retry-" + std::to_string(i));
+        StatusOr<SubmitResult> r = store_->SubmitDemonstration("default", MakeDemo(NthGrid(i)),
+                                                               "retry-" + std::to_string(i));
         EXPECT_TRUE(r.ok()) << r.status().ToString();
         if (r.ok()) results[static_cast<size_t>(t)].push_back(*r);
       }

@@ -43,10 +43,9 @@ TEST_F(StatisticsTest, FiguresMatchTheHandComputedOnes) {
   ASSERT_TRUE(s.ok()) << s.status().ToString();
   EXPECT_EQ(s->demonstrations, 6);
   EXPECT_EQ(s->state_action_pairs, 3 * 3 + 2 * 2 + 4);
-  EXPECT_EQ(s->by_source, (std::map<std::string, int64_t>{
-                              {"SIMULATOR", 3}, {"AR_TABLET", 1}, {"SYNTHETIC", 2}}));
-  EXPECT_EQ(s->by_demonstrator,
-            (std::map<std::string, int64_t>{{"p1", 3}, {"p2", 2}, {"p3", 1}}));
+  EXPECT_EQ(s->by_source,
+            (std::map<std::string, int64_t>{{"SIMULATOR", 3}, {"AR_TABLET", 1}, {"SYNTHETIC", 2}}));
+  EXPECT_EQ(s->by_demonstrator, (std::map<std::string, int64_t>{{"p1", 3}, {"p2", 2}, {"p3", 1}}));
   EXPECT_EQ(s->by_block_count, (std::map<int, int64_t>{{2, 2}, {3, 3}, {4, 1}}));
 
   ASSERT_EQ(s->per_structure.size(), 3u);

@@ -41,7 +41,8 @@ TEST_F(StoreTest, InvalidStructureIsRefusedWithTheReason) {
   EXPECT_EQ(store_->CreateStructure("default", Structure(kSpec), "").status(),
             Status::InvalidArgument("structure: the structure has no blocks"));
   EXPECT_EQ(
-      store_->CreateStructure("default", MustParse(kSpec, "x..../...../.....|.o.../...../....."), "")
+      store_
+          ->CreateStructure("default", MustParse(kSpec, "x..../...../.....|.o.../...../....."), "")
           .status(),
       Status::InvalidArgument(
           "structure: CYLINDER at (level 1, row 0, col 1) has nothing beneath it"));
@@ -130,7 +131,8 @@ TEST_F(StoreTest, PagingOver120StructuresReturnsEachOnce) {
 }
 
 TEST_F(StoreTest, DeleteStructureIsRefusedWithDemonstrationsUnlessForced) {
-  StatusOr<SubmitResult> a = store_->SubmitDemonstration("default", MakeDemo("xx.../...../....."), "");
+  StatusOr<SubmitResult> a =
+      store_->SubmitDemonstration("default", MakeDemo("xx.../...../....."), "");
   ASSERT_TRUE(a.ok());
   ASSERT_TRUE(store_->SubmitDemonstration("default", MakeDemo("xx.../...../....."), "").ok());
   const int64_t id = a->record.structure_id;

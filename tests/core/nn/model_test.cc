@@ -5,6 +5,7 @@
 #include <cstring>
 #include <random>
 #include <set>
+#include <thread>
 #include <vector>
 
 #include <gmock/gmock.h>
@@ -200,7 +201,12 @@ std::vector<float> TrainFlat(uint64_t seed, int threads, const Data& d) {
 TEST(NnModelTest, SameSeedAndThreadCountGiveBitIdenticalWeights) {
   const Data d = RandomPairs(WorkspaceSpec::Default(), 37, 8);  // odd: unequal shards
   for (int threads : {1, 2}) {
-    const std::vector<float> a = TrainFlat(1, threads, d), b = TrainFlat(1, threads, d);
+    const std::vector<float> a = TrainFlat(1, threads, d);
+    // Live allocations of odd sizes move the second run's buffers to other addresses and SIMD
+    // alignments: results must not depend on where the heap puts things.
+    std::vector<std::vector<char>> shift;
+    for (size_t n : {4, 20, 36, 100, 1000, 70000}) shift.emplace_back(n);
+    const std::vector<float> b = TrainFlat(1, threads, d);
     ASSERT_EQ(a.size(), b.size());
     EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(float)), 0) << threads;
     const std::vector<float> c = TrainFlat(2, threads, d);
@@ -320,6 +326,43 @@ TEST(NnModelTest, ForwardIsConsistentAcrossBatchSizesAndCopies) {
     copy.Forward(d.inputs.data() + s * 90, 1, single.data());
     for (int i = 0; i < 90; ++i) EXPECT_NEAR(single[i], batched[s * 90 + i], 1e-4);
   }
+}
+
+TEST(NnModelTest, ConstForwardIsSafeFromManyThreads) {
+  StatusOr<Model> m = Model::Create(Architecture::ForWorkspace(WorkspaceSpec::Default()), 3);
+  ASSERT_TRUE(m.ok());
+  const Data d = RandomPairs(WorkspaceSpec::Default(), 20, 6);
+  std::vector<float> want(20 * 90);
+  for (int s = 0; s < 20; ++s) m->Forward(d.inputs.data() + s * 90, 1, want.data() + s * 90);
+  std::vector<std::vector<float>> got(4, std::vector<float>(20 * 90));
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t) {
+    threads.emplace_back([&, t] {
+      for (int rep = 0; rep < 10; ++rep) {
+        for (int s = 0; s < 20; ++s) {
+          m->Forward(d.inputs.data() + s * 90, 1, got[t].data() + s * 90);
+        }
+      }
+    });
+  }
+  for (std::thread& th : threads) th.join();
+  for (int t = 0; t < 4; ++t) EXPECT_EQ(got[t], want) << t;
+}
+
+TEST(NnModelTest, OutOfRangeTargetsAreRefusedWithoutTouchingTheModel) {
+  StatusOr<Model> m = Model::Create(Architecture::ForWorkspace(WorkspaceSpec::Default()), 3);
+  ASSERT_TRUE(m.ok());
+  const Data d = RandomPairs(WorkspaceSpec::Default(), 4, 6);
+  std::vector<int> bad = d.targets;
+  bad[2] = 90;
+  const std::vector<float> before(m->flat_parameters().begin(), m->flat_parameters().end());
+  Adam adam;
+  std::mt19937_64 rng(1);
+  EXPECT_TRUE(std::isnan(m->TrainStep(d.inputs.data(), bad.data(), 4, adam, rng)));
+  bad[2] = -1;
+  EXPECT_TRUE(std::isnan(m->Loss(d.inputs.data(), bad.data(), 4)));
+  EXPECT_TRUE(std::equal(before.begin(), before.end(), m->flat_parameters().begin()));
+  EXPECT_EQ(adam.step(), 0);
 }
 
 }  // namespace
