@@ -24,6 +24,9 @@
 #include "robotteam/v1/demostore.grpc.pb.h"
 #include "services/common/client.h"
 #include "services/common/convert.h"
+#include "services/common/metrics.h"
+#include "services/common/model_artifact.h"
+#include "core/training/evaluation.h"
 #include "services/common/server.h"
 
 namespace robotteam::rtctl {
@@ -394,6 +397,68 @@ std::optional<Failure> Synth(const std::string& out_path, int structures, int de
   return std::nullopt;
 }
 
+// ---- eval
+
+// Downloads a model version from the store and evaluates it here on a JSONL file (the
+// demonstrations need not be in the store).
+std::optional<Failure> Eval(const Client& client, const std::string& version,
+                            const std::string& path, bool reference) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store, 120);
+  v1::DownloadModelRequest request;
+  request.set_name(version.rfind("models/", 0) == 0 ? version : "models/" + version);
+  auto reader = client.Store()->DownloadModel(&ctx, request);
+  v1::DownloadModelResponse chunk;
+  std::string bytes;
+  while (reader->Read(&chunk)) bytes += chunk.chunk();
+  grpc::Status s = reader->Finish();
+  if (!s.ok()) return Fail(s, request.name());
+  StatusOr<artifact::LoadedModel> loaded = artifact::ParseModelArtifact(bytes);
+  if (!loaded.ok()) return Fail(loaded.status(), request.name());
+
+  std::ifstream in(path);
+  if (!in) return Failure{kInvalid, "cannot read " + path};
+  JsonlReader jsonl(in, loaded->spec);
+  std::vector<Demonstration> demos;
+  Demonstration demo;
+  while (true) {
+    StatusOr<bool> next = jsonl.Next(&demo);
+    if (!next.ok()) return Fail(next.status(), path);
+    if (!*next) break;
+    demos.push_back(demo);
+  }
+  training::NetworkPolicy policy(loaded->model);
+  StatusOr<training::EvaluationResult> result = training::Evaluate(policy, demos);
+  if (!result.ok()) return Fail(result.status(), path);
+  v1::EvaluationMetrics metrics;
+  artifact::MetricsToProto(*result, &metrics);
+  if (reference) {
+    auto row_major = training::Evaluate(training::RowMajorPolicy(), demos);
+    auto uniform = training::Evaluate(training::UniformValidPolicy(), demos);
+    (*metrics.mutable_reference())["row_major_top1"] = row_major->top_k[0];
+    (*metrics.mutable_reference())["uniform_valid_top1"] = uniform->top_k[0];
+  }
+  if (client.globals().json) {
+    metrics.clear_per_structure();
+    printf("%s\n", ToJson(metrics).c_str());
+    return std::nullopt;
+  }
+  printf("%s on %s: %lld states of %d structures\n", request.name().c_str(), path.c_str(),
+         static_cast<long long>(metrics.states()), metrics.structures());
+  printf("top-1..5 state accuracy   ");
+  for (double a : metrics.top_k_accuracy()) printf(" %5.1f%%", 100 * a);
+  printf("\nstructures all right       %d of %d\n", metrics.structures_all_correct(),
+         metrics.structures());
+  printf("structures over 75%%        %d of %d\n", metrics.structures_over_75(), metrics.structures());
+  printf("roll-outs complete         %d masked, %d unmasked\n", metrics.rollout_complete_masked(),
+         metrics.rollout_complete_unmasked());
+  printf("mean NLL                   %.4f\n", metrics.nll());
+  for (const auto& [name, value] : metrics.reference()) {
+    printf("%-26s %5.1f%%\n", name.c_str(), 100 * value);
+  }
+  return std::nullopt;
+}
+
 void AddFilterFlags(CLI::App* cmd, v1::DemonstrationFilter* filter, std::vector<std::string>* demonstrators,
                     std::vector<std::string>* structures) {
   cmd->add_option("--demonstrator", *demonstrators, "Only these demonstrators");
@@ -515,6 +580,16 @@ int Run(int argc, char** argv) {
     action = [&] {
       failure = Synth(synth_out, synth_structures, synth_people, synth_per, synth_seed, synth_fill);
     };
+  });
+
+  std::string eval_model, eval_file;
+  bool eval_reference = false;
+  auto* eval = app.add_subcommand("eval", "Evaluate a model version on a JSONL file, as the paper reports it");
+  eval->add_option("--model", eval_model, "Version (7, models/7 or production)")->required();
+  eval->add_option("file", eval_file, "JSONL demonstrations")->required()->check(CLI::ExistingFile);
+  eval->add_flag("--reference", eval_reference, "Also the trivial rules' top-1 (row-major, uniform)");
+  eval->callback([&] {
+    action = [&] { failure = Eval(client, eval_model, eval_file, eval_reference); };
   });
 
   try {

@@ -81,9 +81,10 @@ class Conv3d {
   // The same result as Forward (up to rounding) computed directly, per output position, from the
   // non-zero inputs only: it skips the zero padding (half the products on a 3x3x5 volume) and the
   // zeros a ReLU or an empty cell leaves (about half of the rest), and reads the kernel from L2.
-  // For one state it takes about two thirds of im2col + GEMM's time (measured; it is bound by
-  // reading the kernel rows); from a few dozen samples on the GEMM wins. `index_scratch` holds
-  // IndexScratchSize() ints.
+  // Measured on the paper's second convolution with half its inputs zero: 1.7 times as fast as
+  // im2col + GEMM at any batch size (it is bound by reading kernel rows from L2). Its speed
+  // depends on the data, though: with no zeros at all it would be slower than the GEMM.
+  // `index_scratch` holds IndexScratchSize() ints.
   void ForwardSparse(const T* input, int batch, const T* kernel, const T* bias, T* output,
                      int* index_scratch) const;
   int64_t IndexScratchSize() const;

@@ -24,10 +24,10 @@ constexpr int64_t kMaxParameters = int64_t{1} << 28;
 // Inference runs in chunks of this many samples: big enough for efficient GEMMs, small enough
 // that a thread's scratch stays a few MB whatever batch a caller passes.
 constexpr int kInferenceChunk = 64;
-// Up to these batch sizes inference uses the layers' sparse paths (measured crossovers on the
-// paper-sized net with half its activations zero; beyond them the GEMMs are faster). Training
-// always uses the GEMMs, whose speed does not depend on the data.
-constexpr int kSparseConvMaxBatch = 8;
+// Inference uses the convolutions' sparse path at every batch size (1.7 times the GEMM's speed
+// on the paper-sized net with half its activations zero) and the dense layers' up to this batch
+// size (the measured crossover). Training always uses the GEMMs, whose speed does not depend on
+// the data.
 constexpr int kSparseDenseMaxBatch = 4;
 
 Status CheckRange(const std::string& field, double value, double lo, double hi) {
@@ -279,7 +279,7 @@ void BasicModel<T>::ReserveBuffers(Buffers& buf, int batch, bool training) const
 template <typename T>
 void BasicModel<T>::ForwardPass(const T* inputs, int n, Buffers& buf, bool training,
                                 const uint8_t* const* keep, T* logits) const {
-  const bool sparse_conv = !training && n <= kSparseConvMaxBatch;
+  const bool sparse_conv = !training;
   const bool sparse_dense = !training && n <= kSparseDenseMaxBatch;
   // [channels][positions] -> [positions][channels], per sample.
   const int ci = arch_.input_channels;

@@ -26,3 +26,16 @@ add_test(NAME RtctlStore.ImportExportRoundTripAndBadLine
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/rtctl_store_test.sh
     $<TARGET_FILE:demostore> $<TARGET_FILE:rtctl>)
 set_tests_properties(RtctlStore.ImportExportRoundTripAndBadLine PROPERTIES TIMEOUT 300)
+
+add_executable(model_artifact_tests model_artifact_test.cc)
+target_link_libraries(model_artifact_tests PRIVATE rt_model_artifact GTest::gmock GTest::gtest_main)
+robotteam_warnings(model_artifact_tests)
+gtest_discover_tests(model_artifact_tests DISCOVERY_TIMEOUT 30)
+
+add_executable(rtctl_eval_tests rtctl_eval_test.cc)
+target_link_libraries(rtctl_eval_tests PRIVATE rt_demostore rt_model_artifact rt_training rt_test_util
+  nlohmann_json::nlohmann_json GTest::gmock GTest::gtest_main)
+target_compile_definitions(rtctl_eval_tests PRIVATE RTCTL_BINARY="$<TARGET_FILE:rtctl>")
+add_dependencies(rtctl_eval_tests rtctl)
+robotteam_warnings(rtctl_eval_tests)
+gtest_discover_tests(rtctl_eval_tests DISCOVERY_TIMEOUT 30)

@@ -1,0 +1,63 @@
+// The paper's evaluation, plus what it lacks, for any policy on any set of demonstrations.
+//
+//   EvaluationResult r = Evaluate(NetworkPolicy(model), test_demonstrations);
+//   printf("top-1 %.3f, %d of %d structures fully right\n", r.top_k[0], r.structures_all_correct,
+//          r.structures);
+//
+// Definitions (docs/evaluation.md):
+// - Teacher forcing: each demonstration is replayed; at every state the policy's masked
+//   distribution (only valid actions, as the predictor serves) ranks the actions, and the
+//   demonstrated action counts for top-k if it is among the k most probable (ties broken by
+//   action id). top_k[k-1] is over all states of all demonstrations.
+// - Per structure (demonstrations grouped by their structure): the fraction of its states whose
+//   demonstrated action was the top-1; all-correct when that is 1, over-75 when above 0.75.
+// - Roll-outs, once per distinct structure: greedy from the empty state; masked takes the most
+//   probable valid action each step (it always completes a valid structure); unmasked takes the
+//   most probable action of the raw distribution and stops at the first invalid one.
+// - nll: the mean over states of -log P(demonstrated action) under the masked distribution.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/demonstration.h"
+#include "core/status.h"
+#include "core/training/policy.h"
+
+namespace robotteam::training {
+
+struct StructureResult {
+  std::string grid;
+  int64_t demonstrations = 0;
+  int64_t states = 0;
+  int64_t states_correct = 0;  // top-1
+  bool rollout_complete_masked = false;
+  bool rollout_complete_unmasked = false;
+};
+
+struct EvaluationResult {
+  int64_t states = 0;
+  std::array<double, 5> top_k{};  // fractions, top-1 .. top-5
+  int structures = 0;
+  int structures_all_correct = 0;
+  int structures_over_75 = 0;
+  int rollout_complete_masked = 0;
+  int rollout_complete_unmasked = 0;
+  double nll = 0;
+  std::vector<StructureResult> per_structure;  // in order of first appearance
+};
+
+// Evaluates `policy` on `demonstrations` (each must be valid: INVALID_ARGUMENT naming the
+// demonstration's index and step otherwise). An empty set gives an all-zero result.
+StatusOr<EvaluationResult> Evaluate(const NextActionPolicy& policy,
+                                    const std::vector<Demonstration>& demonstrations);
+
+// A greedy roll-out from the empty state. Returns the action ids taken; *complete tells whether
+// they built the structure. Masked, it always completes a valid structure (if the policy gives
+// no valid action any mass, the first valid action is taken).
+std::vector<int> GreedyRollout(const NextActionPolicy& policy, const Structure& structure,
+                               bool masked, bool* complete);
+
+}  // namespace robotteam::training

@@ -1,0 +1,48 @@
+#include "core/training/policy.h"
+
+#include <algorithm>
+
+namespace robotteam::training {
+
+void NetworkPolicy::Distribution(const State& state, std::span<const int>, bool masked,
+                                 float* probs) const {
+  thread_local std::vector<float> input;
+  thread_local std::vector<uint8_t> mask;
+  input.resize(model_.input_size());
+  state.Encode(input.data());
+  if (!masked) {
+    model_.Probabilities(input.data(), nullptr, probs);
+    return;
+  }
+  mask.resize(state.spec().action_count());
+  state.FillValidActionMask(mask.data());
+  model_.Probabilities(input.data(), mask.data(), probs);
+}
+
+void RowMajorPolicy::Distribution(const State& state, std::span<const int>, bool,
+                                  float* probs) const {
+  const WorkspaceSpec& spec = state.spec();
+  std::fill(probs, probs + spec.action_count(), 0.0f);
+  // Action ids are type-major, so walk cells in order and types within a cell.
+  for (int cell = 0; cell < spec.cell_count(); ++cell) {
+    for (int block = 0; block < spec.type_count(); ++block) {
+      const int id = block * spec.cell_count() + cell;
+      if (state.CanApply(id)) {
+        probs[id] = 1.0f;
+        return;
+      }
+    }
+  }
+}
+
+void UniformValidPolicy::Distribution(const State& state, std::span<const int>, bool,
+                                      float* probs) const {
+  const int n = state.spec().action_count();
+  int valid = 0;
+  for (int id = 0; id < n; ++id) valid += state.CanApply(id) ? 1 : 0;
+  for (int id = 0; id < n; ++id) {
+    probs[id] = valid > 0 && state.CanApply(id) ? 1.0f / static_cast<float>(valid) : 0.0f;
+  }
+}
+
+}  // namespace robotteam::training

@@ -1,0 +1,247 @@
+#include "core/training/training.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <set>
+
+#include "core/generate.h"
+#include "core/nn/optimizer.h"
+#include "core/state.h"
+
+namespace robotteam::training {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+Status CheckOptions(const TrainingOptions& o) {
+  auto positive = [](const char* name, double v) {
+    return v > 0 ? Status::Ok()
+                 : Status::InvalidArgument(std::string(name) + ": " + std::to_string(v) +
+                                           " is not positive");
+  };
+  RT_RETURN_IF_ERROR(positive("epochs", o.epochs));
+  RT_RETURN_IF_ERROR(positive("batch_size", o.batch_size));
+  RT_RETURN_IF_ERROR(positive("learning_rate", o.learning_rate));
+  RT_RETURN_IF_ERROR(positive("threads", o.threads));
+  RT_RETURN_IF_ERROR(positive("self_training_top_k", o.self_training_top_k));
+  if (o.validation_fraction < 0 || o.validation_fraction >= 1) {
+    return Status::InvalidArgument("validation_fraction: " + std::to_string(o.validation_fraction) +
+                                   " is not in [0, 1)");
+  }
+  if (o.self_training_rounds < 0 || o.early_stopping_patience < 0 || o.weight_decay < 0) {
+    return Status::InvalidArgument(
+        "self_training_rounds, early_stopping_patience, weight_decay: must not be negative");
+  }
+  return Status::Ok();
+}
+
+void Shuffle(std::vector<size_t>& v, std::mt19937_64& rng) {
+  for (size_t i = v.size(); i > 1; --i) {
+    std::swap(v[i - 1], v[static_cast<size_t>(UniformInt(rng, static_cast<int>(i)))]);
+  }
+}
+
+// Loss and top-1 of the network on examples[indices] (inference, no dropout).
+std::pair<double, double> Score(const nn::Model& model, const std::vector<TrainingExample>& data,
+                                const std::vector<size_t>& indices) {
+  if (indices.empty()) return {0, 0};
+  constexpr int kChunk = 256;
+  const int in = model.input_size(), out = model.output_size();
+  std::vector<float> inputs(static_cast<size_t>(kChunk) * in), logits(static_cast<size_t>(kChunk) * out);
+  std::vector<int> targets(kChunk);
+  double loss_sum = 0;
+  int64_t correct = 0;
+  for (size_t start = 0; start < indices.size(); start += kChunk) {
+    const int n = static_cast<int>(std::min<size_t>(kChunk, indices.size() - start));
+    for (int i = 0; i < n; ++i) {
+      const TrainingExample& e = data[indices[start + i]];
+      std::copy(e.state.begin(), e.state.end(), inputs.begin() + static_cast<size_t>(i) * in);
+      targets[i] = e.action;
+    }
+    loss_sum += model.Loss(inputs.data(), targets.data(), n) * n;
+    model.Forward(inputs.data(), n, logits.data());
+    for (int i = 0; i < n; ++i) {
+      const float* row = logits.data() + static_cast<size_t>(i) * out;
+      correct += (std::max_element(row, row + out) - row) == targets[i] ? 1 : 0;
+    }
+  }
+  const double n = static_cast<double>(indices.size());
+  return {loss_sum / n, static_cast<double>(correct) / n};
+}
+
+// Step 2 of Algorithm 2 for one structure: sample among the top-k raw actions; stop at the
+// first invalid one; return the valid pairs.
+std::vector<TrainingExample> SelfTrainingRollout(const nn::Model& model, const Structure& target,
+                                                 int top_k, int64_t group,
+                                                 std::mt19937_64& rng) {
+  std::vector<TrainingExample> pairs;
+  State state(target);
+  const int n = target.spec().action_count();
+  std::vector<float> input(model.input_size()), probs(n);
+  std::vector<int> order(n);
+  while (!state.IsComplete()) {
+    state.Encode(input.data());
+    model.Probabilities(input.data(), nullptr, probs.data());
+    for (int i = 0; i < n; ++i) order[i] = i;
+    const int k = std::min(top_k, n);
+    std::partial_sort(order.begin(), order.begin() + k, order.end(),
+                      [&](int a, int b) { return probs[a] > probs[b] || (probs[a] == probs[b] && a < b); });
+    double mass = 0;
+    for (int i = 0; i < k; ++i) mass += probs[order[i]];
+    double u = UniformDouble(rng) * mass;
+    int action = order[k - 1];
+    for (int i = 0; i < k; ++i) {
+      u -= probs[order[i]];
+      if (u <= 0) {
+        action = order[i];
+        break;
+      }
+    }
+    if (!state.CanApply(action)) break;
+    pairs.push_back({state.Encoding(), action, group});
+    state.ApplyUnchecked(action);
+  }
+  return pairs;
+}
+
+}  // namespace
+
+StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
+                                const std::vector<TrainingExample>& examples,
+                                const std::vector<Structure>& unlabelled,
+                                const TrainingOptions& options, const ProgressCallback& progress) {
+  RT_RETURN_IF_ERROR(CheckOptions(options));
+  if (examples.empty()) return Status::InvalidArgument("no training examples");
+  for (size_t i = 0; i < examples.size(); ++i) {
+    if (static_cast<int>(examples[i].state.size()) != spec.action_count() ||
+        examples[i].action < 0 || examples[i].action >= spec.action_count()) {
+      return Status::InvalidArgument("example " + std::to_string(i) +
+                                     ": state or action does not fit the " + spec.ToString() +
+                                     " workspace");
+    }
+  }
+  for (size_t i = 0; i < unlabelled.size(); ++i) {
+    if (!(unlabelled[i].spec() == spec)) {
+      return Status::InvalidArgument("unlabelled structure " + std::to_string(i) +
+                                     ": another workspace");
+    }
+    Status valid = unlabelled[i].Validate();
+    if (!valid.ok()) return valid.WithContext("unlabelled structure " + std::to_string(i));
+  }
+
+  nn::Architecture arch = nn::Architecture::ForWorkspace(spec);
+  arch.conv_channels = options.conv_channels;
+  arch.dense_units = options.dense_units;
+  arch.dropout = options.dropout;
+  StatusOr<nn::Model> created = nn::Model::Create(arch, options.seed);
+  if (!created.ok()) return created.status();
+  TrainingOutcome outcome{.model = std::move(*created)};
+  nn::Model& model = outcome.model;
+  model.set_threads(options.threads);
+  std::unique_ptr<nn::Optimizer> optimizer;
+  if (options.optimizer == OptimizerKind::kAdam) {
+    optimizer = std::make_unique<nn::Adam>(nn::AdamOptions{
+        .learning_rate = options.learning_rate, .weight_decay = options.weight_decay});
+  } else {
+    optimizer = std::make_unique<nn::Sgd>(nn::SgdOptions{.learning_rate = options.learning_rate,
+                                                         .momentum = options.momentum,
+                                                         .weight_decay = options.weight_decay});
+  }
+  std::mt19937_64 rng(options.seed ^ 0x9e3779b97f4a7c15ULL);
+
+  // Hold out whole structures.
+  std::vector<TrainingExample> data = examples;
+  std::set<int64_t> group_set;
+  for (const auto& e : data) group_set.insert(e.group);
+  std::vector<int64_t> groups(group_set.begin(), group_set.end());
+  std::vector<size_t> group_order(groups.size());
+  for (size_t i = 0; i < groups.size(); ++i) group_order[i] = i;
+  Shuffle(group_order, rng);
+  size_t held_out = static_cast<size_t>(std::llround(options.validation_fraction * groups.size()));
+  if (options.validation_fraction > 0 && held_out == 0 && groups.size() >= 2) held_out = 1;
+  std::set<int64_t> validation;
+  for (size_t i = 0; i < held_out; ++i) validation.insert(groups[group_order[i]]);
+  outcome.validation_groups.assign(validation.begin(), validation.end());
+  std::vector<size_t> train_idx, val_idx;
+  for (size_t i = 0; i < data.size(); ++i) {
+    (validation.count(data[i].group) ? val_idx : train_idx).push_back(i);
+  }
+  if (train_idx.empty()) return Status::InvalidArgument("every example was held out for validation");
+
+  const int in = model.input_size();
+  const int batch = options.batch_size;
+  std::vector<float> inputs(static_cast<size_t>(batch) * in);
+  std::vector<int> targets(batch);
+  const int total_epochs = options.epochs * (options.self_training_rounds + 1);
+  int epochs_done = 0;
+  const auto start = Clock::now();
+  int64_t samples_done = 0;
+
+  for (int round = 0; round <= options.self_training_rounds; ++round) {
+    if (round > 0) {
+      for (size_t s = 0; s < unlabelled.size(); ++s) {
+        // Negative groups: self-training pairs never go to validation.
+        auto pairs = SelfTrainingRollout(model, unlabelled[s], options.self_training_top_k,
+                                         -static_cast<int64_t>(s) - 1, rng);
+        outcome.self_training_pairs += static_cast<int64_t>(pairs.size());
+        for (auto& p : pairs) {
+          train_idx.push_back(data.size());
+          data.push_back(std::move(p));
+        }
+      }
+    }
+    double best = -1;
+    std::vector<float> best_params(model.flat_parameters().begin(), model.flat_parameters().end());
+    int since_best = 0;
+    for (int epoch = 1; epoch <= options.epochs; ++epoch) {
+      Shuffle(train_idx, rng);
+      double loss_sum = 0;
+      for (size_t begin = 0; begin < train_idx.size(); begin += batch) {
+        const int n = static_cast<int>(std::min<size_t>(batch, train_idx.size() - begin));
+        for (int i = 0; i < n; ++i) {
+          const TrainingExample& e = data[train_idx[begin + i]];
+          std::copy(e.state.begin(), e.state.end(), inputs.begin() + static_cast<size_t>(i) * in);
+          targets[i] = e.action;
+        }
+        loss_sum += model.TrainStep(inputs.data(), targets.data(), n, *optimizer, rng) * n;
+      }
+      samples_done += static_cast<int64_t>(train_idx.size());
+      ++epochs_done;
+      EpochReport report;
+      report.round = round;
+      report.epoch = epoch;
+      report.epochs = options.epochs;
+      report.examples = static_cast<int64_t>(train_idx.size());
+      report.train_loss = loss_sum / static_cast<double>(train_idx.size());
+      // Training accuracy on (at most) 2,000 of the training examples, in inference mode.
+      std::vector<size_t> sample(train_idx.begin(),
+                                 train_idx.begin() + std::min<size_t>(2000, train_idx.size()));
+      report.train_top1 = Score(model, data, sample).second;
+      std::tie(report.validation_loss, report.validation_top1) = Score(model, data, val_idx);
+      const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+      report.samples_per_second = elapsed > 0 ? static_cast<double>(samples_done) / elapsed : 0;
+      report.eta_seconds = elapsed / epochs_done * (total_epochs - epochs_done);
+      outcome.history.push_back(report);
+      if (progress && !progress(report)) return Status::Cancelled("training cancelled");
+
+      const double score = val_idx.empty() ? static_cast<double>(epoch) : report.validation_top1;
+      if (score > best) {
+        best = score;
+        since_best = 0;
+        std::copy(model.flat_parameters().begin(), model.flat_parameters().end(),
+                  best_params.begin());
+      } else if (options.early_stopping_patience > 0 &&
+                 ++since_best >= options.early_stopping_patience) {
+        epochs_done += options.epochs - epoch;  // skipped, for the ETA
+        break;
+      }
+    }
+    std::copy(best_params.begin(), best_params.end(), model.mutable_flat_parameters().begin());
+    outcome.best_validation_top1 = val_idx.empty() ? 0 : best;
+  }
+  return outcome;
+}
+
+}  // namespace robotteam::training

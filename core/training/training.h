@@ -1,0 +1,94 @@
+// Algorithm 2: minibatch training of the network on the replay set, then self-training on
+// structures nobody demonstrated.
+//
+//   TrainingOptions options;                       // the paper's network, 30 epochs, batch 64
+//   options.self_training_rounds = 2;
+//   StatusOr<TrainingOutcome> out = Train(spec, examples, unlabelled, options,
+//       [](const EpochReport& r) { Log(r); return !cancelled; });
+//   if (!out.ok()) return out.status();            // CANCELLED when the callback said stop
+//   Use(out->model);                               // the best epoch by validation top-1
+//
+// Step 1: epochs over the replay set in minibatches shuffled by the seed; a validation set of
+// whole structures (never states of training structures) is held out; the weights of the epoch
+// with the best validation top-1 are kept, and training stops early after `patience` epochs
+// without improvement. Step 2, for k' rounds: for each unlabelled structure, roll the network out
+// from the empty state, sampling each step among its `self_training_top_k` most probable actions
+// of the raw distribution (proportionally to their probabilities); stop at the first invalid
+// action; add the valid (state, action) pairs to the training set; then train again.
+//
+// Deterministic: the same examples, options and seed give the same model (for the same thread
+// count). Runs on the calling thread plus options.threads - 1 training threads.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "core/nn/model.h"
+#include "core/status.h"
+#include "core/structure.h"
+#include "core/workspace.h"
+
+namespace robotteam::training {
+
+// One (state, action) pair of Algorithm 1 with the structure it came from (any id that is equal
+// for pairs of the same structure; validation holds out whole groups).
+struct TrainingExample {
+  std::vector<int8_t> state;  // State::Encoding(), [types][levels][rows][cols]
+  int action = 0;
+  int64_t group = 0;
+};
+
+enum class OptimizerKind { kAdam, kSgdMomentum };
+
+struct TrainingOptions {
+  std::vector<int> conv_channels{32, 64};
+  std::vector<int> dense_units{256};
+  float dropout = 0;
+  int epochs = 30;
+  int batch_size = 64;
+  double learning_rate = 1e-3;
+  OptimizerKind optimizer = OptimizerKind::kAdam;
+  double momentum = 0.9;      // SGD only
+  double weight_decay = 0;    // decoupled (AdamW) for Adam, L2 for SGD
+  double validation_fraction = 0.1;  // of the groups; 0: no validation (the last epoch is kept)
+  int early_stopping_patience = 0;   // 0: run every epoch
+  int self_training_rounds = 0;      // k'
+  int self_training_top_k = 3;
+  uint64_t seed = 1;
+  int threads = 1;
+};
+
+struct EpochReport {
+  int round = 0;  // 0: step 1; 1..k': self-training rounds
+  int epoch = 0;  // from 1
+  int epochs = 0;
+  int64_t examples = 0;
+  double train_loss = 0;
+  double train_top1 = 0;  // on the minibatches as trained (dropout on)
+  double validation_loss = 0;
+  double validation_top1 = 0;
+  double samples_per_second = 0;
+  double eta_seconds = 0;  // for the whole run, from the pace so far
+};
+
+struct TrainingOutcome {
+  nn::Model model;
+  std::vector<EpochReport> history;
+  double best_validation_top1 = 0;
+  int64_t self_training_pairs = 0;  // pairs added by step 2, over all rounds
+  std::vector<int64_t> validation_groups;
+};
+
+// Returns false to cancel.
+using ProgressCallback = std::function<bool(const EpochReport&)>;
+
+// INVALID_ARGUMENT for an empty example set, an example whose state size or action does not fit
+// `spec`, or bad options (named: "batch_size: 0 is not positive"); CANCELLED when `progress`
+// returned false (nothing is returned then).
+StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
+                                const std::vector<TrainingExample>& examples,
+                                const std::vector<Structure>& unlabelled,
+                                const TrainingOptions& options, const ProgressCallback& progress);
+
+}  // namespace robotteam::training

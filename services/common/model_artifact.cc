@@ -1,0 +1,95 @@
+#include "services/common/model_artifact.h"
+
+#include "core/sha256.h"
+#include "services/common/convert.h"
+
+namespace robotteam::artifact {
+
+void ArchitectureToProto(const nn::Architecture& arch, v1::ModelArchitecture* proto) {
+  proto->clear_conv_channels();
+  for (int c : arch.conv_channels) proto->add_conv_channels(c);
+  proto->clear_dense_units();
+  for (int d : arch.dense_units) proto->add_dense_units(d);
+  proto->set_dropout(arch.dropout);
+  proto->set_input_encoding(v1::STATE_ONLY);
+}
+
+nn::Architecture ArchitectureFromProto(const v1::ModelArchitecture& proto,
+                                       const WorkspaceSpec& spec) {
+  nn::Architecture arch = nn::Architecture::ForWorkspace(spec);
+  arch.conv_channels.assign(proto.conv_channels().begin(), proto.conv_channels().end());
+  arch.dense_units.assign(proto.dense_units().begin(), proto.dense_units().end());
+  arch.dropout = proto.dropout();
+  return arch;
+}
+
+StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const WorkspaceSpec& spec,
+                                             v1::ModelPayload metadata) {
+  const nn::Architecture& arch = model.architecture();
+  if (arch.input_channels != spec.type_count() || arch.outputs != spec.action_count() ||
+      arch.levels != spec.levels() || arch.rows != spec.rows() || arch.cols != spec.cols()) {
+    return Status::InvalidArgument("the model (" + arch.ToString() + ") does not fit the " +
+                                   spec.ToString() + " workspace");
+  }
+  ArchitectureToProto(arch, metadata.mutable_architecture());
+  convert::SpecToProto(spec, metadata.mutable_workspace());
+  metadata.clear_tensors();
+  for (const nn::NamedTensor& t : model.Parameters()) {
+    v1::Tensor* out = metadata.add_tensors();
+    out->set_name(t.name);
+    for (int64_t d : t.shape) out->add_shape(static_cast<int32_t>(d));
+    out->mutable_values()->Add(t.values.begin(), t.values.end());
+  }
+  v1::ModelArtifact artifact;
+  artifact.set_format_version(kFormatVersion);
+  if (!metadata.SerializeToString(artifact.mutable_payload())) {
+    return Status::Internal("artifact: cannot serialise the payload");
+  }
+  artifact.set_payload_sha256(Sha256Hex(artifact.payload()));
+  std::string bytes;
+  if (!artifact.SerializeToString(&bytes)) return Status::Internal("artifact: cannot serialise");
+  return bytes;
+}
+
+StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes) {
+  v1::ModelArtifact artifact;
+  if (bytes.empty() || !artifact.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
+    return Status::DataLoss("artifact: not a model artifact (unparsable)");
+  }
+  if (artifact.format_version() == 0) {
+    return Status::DataLoss("artifact: not a model artifact (no format version)");
+  }
+  if (artifact.format_version() > kFormatVersion) {
+    return Status::FailedPrecondition("artifact: format version " +
+                                      std::to_string(artifact.format_version()) +
+                                      " is newer than this build reads (" +
+                                      std::to_string(kFormatVersion) + ")");
+  }
+  if (Sha256Hex(artifact.payload()) != artifact.payload_sha256()) {
+    return Status::DataLoss("artifact: payload checksum mismatch (the file is damaged)");
+  }
+  v1::ModelPayload payload;
+  if (!payload.ParseFromString(artifact.payload())) {
+    return Status::DataLoss("artifact: payload unparsable");
+  }
+  StatusOr<WorkspaceSpec> spec = convert::SpecFromProto(payload.workspace());
+  if (!spec.ok()) return spec.status().WithContext("artifact: workspace");
+  nn::Architecture arch = ArchitectureFromProto(payload.architecture(), *spec);
+  if (Status valid = arch.Validate(); !valid.ok()) {
+    return valid.WithContext("artifact: architecture");
+  }
+  StatusOr<nn::Model> model = nn::Model::Create(arch, 0);
+  if (!model.ok()) return model.status().WithContext("artifact: architecture");
+  std::vector<nn::NamedTensor> tensors;
+  tensors.reserve(payload.tensors_size());
+  for (const v1::Tensor& t : payload.tensors()) {
+    tensors.push_back({t.name(), std::vector<int64_t>(t.shape().begin(), t.shape().end()),
+                       std::vector<float>(t.values().begin(), t.values().end())});
+  }
+  if (Status set = model->SetParameters(tensors); !set.ok()) return set.WithContext("artifact");
+  payload.clear_tensors();
+  return LoadedModel{.model = std::move(*model), .spec = *spec, .metadata = std::move(payload),
+                     .sha256 = Sha256Hex(bytes)};
+}
+
+}  // namespace robotteam::artifact

@@ -1,0 +1,54 @@
+// The model artifact: the file format that carries a trained network between the trainer, the
+// store's registry and the predictor (robotteam.v1.ModelArtifact in proto/robotteam/v1/model.proto).
+//
+//   v1::ModelPayload metadata;                       // config, job, metrics (tensors left empty)
+//   StatusOr<std::string> bytes = SerializeModelArtifact(model, spec, metadata);
+//   ...
+//   StatusOr<LoadedModel> loaded = ParseModelArtifact(*bytes);
+//   if (!loaded.ok()) return loaded.status();        // never a crash on bad bytes
+//   loaded->model.Probabilities(...);
+//
+// The payload is kept as bytes inside the artifact and its SHA-256 is checked before it is
+// parsed, so a damaged file is refused as such rather than misread.
+#pragma once
+
+#include <string>
+#include <string_view>
+
+#include "core/nn/model.h"
+#include "core/status.h"
+#include "core/workspace.h"
+#include "robotteam/v1/model.pb.h"
+
+namespace robotteam::artifact {
+
+// The format version this build writes and reads.
+inline constexpr uint32_t kFormatVersion = 1;
+
+struct LoadedModel {
+  nn::Model model;
+  WorkspaceSpec spec;
+  v1::ModelPayload metadata;  // everything but the tensors
+  std::string sha256;         // of the whole artifact, as the registry records it
+};
+
+// The network, its workspace and the metadata as artifact bytes. `metadata`'s architecture,
+// workspace and tensors are filled from `model` and `spec` (whatever it holds there is replaced).
+// INVALID_ARGUMENT when the model does not fit the spec (input or output sizes).
+StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const WorkspaceSpec& spec,
+                                             v1::ModelPayload metadata);
+
+// Errors, each naming what is wrong:
+//   DATA_LOSS "artifact: not a model artifact (unparsable)" / "... payload checksum mismatch"
+//     / "... payload unparsable" (damage or truncation)
+//   FAILED_PRECONDITION "artifact: format version 9 is newer than this build reads (1)"
+//   INVALID_ARGUMENT "artifact: workspace: ...", "artifact: architecture: ...",
+//     "artifact: the architecture does not fit the workspace (...)", "artifact: tensor ...: ..."
+StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes);
+
+// Conversions between the proto architecture and nn's (input channels, sizes and outputs come
+// from the workspace).
+void ArchitectureToProto(const nn::Architecture& arch, v1::ModelArchitecture* proto);
+nn::Architecture ArchitectureFromProto(const v1::ModelArchitecture& proto, const WorkspaceSpec& spec);
+
+}  // namespace robotteam::artifact

@@ -1,0 +1,105 @@
+// The model artifact: round trip, and every kind of bad bytes refused with a clear error.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "core/generate.h"
+#include "core/sha256.h"
+#include "core/state.h"
+#include "robotteam/v1/model.pb.h"
+#include "services/common/model_artifact.h"
+
+namespace robotteam::artifact {
+namespace {
+
+using ::testing::HasSubstr;
+
+nn::Model SmallModel(const WorkspaceSpec& spec, uint64_t seed = 3) {
+  nn::Architecture arch = nn::Architecture::ForWorkspace(spec);
+  arch.conv_channels = {4, 6};
+  arch.dense_units = {16};
+  return *nn::Model::Create(arch, seed);
+}
+
+std::string Bytes(const nn::Model& model, const WorkspaceSpec& spec) {
+  v1::ModelPayload metadata;
+  metadata.set_training_job("trainingJobs/7");
+  metadata.mutable_metrics()->add_top_k_accuracy(0.5);
+  return *SerializeModelArtifact(model, spec, metadata);
+}
+
+TEST(ModelArtifactTest, RoundTripPredictsTheSame) {
+  for (const WorkspaceSpec* spec : {&WorkspaceSpec::Default(), &WorkspaceSpec::PaperThreeTypes()}) {
+    nn::Model model = SmallModel(*spec);
+    StatusOr<LoadedModel> loaded = ParseModelArtifact(Bytes(model, *spec));
+    ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+    EXPECT_EQ(loaded->spec, *spec);
+    EXPECT_EQ(loaded->metadata.training_job(), "trainingJobs/7");
+    EXPECT_EQ(loaded->metadata.tensors_size(), 0);
+    EXPECT_EQ(loaded->model.architecture(), model.architecture());
+    std::mt19937_64 rng(1);
+    State state(RandomValidStructure(*spec, rng, 0.5));
+    std::vector<float> x(model.input_size()), a(model.output_size()), b(model.output_size());
+    state.Encode(x.data());
+    model.Probabilities(x.data(), nullptr, a.data());
+    loaded->model.Probabilities(x.data(), nullptr, b.data());
+    EXPECT_EQ(a, b);
+  }
+}
+
+TEST(ModelArtifactTest, FlippedByteIsDataLoss) {
+  std::string bytes = Bytes(SmallModel(WorkspaceSpec::Default()), WorkspaceSpec::Default());
+  bytes[bytes.size() / 2] ^= 0x5a;
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(bytes);
+  EXPECT_EQ(loaded.status().code(), StatusCode::kDataLoss);
+}
+
+TEST(ModelArtifactTest, TruncatedIsDataLoss) {
+  std::string bytes = Bytes(SmallModel(WorkspaceSpec::Default()), WorkspaceSpec::Default());
+  for (size_t keep : {size_t{0}, size_t{3}, bytes.size() / 3, bytes.size() - 1}) {
+    StatusOr<LoadedModel> loaded = ParseModelArtifact(std::string_view(bytes).substr(0, keep));
+    EXPECT_EQ(loaded.status().code(), StatusCode::kDataLoss) << keep;
+  }
+}
+
+TEST(ModelArtifactTest, GarbageIsNotAnArtifact) {
+  StatusOr<LoadedModel> loaded = ParseModelArtifact("this is not a model");
+  EXPECT_EQ(loaded.status().code(), StatusCode::kDataLoss);
+  EXPECT_THAT(loaded.status().message(), HasSubstr("artifact:"));
+}
+
+TEST(ModelArtifactTest, NewerFormatIsRefused) {
+  v1::ModelArtifact artifact;
+  artifact.ParseFromString(Bytes(SmallModel(WorkspaceSpec::Default()), WorkspaceSpec::Default()));
+  artifact.set_format_version(9);
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(artifact.SerializeAsString());
+  EXPECT_EQ(loaded.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_THAT(loaded.status().message(), HasSubstr("format version 9 is newer than this build reads (1)"));
+}
+
+TEST(ModelArtifactTest, MismatchedTensorShapeIsNamed) {
+  nn::Model model = SmallModel(WorkspaceSpec::Default());
+  v1::ModelPayload metadata;
+  std::string bytes = *SerializeModelArtifact(model, WorkspaceSpec::Default(), metadata);
+  v1::ModelArtifact artifact;
+  ASSERT_TRUE(artifact.ParseFromString(bytes));
+  v1::ModelPayload payload;
+  ASSERT_TRUE(payload.ParseFromString(artifact.payload()));
+  payload.mutable_architecture()->set_dense_units(0, 17);  // the tensors say 16
+  artifact.set_payload(payload.SerializeAsString());
+  artifact.set_payload_sha256(Sha256Hex(artifact.payload()));
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(artifact.SerializeAsString());
+  EXPECT_EQ(loaded.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(loaded.status().message(), HasSubstr("artifact: tensor"));
+}
+
+TEST(ModelArtifactTest, ModelThatDoesNotFitTheWorkspaceIsRefused) {
+  StatusOr<std::string> bytes = SerializeModelArtifact(SmallModel(WorkspaceSpec::Default()),
+                                                       WorkspaceSpec::PaperThreeTypes(), {});
+  EXPECT_EQ(bytes.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(bytes.status().message(), HasSubstr("does not fit the 3x3x5"));
+}
+
+}  // namespace
+}  // namespace robotteam::artifact
