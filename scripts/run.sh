@@ -39,8 +39,8 @@ done
 "$RTCTL" health store
 
 echo "== generating demonstrations"
-"$RTCTL" synth --out "$OUT/demos.jsonl" --structures 300 --demonstrators 50 --per-structure 3 \
-  --seed 7
+"$RTCTL" synth --out "$OUT/demos.jsonl" --test-out "$OUT/unseen.jsonl" --structures 300 \
+  --test-structures 50 --demonstrators 50 --per-structure 3 --seed 7
 
 echo "== importing them"
 "$RTCTL" import "$OUT/demos.jsonl"

@@ -18,7 +18,7 @@
 #include <iostream>
 #include <random>
 
-#include "core/generate.h"
+#include "core/synth/dataset.h"
 #include "core/jsonl.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "robotteam/v1/demostore.grpc.pb.h"
@@ -365,35 +365,25 @@ std::optional<Failure> ListDemos(const Client& client, const v1::DemonstrationFi
 
 // ---- synth
 
-// Random valid structures and, per demonstrator, uniformly random valid orders: a data set with
-// no human regularity, for smoke tests and the ingest path. (Human-like demonstrators with
-// personal strategies are a separate generator.)
-std::optional<Failure> Synth(const std::string& out_path, int structures, int demonstrators,
-                             int per_structure, uint64_t seed, double fill) {
-  std::ofstream file(out_path, std::ios::trunc);
-  if (!file) return Failure{kInvalid, "cannot write " + out_path};
-  std::mt19937_64 rng(seed);
-  JsonlWriter writer(file);
-  const WorkspaceSpec& spec = WorkspaceSpec::Default();
-  for (int s = 0; s < structures; ++s) {
-    Structure structure = RandomValidStructure(spec, rng, fill);
-    for (int k = 0; k < per_structure; ++k) {
-      Demonstration d;
-      char id[16];
-      snprintf(id, sizeof id, "s%03d", s);
-      d.structure_id = id;
-      d.structure = structure;
-      char person[16];
-      snprintf(person, sizeof person, "p%02d", UniformInt(rng, demonstrators));
-      d.demonstrator = person;
-      d.source = DemoSource::kSynthetic;
-      d.actions = RandomValidOrder(structure, rng);
-      if (Status w = writer.Write(d); !w.ok()) return Fail(w, out_path);
-    }
+// Human-like synthetic demonstrations (core/synth): patterned and patternless structures, people
+// with personal strategies and deviation rates. Writes the training structures' demonstrations
+// to `out_path` and, when `test_path` is set, the unseen test structures' to it.
+std::optional<Failure> Synth(const std::string& out_path, const std::string& test_path,
+                             const synth::SynthConfig& config) {
+  synth::SynthDataset data = synth::GenerateDataset(WorkspaceSpec::Default(), config);
+  if (Status w = synth::WriteJsonl(data.train, out_path); !w.ok()) return Fail(w, out_path);
+  if (!test_path.empty()) {
+    if (Status w = synth::WriteJsonl(data.test, test_path); !w.ok()) return Fail(w, test_path);
   }
-  fprintf(stderr, "wrote %d demonstrations of %d structures to %s (seed %llu)\n",
-          structures * per_structure, structures, out_path.c_str(),
-          static_cast<unsigned long long>(seed));
+  fprintf(stderr,
+          "wrote %zu demonstrations of %d structures by %d people to %s%s (seed %llu)\n",
+          data.train.size(), config.structures, config.demonstrators, out_path.c_str(),
+          test_path.empty() ? ""
+                            : (", and " + std::to_string(data.test.size()) + " of " +
+                               std::to_string(config.test_structures) +
+                               " unseen structures to " + test_path)
+                                  .c_str(),
+          static_cast<unsigned long long>(config.seed));
   return std::nullopt;
 }
 
@@ -562,24 +552,26 @@ int Run(int argc, char** argv) {
     };
   });
 
-  std::string synth_out;
-  int synth_structures = 300, synth_people = 50, synth_per = 3;
-  uint64_t synth_seed = 1;
-  double synth_fill = 0.5;
+  std::string synth_out, synth_test;
+  synth::SynthConfig synth_config;
   auto* synth = app.add_subcommand(
-      "synth", "Write random valid structures with uniformly random valid orders (JSONL)");
-  synth->add_option("--out", synth_out, "JSONL file")->required();
-  synth->add_option("--structures", synth_structures)->capture_default_str();
-  synth->add_option("--demonstrators", synth_people)->capture_default_str();
-  synth->add_option("--per-structure", synth_per, "Demonstrations per structure")
+      "synth", "Write human-like synthetic demonstrations (interchange JSONL)");
+  synth->add_option("--out", synth_out, "JSONL file of the training structures' demonstrations")
+      ->required();
+  synth->add_option("--test-out", synth_test, "JSONL file of the unseen test structures'");
+  synth->add_option("--structures", synth_config.structures, "Training structures")
       ->capture_default_str();
-  synth->add_option("--seed", synth_seed)->capture_default_str();
-  synth->add_option("--fill", synth_fill, "Density of the structures, (0, 1]")
-      ->check(CLI::Range(0.01, 1.0))->capture_default_str();
+  synth->add_option("--test-structures", synth_config.test_structures)->capture_default_str();
+  synth->add_option("--demonstrators", synth_config.demonstrators)->capture_default_str();
+  synth->add_option("--per-structure", synth_config.demos_per_structure,
+                    "Demonstrations per structure")
+      ->capture_default_str();
+  synth->add_option("--patternless", synth_config.patternless_fraction,
+                    "Fraction of patternless structures")
+      ->check(CLI::Range(0.0, 1.0))->capture_default_str();
+  synth->add_option("--seed", synth_config.seed)->capture_default_str();
   synth->callback([&] {
-    action = [&] {
-      failure = Synth(synth_out, synth_structures, synth_people, synth_per, synth_seed, synth_fill);
-    };
+    action = [&] { failure = Synth(synth_out, synth_test, synth_config); };
   });
 
   std::string eval_model, eval_file;

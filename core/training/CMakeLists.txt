@@ -2,3 +2,8 @@
 add_library(rt_training STATIC policy.cc evaluation.cc training.cc)
 target_link_libraries(rt_training PUBLIC rt_nn rt_core)
 robotteam_warnings(rt_training)
+
+# Not a test: the paper's experiment on synthetic people, for docs/results.md.
+add_executable(paper_experiment paper_experiment.cc)
+target_link_libraries(paper_experiment PRIVATE rt_training rt_synth)
+robotteam_warnings(paper_experiment)

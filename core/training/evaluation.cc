@@ -10,14 +10,26 @@
 namespace robotteam::training {
 namespace {
 
-// The 1-based rank of `target` in probs (higher first, ties by lower id).
-int RankOf(const std::vector<float>& probs, int target) {
-  const float p = probs[target];
-  int rank = 1;
-  for (int id = 0; id < static_cast<int>(probs.size()); ++id) {
-    if (probs[id] > p || (probs[id] == p && id < target)) ++rank;
+// Where `target` stands in probs: `above` actions are more probable, `tied` (itself included)
+// equally probable. Ties are split evenly: the target is in the top k with probability
+// clamp((k - above) / tied, 0, 1), so a rule that cannot tell actions apart gets no credit for
+// an arbitrary order.
+struct Standing {
+  int above = 0;
+  int tied = 0;
+  double InTopK(int k) const {
+    return std::clamp(static_cast<double>(k - above) / static_cast<double>(tied), 0.0, 1.0);
   }
-  return rank;
+};
+
+Standing StandingOf(const std::vector<float>& probs, int target) {
+  Standing s;
+  const float p = probs[target];
+  for (float q : probs) {
+    s.above += q > p ? 1 : 0;
+    s.tied += q == p ? 1 : 0;
+  }
+  return s;
 }
 
 int ArgMax(const std::vector<float>& probs) {
@@ -51,7 +63,7 @@ std::vector<int> GreedyRollout(const NextActionPolicy& policy, const Structure& 
 StatusOr<EvaluationResult> Evaluate(const NextActionPolicy& policy,
                                     const std::vector<Demonstration>& demonstrations) {
   EvaluationResult result;
-  std::array<int64_t, 5> hits{};
+  std::array<double, 5> hits{};
   double nll_sum = 0;
   std::map<std::string, size_t> index_of;  // grid -> per_structure index
   std::vector<const Structure*> structures;
@@ -71,11 +83,11 @@ StatusOr<EvaluationResult> Evaluate(const NextActionPolicy& policy,
     std::vector<int> history;
     Status replayed = ReplayDemonstration(demo, [&](const State& state, int action, int) {
       policy.Distribution(state, history, /*masked=*/true, probs.data());
-      const int rank = RankOf(probs, action);
-      for (int k = 0; k < 5; ++k) hits[k] += rank <= k + 1 ? 1 : 0;
+      const Standing standing = StandingOf(probs, action);
+      for (int k = 0; k < 5; ++k) hits[k] += standing.InTopK(k + 1);
       nll_sum -= std::log(std::max(static_cast<double>(probs[action]), 1e-30));
       ++sr.states;
-      sr.states_correct += rank == 1 ? 1 : 0;
+      sr.states_correct += standing.above == 0 && standing.tied == 1 ? 1 : 0;
       history.push_back(action);
     });
     if (!replayed.ok()) {
@@ -99,7 +111,7 @@ StatusOr<EvaluationResult> Evaluate(const NextActionPolicy& policy,
   result.structures = static_cast<int>(result.per_structure.size());
   if (result.states > 0) {
     for (int k = 0; k < 5; ++k) {
-      result.top_k[k] = static_cast<double>(hits[k]) / static_cast<double>(result.states);
+      result.top_k[k] = hits[k] / static_cast<double>(result.states);
     }
     result.nll = nll_sum / static_cast<double>(result.states);
   }

@@ -7,10 +7,13 @@
 // Definitions (docs/evaluation.md):
 // - Teacher forcing: each demonstration is replayed; at every state the policy's masked
 //   distribution (only valid actions, as the predictor serves) ranks the actions, and the
-//   demonstrated action counts for top-k if it is among the k most probable (ties broken by
-//   action id). top_k[k-1] is over all states of all demonstrations.
+//   demonstrated action counts for top-k if it is among the k most probable; ties are split
+//   evenly (with t actions tied where the top-k boundary falls, each gets the same fraction of
+//   credit), so a rule that cannot tell actions apart gets no credit for an arbitrary order.
+//   top_k[k-1] is the mean over all states of all demonstrations.
 // - Per structure (demonstrations grouped by their structure): the fraction of its states whose
-//   demonstrated action was the top-1; all-correct when that is 1, over-75 when above 0.75.
+//   demonstrated action was the policy's unique top-1; all-correct when that is 1, over-75 when
+//   above 0.75.
 // - Roll-outs, once per distinct structure: greedy from the empty state; masked takes the most
 //   probable valid action each step (it always completes a valid structure); unmasked takes the
 //   most probable action of the raw distribution and stops at the first invalid one.
