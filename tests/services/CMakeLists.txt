@@ -39,3 +39,8 @@ target_compile_definitions(rtctl_eval_tests PRIVATE RTCTL_BINARY="$<TARGET_FILE:
 add_dependencies(rtctl_eval_tests rtctl)
 robotteam_warnings(rtctl_eval_tests)
 gtest_discover_tests(rtctl_eval_tests DISCOVERY_TIMEOUT 30)
+
+add_executable(auth_matrix_tests auth_matrix_test.cc)
+target_link_libraries(auth_matrix_tests PRIVATE rt_demostore rt_test_util GTest::gmock GTest::gtest_main)
+robotteam_warnings(auth_matrix_tests)
+gtest_discover_tests(auth_matrix_tests DISCOVERY_TIMEOUT 30)

@@ -285,6 +285,53 @@ TEST_F(BootstrapTest, OversizeMessageIsRefused) {
   EXPECT_EQ(stub->Build(&ctx, request, &out).error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
 }
 
+// TLS end to end with a certificate made here (openssl is a dependency, scripts/install-deps.sh).
+TEST_F(BootstrapTest, TlsServesTlsClientsAndRefusesPlaintext) {
+  const std::string cert = dir_.File("cert.pem"), key = dir_.File("key.pem");
+  const std::string command = "openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost "
+                              "-addext subjectAltName=DNS:localhost -keyout " + key + " -out " +
+                              cert + " >/dev/null 2>&1";
+  ASSERT_EQ(system(command.c_str()), 0) << "openssl could not make a certificate";
+  server::ServerOptions options;
+  options.tls_cert_file = cert;
+  options.tls_key_file = key;
+  options.token_file = dir_.File("tokens");
+  testing::WriteFile(options.token_file, "a-token admin\n");
+  server::ServiceHost host("tls", options);
+  RoleProbeGateway service(host.authorizer());
+  host.AddService(&service, v1::RobotGateway::service_full_name());
+  ASSERT_TRUE(host.Start().ok());
+
+  server::ChannelOptions tls{.address = host.address(), .token = "a-token", .tls_ca_file = cert,
+                             .tls_server_name = "localhost"};
+  auto stub = v1::RobotGateway::NewStub(server::MakeChannel(tls));
+  {
+    grpc::ClientContext ctx;
+    server::PrepareContext(&ctx, tls, std::chrono::seconds(10));
+    v1::TeamStatus out;
+    grpc::Status s = stub->GetStatus(&ctx, {}, &out);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(out.construction_grid(), "x....");
+  }
+  {
+    auto plain = v1::RobotGateway::NewStub(
+        grpc::CreateChannel(host.address(), grpc::InsecureChannelCredentials()));
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(3));
+    v1::TeamStatus out;
+    EXPECT_EQ(plain->GetStatus(&ctx, {}, &out).error_code(), grpc::StatusCode::UNAVAILABLE);
+  }
+}
+
+TEST_F(BootstrapTest, TlsNeedsBothCertificateAndKey) {
+  server::ServerOptions options;
+  options.tls_cert_file = dir_.File("cert.pem");
+  server::ServiceHost host("tls", options);
+  Status s = host.Start();
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("TLS needs both --tls-cert and --tls-key"));
+}
+
 TEST(TokenTableTest, ParsesRolesAndSkipsCommentsAndBlankLines) {
   auto t = server::TokenTable::Parse("# c\n\nabc admin\n  def   operator  \n", "f");
   ASSERT_TRUE(t.ok()) << t.status().ToString();
