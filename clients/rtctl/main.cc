@@ -449,6 +449,47 @@ std::optional<Failure> Eval(const Client& client, const std::string& version,
   return std::nullopt;
 }
 
+// ---- models
+
+std::optional<Failure> ListModels(const Client& client) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store);
+  v1::ListModelsRequest request;
+  request.set_page_size(1000);
+  v1::ListModelsResponse response;
+  grpc::Status s = client.Store()->ListModels(&ctx, request, &response);
+  if (!s.ok()) return Fail(s, "list models");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(response).c_str());
+    return std::nullopt;
+  }
+  printf("%-12s %-10s %-12s %-18s %-8s %s\n", "name", "size", "production", "training job",
+         "top-1", "sha256");
+  for (const auto& m : response.models()) {
+    const double top1 = m.metrics().top_k_accuracy_size() > 0 ? m.metrics().top_k_accuracy(0) : 0;
+    printf("%-12s %-10lld %-12s %-18s %-8.3f %.16s\n", m.name().c_str(),
+           static_cast<long long>(m.artifact_size_bytes()), m.production() ? "yes" : "",
+           m.training_job().c_str(), top1, m.artifact_sha256().c_str());
+  }
+  return std::nullopt;
+}
+
+std::optional<Failure> PromoteModel(const Client& client, const std::string& version) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store);
+  v1::PromoteModelRequest request;
+  request.set_name(version.rfind("models/", 0) == 0 ? version : "models/" + version);
+  v1::Model model;
+  grpc::Status s = client.Store()->PromoteModel(&ctx, request, &model);
+  if (!s.ok()) return Fail(s, "promote " + request.name());
+  if (client.globals().json) {
+    printf("%s\n", ToJson(model).c_str());
+  } else {
+    printf("%s is production\n", model.name().c_str());
+  }
+  return std::nullopt;
+}
+
 void AddFilterFlags(CLI::App* cmd, v1::DemonstrationFilter* filter, std::vector<std::string>* demonstrators,
                     std::vector<std::string>* structures) {
   cmd->add_option("--demonstrator", *demonstrators, "Only these demonstrators");
@@ -573,6 +614,16 @@ int Run(int argc, char** argv) {
   synth->callback([&] {
     action = [&] { failure = Synth(synth_out, synth_test, synth_config); };
   });
+
+  auto* models = app.add_subcommand("models", "The model registry");
+  models->require_subcommand(1);
+  models->add_subcommand("list", "List model versions")->callback([&] {
+    action = [&] { failure = ListModels(client); };
+  });
+  std::string promote_version;
+  auto* promote = models->add_subcommand("promote", "Make a version the production model");
+  promote->add_option("version", promote_version, "7 or models/7")->required();
+  promote->callback([&] { action = [&] { failure = PromoteModel(client, promote_version); }; });
 
   std::string eval_model, eval_file;
   bool eval_reference = false;

@@ -47,7 +47,7 @@ Demonstration RowMajor(const Structure& s) {
   return d;
 }
 
-TEST(RtctlEvalTest, EvaluatesAStoredModelOnAFile) {
+TEST(RtctlEvalTest, EvaluatesPromotesAndListsAStoredModel) {
   testing::TempDir dir;
   auto store = storage::Store::Open(dir.File("store.db"));
   ASSERT_TRUE(store.ok());
@@ -109,6 +109,15 @@ TEST(RtctlEvalTest, EvaluatesAStoredModelOnAFile) {
     EXPECT_TRUE(j.contains(key)) << key;
   }
   EXPECT_DOUBLE_EQ(j["reference"]["row_major_top1"].get<double>(), 1.0);
+
+  auto [promote_code, promote_out] = RunCommand(rtctl + " models promote 1");
+  EXPECT_EQ(promote_code, 0) << promote_out;
+  EXPECT_EQ(promote_out, "models/1 is production\n");
+  auto [list_code, list_out] = RunCommand(rtctl + " --json models list");
+  ASSERT_EQ(list_code, 0) << list_out;
+  nlohmann::json listed = nlohmann::json::parse(list_out);
+  ASSERT_EQ(listed["models"].size(), 1u);
+  EXPECT_EQ(listed["models"][0]["production"], true);
 
   auto [missing_code, missing_out] = RunCommand(rtctl + " eval --model 9 " + file + " 2>&1");
   EXPECT_EQ(missing_code, 5) << missing_out;
