@@ -387,6 +387,11 @@ std::optional<Failure> Synth(const std::string& out_path, const std::string& tes
   return std::nullopt;
 }
 
+// "7", "models/7" or "production" -> "models/7" / "models/production".
+std::string ModelName(const std::string& version) {
+  return version.rfind("models/", 0) == 0 ? version : "models/" + version;
+}
+
 // ---- eval
 
 // Downloads a model version from the store and evaluates it here on a JSONL file (the
@@ -396,7 +401,7 @@ std::optional<Failure> Eval(const Client& client, const std::string& version,
   grpc::ClientContext ctx;
   client.Prepare(&ctx, client.globals().store, 120);
   v1::DownloadModelRequest request;
-  request.set_name(version.rfind("models/", 0) == 0 ? version : "models/" + version);
+  request.set_name(ModelName(version));
   auto reader = client.Store()->DownloadModel(&ctx, request);
   v1::DownloadModelResponse chunk;
   std::string bytes;
@@ -478,7 +483,7 @@ std::optional<Failure> PromoteModel(const Client& client, const std::string& ver
   grpc::ClientContext ctx;
   client.Prepare(&ctx, client.globals().store);
   v1::PromoteModelRequest request;
-  request.set_name(version.rfind("models/", 0) == 0 ? version : "models/" + version);
+  request.set_name(ModelName(version));
   v1::Model model;
   grpc::Status s = client.Store()->PromoteModel(&ctx, request, &model);
   if (!s.ok()) return Fail(s, "promote " + request.name());

@@ -277,19 +277,18 @@ grpc::Status DemostoreService::BatchSubmitDemonstrations(
     }
     const int64_t line = request.line() != 0 ? request.line() : received;
     const std::string where = "line " + std::to_string(line);
+    StatusOr<std::string> ws =
+        convert::ParseWorkspaceName(request.item().demonstration().workspace());
     if (first) {
-      all_or_nothing = request.mode() != v1::EACH_ITEM;
-      StatusOr<std::string> ws =
-          convert::ParseWorkspaceName(request.item().demonstration().workspace());
+      // The first item fixes the batch's mode and workspace.
       if (!ws.ok()) return ToGrpc(ws.status().WithContext(where));
+      all_or_nothing = request.mode() != v1::EACH_ITEM;
       workspace = *ws;
       StatusOr<WorkspaceSpec> s = SpecOf(workspace);
       if (!s.ok()) return ToGrpc(s.status().WithContext(where));
       spec = *s;
       first = false;
     }
-    StatusOr<std::string> ws =
-        convert::ParseWorkspaceName(request.item().demonstration().workspace());
     Status item_status;
     if (!ws.ok()) {
       item_status = ws.status();

@@ -7,21 +7,9 @@
 #include <string>
 #include <vector>
 
+#include "tests/util/temp_dir.h"
+
 namespace robotteam::testing {
-
-// A fresh directory under $TMPDIR (or /tmp), removed with everything in it on destruction.
-class TempDir {
- public:
-  TempDir();
-  ~TempDir();
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  const std::string& path() const { return path_; }
-  std::string File(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  std::string path_;
-};
 
 // Asks the server's reflection service (grpc.reflection.v1alpha, as grpcurl does) for its list
 // of services. An error is returned as a single entry starting with "error: ".

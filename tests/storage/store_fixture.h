@@ -18,28 +18,11 @@
 #include "core/structure.h"
 #include "core/workspace.h"
 #include "storage/store.h"
+#include "tests/util/temp_dir.h"
 
 namespace robotteam::storage::testing {
 
-// mkdtemp under the temp folder; removed with everything in it at destruction.
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (std::filesystem::temp_directory_path() / "rt_storage_XXXXXX").string();
-    if (mkdtemp(pattern.data()) == nullptr) ADD_FAILURE() << "mkdtemp failed";
-    path_ = pattern;
-  }
-  ~TempDir() {
-    std::error_code ignored;
-    std::filesystem::remove_all(path_, ignored);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using robotteam::testing::TempDir;
 
 inline Structure MustParse(const WorkspaceSpec& spec, const std::string& grid) {
   StatusOr<Structure> s = Structure::Parse(spec, grid);
