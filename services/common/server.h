@@ -102,6 +102,13 @@ class Authorizer {
     if (!rt_auth_.ok()) return rt_auth_;                                                     \
   } while (false)
 
+// In a handler: evaluates a StatusOr expression; on failure returns its status translated to
+// gRPC, otherwise binds `lhs` to the value.
+#define RT_ASSIGN_OR_RETURN_GRPC(lhs, expr)                                     \
+  auto lhs##_or = (expr);                                                       \
+  if (!lhs##_or.ok()) return ::robotteam::server::ToGrpc(lhs##_or.status());    \
+  auto& lhs = *lhs##_or
+
 class ServiceHost {
  public:
   ServiceHost(std::string name, ServerOptions options);

@@ -22,11 +22,6 @@ constexpr int kMaxChunkPairs = 8192;
 // Well under any sensible --max-message-bytes.
 constexpr size_t kDownloadChunkBytes = 256 << 10;
 
-#define RT_ASSIGN_OR_RETURN_GRPC(lhs, expr) \
-  auto lhs##_or = (expr);                   \
-  if (!lhs##_or.ok()) return ToGrpc(lhs##_or.status()); \
-  auto& lhs = *lhs##_or
-
 grpc::Status Invalid(const std::string& message) {
   return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, message);
 }

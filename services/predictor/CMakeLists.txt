@@ -1,0 +1,7 @@
+add_library(rt_predictor STATIC model_source.cc predictor_service.cc)
+target_link_libraries(rt_predictor PUBLIC rt_server rt_model_artifact rt_planning)
+robotteam_warnings(rt_predictor)
+
+add_executable(predictor main.cc)
+target_link_libraries(predictor PRIVATE rt_predictor CLI11::CLI11)
+robotteam_warnings(predictor)

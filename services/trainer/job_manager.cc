@@ -1,0 +1,524 @@
+#include "services/trainer/job_manager.h"
+
+#include <fcntl.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <set>
+
+#include "core/generate.h"
+#include "core/training/evaluation.h"
+#include "core/training/training.h"
+#include "services/common/convert.h"
+#include "services/common/metrics.h"
+#include "services/common/model_artifact.h"
+#include "services/trainer/training_config.h"
+
+namespace robotteam::trainer {
+namespace {
+
+namespace fs = std::filesystem;
+constexpr std::string_view kCollection = "trainingJobs";
+constexpr size_t kMaxRequestIdLength = 128;
+
+int64_t NowMillis() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+void Stamp(google::protobuf::Timestamp* ts) { convert::MillisToTimestamp(NowMillis(), ts); }
+
+bool Ended(v1::TrainingJob::State s) {
+  return s == v1::TrainingJob::SUCCEEDED || s == v1::TrainingJob::FAILED ||
+         s == v1::TrainingJob::CANCELLED;
+}
+
+std::string WorkspaceOf(const v1::DemonstrationFilter& filter) {
+  return filter.workspace().empty() ? "workspaces/default" : filter.workspace();
+}
+
+// Writes `bytes` to `path` so that a crash leaves either the old file or the new one.
+Status WriteFileAtomically(const fs::path& path, const std::string& bytes) {
+  const fs::path tmp = path.string() + ".tmp";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return Status::Internal("cannot write " + tmp.string() + ": " + strerror(errno));
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      const int err = errno;
+      ::close(fd);
+      return Status::Internal("cannot write " + tmp.string() + ": " + strerror(err));
+    }
+    done += static_cast<size_t>(n);
+  }
+  if (::fsync(fd) != 0 || ::close(fd) != 0) {
+    return Status::Internal("cannot sync " + tmp.string() + ": " + strerror(errno));
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) return Status::Internal("cannot rename " + tmp.string() + ": " + ec.message());
+  const int dir = ::open(path.parent_path().c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir >= 0) {
+    ::fsync(dir);
+    ::close(dir);
+  }
+  return Status::Ok();
+}
+
+// Seeded Fisher-Yates with the project's portable generator (std::shuffle's algorithm is not
+// specified, so its order could differ between standard libraries).
+template <typename T>
+void Shuffle(std::vector<T>& v, std::mt19937_64& rng) {
+  for (size_t i = v.size(); i > 1; --i) {
+    std::swap(v[i - 1], v[static_cast<size_t>(UniformInt(rng, static_cast<int>(i)))]);
+  }
+}
+
+}  // namespace
+
+JobManager::JobManager(JobManagerOptions options, const server::StoreClient& store)
+    : options_(std::move(options)), store_(store) {}
+
+JobManager::~JobManager() { Shutdown(); }
+
+Status JobManager::Start() {
+  const fs::path dir = fs::path(options_.data_dir) / "jobs";
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) return Status::InvalidArgument("data dir " + dir.string() + ": " + ec.message());
+  std::lock_guard lock(mu_);
+  std::vector<fs::path> files;
+  for (const auto& entry : fs::directory_iterator(dir, ec)) {
+    if (entry.path().extension() == ".tmp") {
+      fs::remove(entry.path(), ec);  // an interrupted write; the previous file is intact
+    } else if (entry.path().extension() == ".binpb") {
+      files.push_back(entry.path());
+    }
+  }
+  if (ec) return Status::InvalidArgument("data dir " + dir.string() + ": " + ec.message());
+  for (const fs::path& file : files) {
+    std::ifstream in(file, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    auto entry = std::make_unique<Entry>();
+    if (!in.good() && !in.eof()) return Status::DataLoss("cannot read " + file.string());
+    if (!entry->job.ParseFromString(bytes)) {
+      return Status::DataLoss(file.string() + ": not a training job record");
+    }
+    StatusOr<int64_t> id = convert::ParseName(entry->job.name(), kCollection);
+    if (!id.ok()) return id.status().WithContext(file.string());
+    if (entry->job.state() == v1::TrainingJob::RUNNING) {
+      const auto& p = entry->job.progress();
+      entry->job.set_state(v1::TrainingJob::FAILED);
+      entry->job.set_error("interrupted: the trainer stopped unexpectedly while the job ran "
+                           "(round " + std::to_string(p.round()) + ", epoch " +
+                           std::to_string(p.epoch()) + " of " + std::to_string(p.epochs()) +
+                           "); create it again to retrain");
+      Stamp(entry->job.mutable_end_time());
+      spdlog::warn("{}: {}", entry->job.name(), entry->job.error());
+      Persist(*entry);
+    }
+    if (entry->job.has_progress()) entry->progress.push_back(entry->job.progress());
+    if (!entry->job.client_request_id().empty()) {
+      by_request_id_[entry->job.client_request_id()] = entry->job.name();
+    }
+    next_id_ = std::max(next_id_, *id + 1);
+    jobs_[*id] = std::move(entry);
+  }
+  for (const auto& [id, entry] : jobs_) {
+    if (entry->job.state() == v1::TrainingJob::QUEUED) queue_.push_back(entry->job.name());
+  }
+  spdlog::info("training jobs: {} found in {}, {} queued", jobs_.size(), dir.string(),
+               queue_.size());
+  worker_ = std::thread([this] { WorkerLoop(); });
+  return Status::Ok();
+}
+
+void JobManager::Shutdown() {
+  {
+    std::lock_guard lock(mu_);
+    if (shutdown_) return;
+    shutdown_ = true;
+  }
+  changed_.notify_all();
+  if (worker_.joinable()) worker_.join();
+}
+
+JobManager::Entry* JobManager::Find(const std::string& name) {
+  StatusOr<int64_t> id = convert::ParseName(name, kCollection);
+  if (!id.ok()) return nullptr;
+  auto it = jobs_.find(*id);
+  return it == jobs_.end() ? nullptr : it->second.get();
+}
+const JobManager::Entry* JobManager::Find(const std::string& name) const {
+  return const_cast<JobManager*>(this)->Find(name);
+}
+
+void JobManager::Persist(const Entry& entry) const {
+  StatusOr<int64_t> id = convert::ParseName(entry.job.name(), kCollection);
+  const fs::path path =
+      fs::path(options_.data_dir) / "jobs" / (std::to_string(id.ok() ? *id : 0) + ".binpb");
+  if (Status s = WriteFileAtomically(path, entry.job.SerializeAsString()); !s.ok()) {
+    // The job goes on in memory; the log says its record on disk is behind.
+    spdlog::error("{}: cannot persist the job record: {}", entry.job.name(), s.ToString());
+  }
+}
+
+StatusOr<v1::TrainingJob> JobManager::Create(const v1::TrainingJob& request) {
+  if (request.client_request_id().size() > kMaxRequestIdLength) {
+    return Status::InvalidArgument("client_request_id: longer than 128 characters");
+  }
+  {
+    std::lock_guard lock(mu_);
+    if (auto it = by_request_id_.find(request.client_request_id());
+        !request.client_request_id().empty() && it != by_request_id_.end()) {
+      return Find(it->second)->job;
+    }
+  }
+  StatusOr<std::vector<training::TrainingOptions>> candidates = Candidates(request.config());
+  if (!candidates.ok()) return candidates.status();
+  if (request.test_fraction() < 0 || request.test_fraction() >= 1) {
+    return Status::InvalidArgument("test_fraction: " + std::to_string(request.test_fraction()) +
+                                   " is not in [0, 1)");
+  }
+  if (request.self_training_grids_size() > options_.max_self_training_grids) {
+    return Status::InvalidArgument(
+        "self_training_grids: " + std::to_string(request.self_training_grids_size()) +
+        " structures, over the limit of " + std::to_string(options_.max_self_training_grids));
+  }
+  StatusOr<WorkspaceSpec> spec = store_.GetWorkspaceSpec(WorkspaceOf(request.data_filter()));
+  if (!spec.ok()) return spec.status().WithContext("data_filter.workspace");
+  for (int i = 0; i < request.self_training_grids_size(); ++i) {
+    StatusOr<Structure> s = Structure::ParseValid(*spec, request.self_training_grids(i));
+    if (!s.ok()) return s.status().WithContext("self_training_grids[" + std::to_string(i) + "]");
+  }
+
+  std::lock_guard lock(mu_);
+  if (shutdown_) return Status::Unavailable("the trainer is shutting down");
+  if (auto it = by_request_id_.find(request.client_request_id());
+      !request.client_request_id().empty() && it != by_request_id_.end()) {
+    return Find(it->second)->job;  // a concurrent retry won the race
+  }
+  if (static_cast<int>(queue_.size()) >= options_.max_queued_jobs) {
+    return Status::ResourceExhausted("the job queue is full: " + std::to_string(queue_.size()) +
+                                     " jobs queued (max_queued_jobs " +
+                                     std::to_string(options_.max_queued_jobs) + ")");
+  }
+  auto entry = std::make_unique<Entry>();
+  v1::TrainingJob& job = entry->job;
+  job.set_name(convert::MakeName(kCollection, next_id_));
+  *job.mutable_data_filter() = request.data_filter();
+  *job.mutable_config() = request.config();
+  *job.mutable_self_training_grids() = request.self_training_grids();
+  job.set_test_fraction(request.test_fraction());
+  job.set_promote(request.promote());
+  job.set_client_request_id(request.client_request_id());
+  job.set_state(v1::TrainingJob::QUEUED);
+  Stamp(job.mutable_create_time());
+  Persist(*entry);
+  if (!job.client_request_id().empty()) by_request_id_[job.client_request_id()] = job.name();
+  queue_.push_back(job.name());
+  v1::TrainingJob out = job;
+  jobs_[next_id_++] = std::move(entry);
+  spdlog::info("{} queued ({} in the queue)", out.name(), queue_.size());
+  changed_.notify_all();
+  return out;
+}
+
+StatusOr<v1::TrainingJob> JobManager::Get(const std::string& name) const {
+  RT_RETURN_IF_ERROR(convert::ParseName(name, kCollection).status().WithContext("name"));
+  std::lock_guard lock(mu_);
+  const Entry* entry = Find(name);
+  if (!entry) return Status::NotFound(name + " does not exist");
+  return entry->job;
+}
+
+std::vector<v1::TrainingJob> JobManager::List(int64_t after, int limit, int64_t* next) const {
+  std::lock_guard lock(mu_);
+  std::vector<v1::TrainingJob> out;
+  *next = 0;
+  for (auto it = jobs_.rbegin(); it != jobs_.rend(); ++it) {
+    if (after > 0 && it->first >= after) continue;
+    if (static_cast<int>(out.size()) == limit) {
+      *next = out.empty() ? 0 : convert::ParseName(out.back().name(), kCollection).value();
+      break;
+    }
+    out.push_back(it->second->job);
+  }
+  return out;
+}
+
+StatusOr<v1::TrainingJob> JobManager::Cancel(const std::string& name) {
+  RT_RETURN_IF_ERROR(convert::ParseName(name, kCollection).status().WithContext("name"));
+  std::lock_guard lock(mu_);
+  Entry* entry = Find(name);
+  if (!entry) return Status::NotFound(name + " does not exist");
+  if (Ended(entry->job.state())) return entry->job;
+  entry->cancel_requested = true;
+  entry->job.set_state(v1::TrainingJob::CANCELLED);
+  entry->job.set_error("cancelled by request");
+  Stamp(entry->job.mutable_end_time());
+  queue_.erase(std::remove(queue_.begin(), queue_.end(), name), queue_.end());
+  Persist(*entry);
+  spdlog::info("{} cancelled", name);
+  changed_.notify_all();
+  return entry->job;
+}
+
+bool JobManager::WaitForProgress(const std::string& name, size_t from,
+                                 std::vector<v1::TrainingProgress>* records,
+                                 std::chrono::steady_clock::time_point deadline) const {
+  std::unique_lock lock(mu_);
+  records->clear();
+  while (true) {
+    const Entry* entry = Find(name);
+    if (!entry) return false;
+    if (entry->progress.size() > from) {
+      records->assign(entry->progress.begin() + static_cast<std::ptrdiff_t>(from),
+                      entry->progress.end());
+      return true;
+    }
+    if (Ended(entry->job.state()) || shutdown_) return false;
+    if (changed_.wait_until(lock, deadline) == std::cv_status::timeout) return true;
+  }
+}
+
+bool JobManager::StopRequested(const std::string& name) const {
+  std::lock_guard lock(mu_);
+  const Entry* entry = Find(name);
+  return shutdown_ || !entry || entry->cancel_requested;
+}
+
+void JobManager::AddProgress(const std::string& name, v1::TrainingProgress progress) {
+  std::lock_guard lock(mu_);
+  Entry* entry = Find(name);
+  if (!entry) return;
+  progress.set_job(name);
+  Stamp(progress.mutable_time());
+  entry->progress.push_back(progress);
+  *entry->job.mutable_progress() = std::move(progress);
+  Persist(*entry);
+  changed_.notify_all();
+}
+
+void JobManager::WorkerLoop() {
+  while (true) {
+    std::string name;
+    {
+      std::unique_lock lock(mu_);
+      changed_.wait(lock, [&] { return shutdown_ || !queue_.empty(); });
+      if (shutdown_) return;
+      name = queue_.front();
+      queue_.pop_front();
+      Entry* entry = Find(name);
+      if (!entry || entry->job.state() != v1::TrainingJob::QUEUED) continue;
+      entry->job.set_state(v1::TrainingJob::RUNNING);
+      Stamp(entry->job.mutable_start_time());
+      Persist(*entry);
+      changed_.notify_all();
+    }
+    RunJob(name);
+  }
+}
+
+void JobManager::RunJob(const std::string& name) {
+  v1::TrainingJob job;
+  {
+    std::lock_guard lock(mu_);
+    job = Find(name)->job;
+  }
+  spdlog::info("{} started", name);
+  Status status = Execute(name, job);
+
+  std::lock_guard lock(mu_);
+  Entry* entry = Find(name);
+  if (entry->cancel_requested) return;  // already marked CANCELLED by Cancel
+  if (shutdown_ && status.code() == StatusCode::kCancelled) {
+    // A graceful shutdown: back to the queue, to start over after the restart.
+    const auto& p = entry->job.progress();
+    spdlog::info("{} re-queued: the trainer is shutting down (it reached round {}, epoch {})",
+                 name, p.round(), p.epoch());
+    entry->job.set_state(v1::TrainingJob::QUEUED);
+    entry->job.clear_start_time();
+    entry->job.clear_progress();
+    entry->progress.clear();
+    Persist(*entry);
+    changed_.notify_all();
+    return;
+  }
+  if (status.ok()) {
+    spdlog::info("{} succeeded: {}", name, entry->job.model());
+    return;  // Execute recorded the result
+  } else {
+    entry->job.set_state(v1::TrainingJob::FAILED);
+    entry->job.set_error(status.ToString());
+    spdlog::error("{} failed: {}", name, status.ToString());
+  }
+  Stamp(entry->job.mutable_end_time());
+  Persist(*entry);
+  changed_.notify_all();
+}
+
+Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
+  auto stop = [&] { return StopRequested(name); };
+  v1::TrainingProgress loading;
+  loading.set_phase(v1::TrainingProgress::LOADING);
+  AddProgress(name, loading);
+
+  StatusOr<server::ReplaySet> replay = store_.ReadReplay(job.data_filter(), stop);
+  if (!replay.ok()) return replay.status();
+  if (replay->demonstrations.empty()) {
+    return Status::FailedPrecondition("data_filter selects no demonstrations in the store");
+  }
+  const WorkspaceSpec& spec = replay->spec;
+  StatusOr<std::vector<training::TrainingOptions>> candidates = Candidates(job.config());
+  if (!candidates.ok()) return candidates.status();
+
+  // Hold out whole structures as unseen test structures, drawn by the seed.
+  std::set<std::string> structure_set;
+  for (const auto& d : replay->demonstrations) structure_set.insert(d.structure);
+  std::vector<std::string> structures(structure_set.begin(), structure_set.end());
+  std::mt19937_64 rng((*candidates)[0].seed ^ 0x7e57u);
+  Shuffle(structures, rng);
+  size_t test_count = static_cast<size_t>(job.test_fraction() * structures.size() + 0.5);
+  if (job.test_fraction() > 0 && test_count == 0 && structures.size() >= 2) test_count = 1;
+  if (test_count >= structures.size()) {
+    return Status::FailedPrecondition("test_fraction " + std::to_string(job.test_fraction()) +
+                                      " leaves no training structure of " +
+                                      std::to_string(structures.size()));
+  }
+  std::set<std::string> test(structures.begin(), structures.begin() + static_cast<std::ptrdiff_t>(test_count));
+  std::vector<training::TrainingExample> examples;
+  std::vector<Demonstration> train_demos, test_demos;
+  for (const auto& d : replay->demonstrations) {
+    if (test.count(d.structure)) {
+      test_demos.push_back(d.demonstration);
+      continue;
+    }
+    train_demos.push_back(d.demonstration);
+    StatusOr<int64_t> group = convert::ParseName(d.structure, "structures");
+    if (!group.ok()) return Status::DataLoss("StreamReplay: " + group.status().message());
+    for (size_t i = 0; i < d.actions.size(); ++i) {
+      examples.push_back({.state = d.states[i], .action = d.actions[i], .group = *group});
+    }
+  }
+  for (const auto& s : test) job.add_test_structures(s);
+  std::vector<Structure> unlabelled;
+  for (int i = 0; i < job.self_training_grids_size(); ++i) {
+    StatusOr<Structure> s = Structure::ParseValid(spec, job.self_training_grids(i));
+    if (!s.ok()) return s.status().WithContext("self_training_grids[" + std::to_string(i) + "]");
+    unlabelled.push_back(std::move(*s));
+  }
+  spdlog::info("{}: {} demonstrations of {} structures ({} held out for testing), {} pairs", name,
+               replay->demonstrations.size(), structures.size(), test_count, examples.size());
+
+  // Train every candidate; keep the best by validation top-1.
+  std::optional<training::TrainingOutcome> best;
+  int best_index = 0;
+  std::vector<v1::SearchResult> search;
+  for (size_t c = 0; c < candidates->size(); ++c) {
+    const training::TrainingOptions& options = (*candidates)[c];
+    StatusOr<training::TrainingOutcome> outcome = training::Train(
+        spec, examples, unlabelled, options, [&](const training::EpochReport& r) {
+          v1::TrainingProgress p;
+          p.set_phase(r.round == 0 ? v1::TrainingProgress::TRAINING
+                                   : v1::TrainingProgress::SELF_TRAINING);
+          p.set_round(r.round);
+          p.set_epoch(r.epoch);
+          p.set_epochs(r.epochs);
+          p.set_train_loss(r.train_loss);
+          p.set_train_top1(r.train_top1);
+          p.set_validation_loss(r.validation_loss);
+          p.set_validation_top1(r.validation_top1);
+          p.set_samples_per_second(r.samples_per_second);
+          // The remaining candidates take about as long as this one.
+          p.set_eta_seconds(r.eta_seconds +
+                            (candidates->size() - 1 - c) *
+                                (r.samples_per_second > 0
+                                     ? static_cast<double>(r.examples) * r.epochs *
+                                           (options.self_training_rounds + 1) / r.samples_per_second
+                                     : 0));
+          p.set_pairs(r.examples);
+          p.set_candidate(static_cast<int>(c));
+          AddProgress(name, p);
+          return !stop();
+        });
+    if (!outcome.ok()) return outcome.status();
+    v1::SearchResult row;
+    *row.mutable_config() = ConfigFromOptions(options);
+    row.set_validation_top1(outcome->best_validation_top1);
+    row.set_epochs_run(static_cast<int>(outcome->history.size()));
+    search.push_back(row);
+    if (!best || outcome->best_validation_top1 > best->best_validation_top1) {
+      best = std::move(*outcome);
+      best_index = static_cast<int>(c);
+    }
+  }
+  search[best_index].set_chosen(true);
+  if (stop()) return Status::Cancelled("training cancelled");
+
+  v1::TrainingProgress evaluating;
+  evaluating.set_phase(v1::TrainingProgress::EVALUATING);
+  AddProgress(name, evaluating);
+  const std::vector<Demonstration>& eval_set = test_demos.empty() ? train_demos : test_demos;
+  training::NetworkPolicy policy(best->model);
+  StatusOr<training::EvaluationResult> result = training::Evaluate(policy, eval_set);
+  if (!result.ok()) return result.status().WithContext("evaluation");
+  v1::EvaluationMetrics metrics;
+  artifact::MetricsToProto(*result, &metrics);
+  auto row_major = training::Evaluate(training::RowMajorPolicy(), eval_set);
+  auto uniform = training::Evaluate(training::UniformValidPolicy(), eval_set);
+  if (row_major.ok()) (*metrics.mutable_reference())["row_major_top1"] = row_major->top_k[0];
+  if (uniform.ok()) (*metrics.mutable_reference())["uniform_valid_top1"] = uniform->top_k[0];
+  if (stop()) return Status::Cancelled("training cancelled");
+
+  v1::TrainingProgress publishing;
+  publishing.set_phase(v1::TrainingProgress::PUBLISHING);
+  AddProgress(name, publishing);
+  v1::ModelPayload payload;
+  v1::TrainingConfig effective = ConfigFromOptions((*candidates)[best_index]);
+  *payload.mutable_config() = effective;
+  payload.set_training_job(name);
+  Stamp(payload.mutable_create_time());
+  *payload.mutable_metrics() = metrics;
+  for (auto& row : search) *payload.add_search() = row;
+  StatusOr<std::string> bytes = artifact::SerializeModelArtifact(best->model, spec, payload);
+  if (!bytes.ok()) return bytes.status();
+  v1::Model meta;
+  meta.set_workspace(WorkspaceOf(job.data_filter()));
+  meta.set_training_job(name);
+  v1::EvaluationMetrics summary = metrics;
+  summary.clear_per_structure();  // the registry keeps the summary; the artifact has it all
+  *meta.mutable_metrics() = summary;
+  *meta.mutable_architecture() = effective.architecture();
+  StatusOr<v1::Model> stored = store_.UploadModel(*bytes, meta, job.promote());
+  if (!stored.ok()) return stored.status();
+
+  v1::TrainingProgress done;
+  done.set_phase(v1::TrainingProgress::DONE);
+  done.set_pairs(static_cast<int64_t>(examples.size()) + best->self_training_pairs);
+  done.set_job(name);
+  Stamp(done.mutable_time());
+  // The result and the last record together, so a progress stream never sees the job ended
+  // without its DONE record.
+  std::lock_guard lock(mu_);
+  Entry* entry = Find(name);
+  if (!entry->cancel_requested) entry->job.set_state(v1::TrainingJob::SUCCEEDED);
+  entry->job.set_model(stored->name());
+  *entry->job.mutable_metrics() = summary;
+  *entry->job.mutable_test_structures() = job.test_structures();
+  entry->progress.push_back(done);
+  *entry->job.mutable_progress() = done;
+  Stamp(entry->job.mutable_end_time());
+  Persist(*entry);
+  changed_.notify_all();
+  return Status::Ok();
+}
+
+}  // namespace robotteam::trainer

@@ -1,0 +1,107 @@
+// Training jobs: a persisted queue, one worker that runs Algorithm 2 on the store's replay
+// stream, and the progress each job reports.
+//
+//   JobManager jobs({.data_dir = "/var/lib/robotteam/trainer"}, store);
+//   if (Status s = jobs.Start(); !s.ok()) ...          // loads the jobs of an earlier run
+//   StatusOr<v1::TrainingJob> job = jobs.Create(request_job);
+//   jobs.WaitForProgress(job->name(), seen, &records, deadline);   // for progress streams
+//   jobs.Shutdown();                                   // the running job goes back to the queue
+//
+// A job runs: LOADING (StreamReplay of its filter; test structures drawn by the seed), TRAINING
+// and SELF_TRAINING (every candidate of the config's search, the best by validation top-1
+// kept), EVALUATING (on the test structures, or the training data when none are held out),
+// PUBLISHING (UploadModel, promoted if asked). Every state change and every epoch's progress is
+// written to data_dir/jobs/{id}.binpb (write, fsync, rename), so a restart finds every job:
+// queued ones run; one found RUNNING was interrupted by a crash and is marked FAILED with the
+// round and epoch it reached (re-running it could crash again); one running at a graceful
+// Shutdown is put back in the queue and starts over (the same seed gives the same model).
+//
+// Thread-safe: every method may be called from any thread.
+#pragma once
+
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "core/status.h"
+#include "robotteam/v1/trainer.pb.h"
+#include "services/common/store_client.h"
+
+namespace robotteam::trainer {
+
+struct JobManagerOptions {
+  std::string data_dir;
+  // Queued (not yet running) jobs at most; Create beyond it is RESOURCE_EXHAUSTED.
+  int max_queued_jobs = 16;
+  // Self-training structures per job at most.
+  int max_self_training_grids = 10000;
+};
+
+class JobManager {
+ public:
+  JobManager(JobManagerOptions options, const server::StoreClient& store);
+  ~JobManager();  // Shutdown()
+
+  // Creates data_dir/jobs if needed, loads every job found there and starts the worker.
+  // INVALID_ARGUMENT/DATA_LOSS naming the file for one that cannot be read.
+  [[nodiscard]] Status Start();
+  // Stops the worker: a running job stops at its next epoch and is re-queued.
+  void Shutdown();
+
+  // Validates and queues a job (the output-only fields of `job` are ignored). A repeated
+  // client_request_id returns the job created first. INVALID_ARGUMENT naming the field
+  // ("config.epochs: ...", "self_training_grids[3]: ..."), RESOURCE_EXHAUSTED when the queue is
+  // full, UNAVAILABLE when the store cannot say what the workspace is.
+  [[nodiscard]] StatusOr<v1::TrainingJob> Create(const v1::TrainingJob& job);
+  [[nodiscard]] StatusOr<v1::TrainingJob> Get(const std::string& name) const;
+  // Newest first; `after` is the page token (a job id), 0 for the first page.
+  std::vector<v1::TrainingJob> List(int64_t after, int limit, int64_t* next) const;
+  // A queued job ends at once; a running one is marked CANCELLED at once and its worker stops at
+  // the next epoch. An ended job is returned unchanged.
+  [[nodiscard]] StatusOr<v1::TrainingJob> Cancel(const std::string& name);
+
+  // Progress records of `name` from index `from` on, waiting until there is one, the job has
+  // ended, `deadline` passes or Shutdown. Returns false when nothing more will come (the job
+  // has ended and everything was returned, or shutdown).
+  bool WaitForProgress(const std::string& name, size_t from,
+                       std::vector<v1::TrainingProgress>* records,
+                       std::chrono::steady_clock::time_point deadline) const;
+
+ private:
+  struct Entry {
+    v1::TrainingJob job;
+    std::vector<v1::TrainingProgress> progress;
+    bool cancel_requested = false;
+  };
+
+  void WorkerLoop();
+  void RunJob(const std::string& name);
+  // The job's body; returns the model name and metrics through `job`.
+  Status Execute(const std::string& name, v1::TrainingJob job);
+  // Under mu_.
+  void Persist(const Entry& entry) const;
+  void AddProgress(const std::string& name, v1::TrainingProgress progress);
+  void Finish(const std::string& name, const Status& status, const v1::TrainingJob* result);
+  bool StopRequested(const std::string& name) const;
+  Entry* Find(const std::string& name);
+  const Entry* Find(const std::string& name) const;
+
+  const JobManagerOptions options_;
+  const server::StoreClient& store_;
+  mutable std::mutex mu_;
+  mutable std::condition_variable changed_;
+  std::map<int64_t, std::unique_ptr<Entry>> jobs_;
+  std::map<std::string, std::string> by_request_id_;
+  std::deque<std::string> queue_;
+  int64_t next_id_ = 1;
+  bool shutdown_ = false;
+  std::thread worker_;
+};
+
+}  // namespace robotteam::trainer

@@ -1,0 +1,62 @@
+// trainer: the Trainer service. Trains on the store's replay stream and publishes each model to
+// the store's registry; job records and state live in --data-dir.
+//
+//   trainer --store 127.0.0.1:50051 --data-dir /var/lib/robotteam/trainer --listen 127.0.0.1:50052
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+
+#include "services/common/server.h"
+#include "services/common/store_client.h"
+#include "services/trainer/job_manager.h"
+#include "services/trainer/trainer_service.h"
+
+int main(int argc, char** argv) {
+  using namespace robotteam;
+  server::BlockTerminationSignals();
+
+  CLI::App app{"trainer: training jobs (Algorithm 2) on the demonstration store's data"};
+  server::ServerOptions options;
+  options.listen = "127.0.0.1:50052";
+  server::AddServerFlags(app, "TRAINER", &options);
+  server::ChannelOptions store_options{.address = "127.0.0.1:50051", .max_message_bytes = 64 << 20};
+  trainer::JobManagerOptions job_options{.data_dir = "trainer-data"};
+  app.add_option("--store", store_options.address, "Demonstration store address")
+      ->envname(server::EnvName("TRAINER", "store"))
+      ->capture_default_str();
+  app.add_option("--store-token", store_options.token, "Bearer token for the store (an admin's)")
+      ->envname(server::EnvName("TRAINER", "store_token"));
+  app.add_option("--store-tls-ca", store_options.tls_ca_file, "CA bundle to verify the store (TLS)")
+      ->envname(server::EnvName("TRAINER", "store_tls_ca"));
+  app.add_option("--data-dir", job_options.data_dir, "Job records (created if missing)")
+      ->envname(server::EnvName("TRAINER", "data_dir"))
+      ->capture_default_str();
+  app.add_option("--max-queued-jobs", job_options.max_queued_jobs, "Queued jobs at most")
+      ->envname(server::EnvName("TRAINER", "max_queued_jobs"))
+      ->check(CLI::Range(1, 10000))
+      ->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+
+  if (Status s = server::InitLogging("trainer", options.log_format, options.log_level); !s.ok()) {
+    fprintf(stderr, "trainer: %s\n", s.ToString().c_str());
+    return 2;
+  }
+  server::StoreClient store(store_options);
+  trainer::JobManager jobs(job_options, store);
+  if (Status s = jobs.Start(); !s.ok()) {
+    spdlog::error("cannot start the job manager: {}", s.ToString());
+    return 1;
+  }
+  server::ServiceHost host("trainer", options);
+  trainer::TrainerService service(jobs, store, host.authorizer());
+  host.AddService(&service, v1::Trainer::service_full_name());
+  // Progress streams end when the manager shuts down; the running job goes back to the queue.
+  host.OnShutdown([&jobs] { jobs.Shutdown(); });
+  if (Status s = host.Start(); !s.ok()) {
+    spdlog::error("cannot start: {}", s.ToString());
+    return 1;
+  }
+  spdlog::info("store {}, data dir {}", store_options.address, job_options.data_dir);
+  server::WaitForTerminationSignal(host);
+  return 0;
+}

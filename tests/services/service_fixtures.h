@@ -1,0 +1,64 @@
+// In-process services on loopback for tests that need a real peer: a demonstration store on a
+// fresh SQLite file, filled with synthetic demonstrations on request.
+//
+//   StoreServer store;                                 // listening on an ephemeral port
+//   store.SubmitSynthetic({.structures = 20, .test_structures = 0, .demonstrators = 5});
+//   server::StoreClient client({.address = store.address()});
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <memory>
+#include <string>
+
+#include "core/synth/dataset.h"
+#include "robotteam/v1/demostore.grpc.pb.h"
+#include "services/common/convert.h"
+#include "services/common/server.h"
+#include "services/demostore/demostore_service.h"
+#include "storage/store.h"
+#include "tests/util/temp_dir.h"
+
+namespace robotteam::testing {
+
+class StoreServer {
+ public:
+  StoreServer() {
+    auto store = storage::Store::Open(dir_.File("store.db"));
+    if (!store.ok()) throw std::runtime_error(store.status().ToString());
+    store_ = std::move(*store);
+    host_ = std::make_unique<server::ServiceHost>("demostore", server::ServerOptions{});
+    service_ = std::make_unique<demostore::DemostoreService>(*store_, host_->authorizer());
+    host_->AddService(service_.get(), v1::DemonstrationStore::service_full_name());
+    host_->OnShutdown([this] { service_->Shutdown(); });
+    if (Status s = host_->Start(); !s.ok()) throw std::runtime_error(s.ToString());
+  }
+  ~StoreServer() { host_->Shutdown(); }
+
+  std::string address() const { return host_->address(); }
+  storage::Store& store() { return *store_; }
+
+  // Submits the training part of a synthetic data set; returns the data set.
+  synth::SynthDataset SubmitSynthetic(const synth::SynthConfig& config) {
+    synth::SynthDataset data = synth::GenerateDataset(WorkspaceSpec::Default(), config);
+    auto stub = v1::DemonstrationStore::NewStub(
+        grpc::CreateChannel(address(), grpc::InsecureChannelCredentials()));
+    for (const Demonstration& d : data.train) {
+      grpc::ClientContext ctx;
+      v1::SubmitDemonstrationRequest request;
+      convert::DemonstrationToProto(d, request.mutable_demonstration());
+      v1::Demonstration out;
+      grpc::Status s = stub->SubmitDemonstration(&ctx, request, &out);
+      EXPECT_TRUE(s.ok()) << s.error_message();
+    }
+    return data;
+  }
+
+ private:
+  TempDir dir_;
+  std::unique_ptr<storage::Store> store_;
+  std::unique_ptr<server::ServiceHost> host_;
+  std::unique_ptr<demostore::DemostoreService> service_;
+};
+
+}  // namespace robotteam::testing

@@ -1,0 +1,361 @@
+// The Trainer service through real gRPC channels, against a real store on a SQLite file.
+#include <gmock/gmock.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "robotteam/v1/trainer.grpc.pb.h"
+#include "services/common/model_artifact.h"
+#include "services/common/store_client.h"
+#include "services/trainer/job_manager.h"
+#include "services/trainer/trainer_service.h"
+#include "tests/services/service_fixtures.h"
+
+namespace robotteam {
+namespace {
+
+using ::testing::HasSubstr;
+namespace v1 = robotteam::v1;
+
+// A network small enough to train in a second.
+v1::TrainingConfig TinyConfig(int epochs = 3) {
+  v1::TrainingConfig c;
+  c.mutable_architecture()->add_conv_channels(4);
+  c.mutable_architecture()->add_dense_units(16);
+  c.set_epochs(epochs);
+  c.set_batch_size(32);
+  c.set_seed(7);
+  c.set_threads(1);
+  return c;
+}
+
+class TrainerServer {
+ public:
+  TrainerServer(const std::string& store_address, const std::string& data_dir,
+                int max_queued = 16)
+      : store_({.address = store_address, .max_message_bytes = 64 << 20}),
+        jobs_({.data_dir = data_dir, .max_queued_jobs = max_queued}, store_) {
+    if (Status s = jobs_.Start(); !s.ok()) throw std::runtime_error(s.ToString());
+    host_ = std::make_unique<server::ServiceHost>("trainer", server::ServerOptions{});
+    service_ = std::make_unique<trainer::TrainerService>(jobs_, store_, host_->authorizer());
+    host_->AddService(service_.get(), v1::Trainer::service_full_name());
+    host_->OnShutdown([this] { jobs_.Shutdown(); });
+    if (Status s = host_->Start(); !s.ok()) throw std::runtime_error(s.ToString());
+    stub_ = v1::Trainer::NewStub(grpc::CreateChannel(host_->address(),
+                                                     grpc::InsecureChannelCredentials()));
+  }
+  ~TrainerServer() { host_->Shutdown(); }
+
+  v1::Trainer::Stub& stub() { return *stub_; }
+  trainer::JobManager& jobs() { return jobs_; }
+
+  grpc::Status Create(const v1::TrainingJob& job, v1::TrainingJob* out) {
+    grpc::ClientContext ctx;
+    v1::CreateTrainingJobRequest request;
+    *request.mutable_job() = job;
+    return stub_->CreateTrainingJob(&ctx, request, out);
+  }
+  // Follows the progress stream to its end.
+  std::vector<v1::TrainingProgress> Follow(const std::string& name) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+    v1::StreamTrainingProgressRequest request;
+    request.set_name(name);
+    auto reader = stub_->StreamTrainingProgress(&ctx, request);
+    std::vector<v1::TrainingProgress> records;
+    v1::TrainingProgress p;
+    while (reader->Read(&p)) records.push_back(p);
+    grpc::Status s = reader->Finish();
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    return records;
+  }
+  v1::TrainingJob Get(const std::string& name) {
+    grpc::ClientContext ctx;
+    v1::GetTrainingJobRequest request;
+    request.set_name(name);
+    v1::TrainingJob job;
+    EXPECT_TRUE(stub_->GetTrainingJob(&ctx, request, &job).ok());
+    return job;
+  }
+
+ private:
+  server::StoreClient store_;
+  trainer::JobManager jobs_;
+  std::unique_ptr<server::ServiceHost> host_;
+  std::unique_ptr<trainer::TrainerService> service_;
+  std::unique_ptr<v1::Trainer::Stub> stub_;
+};
+
+class TrainerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    data_ = store_.SubmitSynthetic(
+        {.structures = 12, .test_structures = 4, .demonstrators = 4, .demos_per_structure = 2});
+  }
+  testing::StoreServer store_;
+  testing::TempDir dir_;
+  synth::SynthDataset data_;
+};
+
+TEST_F(TrainerTest, JobTrainsPublishesAndPromotesWithProgressToTheEnd) {
+  TrainerServer trainer(store_.address(), dir_.path());
+  v1::TrainingJob job;
+  *job.mutable_config() = TinyConfig();
+  job.set_test_fraction(0.25);
+  job.set_promote(true);
+  for (const auto& s : data_.test_structures) job.add_self_training_grids(s.structure.ToText());
+  job.mutable_config()->set_self_training_rounds(1);
+  v1::TrainingJob created;
+  ASSERT_TRUE(trainer.Create(job, &created).ok());
+  EXPECT_EQ(created.state(), v1::TrainingJob::QUEUED);
+
+  std::vector<v1::TrainingProgress> records = trainer.Follow(created.name());
+  ASSERT_FALSE(records.empty());
+  EXPECT_EQ(records.back().phase(), v1::TrainingProgress::DONE);
+  int epochs = 0, self_training_epochs = 0;
+  for (const auto& r : records) {
+    if (r.phase() == v1::TrainingProgress::TRAINING) ++epochs;
+    if (r.phase() == v1::TrainingProgress::SELF_TRAINING) ++self_training_epochs;
+  }
+  EXPECT_EQ(epochs, 3);
+  EXPECT_EQ(self_training_epochs, 3);
+
+  v1::TrainingJob done = trainer.Get(created.name());
+  ASSERT_EQ(done.state(), v1::TrainingJob::SUCCEEDED) << done.error();
+  EXPECT_EQ(done.test_structures_size(), 3);  // a quarter of 12
+  EXPECT_EQ(done.metrics().top_k_accuracy_size(), 5);
+  EXPECT_GT(done.metrics().states(), 0);
+  EXPECT_TRUE(done.metrics().reference().contains("row_major_top1"));
+
+  // In the registry, with its metrics, in production; the artifact loads.
+  server::StoreClient client({.address = store_.address(), .max_message_bytes = 64 << 20});
+  auto downloaded = client.DownloadModel("models/production");
+  ASSERT_TRUE(downloaded.ok()) << downloaded.status().ToString();
+  EXPECT_EQ(downloaded->model.name(), done.model());
+  EXPECT_EQ(downloaded->model.training_job(), created.name());
+  EXPECT_EQ(downloaded->model.metrics().states(), done.metrics().states());
+  auto loaded = artifact::ParseModelArtifact(downloaded->artifact);
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  EXPECT_EQ(loaded->metadata.config().epochs(), 3);
+  EXPECT_EQ(loaded->metadata.training_job(), created.name());
+}
+
+TEST_F(TrainerTest, BadConfigAndBadSelfTrainingGridAreRefusedNamingTheField) {
+  TrainerServer trainer(store_.address(), dir_.path());
+  v1::TrainingJob job;
+  *job.mutable_config() = TinyConfig();
+  job.mutable_config()->set_epochs(-2);
+  v1::TrainingJob out;
+  grpc::Status s = trainer.Create(job, &out);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("config.epochs: -2"));
+
+  *job.mutable_config() = TinyConfig();
+  job.mutable_config()->add_search()->mutable_architecture()->set_dropout(1.5);
+  s = trainer.Create(job, &out);
+  EXPECT_THAT(s.error_message(), HasSubstr("config.search[0].architecture.dropout"));
+
+  *job.mutable_config() = TinyConfig();
+  job.add_self_training_grids("xxxxx/...../.....");
+  job.add_self_training_grids(".x.../...../.....|x..../...../.....");  // floats
+  s = trainer.Create(job, &out);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("self_training_grids[1]"));
+
+  job.clear_self_training_grids();
+  job.set_test_fraction(1.0);
+  s = trainer.Create(job, &out);
+  EXPECT_THAT(s.error_message(), HasSubstr("test_fraction"));
+
+  // A history-aware config is refused clearly rather than trained as something else.
+  job.set_test_fraction(0);
+  job.mutable_config()->mutable_architecture()->set_input_encoding(v1::STATE_AND_HISTORY);
+  s = trainer.Create(job, &out);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::UNIMPLEMENTED);
+}
+
+TEST_F(TrainerTest, ClientRequestIdMakesARetryIdempotent) {
+  TrainerServer trainer(store_.address(), dir_.path());
+  v1::TrainingJob job;
+  *job.mutable_config() = TinyConfig(1);
+  job.set_client_request_id("retry-1");
+  v1::TrainingJob first, second;
+  ASSERT_TRUE(trainer.Create(job, &first).ok());
+  ASSERT_TRUE(trainer.Create(job, &second).ok());
+  EXPECT_EQ(first.name(), second.name());
+  trainer.Follow(first.name());
+  grpc::ClientContext ctx;
+  v1::ListTrainingJobsResponse list;
+  ASSERT_TRUE(trainer.stub().ListTrainingJobs(&ctx, {}, &list).ok());
+  EXPECT_EQ(list.jobs_size(), 1);
+}
+
+TEST_F(TrainerTest, FullQueueIsResourceExhaustedNamingTheLimit) {
+  TrainerServer trainer(store_.address(), dir_.path(), /*max_queued=*/1);
+  v1::TrainingJob job;
+  *job.mutable_config() = TinyConfig(200);  // keeps the worker busy
+  v1::TrainingJob running, queued, refused;
+  ASSERT_TRUE(trainer.Create(job, &running).ok());
+  // Wait until the worker has taken the first job off the queue.
+  for (int i = 0; i < 500 && trainer.Get(running.name()).state() == v1::TrainingJob::QUEUED; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(trainer.Create(job, &queued).ok());
+  grpc::Status s = trainer.Create(job, &refused);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(s.error_message(), HasSubstr("max_queued_jobs 1"));
+  for (const auto* j : {&queued, &running}) {
+    grpc::ClientContext ctx;
+    v1::CancelTrainingJobRequest request;
+    request.set_name(j->name());
+    v1::TrainingJob out;
+    ASSERT_TRUE(trainer.stub().CancelTrainingJob(&ctx, request, &out).ok());
+    EXPECT_EQ(out.state(), v1::TrainingJob::CANCELLED);
+  }
+}
+
+TEST_F(TrainerTest, CancelAnswersAtOnceAndPublishesNothing) {
+  TrainerServer trainer(store_.address(), dir_.path());
+  v1::TrainingJob job;
+  *job.mutable_config() = TinyConfig(500);
+  v1::TrainingJob created;
+  ASSERT_TRUE(trainer.Create(job, &created).ok());
+  // Wait for the first epoch.
+  grpc::ClientContext stream_ctx;
+  v1::StreamTrainingProgressRequest request;
+  request.set_name(created.name());
+  auto reader = trainer.stub().StreamTrainingProgress(&stream_ctx, request);
+  v1::TrainingProgress p;
+  while (reader->Read(&p) && p.phase() != v1::TrainingProgress::TRAINING) {
+  }
+  ASSERT_EQ(p.phase(), v1::TrainingProgress::TRAINING);
+
+  grpc::ClientContext ctx;
+  v1::CancelTrainingJobRequest cancel;
+  cancel.set_name(created.name());
+  v1::TrainingJob out;
+  ASSERT_TRUE(trainer.stub().CancelTrainingJob(&ctx, cancel, &out).ok());
+  EXPECT_EQ(out.state(), v1::TrainingJob::CANCELLED);
+  while (reader->Read(&p)) {
+  }
+  EXPECT_TRUE(reader->Finish().ok());
+  // Cancelling again returns the ended job unchanged.
+  grpc::ClientContext again;
+  ASSERT_TRUE(trainer.stub().CancelTrainingJob(&again, cancel, &out).ok());
+  EXPECT_EQ(out.state(), v1::TrainingJob::CANCELLED);
+  EXPECT_TRUE(out.model().empty());
+  EXPECT_TRUE(store_.store().ListModels("default", {}).value().items.empty());
+}
+
+TEST_F(TrainerTest, UnknownJobIsNotFoundAndBadNameInvalid) {
+  TrainerServer trainer(store_.address(), dir_.path());
+  grpc::ClientContext ctx;
+  v1::GetTrainingJobRequest request;
+  request.set_name("trainingJobs/99");
+  v1::TrainingJob out;
+  EXPECT_EQ(trainer.stub().GetTrainingJob(&ctx, request, &out).error_code(),
+            grpc::StatusCode::NOT_FOUND);
+  grpc::ClientContext ctx2;
+  request.set_name("jobs/1");
+  EXPECT_EQ(trainer.stub().GetTrainingJob(&ctx2, request, &out).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+TEST_F(TrainerTest, GracefulShutdownRequeuesTheRunningJobAndARestartFinishesIt) {
+  std::string name;
+  {
+    TrainerServer trainer(store_.address(), dir_.path());
+    v1::TrainingJob job;
+    *job.mutable_config() = TinyConfig(40);
+    v1::TrainingJob created;
+    ASSERT_TRUE(trainer.Create(job, &created).ok());
+    name = created.name();
+    for (int i = 0; i < 1000 && trainer.Get(name).progress().epoch() < 1; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    ASSERT_EQ(trainer.Get(name).state(), v1::TrainingJob::RUNNING);
+  }  // SIGTERM-like: the host shuts down, the job manager re-queues
+  TrainerServer restarted(store_.address(), dir_.path());
+  restarted.Follow(name);
+  v1::TrainingJob done = restarted.Get(name);
+  EXPECT_EQ(done.state(), v1::TrainingJob::SUCCEEDED) << done.error();
+  EXPECT_FALSE(done.model().empty());
+}
+
+TEST_F(TrainerTest, AJobFoundRunningAfterACrashIsFailedWithTheReason) {
+  std::filesystem::create_directories(dir_.File("jobs"));
+  v1::TrainingJob record;
+  record.set_name("trainingJobs/4");
+  record.set_state(v1::TrainingJob::RUNNING);
+  record.mutable_progress()->set_epoch(7);
+  record.mutable_progress()->set_epochs(30);
+  {
+    std::ofstream out(dir_.File("jobs/4.binpb"), std::ios::binary);
+    out << record.SerializeAsString();
+  }
+  TrainerServer trainer(store_.address(), dir_.path());
+  v1::TrainingJob job = trainer.Get("trainingJobs/4");
+  EXPECT_EQ(job.state(), v1::TrainingJob::FAILED);
+  EXPECT_THAT(job.error(), HasSubstr("interrupted"));
+  EXPECT_THAT(job.error(), HasSubstr("epoch 7 of 30"));
+  // New jobs continue the numbering.
+  v1::TrainingJob created, request;
+  *request.mutable_config() = TinyConfig(1);
+  ASSERT_TRUE(trainer.Create(request, &created).ok());
+  EXPECT_EQ(created.name(), "trainingJobs/5");
+  trainer.Follow(created.name());
+}
+
+TEST_F(TrainerTest, ACorruptJobRecordStopsTheStartNamingTheFile) {
+  std::filesystem::create_directories(dir_.File("jobs"));
+  std::ofstream(dir_.File("jobs/1.binpb")) << "\xff\xff not a record";
+  server::StoreClient store({.address = store_.address()});
+  trainer::JobManager jobs({.data_dir = dir_.path()}, store);
+  Status s = jobs.Start();
+  EXPECT_EQ(s.code(), StatusCode::kDataLoss);
+  EXPECT_THAT(s.message(), HasSubstr("jobs/1.binpb"));
+}
+
+TEST_F(TrainerTest, EvaluateModelOnInlineDemonstrationsAndNamesABadStep) {
+  TrainerServer trainer(store_.address(), dir_.path());
+  v1::TrainingJob job;
+  *job.mutable_config() = TinyConfig(2);
+  v1::TrainingJob created;
+  ASSERT_TRUE(trainer.Create(job, &created).ok());
+  trainer.Follow(created.name());
+  const std::string model = trainer.Get(created.name()).model();
+  ASSERT_FALSE(model.empty());
+
+  v1::EvaluateModelRequest request;
+  request.set_model(model);
+  request.set_include_reference(true);
+  for (const Demonstration& d : data_.test) {
+    v1::Demonstration proto;
+    convert::DemonstrationToProto(d, &proto);
+    auto* e = request.add_demonstrations();
+    e->set_grid(proto.grid());
+    *e->mutable_actions() = proto.actions();
+  }
+  {
+    grpc::ClientContext ctx;
+    v1::EvaluateModelResponse response;
+    ASSERT_TRUE(trainer.stub().EvaluateModel(&ctx, request, &response).ok());
+    EXPECT_EQ(response.model(), model);
+    EXPECT_EQ(response.metrics().structures(), 4);
+    EXPECT_EQ(response.metrics().rollout_complete_masked(), 4);
+    EXPECT_TRUE(response.metrics().reference().contains("uniform_valid_top1"));
+  }
+  // The second demonstration's third action is moved onto a cell nobody needs.
+  request.mutable_demonstrations(1)->mutable_actions(2)->set_level(2);
+  grpc::ClientContext ctx;
+  v1::EvaluateModelResponse response;
+  grpc::Status s = trainer.stub().EvaluateModel(&ctx, request, &response);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("demonstrations[1]"));
+  EXPECT_THAT(s.error_message(), HasSubstr("step 3"));
+}
+
+}  // namespace
+}  // namespace robotteam
