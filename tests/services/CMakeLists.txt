@@ -50,3 +50,8 @@ target_link_libraries(trainer_tests PRIVATE rt_trainer rt_demostore rt_synth GTe
 target_include_directories(trainer_tests PRIVATE ${PROJECT_SOURCE_DIR})
 robotteam_warnings(trainer_tests)
 gtest_discover_tests(trainer_tests DISCOVERY_TIMEOUT 60)
+
+add_executable(predictor_tests predictor_test.cc)
+target_link_libraries(predictor_tests PRIVATE rt_predictor rt_demostore rt_synth GTest::gmock GTest::gtest_main)
+robotteam_warnings(predictor_tests)
+gtest_discover_tests(predictor_tests DISCOVERY_TIMEOUT 60)

@@ -4,6 +4,7 @@
 //   StoreServer store;                                 // listening on an ephemeral port
 //   store.SubmitSynthetic({.structures = 20, .test_structures = 0, .demonstrators = 5});
 //   server::StoreClient client({.address = store.address()});
+//   std::string model = TrainAndUpload(client, data.train, {.epochs = 3}, /*promote=*/true);
 #pragma once
 
 #include <gtest/gtest.h>
@@ -11,10 +12,14 @@
 #include <memory>
 #include <string>
 
+#include "core/replay.h"
 #include "core/synth/dataset.h"
+#include "core/training/training.h"
 #include "robotteam/v1/demostore.grpc.pb.h"
 #include "services/common/convert.h"
+#include "services/common/model_artifact.h"
 #include "services/common/server.h"
+#include "services/common/store_client.h"
 #include "services/demostore/demostore_service.h"
 #include "storage/store.h"
 #include "tests/util/temp_dir.h"
@@ -60,5 +65,38 @@ class StoreServer {
   std::unique_ptr<server::ServiceHost> host_;
   std::unique_ptr<demostore::DemostoreService> service_;
 };
+
+// A small network for tests: trains in well under a second.
+inline training::TrainingOptions SmallNetwork(int epochs = 3, uint64_t seed = 7) {
+  training::TrainingOptions o;
+  o.conv_channels = {4};
+  o.dense_units = {16};
+  o.epochs = epochs;
+  o.batch_size = 32;
+  o.seed = seed;
+  return o;
+}
+
+// Trains a model on `demos` here (not through the trainer) and stores it; returns its name
+// ("models/N"). Fails the test on any error.
+inline std::string TrainAndUpload(const server::StoreClient& store,
+                                  const std::vector<Demonstration>& demos,
+                                  const training::TrainingOptions& options, bool promote) {
+  std::vector<training::TrainingExample> examples;
+  for (size_t i = 0; i < demos.size(); ++i) {
+    auto pairs = Replay(demos[i]);
+    EXPECT_TRUE(pairs.ok()) << pairs.status().ToString();
+    if (!pairs.ok()) return "";
+    for (auto& p : *pairs) examples.push_back({std::move(p.state), p.action, static_cast<int64_t>(i)});
+  }
+  auto outcome = training::Train(WorkspaceSpec::Default(), examples, {}, options, {});
+  EXPECT_TRUE(outcome.ok()) << outcome.status().ToString();
+  if (!outcome.ok()) return "";
+  auto bytes = artifact::SerializeModelArtifact(outcome->model, WorkspaceSpec::Default(), {});
+  EXPECT_TRUE(bytes.ok());
+  auto stored = store.UploadModel(*bytes, {}, promote);
+  EXPECT_TRUE(stored.ok()) << stored.status().ToString();
+  return stored.ok() ? stored->name() : "";
+}
 
 }  // namespace robotteam::testing
