@@ -55,3 +55,10 @@ add_executable(predictor_tests predictor_test.cc)
 target_link_libraries(predictor_tests PRIVATE rt_predictor rt_demostore rt_synth GTest::gmock GTest::gtest_main)
 robotteam_warnings(predictor_tests)
 gtest_discover_tests(predictor_tests DISCOVERY_TIMEOUT 60)
+
+# rtctl train/plan against real demostore, trainer and predictor processes.
+add_test(NAME RtctlTrainPlan.TrainStreamsProgressRegistersAndPlanBuildsTheStructure
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/rtctl_train_plan_test.sh
+    $<TARGET_FILE:demostore> $<TARGET_FILE:trainer> $<TARGET_FILE:predictor> $<TARGET_FILE:rtctl>)
+set_tests_properties(RtctlTrainPlan.TrainStreamsProgressRegistersAndPlanBuildsTheStructure
+  PROPERTIES TIMEOUT 300)

@@ -1,0 +1,189 @@
+// rtctl's commands over the predictor: plan (as a sequence of grids, like the paper's Fig. 9),
+// predict and serving.
+#include <CLI/CLI.hpp>
+#include <cctype>
+#include <cstdio>
+
+#include "clients/common/pictures.h"
+#include "clients/rtctl/rtctl.h"
+#include "core/structure.h"
+#include "services/common/convert.h"
+
+namespace robotteam::rtctl {
+namespace {
+
+struct PlanFlags {
+  std::string grid;
+  int beam = 0;
+  std::string model;
+  std::string person;
+  std::string png;
+  int per_row = 5;
+};
+
+// One step's picture: the levels side by side; placed blocks by their symbol, the step's new
+// block in upper case (or '#'), cells still to build as ':'.
+std::vector<std::string> StepLines(const Structure& target, const Structure& built,
+                                   const std::optional<Cell>& added) {
+  const WorkspaceSpec& spec = target.spec();
+  std::vector<std::string> lines(spec.rows());
+  for (int row = 0; row < spec.rows(); ++row) {
+    for (int level = 0; level < spec.levels(); ++level) {
+      if (level > 0) lines[row] += "  ";
+      for (int col = 0; col < spec.cols(); ++col) {
+        const Cell c{level, row, col};
+        char ch = '.';
+        if (auto b = built.BlockAt(c)) {
+          ch = spec.block_types()[*b].symbol;
+          if (added && *added == c) ch = std::isalpha(ch) ? static_cast<char>(std::toupper(ch)) : '#';
+        } else if (target.BlockAt(c)) {
+          ch = ':';
+        }
+        lines[row] += ch;
+      }
+    }
+  }
+  return lines;
+}
+
+void PrintPlanGrids(const Structure& target, const std::vector<Action>& actions,
+                    const std::vector<double>& probabilities, int per_row) {
+  const WorkspaceSpec& spec = target.spec();
+  const int width = spec.levels() * spec.cols() + 2 * (spec.levels() - 1);
+  Structure built(spec);
+  for (size_t start = 0; start < actions.size(); start += per_row) {
+    const size_t end = std::min(actions.size(), start + per_row);
+    std::vector<std::string> block(spec.rows() + 1);
+    for (size_t i = start; i < end; ++i) {
+      built.Set(actions[i].cell, actions[i].block);
+      char title[64];
+      snprintf(title, sizeof title, "%zu: p=%.2f", i + 1, probabilities[i]);
+      std::string t = title;
+      t.resize(std::max<size_t>(t.size(), width), ' ');
+      block[0] += t + "    ";
+      auto lines = StepLines(target, built, actions[i].cell);
+      for (int r = 0; r < spec.rows(); ++r) {
+        std::string l = lines[r];
+        l.resize(t.size(), ' ');
+        block[r + 1] += l + "    ";
+      }
+    }
+    for (const auto& l : block) printf("%s\n", l.c_str());
+    printf("\n");
+  }
+}
+
+Result PlanCommand(const Client& client, const PlanFlags& f) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().predictor);
+  v1::PlanRequest request;
+  request.set_grid(f.grid);
+  if (f.beam > 1) {
+    request.set_strategy(v1::BEAM);
+    request.set_beam_width(f.beam);
+  }
+  if (!f.model.empty()) request.mutable_selector()->set_model(ModelName(f.model));
+  request.mutable_selector()->set_demonstrator(f.person);
+  v1::PlanResponse response;
+  grpc::Status s = client.Predictor()->Plan(&ctx, request, &response);
+  if (!s.ok()) return Fail(s, "plan");
+  const v1::Plan& plan = response.plan();
+  StatusOr<Structure> target = Structure::ParseValid(WorkspaceSpec::Default(), plan.grid());
+  std::vector<Action> actions;
+  std::vector<double> probabilities;
+  if (target.ok()) {
+    for (const auto& step : plan.steps()) {
+      StatusOr<Action> a = convert::ActionFromProto(target->spec(), step.action());
+      if (!a.ok()) return Fail(a.status(), "plan from the predictor");
+      actions.push_back(*a);
+      probabilities.push_back(step.probability());
+    }
+  }
+  if (!f.png.empty()) {
+    if (!target.ok()) return Fail(target.status(), "--png");
+    if (Status w = pictures::WritePlanPng(*target, actions, f.png); !w.ok()) return Fail(w, "--png");
+    fprintf(stderr, "plan picture written to %s\n", f.png.c_str());
+  }
+  if (client.globals().json) {
+    printf("%s\n", ToJson(plan).c_str());
+    return std::nullopt;
+  }
+  printf("plan of %s by %s: %d steps, log-likelihood %.3f\n\n", plan.grid().c_str(),
+         plan.model().c_str(), plan.steps_size(), plan.log_likelihood());
+  if (target.ok()) {
+    PrintPlanGrids(*target, actions, probabilities, f.per_row);
+  } else {
+    for (const auto& step : plan.steps()) printf("%s\n", ToJson(step).c_str());
+  }
+  return std::nullopt;
+}
+
+Result Predict(const Client& client, const std::string& grid, const std::string& built,
+               int top_k, bool raw) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().predictor);
+  v1::PredictNextRequest request;
+  request.set_grid(grid);
+  request.set_built_grid(built);
+  request.set_top_k(top_k);
+  request.set_raw_distribution(raw);
+  v1::PredictNextResponse response;
+  grpc::Status s = client.Predictor()->PredictNext(&ctx, request, &response);
+  if (!s.ok()) return Fail(s, "predict");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(response).c_str());
+    return std::nullopt;
+  }
+  printf("next actions by %s:\n", response.model().c_str());
+  for (const auto& a : response.actions()) {
+    printf("  %5.1f%%  %s at (level %d, row %d, col %d)%s\n", 100 * a.probability(),
+           a.action().block().c_str(), a.action().level(), a.action().row(), a.action().col(),
+           a.valid() ? "" : "  (not valid now)");
+  }
+  return std::nullopt;
+}
+
+Result Serving(const Client& client) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().predictor);
+  v1::ServingModel model;
+  grpc::Status s = client.Predictor()->GetServingModel(&ctx, {}, &model);
+  if (!s.ok()) return Fail(s, "serving model");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(model).c_str());
+  } else {
+    printf("%s%s\n", model.model().empty() ? "(no model loaded yet)" : model.model().c_str(),
+           model.pinned() ? " (pinned)" : "");
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+void AddPredictorCommands(CLI::App& app, Runner& run) {
+  static PlanFlags f;
+  auto* plan = app.add_subcommand("plan", "Plan a structure's whole build as a person would");
+  plan->add_option("grid", f.grid, "The structure (text form, levels separated by '|')")->required();
+  plan->add_option("--beam", f.beam, "Beam search of this width (default: greedy)")
+      ->check(CLI::Range(1, 64));
+  plan->add_option("--model", f.model, "Version to use (default: the serving model)");
+  plan->add_option("--as", f.person, "Plan as this person would (personalised models)");
+  plan->add_option("--png", f.png, "Also write the plan as a picture");
+  plan->add_option("--per-row", f.per_row, "Steps per row of grids")->capture_default_str();
+  run.Bind(plan, [&run] { return PlanCommand(run.client, f); });
+
+  static std::string grid, built;
+  static int top_k = 5;
+  static bool raw = false;
+  auto* predict = app.add_subcommand("predict", "The next actions a person would take");
+  predict->add_option("grid", grid, "The structure (text form)")->required();
+  predict->add_option("--built", built, "What is built so far (text form)");
+  predict->add_option("--top-k", top_k)->capture_default_str();
+  predict->add_flag("--raw", raw, "The model's raw distribution, invalid actions included");
+  run.Bind(predict, [&run] { return Predict(run.client, grid, built, top_k, raw); });
+
+  run.Bind(app.add_subcommand("serving", "Which model the predictor serves"),
+           [&run] { return Serving(run.client); });
+}
+
+}  // namespace robotteam::rtctl

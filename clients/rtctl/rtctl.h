@@ -1,0 +1,119 @@
+// What every rtctl command shares: the global flags, the clients of the four services, failures
+// and their exit codes, JSON output, and progress display.
+//
+//   void AddMyCommands(CLI::App& app, Runner& run) {
+//     auto* cmd = app.add_subcommand("thing", "Does the thing");
+//     run.Bind(cmd, [&run] { return DoThing(run.client); });   // std::optional<Failure>
+//   }
+//
+// Exit codes (also in `rtctl --help`): 0 success; 1 the service refused or failed the request;
+// 2 usage error; 3 a service could not be reached (UNAVAILABLE or deadline); 4 invalid input
+// (a bad file or argument: INVALID_ARGUMENT); 5 not found; 6 permission (UNAUTHENTICATED or
+// PERMISSION_DENIED).
+#pragma once
+
+#include <grpcpp/grpcpp.h>
+
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "core/status.h"
+#include "core/workspace.h"
+#include "robotteam/v1/demostore.grpc.pb.h"
+#include "robotteam/v1/gateway.grpc.pb.h"
+#include "robotteam/v1/predictor.grpc.pb.h"
+#include "robotteam/v1/trainer.grpc.pb.h"
+#include "services/common/client.h"
+
+namespace CLI {
+class App;
+}
+
+namespace robotteam::rtctl {
+
+namespace v1 = robotteam::v1;
+
+enum ExitCode { kOk = 0, kFailed = 1, kUsage = 2, kUnreachable = 3, kInvalid = 4, kNotFound = 5,
+                kDenied = 6 };
+
+struct Globals {
+  std::string store = "127.0.0.1:50051";
+  std::string trainer = "127.0.0.1:50052";
+  std::string predictor = "127.0.0.1:50053";
+  std::string gateway = "127.0.0.1:50054";
+  std::string token;
+  std::string tls_ca;
+  bool json = false;
+  double timeout_s = 30;
+};
+
+// A command's failure: what to print and which exit code it means.
+struct Failure {
+  int code;
+  std::string message;
+};
+using Result = std::optional<Failure>;
+
+int ExitCodeFor(StatusCode code);
+Failure Fail(const Status& s, std::string_view what);
+Failure Fail(const grpc::Status& s, std::string_view what);
+
+// The proto3 JSON mapping with the protos' field names and every field printed.
+std::string ToJson(const google::protobuf::Message& message);
+
+// "7", "models/7" or "production" -> "models/7" / "models/production".
+std::string ModelName(const std::string& version);
+
+class Client {
+ public:
+  explicit Client(const Globals& g) : g_(g) {}
+
+  server::ChannelOptions Options(const std::string& address) const;
+  std::unique_ptr<v1::DemonstrationStore::Stub> Store() const;
+  std::unique_ptr<v1::Trainer::Stub> Trainer() const;
+  std::unique_ptr<v1::Predictor::Stub> Predictor() const;
+  std::unique_ptr<v1::RobotGateway::Stub> Gateway() const;
+  // Token and deadline (the --timeout unless timeout_s is given) on a call to `address`.
+  void Prepare(grpc::ClientContext* ctx, const std::string& address, double timeout_s = 0) const;
+  StatusOr<WorkspaceSpec> Spec(const std::string& workspace) const;
+  const Globals& globals() const { return g_; }
+
+ private:
+  const Globals& g_;
+};
+
+// Progress on stderr: a bar or counter rewritten in place on a terminal, plain lines otherwise.
+class Progress {
+ public:
+  // `every`: on a non-terminal, print a line every that many items (Update) or on each Line.
+  Progress(std::string label, int64_t every);
+  void Update(int64_t done);
+  // A fraction in [0, 1] with a status text: a bar on a terminal, a line elsewhere.
+  void Bar(double fraction, const std::string& text);
+  void Done();
+  bool tty() const { return tty_; }
+
+ private:
+  std::string label_;
+  int64_t every_;
+  bool tty_;
+  std::string last_line_;
+};
+
+// Ties subcommands to the one action that runs after parsing.
+struct Runner {
+  explicit Runner(const Client& c) : client(c) {}
+  const Client& client;
+  std::function<void()> action;
+  Result failure;
+  void Bind(CLI::App* cmd, std::function<Result()> run);
+};
+
+void AddStoreCommands(CLI::App& app, Runner& run);
+void AddTrainerCommands(CLI::App& app, Runner& run);
+void AddPredictorCommands(CLI::App& app, Runner& run);
+
+}  // namespace robotteam::rtctl

@@ -1,0 +1,480 @@
+// rtctl's commands over the demonstration store (and local work on its data): health, import,
+// export, stats, structures, demos, synth, models, eval.
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+
+#include "clients/rtctl/rtctl.h"
+#include "core/jsonl.h"
+#include "core/synth/dataset.h"
+#include "core/training/evaluation.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "services/common/convert.h"
+#include "services/common/metrics.h"
+#include "services/common/model_artifact.h"
+#include "services/common/server.h"
+#include "services/common/store_client.h"
+
+namespace robotteam::rtctl {
+namespace {
+
+// ---- health
+
+Result Health(const Client& client, const std::vector<std::string>& services) {
+  const Globals& g = client.globals();
+  const std::vector<std::pair<std::string, std::string>> all = {
+      {"store", g.store}, {"trainer", g.trainer}, {"predictor", g.predictor},
+      {"gateway", g.gateway}};
+  bool all_serving = true;
+  bool any_unreachable = false;
+  for (const auto& [name, address] : all) {
+    if (!services.empty() && std::find(services.begin(), services.end(), name) == services.end()) {
+      continue;
+    }
+    auto stub = grpc::health::v1::Health::NewStub(server::MakeChannel(client.Options(address)));
+    grpc::ClientContext ctx;
+    client.Prepare(&ctx, address, 5);
+    grpc::health::v1::HealthCheckResponse response;
+    grpc::Status s = stub->Check(&ctx, {}, &response);
+    std::string state = s.ok() ? grpc::health::v1::HealthCheckResponse::ServingStatus_Name(
+                                     response.status())
+                               : "UNREACHABLE (" + s.error_message() + ")";
+    if (!s.ok()) any_unreachable = true;
+    if (!s.ok() || response.status() != grpc::health::v1::HealthCheckResponse::SERVING) {
+      all_serving = false;
+    }
+    if (g.json) {
+      printf("{\"service\":\"%s\",\"address\":\"%s\",\"status\":\"%s\"}\n", name.c_str(),
+             address.c_str(), s.ok() ? state.c_str() : "UNREACHABLE");
+    } else {
+      printf("%-10s %-22s %s\n", name.c_str(), address.c_str(), state.c_str());
+    }
+  }
+  if (all_serving) return std::nullopt;
+  return Failure{any_unreachable ? kUnreachable : kFailed, "not every service is serving"};
+}
+
+// ---- import
+
+Result Import(const Client& client, const std::string& path,
+                              const std::string& workspace, bool each_item) {
+  std::ifstream in(path);
+  if (!in) return Failure{kInvalid, "cannot read " + path};
+  StatusOr<WorkspaceSpec> spec = client.Spec(workspace);
+  if (!spec.ok()) return Fail(spec.status(), "workspace " + workspace);
+
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store, 3600);
+  v1::BatchSubmitDemonstrationsResponse response;
+  auto stub = client.Store();
+  auto writer = stub->BatchSubmitDemonstrations(&ctx, &response);
+  JsonlReader reader(in, *spec);
+  Progress progress("import " + path, 10000);
+  Demonstration demo;
+  int64_t sent = 0;
+  while (true) {
+    StatusOr<bool> next = reader.Next(&demo);
+    if (!next.ok()) {
+      if (!each_item) {
+        // Nothing of the file may be stored: abandon the whole batch.
+        ctx.TryCancel();
+        writer->Finish().ok();
+        progress.Done();
+        return Fail(next.status(), path + " (nothing stored)");
+      }
+      fprintf(stderr, "%s: skipped: %s\n", path.c_str(), next.status().message().c_str());
+      continue;
+    }
+    if (!*next) break;
+    v1::BatchSubmitDemonstrationsRequest request;
+    request.set_mode(each_item ? v1::EACH_ITEM : v1::ALL_OR_NOTHING);
+    request.set_line(reader.line());
+    auto* d = request.mutable_item()->mutable_demonstration();
+    convert::DemonstrationToProto(demo, d);
+    d->set_workspace(workspace);
+    if (!writer->Write(request)) break;
+    progress.Update(++sent);
+  }
+  writer->WritesDone();
+  grpc::Status s = writer->Finish();
+  progress.Done();
+  if (!s.ok()) return Fail(s, path + " (nothing stored)");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(response).c_str());
+  } else {
+    printf("stored %lld demonstrations from %s (%lld already there)\n",
+           static_cast<long long>(response.stored()), path.c_str(),
+           static_cast<long long>(response.duplicates()));
+    for (const auto& e : response.errors()) printf("  refused: %s\n", e.message().c_str());
+  }
+  return std::nullopt;
+}
+
+// ---- export
+
+Result Export(const Client& client, const std::string& out_path,
+                              const v1::DemonstrationFilter& filter) {
+  std::ofstream file;
+  if (!out_path.empty()) {
+    file.open(out_path, std::ios::trunc);
+    if (!file) return Failure{kInvalid, "cannot write " + out_path};
+  }
+  std::ostream& out = out_path.empty() ? std::cout : file;
+  StatusOr<WorkspaceSpec> spec = client.Spec(filter.workspace());
+  if (!spec.ok()) return Fail(spec.status(), "workspace");
+  JsonlWriter writer(out);
+  auto stub = client.Store();
+  v1::ListDemonstrationsRequest request;
+  *request.mutable_filter() = filter;
+  request.set_page_size(1000);
+  int64_t written = 0;
+  do {
+    grpc::ClientContext ctx;
+    client.Prepare(&ctx, client.globals().store);
+    v1::ListDemonstrationsResponse page;
+    grpc::Status s = stub->ListDemonstrations(&ctx, request, &page);
+    if (!s.ok()) return Fail(s, "list demonstrations");
+    for (const auto& d : page.demonstrations()) {
+      StatusOr<Demonstration> demo = convert::DemonstrationFromProto(*spec, d);
+      if (!demo.ok()) return Fail(demo.status(), d.name());
+      if (Status w = writer.Write(*demo); !w.ok()) return Fail(w, "write");
+      ++written;
+    }
+    request.set_page_token(page.next_page_token());
+  } while (!request.page_token().empty());
+  out.flush();
+  if (!out_path.empty()) {
+    fprintf(stderr, "exported %lld demonstrations to %s\n", static_cast<long long>(written),
+            out_path.c_str());
+  }
+  return std::nullopt;
+}
+
+// ---- stats
+
+Result Stats(const Client& client, const v1::DemonstrationFilter& filter,
+                             bool per_structure) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store, 300);
+  v1::GetStatisticsRequest request;
+  *request.mutable_filter() = filter;
+  v1::Statistics stats;
+  grpc::Status s = client.Store()->GetStatistics(&ctx, request, &stats);
+  if (!s.ok()) return Fail(s, "statistics");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(stats).c_str());
+    return std::nullopt;
+  }
+  printf("demonstrations      %lld\n", static_cast<long long>(stats.demonstrations()));
+  printf("structures          %lld\n", static_cast<long long>(stats.structures()));
+  printf("demonstrators       %lld\n", static_cast<long long>(stats.demonstrators()));
+  printf("state-action pairs  %lld\n", static_cast<long long>(stats.state_action_pairs()));
+  printf("by source          ");
+  for (const auto& [k, v] : std::map<std::string, int64_t>(stats.by_source().begin(),
+                                                           stats.by_source().end())) {
+    printf(" %s=%lld", k.c_str(), static_cast<long long>(v));
+  }
+  printf("\nby block count     ");
+  std::map<int, int64_t> blocks;
+  for (const auto& [k, v] : stats.by_block_count()) blocks[std::stoi(k)] = v;
+  for (const auto& [k, v] : blocks) printf(" %d:%lld", k, static_cast<long long>(v));
+  printf("\norder agreement     %.3f pairwise, %.3f modal share (mean over structures with 2+ "
+         "demonstrations)\n",
+         stats.mean_pairwise_order_agreement(), stats.mean_modal_order_share());
+  if (per_structure) {
+    printf("\n%-16s %-6s %-8s %-9s %-7s %s\n", "structure", "demos", "orders", "pairwise",
+           "modal", "grid");
+    for (const auto& p : stats.per_structure()) {
+      printf("%-16s %-6lld %-8lld %-9.3f %-7.3f %s\n", p.structure().c_str(),
+             static_cast<long long>(p.demonstrations()),
+             static_cast<long long>(p.distinct_orders()), p.pairwise_order_agreement(),
+             p.modal_order_share(), p.grid().c_str());
+    }
+  }
+  return std::nullopt;
+}
+
+// ---- structures / demos
+
+Result ListStructures(const Client& client, const std::string& workspace,
+                                      int page_size) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store);
+  v1::ListStructuresRequest request;
+  request.set_workspace(workspace);
+  request.set_page_size(page_size);
+  v1::ListStructuresResponse response;
+  grpc::Status s = client.Store()->ListStructures(&ctx, request, &response);
+  if (!s.ok()) return Fail(s, "list structures");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(response).c_str());
+    return std::nullopt;
+  }
+  printf("%-16s %-8s %-6s %-6s %s\n", "name", "label", "blocks", "demos", "grid");
+  for (const auto& st : response.structures()) {
+    printf("%-16s %-8s %-6d %-6lld %s\n", st.name().c_str(), st.label().c_str(), st.block_count(),
+           static_cast<long long>(st.demonstration_count()), st.grid().c_str());
+  }
+  printf("(%d of %lld)\n", response.structures_size(), static_cast<long long>(response.total_size()));
+  return std::nullopt;
+}
+
+Result ListDemos(const Client& client, const v1::DemonstrationFilter& filter,
+                                 int page_size) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store);
+  v1::ListDemonstrationsRequest request;
+  *request.mutable_filter() = filter;
+  request.set_page_size(page_size);
+  v1::ListDemonstrationsResponse response;
+  grpc::Status s = client.Store()->ListDemonstrations(&ctx, request, &response);
+  if (!s.ok()) return Fail(s, "list demonstrations");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(response).c_str());
+    return std::nullopt;
+  }
+  printf("%-20s %-16s %-10s %-10s %s\n", "name", "structure", "person", "source", "actions");
+  for (const auto& d : response.demonstrations()) {
+    printf("%-20s %-16s %-10s %-10s %d\n", d.name().c_str(), d.structure().c_str(),
+           d.demonstrator().c_str(), v1::DemoSource_Name(d.source()).c_str(), d.actions_size());
+  }
+  printf("(%d of %lld)\n", response.demonstrations_size(),
+         static_cast<long long>(response.total_size()));
+  return std::nullopt;
+}
+
+// ---- synth
+
+// Human-like synthetic demonstrations (core/synth): patterned and patternless structures, people
+// with personal strategies and deviation rates. Writes the training structures' demonstrations
+// to `out_path` and, when `test_path` is set, the unseen test structures' to it.
+Result Synth(const std::string& out_path, const std::string& test_path,
+                             const synth::SynthConfig& config) {
+  synth::SynthDataset data = synth::GenerateDataset(WorkspaceSpec::Default(), config);
+  if (Status w = synth::WriteJsonl(data.train, out_path); !w.ok()) return Fail(w, out_path);
+  if (!test_path.empty()) {
+    if (Status w = synth::WriteJsonl(data.test, test_path); !w.ok()) return Fail(w, test_path);
+  }
+  fprintf(stderr,
+          "wrote %zu demonstrations of %d structures by %d people to %s%s (seed %llu)\n",
+          data.train.size(), config.structures, config.demonstrators, out_path.c_str(),
+          test_path.empty() ? ""
+                            : (", and " + std::to_string(data.test.size()) + " of " +
+                               std::to_string(config.test_structures) +
+                               " unseen structures to " + test_path)
+                                  .c_str(),
+          static_cast<unsigned long long>(config.seed));
+  return std::nullopt;
+}
+
+// "7", "models/7" or "production" -> "models/7" / "models/production".
+// ---- eval
+
+// Downloads a model version from the store and evaluates it here on a JSONL file (the
+// demonstrations need not be in the store).
+Result Eval(const Client& client, const std::string& version,
+                            const std::string& path, bool reference) {
+  server::StoreClient store(client.Options(client.globals().store));
+  const std::string name = ModelName(version);
+  StatusOr<server::StoreClient::DownloadedModel> downloaded = store.DownloadModel(name);
+  if (!downloaded.ok()) return Fail(downloaded.status(), name);
+  StatusOr<artifact::LoadedModel> loaded = artifact::ParseModelArtifact(downloaded->artifact);
+  if (!loaded.ok()) return Fail(loaded.status(), name);
+
+  std::ifstream in(path);
+  if (!in) return Failure{kInvalid, "cannot read " + path};
+  JsonlReader jsonl(in, loaded->spec);
+  std::vector<Demonstration> demos;
+  Demonstration demo;
+  while (true) {
+    StatusOr<bool> next = jsonl.Next(&demo);
+    if (!next.ok()) return Fail(next.status(), path);
+    if (!*next) break;
+    demos.push_back(demo);
+  }
+  training::NetworkPolicy policy(loaded->model);
+  StatusOr<training::EvaluationResult> result = training::Evaluate(policy, demos);
+  if (!result.ok()) return Fail(result.status(), path);
+  v1::EvaluationMetrics metrics;
+  artifact::MetricsToProto(*result, &metrics);
+  if (reference) {
+    auto row_major = training::Evaluate(training::RowMajorPolicy(), demos);
+    auto uniform = training::Evaluate(training::UniformValidPolicy(), demos);
+    (*metrics.mutable_reference())["row_major_top1"] = row_major->top_k[0];
+    (*metrics.mutable_reference())["uniform_valid_top1"] = uniform->top_k[0];
+  }
+  if (client.globals().json) {
+    metrics.clear_per_structure();
+    printf("%s\n", ToJson(metrics).c_str());
+    return std::nullopt;
+  }
+  printf("%s on %s: %lld states of %d structures\n", downloaded->model.name().c_str(), path.c_str(),
+         static_cast<long long>(metrics.states()), metrics.structures());
+  printf("top-1..5 state accuracy   ");
+  for (double a : metrics.top_k_accuracy()) printf(" %5.1f%%", 100 * a);
+  printf("\nstructures all right       %d of %d\n", metrics.structures_all_correct(),
+         metrics.structures());
+  printf("structures over 75%%        %d of %d\n", metrics.structures_over_75(), metrics.structures());
+  printf("roll-outs complete         %d masked, %d unmasked\n", metrics.rollout_complete_masked(),
+         metrics.rollout_complete_unmasked());
+  printf("mean NLL                   %.4f\n", metrics.nll());
+  for (const auto& [name, value] : metrics.reference()) {
+    printf("%-26s %5.1f%%\n", name.c_str(), 100 * value);
+  }
+  return std::nullopt;
+}
+
+// ---- models
+
+Result ListModels(const Client& client) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store);
+  v1::ListModelsRequest request;
+  request.set_page_size(1000);
+  v1::ListModelsResponse response;
+  grpc::Status s = client.Store()->ListModels(&ctx, request, &response);
+  if (!s.ok()) return Fail(s, "list models");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(response).c_str());
+    return std::nullopt;
+  }
+  printf("%-12s %-10s %-12s %-18s %-8s %s\n", "name", "size", "production", "training job",
+         "top-1", "sha256");
+  for (const auto& m : response.models()) {
+    const double top1 = m.metrics().top_k_accuracy_size() > 0 ? m.metrics().top_k_accuracy(0) : 0;
+    printf("%-12s %-10lld %-12s %-18s %-8.3f %.16s\n", m.name().c_str(),
+           static_cast<long long>(m.artifact_size_bytes()), m.production() ? "yes" : "",
+           m.training_job().c_str(), top1, m.artifact_sha256().c_str());
+  }
+  return std::nullopt;
+}
+
+Result PromoteModel(const Client& client, const std::string& version) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().store);
+  v1::PromoteModelRequest request;
+  request.set_name(ModelName(version));
+  v1::Model model;
+  grpc::Status s = client.Store()->PromoteModel(&ctx, request, &model);
+  if (!s.ok()) return Fail(s, "promote " + request.name());
+  if (client.globals().json) {
+    printf("%s\n", ToJson(model).c_str());
+  } else {
+    printf("%s is production\n", model.name().c_str());
+  }
+  return std::nullopt;
+}
+
+void AddFilterFlags(CLI::App* cmd, v1::DemonstrationFilter* filter, std::vector<std::string>* demonstrators,
+                    std::vector<std::string>* structures) {
+  cmd->add_option("--demonstrator", *demonstrators, "Only these demonstrators");
+  cmd->add_option("--structure", *structures, "Only these structures (structures/{id})");
+  cmd->add_option_function<std::string>(
+      "--workspace", [filter](const std::string& w) { filter->set_workspace(w); },
+      "Workspace (workspaces/{id}); default workspaces/default");
+}
+
+
+}  // namespace
+
+void AddStoreCommands(CLI::App& app, Runner& run) {
+  static std::vector<std::string> health_services;
+  auto* health = app.add_subcommand("health", "Health of the services (all by default)");
+  health->add_option("services", health_services, "store, trainer, predictor, gateway");
+  run.Bind(health, [&] { return Health(run.client, health_services); });
+
+  static std::string import_path, import_workspace = "workspaces/default";
+  static bool each_item = false;
+  auto* import = app.add_subcommand(
+      "import", "Load an interchange JSONL file; a bad line fails the whole file");
+  import->add_option("file", import_path, "JSONL file")->required()->check(CLI::ExistingFile);
+  import->add_option("--workspace", import_workspace, "Target workspace")->capture_default_str();
+  import->add_flag("--each-item", each_item,
+                   "Store the good lines and report the bad ones instead of refusing the file");
+  run.Bind(import, [&] { return Import(run.client, import_path, import_workspace, each_item); });
+
+  static v1::DemonstrationFilter filter;
+  static std::vector<std::string> demonstrators, structures;
+  static std::string export_path;
+  auto* exp = app.add_subcommand("export", "Write demonstrations as interchange JSONL");
+  exp->add_option("--out", export_path, "File (default: standard output)");
+  AddFilterFlags(exp, &filter, &demonstrators, &structures);
+  run.Bind(exp, [&] {
+    for (auto& d : demonstrators) filter.add_demonstrators(d);
+    for (auto& s : structures) filter.add_structures(s);
+    return Export(run.client, export_path, filter);
+  });
+
+  static bool per_structure = false;
+  auto* stats = app.add_subcommand("stats", "Counts and how much demonstrators agree on orders");
+  stats->add_flag("--per-structure", per_structure, "One line per structure");
+  AddFilterFlags(stats, &filter, &demonstrators, &structures);
+  run.Bind(stats, [&] {
+    for (auto& d : demonstrators) filter.add_demonstrators(d);
+    for (auto& s : structures) filter.add_structures(s);
+    return Stats(run.client, filter, per_structure);
+  });
+
+  static int page_size = 50;
+  static std::string list_workspace;
+  auto* structs = app.add_subcommand("structures", "Structures in the store");
+  auto* structs_list = structs->add_subcommand("list", "List structures");
+  structs->require_subcommand(1);
+  structs_list->add_option("--page-size", page_size)->capture_default_str();
+  structs_list->add_option("--workspace", list_workspace);
+  run.Bind(structs_list, [&] { return ListStructures(run.client, list_workspace, page_size); });
+
+  auto* demos = app.add_subcommand("demos", "Demonstrations in the store");
+  demos->require_subcommand(1);
+  auto* demos_list = demos->add_subcommand("list", "List demonstrations");
+  demos_list->add_option("--page-size", page_size)->capture_default_str();
+  AddFilterFlags(demos_list, &filter, &demonstrators, &structures);
+  run.Bind(demos_list, [&] {
+    for (auto& d : demonstrators) filter.add_demonstrators(d);
+    for (auto& s : structures) filter.add_structures(s);
+    return ListDemos(run.client, filter, page_size);
+  });
+
+  static std::string synth_out, synth_test;
+  static synth::SynthConfig synth_config;
+  auto* synth = app.add_subcommand(
+      "synth", "Write human-like synthetic demonstrations (interchange JSONL)");
+  synth->add_option("--out", synth_out, "JSONL file of the training structures' demonstrations")
+      ->required();
+  synth->add_option("--test-out", synth_test, "JSONL file of the unseen test structures'");
+  synth->add_option("--structures", synth_config.structures, "Training structures")
+      ->capture_default_str();
+  synth->add_option("--test-structures", synth_config.test_structures)->capture_default_str();
+  synth->add_option("--demonstrators", synth_config.demonstrators)->capture_default_str();
+  synth->add_option("--per-structure", synth_config.demos_per_structure,
+                    "Demonstrations per structure")
+      ->capture_default_str();
+  synth->add_option("--patternless", synth_config.patternless_fraction,
+                    "Fraction of patternless structures")
+      ->check(CLI::Range(0.0, 1.0))->capture_default_str();
+  synth->add_option("--seed", synth_config.seed)->capture_default_str();
+  run.Bind(synth, [&] { return Synth(synth_out, synth_test, synth_config); });
+
+  auto* models = app.add_subcommand("models", "The model registry");
+  models->require_subcommand(1);
+  run.Bind(models->add_subcommand("list", "List model versions"), [&] { return ListModels(run.client); });
+  static std::string promote_version;
+  auto* promote = models->add_subcommand("promote", "Make a version the production model");
+  promote->add_option("version", promote_version, "7 or models/7")->required();
+  run.Bind(promote, [&] { return PromoteModel(run.client, promote_version); });
+
+  static std::string eval_model, eval_file;
+  static bool eval_reference = false;
+  auto* eval = app.add_subcommand("eval", "Evaluate a model version on a JSONL file, as the paper reports it");
+  eval->add_option("--model", eval_model, "Version (7, models/7 or production)")->required();
+  eval->add_option("file", eval_file, "JSONL demonstrations")->required()->check(CLI::ExistingFile);
+  eval->add_flag("--reference", eval_reference, "Also the trivial rules' top-1 (row-major, uniform)");
+  run.Bind(eval, [&] { return Eval(run.client, eval_model, eval_file, eval_reference); });
+
+}
+
+}  // namespace robotteam::rtctl
