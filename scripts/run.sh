@@ -1,23 +1,36 @@
 #!/bin/bash
-# The main job: installs what is missing, builds, then runs the system's story end to end on
-# loopback with a fresh SQLite file, and stops every service it started (also when interrupted).
+# The main job: installs what is missing, builds, then tells the paper's whole story on loopback
+# with a fresh SQLite file, and stops every service it started (also when interrupted):
 #
-# Today's story (it grows as the services land): start the demonstration store; generate 900
-# demonstrations of 300 structures by 50 synthetic people; import them through the store's
-# all-or-nothing batch RPC; show that a file with one bad line is refused whole with the line and
-# the step named; print the store's statistics; export everything and check it round-trips.
+#   1. start the four services (demostore, trainer, predictor, gateway);
+#   2. generate demonstrations of 300 structures by 50 human-like synthetic people (and 50
+#      unseen test structures) and submit them through the store; a file with a bad line is
+#      refused whole;
+#   3. train on the store's replay stream (Algorithm 2) with a live progress bar; the model is
+#      registered with its metrics and promoted; the predictor loads it;
+#   4. evaluate on the 50 unseen structures: the paper's table beside ours;
+#   5. plan an unseen structure as a person would (the plan as a sequence of grids);
+#   6. build it with the simulated robot team, progress from the gateway's event stream, the map
+#      from the overhead camera's frames;
+#   7. write the pictures (plan, training curve, the final workspace as the camera sees it) and
+#      print a one-screen summary.
 #
-# Environment: ROBOTTEAM_OUT (output folder, default out/run-TIMESTAMP), ROBOTTEAM_STORE_PORT
-# (default 50051).
+# Environment: ROBOTTEAM_OUT (output folder, default out/run-TIMESTAMP), ROBOTTEAM_PORT_BASE
+# (default 50051: store, trainer +1, predictor +2, gateway +3), ROBOTTEAM_EPOCHS (default 12).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/build.sh
 
 OUT=${ROBOTTEAM_OUT:-out/run-$(date +%Y%m%d-%H%M%S)}
-PORT=${ROBOTTEAM_STORE_PORT:-50051}
+BASE=${ROBOTTEAM_PORT_BASE:-50051}
+EPOCHS=${ROBOTTEAM_EPOCHS:-12}
 mkdir -p "$OUT"
 RTCTL=build/clients/rtctl/rtctl
-export ROBOTTEAM_STORE=127.0.0.1:$PORT
+export ROBOTTEAM_STORE=127.0.0.1:$BASE
+export ROBOTTEAM_TRAINER=127.0.0.1:$((BASE + 1))
+export ROBOTTEAM_PREDICTOR=127.0.0.1:$((BASE + 2))
+export ROBOTTEAM_GATEWAY=127.0.0.1:$((BASE + 3))
+START=$(date +%s)
 
 PIDS=()
 stop_all() {
@@ -28,45 +41,86 @@ stop_all() {
 trap stop_all EXIT
 trap 'stop_all; exit 130' INT TERM
 
-echo "== starting the demonstration store on $ROBOTTEAM_STORE (database $OUT/demostore.db)"
-build/services/demostore/demostore --db "$OUT/demostore.db" --listen "$ROBOTTEAM_STORE" \
-  2>"$OUT/demostore.log" &
-PIDS+=($!)
-for _ in $(seq 1 100); do
-  if "$RTCTL" health store >/dev/null 2>&1; then break; fi
-  sleep 0.1
-done
-"$RTCTL" health store
-
-echo "== generating demonstrations"
-"$RTCTL" synth --out "$OUT/demos.jsonl" --test-out "$OUT/unseen.jsonl" --structures 300 \
-  --test-structures 50 --demonstrators 50 --per-structure 3 --seed 7
-
-echo "== importing them"
-"$RTCTL" import "$OUT/demos.jsonl"
-
-echo "== a file with one bad line is refused whole"
-head -n 4 "$OUT/demos.jsonl" > "$OUT/bad.jsonl"
-echo '{"grid": "...../..x../.....|...../..o../.....", "demonstrator": "p99", "source": "SIMULATOR", "actions": [{"level": 1, "row": 1, "col": 2, "block": "CYLINDER"}, {"level": 0, "row": 1, "col": 2, "block": "CUBE"}]}' >> "$OUT/bad.jsonl"
-if "$RTCTL" import "$OUT/bad.jsonl"; then
-  echo "error: the bad file was accepted" >&2
+# start NAME ADDRESS BINARY ARGS...: starts a service and waits until it answers health.
+start() {
+  local name=$1 address=$2; shift 2
+  "$@" --listen "$address" 2>"$OUT/$name.log" &
+  PIDS+=($!)
+  for _ in $(seq 1 100); do
+    if grep -q "serving on" "$OUT/$name.log" 2>/dev/null; then return; fi
+    if ! kill -0 "${PIDS[-1]}" 2>/dev/null; then break; fi
+    sleep 0.1
+  done
+  echo "error: $name did not start; its log:" >&2
+  tail -n 20 "$OUT/$name.log" >&2
   exit 1
-fi
+}
 
-echo "== statistics"
-"$RTCTL" stats
-
-echo "== export round trip"
-"$RTCTL" export --out "$OUT/export.jsonl"
-if diff <(sort "$OUT/demos.jsonl") <(sort "$OUT/export.jsonl") >/dev/null; then
-  echo "export equals the imported file (up to order): $(wc -l < "$OUT/export.jsonl") lines"
-else
-  echo "error: export differs from the import" >&2
-  exit 1
-fi
+echo "== 1. starting the services (logs in $OUT)"
+start demostore "$ROBOTTEAM_STORE" build/services/demostore/demostore --db "$OUT/demostore.db"
+start trainer "$ROBOTTEAM_TRAINER" build/services/trainer/trainer --store "$ROBOTTEAM_STORE" \
+  --data-dir "$OUT/trainer"
+start predictor "$ROBOTTEAM_PREDICTOR" build/services/predictor/predictor --store "$ROBOTTEAM_STORE"
+start gateway "$ROBOTTEAM_GATEWAY" build/services/gateway/gateway --store "$ROBOTTEAM_STORE" \
+  --predictor "$ROBOTTEAM_PREDICTOR" --data-dir "$OUT/gateway" --speed 200
+"$RTCTL" health store trainer gateway
 
 echo
-echo "== summary"
-echo "output folder:  $OUT"
-echo "database:       $OUT/demostore.db"
-echo "store log:      $OUT/demostore.log"
+echo "== 2. demonstrations of 300 structures by 50 synthetic people"
+"$RTCTL" synth --out "$OUT/demos.jsonl" --test-out "$OUT/unseen.jsonl" --structures 300 \
+  --test-structures 50 --demonstrators 50 --per-structure 3 --seed 7
+"$RTCTL" import "$OUT/demos.jsonl"
+head -n 4 "$OUT/demos.jsonl" > "$OUT/bad.jsonl"
+echo '{"grid": "...../..x../.....|...../..o../.....", "demonstrator": "p99", "source": "SIMULATOR", "actions": [{"level": 1, "row": 1, "col": 2, "block": "CYLINDER"}, {"level": 0, "row": 1, "col": 2, "block": "CUBE"}]}' >> "$OUT/bad.jsonl"
+if "$RTCTL" import "$OUT/bad.jsonl" 2>"$OUT/bad.err"; then
+  echo "error: a file with a bad line was accepted" >&2
+  exit 1
+fi
+echo "a file with a bad line is refused whole: $(cat "$OUT/bad.err")"
+"$RTCTL" stats | head -n 4
+
+echo
+echo "== 3. training on the store's replay stream ($EPOCHS epochs, held-out structures for validation)"
+"$RTCTL" train --epochs "$EPOCHS" --patience 4 --seed 7 --wait --promote \
+  --curve "$OUT/training-curve.png" | tee "$OUT/train.txt"
+MODEL=$(grep -o 'model models/[0-9]*' "$OUT/train.txt" | head -n 1 | cut -d' ' -f2)
+for _ in $(seq 1 100); do
+  if "$RTCTL" serving | grep -q "$MODEL"; then break; fi
+  sleep 0.1
+done
+"$RTCTL" health predictor
+
+echo
+echo "== 4. evaluation on the 50 unseen structures"
+"$RTCTL" eval --model "$MODEL" --reference "$OUT/unseen.jsonl" | tee "$OUT/evaluation.txt"
+
+echo
+echo "== 5. a plan for an unseen structure"
+# The first unseen structure of 10 blocks or more that the material area can supply (12 cubes
+# and 12 cylinders lie there; docs/robots.md).
+GRID=$(grep -o '"grid": *"[^"]*"' "$OUT/unseen.jsonl" | sed 's/.*"\([^"]*\)"$/\1/' | awk '{
+  x = gsub(/x/, "x"); o = gsub(/o/, "o");
+  if (x <= 12 && o <= 12 && x + o >= 10) { print; exit } }')
+"$RTCTL" plan "$GRID" --png "$OUT/plan.png" | tee "$OUT/plan.txt"
+
+echo
+echo "== 6. building it with the simulated robot team"
+"$RTCTL" build "$GRID" --wait | tee "$OUT/build.txt"
+sleep 0.5  # one more camera frame after the last placement
+"$RTCTL" camera frame --annotate --out "$OUT/workspace-camera.png"
+"$RTCTL" --json status > "$OUT/status.json"
+
+echo
+echo "== summary ($(( $(date +%s) - START )) s)"
+TOP1=$(grep '^top-1 state accuracy' "$OUT/evaluation.txt" | awk '{print $NF}')
+ROW=$(grep '^row_major_top1' "$OUT/evaluation.txt" | awk '{print $NF}')
+echo "demonstrations:    $(wc -l < "$OUT/demos.jsonl") of 300 structures by 50 people, stored in $OUT/demostore.db"
+echo "model:             $MODEL (trained on the store's replay stream, promoted, served)"
+echo "unseen top-1:      $TOP1 (paper 75.6 %; bottom-up row-major rule $ROW)"
+echo "plan:              $GRID ($(grep -c '^[0-9]*: p=' "$OUT/plan.txt" || true) rows of steps)"
+echo "build:             $(grep -o 'jobs/[0-9]*  BUILD  [A-Z]*' "$OUT/build.txt")"
+grep 'construction\|makespan' "$OUT/build.txt" | sed 's/^ */                   /'
+echo "pictures:          $OUT/plan.png"
+echo "                   $OUT/training-curve.png"
+echo "                   $OUT/workspace-camera.png"
+echo "logs:              $OUT/*.log"

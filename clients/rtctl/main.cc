@@ -44,6 +44,7 @@ int Run(int argc, char** argv) {
   AddStoreCommands(app, run);
   AddTrainerCommands(app, run);
   AddPredictorCommands(app, run);
+  AddGatewayCommands(app, run);
 
   try {
     app.parse(argc, argv);

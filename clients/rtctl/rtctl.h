@@ -115,5 +115,6 @@ struct Runner {
 void AddStoreCommands(CLI::App& app, Runner& run);
 void AddTrainerCommands(CLI::App& app, Runner& run);
 void AddPredictorCommands(CLI::App& app, Runner& run);
+void AddGatewayCommands(CLI::App& app, Runner& run);
 
 }  // namespace robotteam::rtctl

@@ -312,18 +312,26 @@ Result Eval(const Client& client, const std::string& version,
     printf("%s\n", ToJson(metrics).c_str());
     return std::nullopt;
   }
-  printf("%s on %s: %lld states of %d structures\n", downloaded->model.name().c_str(), path.c_str(),
-         static_cast<long long>(metrics.states()), metrics.structures());
-  printf("top-1..5 state accuracy   ");
-  for (double a : metrics.top_k_accuracy()) printf(" %5.1f%%", 100 * a);
-  printf("\nstructures all right       %d of %d\n", metrics.structures_all_correct(),
-         metrics.structures());
-  printf("structures over 75%%        %d of %d\n", metrics.structures_over_75(), metrics.structures());
-  printf("roll-outs complete         %d masked, %d unmasked\n", metrics.rollout_complete_masked(),
-         metrics.rollout_complete_unmasked());
-  printf("mean NLL                   %.4f\n", metrics.nll());
+  // The paper's test figures (design.md) beside ours: context, not a target (docs/results.md).
+  printf("%s on %s: %lld states of %d structures\n\n", downloaded->model.name().c_str(),
+         path.c_str(), static_cast<long long>(metrics.states()), metrics.structures());
+  printf("%-34s %-16s %s\n", "", "paper (unseen)", "this model");
+  constexpr double kPaperTopK[5] = {75.6, 83.1, 87.4, 90.4, 92.1};
+  for (int k = 0; k < metrics.top_k_accuracy_size() && k < 5; ++k) {
+    printf("top-%d state accuracy               %5.1f%%           %5.1f%%\n", k + 1, kPaperTopK[k],
+           100 * metrics.top_k_accuracy(k));
+  }
+  printf("structures entirely right          34 of 50         %d of %d\n",
+         metrics.structures_all_correct(), metrics.structures());
+  printf("structures over 75%% right          45 of 50         %d of %d\n",
+         metrics.structures_over_75(), metrics.structures());
+  printf("greedy roll-outs complete, masked  -                %d of %d\n",
+         metrics.rollout_complete_masked(), metrics.structures());
+  printf("  unmasked                         -                %d of %d\n",
+         metrics.rollout_complete_unmasked(), metrics.structures());
+  printf("mean NLL (nats per state)          -                %.4f\n", metrics.nll());
   for (const auto& [name, value] : metrics.reference()) {
-    printf("%-26s %5.1f%%\n", name.c_str(), 100 * value);
+    printf("%-34s -                %5.1f%%\n", name.c_str(), 100 * value);
   }
   return std::nullopt;
 }

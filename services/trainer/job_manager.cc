@@ -1,13 +1,10 @@
 #include "services/trainer/job_manager.h"
 
-#include <fcntl.h>
 #include <spdlog/spdlog.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
-#include <fstream>
 #include <random>
 #include <set>
 
@@ -15,6 +12,7 @@
 #include "core/training/evaluation.h"
 #include "core/training/training.h"
 #include "services/common/convert.h"
+#include "services/common/files.h"
 #include "services/common/metrics.h"
 #include "services/common/model_artifact.h"
 #include "services/trainer/training_config.h"
@@ -40,36 +38,6 @@ bool Ended(v1::TrainingJob::State s) {
 
 std::string WorkspaceOf(const v1::DemonstrationFilter& filter) {
   return filter.workspace().empty() ? "workspaces/default" : filter.workspace();
-}
-
-// Writes `bytes` to `path` so that a crash leaves either the old file or the new one.
-Status WriteFileAtomically(const fs::path& path, const std::string& bytes) {
-  const fs::path tmp = path.string() + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return Status::Internal("cannot write " + tmp.string() + ": " + strerror(errno));
-  size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      const int err = errno;
-      ::close(fd);
-      return Status::Internal("cannot write " + tmp.string() + ": " + strerror(err));
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    return Status::Internal("cannot sync " + tmp.string() + ": " + strerror(errno));
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) return Status::Internal("cannot rename " + tmp.string() + ": " + ec.message());
-  const int dir = ::open(path.parent_path().c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dir >= 0) {
-    ::fsync(dir);
-    ::close(dir);
-  }
-  return Status::Ok();
 }
 
 // Seeded Fisher-Yates with the project's portable generator (std::shuffle's algorithm is not
@@ -104,11 +72,10 @@ Status JobManager::Start() {
   }
   if (ec) return Status::InvalidArgument("data dir " + dir.string() + ": " + ec.message());
   for (const fs::path& file : files) {
-    std::ifstream in(file, std::ios::binary);
-    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    StatusOr<std::string> bytes = server::ReadFile(file);
+    if (!bytes.ok()) return bytes.status();
     auto entry = std::make_unique<Entry>();
-    if (!in.good() && !in.eof()) return Status::DataLoss("cannot read " + file.string());
-    if (!entry->job.ParseFromString(bytes)) {
+    if (!entry->job.ParseFromString(*bytes)) {
       return Status::DataLoss(file.string() + ": not a training job record");
     }
     StatusOr<int64_t> id = convert::ParseName(entry->job.name(), kCollection);
@@ -164,7 +131,7 @@ void JobManager::Persist(const Entry& entry) const {
   StatusOr<int64_t> id = convert::ParseName(entry.job.name(), kCollection);
   const fs::path path =
       fs::path(options_.data_dir) / "jobs" / (std::to_string(id.ok() ? *id : 0) + ".binpb");
-  if (Status s = WriteFileAtomically(path, entry.job.SerializeAsString()); !s.ok()) {
+  if (Status s = server::WriteFileAtomically(path, entry.job.SerializeAsString()); !s.ok()) {
     // The job goes on in memory; the log says its record on disk is behind.
     spdlog::error("{}: cannot persist the job record: {}", entry.job.name(), s.ToString());
   }

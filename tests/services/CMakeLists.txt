@@ -46,7 +46,7 @@ robotteam_warnings(auth_matrix_tests)
 gtest_discover_tests(auth_matrix_tests DISCOVERY_TIMEOUT 30)
 
 add_executable(trainer_tests trainer_test.cc)
-target_link_libraries(trainer_tests PRIVATE rt_trainer rt_demostore rt_synth GTest::gmock GTest::gtest_main)
+target_link_libraries(trainer_tests PRIVATE rt_trainer rt_predictor rt_demostore rt_synth GTest::gmock GTest::gtest_main)
 target_include_directories(trainer_tests PRIVATE ${PROJECT_SOURCE_DIR})
 robotteam_warnings(trainer_tests)
 gtest_discover_tests(trainer_tests DISCOVERY_TIMEOUT 60)
@@ -62,3 +62,8 @@ add_test(NAME RtctlTrainPlan.TrainStreamsProgressRegistersAndPlanBuildsTheStruct
     $<TARGET_FILE:demostore> $<TARGET_FILE:trainer> $<TARGET_FILE:predictor> $<TARGET_FILE:rtctl>)
 set_tests_properties(RtctlTrainPlan.TrainStreamsProgressRegistersAndPlanBuildsTheStructure
   PROPERTIES TIMEOUT 300)
+
+add_executable(gateway_tests gateway_test.cc)
+target_link_libraries(gateway_tests PRIVATE rt_gateway rt_predictor rt_demostore rt_synth GTest::gmock GTest::gtest_main)
+robotteam_warnings(gateway_tests)
+gtest_discover_tests(gateway_tests DISCOVERY_TIMEOUT 60)

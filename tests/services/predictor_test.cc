@@ -10,75 +10,15 @@
 
 #include "core/generate.h"
 #include "core/sha256.h"
-#include "grpc/health/v1/health.grpc.pb.h"
 #include "robotteam/v1/predictor.grpc.pb.h"
-#include "services/predictor/model_source.h"
-#include "services/predictor/predictor_service.h"
 #include "tests/services/service_fixtures.h"
 
 namespace robotteam {
 namespace {
 
 using ::testing::HasSubstr;
+using testing::PredictorServer;
 namespace v1 = robotteam::v1;
-
-class PredictorServer {
- public:
-  explicit PredictorServer(const std::string& store_address, std::string pinned = "")
-      : store_({.address = store_address, .max_message_bytes = 64 << 20}),
-        models_(store_, {.pinned = std::move(pinned),
-                         .retry_min = std::chrono::milliseconds(20),
-                         .retry_max = std::chrono::milliseconds(100)}) {
-    host_ = std::make_unique<server::ServiceHost>("predictor", server::ServerOptions{});
-    service_ = std::make_unique<predictor::PredictorService>(models_, host_->authorizer());
-    host_->AddService(service_.get(), v1::Predictor::service_full_name());
-    host_->SetServing(v1::Predictor::service_full_name(), false);
-    models_.OnServingChanged([this](const predictor::ServedModel&) {
-      host_->SetServing(v1::Predictor::service_full_name(), true);
-    });
-    host_->OnShutdown([this] { models_.Shutdown(); });
-    if (Status s = host_->Start(); !s.ok()) throw std::runtime_error(s.ToString());
-    models_.Start();
-    channel_ = grpc::CreateChannel(host_->address(), grpc::InsecureChannelCredentials());
-    stub_ = v1::Predictor::NewStub(channel_);
-  }
-  ~PredictorServer() { host_->Shutdown(); }
-
-  v1::Predictor::Stub& stub() { return *stub_; }
-  predictor::ModelSource& models() { return models_; }
-
-  std::string ServingModel() {
-    grpc::ClientContext ctx;
-    v1::ServingModel out;
-    EXPECT_TRUE(stub_->GetServingModel(&ctx, {}, &out).ok());
-    return out.model();
-  }
-  // Waits (up to 10 s) until `name` serves.
-  bool WaitForModel(const std::string& name) {
-    for (int i = 0; i < 1000; ++i) {
-      if (ServingModel() == name) return true;
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    return false;
-  }
-  grpc::health::v1::HealthCheckResponse::ServingStatus Health() {
-    auto health = grpc::health::v1::Health::NewStub(channel_);
-    grpc::ClientContext ctx;
-    grpc::health::v1::HealthCheckRequest request;
-    request.set_service(v1::Predictor::service_full_name());
-    grpc::health::v1::HealthCheckResponse response;
-    EXPECT_TRUE(health->Check(&ctx, request, &response).ok());
-    return response.status();
-  }
-
- private:
-  server::StoreClient store_;
-  predictor::ModelSource models_;
-  std::unique_ptr<server::ServiceHost> host_;
-  std::unique_ptr<predictor::PredictorService> service_;
-  std::shared_ptr<grpc::Channel> channel_;
-  std::unique_ptr<v1::Predictor::Stub> stub_;
-};
 
 // Places `steps` in order on an empty construction of `grid`; true when each is valid and the
 // result is exactly the structure.

@@ -1,0 +1,378 @@
+// rtctl's commands over the robot gateway: build, execute, job control (cancel, pause,
+// resume), estop, status, robots, reset, fault, and the camera's frame.
+#include <google/protobuf/util/json_util.h>
+
+#include <CLI/CLI.hpp>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "clients/rtctl/rtctl.h"
+
+namespace robotteam::rtctl {
+namespace {
+
+std::string JobName(const std::string& id) {
+  return id.rfind("jobs/", 0) == 0 ? id : "jobs/" + id;
+}
+
+void PrintJob(const v1::Job& job) {
+  printf("%s  %s  %s", job.name().c_str(), v1::Job::Kind_Name(job.kind()).c_str(),
+         v1::Job::State_Name(job.state()).c_str());
+  if (!job.error().empty()) printf("  (%s)", job.error().c_str());
+  printf("\n  target        %s\n  construction  %s\n", job.grid().c_str(),
+         job.construction_grid().c_str());
+  if (job.has_report()) {
+    const auto& r = job.report();
+    printf("  makespan %.1f s simulated (lower bound %.1f s), arm idle %.1f s, %d tasks "
+           "reassigned\n",
+           r.makespan_s(), r.makespan_lower_bound_s(), r.arm_idle_s(), r.reassigned_tasks());
+  }
+}
+
+// Follows a job's events to its end, drawing progress; returns the final job.
+Result FollowJob(const Client& client, const std::string& name, v1::Job* final_job) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().gateway, 24 * 3600);
+  v1::StreamJobEventsRequest request;
+  request.set_name(name);
+  auto reader = client.Gateway()->StreamJobEvents(&ctx, request);
+  Progress progress("build " + name, 1);
+  v1::JobEvent e;
+  int placed = 0, steps = 0;
+  {
+    grpc::ClientContext get_ctx;
+    client.Prepare(&get_ctx, client.globals().gateway);
+    v1::GetJobRequest get;
+    get.set_name(name);
+    v1::Job job;
+    if (client.Gateway()->GetJob(&get_ctx, get, &job).ok()) steps = job.plan().steps_size();
+  }
+  while (reader->Read(&e)) {
+    char text[200] = "";
+    if (e.has_block() && e.block().kind() == v1::BlockEvent::PLACED) {
+      ++placed;
+      snprintf(text, sizeof text, "t=%.1fs placed %s at (%d,%d,%d)", e.sim_time_s(),
+               e.block().action().block().c_str(), e.block().action().level(),
+               e.block().action().row(), e.block().action().col());
+    } else if (e.has_error()) {
+      snprintf(text, sizeof text, "t=%.1fs %s", e.sim_time_s(), e.error().c_str());
+    } else if (e.kind_case() == v1::JobEvent::kJobState) {
+      snprintf(text, sizeof text, "t=%.1fs %s", e.sim_time_s(),
+               v1::Job::State_Name(e.job_state()).c_str());
+    } else {
+      continue;
+    }
+    progress.Bar(steps > 0 ? static_cast<double>(placed) / steps : 0,
+                 std::to_string(placed) + "/" + std::to_string(steps) + " " + text);
+  }
+  progress.Done();
+  grpc::Status s = reader->Finish();
+  if (!s.ok()) return Fail(s, "events of " + name);
+  grpc::ClientContext get_ctx;
+  client.Prepare(&get_ctx, client.globals().gateway);
+  v1::GetJobRequest get;
+  get.set_name(name);
+  s = client.Gateway()->GetJob(&get_ctx, get, final_job);
+  if (!s.ok()) return Fail(s, name);
+  return std::nullopt;
+}
+
+// Prints a started job, or follows it to its end with --wait (non-zero unless the construction
+// equals the structure).
+Result Started(const Client& client, const v1::Job& job, bool wait) {
+  if (!wait) {
+    if (client.globals().json) {
+      printf("%s\n", ToJson(job).c_str());
+    } else {
+      printf("%s started (follow it with: rtctl build --watch %s)\n", job.name().c_str(),
+             job.name().c_str());
+    }
+    return std::nullopt;
+  }
+  v1::Job done;
+  if (Result r = FollowJob(client, job.name(), &done)) return r;
+  if (client.globals().json) {
+    printf("%s\n", ToJson(done).c_str());
+  } else {
+    PrintJob(done);
+  }
+  if (done.state() != v1::Job::SUCCEEDED || done.construction_grid() != done.grid()) {
+    return Failure{kFailed, done.name() + " " + v1::Job::State_Name(done.state()) +
+                                (done.error().empty() ? "" : ": " + done.error())};
+  }
+  return std::nullopt;
+}
+
+struct BuildFlags {
+  std::string grid;
+  std::string model;
+  std::string person;
+  int beam = 0;
+  std::string request_id;
+  std::string watch;
+  bool wait = false;
+};
+
+Result Build(const Client& client, const BuildFlags& f) {
+  if (!f.watch.empty()) {
+    v1::Job job;
+    job.set_name(JobName(f.watch));
+    return Started(client, job, true);
+  }
+  if (f.grid.empty()) return Failure{kUsage, "build: give a GRID (or --watch JOB)"};
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().gateway);
+  v1::BuildRequest request;
+  request.set_grid(f.grid);
+  if (!f.model.empty()) request.set_model(ModelName(f.model));
+  request.set_demonstrator(f.person);
+  if (f.beam > 1) {
+    request.set_strategy(v1::BEAM);
+    request.set_beam_width(f.beam);
+  }
+  request.set_client_request_id(f.request_id);
+  v1::Job job;
+  grpc::Status s = client.Gateway()->Build(&ctx, request, &job);
+  if (!s.ok()) return Fail(s, "build");
+  return Started(client, job, f.wait);
+}
+
+// A plan from a file: proto3 JSON of robotteam.v1.Plan (what `rtctl --json plan` prints).
+Result Execute(const Client& client, const std::string& path, bool wait) {
+  std::ifstream in(path);
+  if (!in) return Failure{kInvalid, "cannot read " + path};
+  std::stringstream text;
+  text << in.rdbuf();
+  v1::ExecutePlanRequest request;
+  auto parsed = google::protobuf::util::JsonStringToMessage(text.str(), request.mutable_plan());
+  if (!parsed.ok()) {
+    return Failure{kInvalid, path + ": not a robotteam.v1.Plan in JSON: " + parsed.ToString()};
+  }
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().gateway);
+  v1::Job job;
+  grpc::Status s = client.Gateway()->ExecutePlan(&ctx, request, &job);
+  if (!s.ok()) return Fail(s, "execute " + path);
+  return Started(client, job, wait);
+}
+
+enum class JobVerb { kCancel, kPause, kResume, kGet };
+
+Result JobCommand(const Client& client, const std::string& id, JobVerb verb) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().gateway);
+  auto stub = client.Gateway();
+  v1::Job job;
+  grpc::Status s;
+  const std::string name = JobName(id);
+  switch (verb) {
+    case JobVerb::kCancel: {
+      v1::CancelJobRequest r;
+      r.set_name(name);
+      s = stub->CancelJob(&ctx, r, &job);
+      break;
+    }
+    case JobVerb::kPause: {
+      v1::PauseJobRequest r;
+      r.set_name(name);
+      s = stub->PauseJob(&ctx, r, &job);
+      break;
+    }
+    case JobVerb::kResume: {
+      v1::ResumeJobRequest r;
+      r.set_name(name);
+      s = stub->ResumeJob(&ctx, r, &job);
+      break;
+    }
+    case JobVerb::kGet: {
+      v1::GetJobRequest r;
+      r.set_name(name);
+      s = stub->GetJob(&ctx, r, &job);
+      break;
+    }
+  }
+  if (!s.ok()) return Fail(s, name);
+  if (client.globals().json) {
+    printf("%s\n", ToJson(job).c_str());
+  } else {
+    PrintJob(job);
+  }
+  return std::nullopt;
+}
+
+void PrintStatus(const v1::TeamStatus& st, bool robots_only) {
+  if (st.emergency_stopped()) printf("EMERGENCY STOP LATCHED\n");
+  for (const auto& r : st.robots()) {
+    printf("%-16s %-8s (%.3f, %.3f) %6.1f deg  battery %3.0f%%  %s%s\n", r.name().c_str(),
+           v1::Robot::State_Name(r.state()).c_str(), r.pose().x(), r.pose().y(),
+           r.pose().heading_deg(), 100 * r.battery(), r.current_task().c_str(),
+           r.fault().empty() ? "" : ("  fault: " + r.fault()).c_str());
+  }
+  if (robots_only) return;
+  printf("active job    %s\n", st.active_job().empty() ? "(none)" : st.active_job().c_str());
+  printf("construction  %s\n", st.construction_grid().c_str());
+  int areas[5] = {0, 0, 0, 0, 0};
+  for (const auto& b : st.map().blocks()) ++areas[b.area()];
+  printf("map           %d blocks: %d material, %d unloading, %d carried, %d placed "
+         "(%lld frames, %lld rejected%s%s)\n",
+         st.map().blocks_size(), areas[v1::MapBlock::MATERIAL], areas[v1::MapBlock::UNLOADING],
+         areas[v1::MapBlock::CARRIED], areas[v1::MapBlock::CONSTRUCTION],
+         static_cast<long long>(st.map().frames()),
+         static_cast<long long>(st.map().frames_rejected()),
+         st.map().last_rejection().empty() ? "" : ": ", st.map().last_rejection().c_str());
+}
+
+Result StatusCommand(const Client& client, bool robots_only) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().gateway);
+  v1::TeamStatus st;
+  grpc::Status s = client.Gateway()->GetStatus(&ctx, {}, &st);
+  if (!s.ok()) return Fail(s, "status");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(st).c_str());
+  } else {
+    PrintStatus(st, robots_only);
+  }
+  return std::nullopt;
+}
+
+Result Estop(const Client& client, const std::string& reason, bool clear) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().gateway);
+  v1::TeamStatus st;
+  grpc::Status s;
+  if (clear) {
+    s = client.Gateway()->ClearEmergencyStop(&ctx, {}, &st);
+  } else {
+    v1::EmergencyStopRequest request;
+    request.set_reason(reason);
+    s = client.Gateway()->EmergencyStop(&ctx, request, &st);
+  }
+  if (!s.ok()) return Fail(s, clear ? "clear emergency stop" : "emergency stop");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(st).c_str());
+  } else {
+    printf(st.emergency_stopped() ? "emergency stop latched\n" : "emergency stop cleared\n");
+  }
+  return std::nullopt;
+}
+
+Result Reset(const Client& client, uint64_t seed, int cubes, int cylinders) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().gateway);
+  v1::ResetWorkspaceRequest request;
+  request.set_seed(seed);
+  if (cubes >= 0) (*request.mutable_material())["CUBE"] = cubes;
+  if (cylinders >= 0) (*request.mutable_material())["CYLINDER"] = cylinders;
+  v1::TeamStatus st;
+  grpc::Status s = client.Gateway()->ResetWorkspace(&ctx, request, &st);
+  if (!s.ok()) return Fail(s, "reset");
+  if (client.globals().json) {
+    printf("%s\n", ToJson(st).c_str());
+  } else {
+    PrintStatus(st, false);
+  }
+  return std::nullopt;
+}
+
+Result Fault(const Client& client, const std::string& robot, bool next_task) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().gateway);
+  v1::InjectFaultRequest request;
+  request.set_robot(robot.rfind("robots/", 0) == 0 ? robot : "robots/" + robot);
+  request.set_when(next_task ? v1::InjectFaultRequest::NEXT_TASK : v1::InjectFaultRequest::NOW);
+  v1::TeamStatus st;
+  grpc::Status s = client.Gateway()->InjectFault(&ctx, request, &st);
+  if (!s.ok()) return Fail(s, "fault " + robot);
+  printf("fault injected into %s (%s)\n", request.robot().c_str(), next_task ? "at its next task" : "now");
+  return std::nullopt;
+}
+
+Result CameraFrame(const Client& client, const std::string& out, bool annotate) {
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().gateway);
+  v1::GetCameraFrameRequest request;
+  request.set_annotate(annotate);
+  v1::CameraFrame frame;
+  grpc::Status s = client.Gateway()->GetCameraFrame(&ctx, request, &frame);
+  if (!s.ok()) return Fail(s, "camera frame");
+  std::ofstream file(out, std::ios::binary | std::ios::trunc);
+  file.write(frame.png().data(), static_cast<std::streamsize>(frame.png().size()));
+  if (!file) return Failure{kInvalid, "cannot write " + out};
+  fprintf(stderr, "camera frame %dx%d written to %s\n", frame.width(), frame.height(), out.c_str());
+  return std::nullopt;
+}
+
+}  // namespace
+
+void AddGatewayCommands(CLI::App& app, Runner& run) {
+  static BuildFlags f;
+  auto* build = app.add_subcommand("build", "Build a structure with the robot team (plans it first)");
+  build->add_option("grid", f.grid, "The structure (text form)");
+  build->add_option("--model", f.model, "Model version to plan with (default: serving)");
+  build->add_option("--as", f.person, "Plan as this person would");
+  build->add_option("--beam", f.beam, "Plan by beam search of this width")->check(CLI::Range(1, 64));
+  build->add_option("--request-id", f.request_id, "Makes a retried build idempotent");
+  build->add_option("--watch", f.watch, "Follow an existing job instead");
+  build->add_flag("--wait", f.wait,
+                  "Follow the build to its end; exit 0 only if the construction equals the structure");
+  run.Bind(build, [&run] { return Build(run.client, f); });
+
+  static std::string plan_file;
+  static bool execute_wait = false;
+  auto* execute = app.add_subcommand("execute", "Execute a given plan (JSON, as `rtctl --json plan` prints)");
+  execute->add_option("plan", plan_file, "Plan JSON file")->required()->check(CLI::ExistingFile);
+  execute->add_flag("--wait", execute_wait, "Follow the job to its end");
+  run.Bind(execute, [&run] { return Execute(run.client, plan_file, execute_wait); });
+
+  static std::string job_id;
+  for (auto [verb_name, verb, help] :
+       {std::tuple{"cancel", JobVerb::kCancel, "Cancel a job (answers at once)"},
+        std::tuple{"pause", JobVerb::kPause, "Pause a running job"},
+        std::tuple{"resume", JobVerb::kResume, "Resume a paused job"},
+        std::tuple{"job", JobVerb::kGet, "Show a gateway job"}}) {
+    auto* cmd = app.add_subcommand(verb_name, help);
+    cmd->add_option("job", job_id, "jobs/{id} or {id}")->required();
+    run.Bind(cmd, [&run, verb = verb] { return JobCommand(run.client, job_id, verb); });
+  }
+
+  static std::string reason;
+  static bool clear = false;
+  auto* estop = app.add_subcommand("estop", "Emergency stop: every robot stops, jobs abort; latches");
+  estop->add_option("--reason", reason, "Logged with the stop");
+  estop->add_flag("--clear", clear, "Clear a latched stop instead");
+  run.Bind(estop, [&run] { return Estop(run.client, reason, clear); });
+
+  run.Bind(app.add_subcommand("status", "Robots, the workspace map and the construction state"),
+           [&run] { return StatusCommand(run.client, false); });
+  run.Bind(app.add_subcommand("robots", "The robots: pose, state, task, battery"),
+           [&run] { return StatusCommand(run.client, true); });
+
+  static uint64_t seed = 0;
+  static int cubes = -1, cylinders = -1;
+  auto* reset = app.add_subcommand("reset", "Clear the construction area back into the material area");
+  reset->add_option("--seed", seed, "Seed of the new material layout");
+  reset->add_option("--cubes", cubes, "Cubes in the material area");
+  reset->add_option("--cylinders", cylinders, "Cylinders in the material area");
+  run.Bind(reset, [&run] { return Reset(run.client, seed, cubes, cylinders); });
+
+  static std::string fault_robot;
+  static bool next_task = false;
+  auto* fault = app.add_subcommand("fault", "Make a mobile robot fail (drills and tests)");
+  fault->add_option("robot", fault_robot, "mobile-1 or mobile-2")->required();
+  fault->add_flag("--next-task", next_task, "Half-way through its next task instead of now");
+  run.Bind(fault, [&run] { return Fault(run.client, fault_robot, next_task); });
+
+  static std::string frame_out;
+  static bool annotate = false;
+  auto* camera = app.add_subcommand("camera", "The overhead camera");
+  camera->require_subcommand(1);
+  auto* frame = camera->add_subcommand("frame", "Save the camera's latest frame as PNG");
+  frame->add_option("--out", frame_out, "PNG file")->required();
+  frame->add_flag("--annotate", annotate, "Draw the detected markers and the map");
+  run.Bind(frame, [&run] { return CameraFrame(run.client, frame_out, annotate); });
+}
+
+}  // namespace robotteam::rtctl

@@ -1,0 +1,15 @@
+# Robots: workspace geometry, navigation, arm kinematics, allocation and the simulated team.
+# Pure domain code (Eigen only): no gRPC, no OpenCV, no logging library.
+add_library(rt_robots STATIC
+  allocation.cc
+  arm.cc
+  geometry.cc
+  navigation.cc
+  team.cc
+)
+target_link_libraries(rt_robots PUBLIC rt_core Eigen3::Eigen)
+robotteam_warnings(rt_robots)
+
+add_executable(robots_benchmark robots_benchmark.cc)
+target_link_libraries(robots_benchmark PRIVATE rt_robots)
+robotteam_warnings(robots_benchmark)

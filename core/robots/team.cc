@@ -1,0 +1,1254 @@
+#include "core/robots/team.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+namespace robotteam::robots {
+
+namespace {
+
+std::string F(double v, int digits = 2) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
+  return buf;
+}
+
+enum TaskStateCode { kQueued = 0, kRunning = 1, kDone = 2, kFailedTask = 3, kCancelledTask = 4 };
+
+// Fetch phases.
+enum Phase {
+  kToPreGrip = 0,
+  kDockIn,
+  kGripping,
+  kDockOut,
+  kChooseSlot,
+  kToPreDrop,
+  kDockInDrop,
+  kReleasing,
+  kDockOutDrop,
+  kGoingHome,  // no task: parking
+};
+
+}  // namespace
+
+const char* BlockAreaName(BlockArea a) {
+  switch (a) {
+    case BlockArea::kMaterial: return "material";
+    case BlockArea::kUnloading: return "unloading";
+    case BlockArea::kCarried: return "carried";
+    case BlockArea::kConstruction: return "construction";
+  }
+  return "?";
+}
+
+const char* EventKindName(EventKind k) {
+  switch (k) {
+    case EventKind::kRunStarted: return "RUN_STARTED";
+    case EventKind::kTaskStarted: return "TASK_STARTED";
+    case EventKind::kTaskFinished: return "TASK_FINISHED";
+    case EventKind::kTaskFailed: return "TASK_FAILED";
+    case EventKind::kTaskCancelled: return "TASK_CANCELLED";
+    case EventKind::kTaskReassigned: return "TASK_REASSIGNED";
+    case EventKind::kRobotPose: return "ROBOT_POSE";
+    case EventKind::kBlockPicked: return "BLOCK_PICKED";
+    case EventKind::kBlockDelivered: return "BLOCK_DELIVERED";
+    case EventKind::kBlockPlaced: return "BLOCK_PLACED";
+    case EventKind::kRobotFault: return "ROBOT_FAULT";
+    case EventKind::kError: return "ERROR";
+    case EventKind::kPaused: return "PAUSED";
+    case EventKind::kResumed: return "RESUMED";
+    case EventKind::kEmergencyStop: return "EMERGENCY_STOP";
+    case EventKind::kRunFinished: return "RUN_FINISHED";
+  }
+  return "?";
+}
+
+const char* RunStateName(RunState s) {
+  switch (s) {
+    case RunState::kIdle: return "IDLE";
+    case RunState::kRunning: return "RUNNING";
+    case RunState::kSucceeded: return "SUCCEEDED";
+    case RunState::kFailed: return "FAILED";
+    case RunState::kCancelled: return "CANCELLED";
+    case RunState::kAborted: return "ABORTED";
+  }
+  return "?";
+}
+
+const char* RobotStateName(RobotState s) {
+  switch (s) {
+    case RobotState::kIdle: return "idle";
+    case RobotState::kBusy: return "busy";
+    case RobotState::kStopped: return "stopped";
+    case RobotState::kFault: return "fault";
+  }
+  return "?";
+}
+
+static std::string RobotLabel(int r) { return r == kArmRobot ? "arm" : RobotName(r); }
+
+std::string Describe(const TeamEvent& e) {
+  std::string s = "t=" + F(e.time) + " " + EventKindName(e.kind);
+  if (e.task >= 0) s += std::string(" task ") + std::to_string(e.task) + " " + TaskKindName(e.task_kind);
+  if (e.step >= 0) s += " step " + std::to_string(e.step);
+  if (e.robot >= 0) s += " " + RobotLabel(e.robot);
+  if (e.block_id >= 0) s += " block " + std::to_string(e.block_id);
+  if (e.kind == EventKind::kRobotPose && e.robot != kArmRobot) {
+    s += " (" + F(e.pose.x, 3) + ", " + F(e.pose.y, 3) + ", " + F(Deg(e.pose.theta), 1) + " deg)";
+  }
+  if (!e.message.empty()) s += ": " + e.message;
+  return s;
+}
+
+BlockState* SimWorld::Find(int id) {
+  for (BlockState& b : blocks) {
+    if (b.id == id) return &b;
+  }
+  return nullptr;
+}
+
+// ---------------------------------------------------------------------------------------------
+SimMobileRobot::SimMobileRobot(int index, SimWorld* world, SimTiming timing)
+    : index_(index), world_(world), timing_(timing), nav_(timing.limits, timing.nav) {
+  Teleport(RobotHome(index));
+}
+
+void SimMobileRobot::Teleport(const Pose2& p) {
+  fb_ = MobileFeedback{};
+  fb_.pose = p;
+  action_ = Action::kNone;
+  nav_.Stop();
+  world_->robot_pose[static_cast<size_t>(index_)] = p;
+  world_->robot_carrying[static_cast<size_t>(index_)] = false;
+  const RobotBody b = BodyAt(p, false);
+  world_->reservation[static_cast<size_t>(index_)] = {b.parts[0]};
+}
+
+NavContext SimMobileRobot::Context() const {
+  NavContext ctx;
+  ctx.map = &world_->map;
+  ctx.carrying = fb_.held_block >= 0;
+  ctx.ignore_block = touch_block_;
+  ctx.low_priority = index_ == kRobotCount - 1;  // mobile-2 backs off when both wait
+  for (int o = 0; o < kRobotCount; ++o) {
+    if (o == index_) continue;
+    ctx.other_waiting = ctx.other_waiting || world_->waiting[static_cast<size_t>(o)];
+    const auto& res = world_->reservation[static_cast<size_t>(o)];
+    ctx.others.insert(ctx.others.end(), res.begin(), res.end());
+  }
+  return ctx;
+}
+
+Status SimMobileRobot::NavigateTo(const Pose2& goal) {
+  if (fb_.battery <= 0.0) return Status::FailedPrecondition(RobotName(index_) + ": battery empty");
+  touch_block_ = -1;
+  astar_done_ += nav_.stats().astar_runs;
+  nav_.Start(fb_.pose, goal);
+  action_ = Action::kNavigate;
+  fb_.activity = DriverActivity::kRunning;
+  fb_.error = Status::Ok();
+  return Status::Ok();
+}
+
+Status SimMobileRobot::DriveStraight(double metres, int touch_block) {
+  touch_block_ = touch_block;
+  astar_done_ += nav_.stats().astar_runs;
+  nav_.StartStraight(fb_.pose, metres);
+  action_ = Action::kNavigate;
+  fb_.activity = DriverActivity::kRunning;
+  fb_.error = Status::Ok();
+  return Status::Ok();
+}
+
+Status SimMobileRobot::Grip(int block_id) {
+  if (fb_.held_block >= 0) {
+    return Status::FailedPrecondition(RobotName(index_) + " already holds block " +
+                                      std::to_string(fb_.held_block));
+  }
+  action_ = Action::kGrip;
+  action_block_ = block_id;
+  action_left_ = timing_.grip_time;
+  fb_.activity = DriverActivity::kRunning;
+  fb_.error = Status::Ok();
+  return Status::Ok();
+}
+
+Status SimMobileRobot::Release() {
+  if (fb_.held_block < 0) return Status::FailedPrecondition(RobotName(index_) + " holds no block");
+  action_ = Action::kRelease;
+  action_left_ = timing_.release_time;
+  fb_.activity = DriverActivity::kRunning;
+  fb_.error = Status::Ok();
+  return Status::Ok();
+}
+
+MobileFeedback SimMobileRobot::Feedback() const {
+  MobileFeedback f = fb_;
+  f.waiting = action_ == Action::kNavigate && nav_.waiting();
+  return f;
+}
+
+void SimMobileRobot::Stop() {
+  nav_.Stop();
+  action_ = Action::kNone;
+  if (fb_.activity == DriverActivity::kRunning) fb_.activity = DriverActivity::kIdle;
+  const RobotBody b = BodyAt(fb_.pose, fb_.held_block >= 0);
+  world_->reservation[static_cast<size_t>(index_)].assign(b.parts, b.parts + b.count);
+}
+
+void SimMobileRobot::Advance(double dt) {
+  const size_t me = static_cast<size_t>(index_);
+  switch (action_) {
+    case Action::kNone: break;
+    case Action::kNavigate: {
+      const Pose2 before = fb_.pose;
+      nav_.Step(dt, fb_.pose, Context());
+      const double moved = Distance(before.position(), fb_.pose.position());
+      fb_.odometer += moved;
+      fb_.battery = std::max(0.0, fb_.battery - moved * timing_.battery_per_metre);
+      if (nav_.state() == NavState::kArrived) {
+        action_ = Action::kNone;
+        fb_.activity = DriverActivity::kSucceeded;
+      } else if (nav_.state() != NavState::kRunning) {
+        action_ = Action::kNone;
+        fb_.activity = DriverActivity::kFailed;
+        fb_.error = nav_.error().ok() ? Status::Aborted("navigation stopped") : nav_.error();
+      }
+      break;
+    }
+    case Action::kGrip: {
+      action_left_ -= dt;
+      if (action_left_ > 1e-9) break;
+      action_ = Action::kNone;
+      BlockState* b = world_->Find(action_block_);
+      const Vec2 jaw = GrippedBlockPosition(fb_.pose);
+      const double off = b ? Distance(b->pose.position(), jaw) : 1e9;
+      if (b == nullptr || b->area == BlockArea::kCarried || b->area == BlockArea::kConstruction ||
+          off > 0.015) {
+        fb_.activity = DriverActivity::kFailed;
+        fb_.error = Status::FailedPrecondition(
+            RobotName(index_) + ": block " + std::to_string(action_block_) +
+            (b ? " is " + F(off * 100, 1) + " cm from the gripper" : " does not exist"));
+        break;
+      }
+      b->area = BlockArea::kCarried;
+      b->carrier = index_;
+      b->slot = -1;
+      b->z = 0.06;
+      world_->map.RemoveBlock(b->id);
+      fb_.held_block = b->id;
+      world_->robot_carrying[me] = true;
+      fb_.activity = DriverActivity::kSucceeded;
+      break;
+    }
+    case Action::kRelease: {
+      action_left_ -= dt;
+      if (action_left_ > 1e-9) break;
+      action_ = Action::kNone;
+      BlockState* b = world_->Find(fb_.held_block);
+      const Vec2 p = GrippedBlockPosition(fb_.pose);
+      b->pose = {p.x, p.y, b->pose.theta};
+      b->z = 0.0;
+      b->carrier = -1;
+      b->area = BlockArea::kMaterial;
+      const std::span<const DropSlot> slots = UnloadingSlots();
+      for (size_t s = 0; s < slots.size(); ++s) {
+        if (Distance(slots[s].position, p) < 0.01) {
+          b->area = BlockArea::kUnloading;
+          b->slot = static_cast<int>(s);
+          b->drop_seq = world_->drops++;
+        }
+      }
+      world_->map.SetBlock(b->id, BlockFootprint(b->pose));
+      fb_.held_block = -1;
+      world_->robot_carrying[me] = false;
+      fb_.activity = DriverActivity::kSucceeded;
+      break;
+    }
+  }
+  if (fb_.held_block >= 0) {
+    BlockState* b = world_->Find(fb_.held_block);
+    const Vec2 p = GrippedBlockPosition(fb_.pose);
+    b->pose = {p.x, p.y, WrapAngle(b->pose.theta)};
+  }
+  world_->robot_pose[me] = fb_.pose;
+  world_->waiting[me] = action_ == Action::kNavigate && nav_.waiting();
+  world_->reservation[me] = action_ == Action::kNavigate
+                                ? nav_.Reservation(fb_.pose, fb_.held_block >= 0)
+                                : [&] {
+                                    const RobotBody b = BodyAt(fb_.pose, fb_.held_block >= 0);
+                                    return std::vector<Obb>(b.parts, b.parts + b.count);
+                                  }();
+}
+
+// ---------------------------------------------------------------------------------------------
+SimArm::SimArm(const ArmKinematics* arm, SimWorld* world) : arm_(arm), world_(world) {
+  Teleport(arm->Ready());
+}
+
+void SimArm::Teleport(const JointAngles& q) {
+  fb_ = ArmFeedback{};
+  fb_.joints = from_ = to_ = q;
+  move_total_ = move_done_ = magnet_left_ = 0.0;
+}
+
+Status SimArm::MoveTo(const JointAngles& target, double seconds) {
+  RT_RETURN_IF_ERROR(arm_->CheckLimits(target));
+  from_ = fb_.joints;
+  to_ = target;
+  move_total_ = std::max(seconds, 1e-9);
+  move_done_ = 0.0;
+  fb_.activity = DriverActivity::kRunning;
+  return Status::Ok();
+}
+
+Status SimArm::SetMagnet(bool on, double seconds) {
+  magnet_target_ = on;
+  magnet_left_ = std::max(seconds, 1e-9);
+  fb_.activity = DriverActivity::kRunning;
+  return Status::Ok();
+}
+
+void SimArm::Stop() {
+  move_total_ = move_done_ = 0.0;
+  magnet_left_ = 0.0;
+  if (fb_.activity == DriverActivity::kRunning) fb_.activity = DriverActivity::kIdle;
+}
+
+void SimArm::Advance(double dt) {
+  (void)world_;
+  if (fb_.activity != DriverActivity::kRunning) return;
+  if (move_total_ > 0) {
+    move_done_ = std::min(move_total_, move_done_ + dt);
+    const double f = move_done_ / move_total_;
+    for (size_t j = 0; j < static_cast<size_t>(kArmJoints); ++j) {
+      fb_.joints.q[j] = from_.q[j] + f * (to_.q[j] - from_.q[j]);
+    }
+    if (move_done_ >= move_total_) {
+      fb_.joints = to_;
+      move_total_ = 0.0;
+      fb_.activity = DriverActivity::kSucceeded;
+    }
+  } else if (magnet_left_ > 0) {
+    magnet_left_ -= dt;
+    if (magnet_left_ <= 1e-9) {
+      magnet_left_ = 0.0;
+      fb_.magnet_on = magnet_target_;
+      fb_.activity = DriverActivity::kSucceeded;
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+TeamExecutor::TeamExecutor(TeamConfig config)
+    : config_(std::move(config)), arm_(config_.arm), built_(*config_.spec) {}
+
+TeamExecutor::~TeamExecutor() = default;
+
+StatusOr<std::unique_ptr<TeamExecutor>> TeamExecutor::Create(TeamConfig config) {
+  if (!(config.step > 0) || !(config.pose_period > 0)) {
+    return Status::InvalidArgument("step and pose_period must be positive");
+  }
+  std::unique_ptr<TeamExecutor> t(new TeamExecutor(std::move(config)));
+  RT_RETURN_IF_ERROR(t->Init(t->config_.seed));
+  return t;
+}
+
+Status TeamExecutor::Init(uint64_t seed) {
+  StatusOr<std::vector<BlockInfo>> layout = GenerateMaterialLayout(config_.block_counts, seed);
+  if (!layout.ok()) return layout.status();
+  config_.seed = seed;
+  world_ = std::make_unique<SimWorld>();
+  for (const BlockInfo& b : *layout) {
+    BlockState s;
+    s.id = b.id;
+    s.type = b.type;
+    s.pose = b.pose;
+    world_->blocks.push_back(s);
+    world_->map.SetBlock(b.id, BlockFootprint(b.pose));
+  }
+  for (int r = 0; r < kRobotCount; ++r) {
+    robots_[static_cast<size_t>(r)] = std::make_unique<SimMobileRobot>(r, world_.get(), config_.timing);
+    rr_[static_cast<size_t>(r)] = RobotRun{};
+  }
+  sim_arm_ = std::make_unique<SimArm>(&arm_, world_.get());
+  time_ = carry_ = next_pose_ = 0.0;
+  paused_ = false;
+  run_ = RunState::kIdle;
+  report_ = RunReport{};
+  tasks_.clear();
+  task_state_.clear();
+  state_.reset();
+  built_ = Structure(*config_.spec);
+  next_place_ = steps_ = 0;
+  delivered_block_.clear();
+  arm_task_ = -1;
+  arm_plan_.clear();
+  arm_block_ = -1;
+  manual_cell_.reset();
+  manual_ = false;
+  return Status::Ok();
+}
+
+Status TeamExecutor::Reset(uint64_t seed) {
+  if (run_ == RunState::kRunning) {
+    return Status::FailedPrecondition("a run is in progress; cancel it before a reset");
+  }
+  return Init(seed);
+}
+
+void TeamExecutor::Emit(TeamEvent e) {
+  e.time = time_;
+  if (sink_) sink_(e);
+}
+
+void TeamExecutor::EmitPoses() {
+  for (int r = 0; r < kRobotCount; ++r) {
+    TeamEvent e;
+    e.kind = EventKind::kRobotPose;
+    e.robot = r;
+    e.pose = robots_[static_cast<size_t>(r)]->Feedback().pose;
+    e.task = rr_[static_cast<size_t>(r)].task;
+    if (e.task >= 0) e.step = tasks_[static_cast<size_t>(e.task)].step;
+    Emit(e);
+  }
+  TeamEvent a;
+  a.kind = EventKind::kRobotPose;
+  a.robot = kArmRobot;
+  const JointAngles q = sim_arm_->Feedback().joints;
+  for (size_t j = 0; j < static_cast<size_t>(kArmJoints); ++j) a.joints_deg[j] = Deg(q.q[j]);
+  Emit(a);
+}
+
+Status TeamExecutor::StartPlan(const std::vector<Action>& plan) {
+  if (estop_) return Status::FailedPrecondition("the emergency stop is latched; clear it first");
+  if (run_ == RunState::kRunning) return Status::FailedPrecondition("a run is already in progress");
+  if (!built_.empty()) {
+    return Status::FailedPrecondition("the construction area is not empty (" +
+                                      std::to_string(built_.block_count()) +
+                                      " blocks); reset the team first");
+  }
+  std::vector<BlockInfo> material;
+  for (const BlockState& b : world_->blocks) {
+    if (b.area == BlockArea::kMaterial) material.push_back({b.id, b.type, b.pose});
+  }
+  std::array<Pose2, kRobotCount> poses;
+  for (int r = 0; r < kRobotCount; ++r) poses[static_cast<size_t>(r)] = robots_[static_cast<size_t>(r)]->Feedback().pose;
+  AllocationTimes times;
+  times.limits = config_.timing.limits;
+  times.grip_time = config_.timing.grip_time;
+  times.release_time = config_.timing.release_time;
+  StatusOr<TaskPlan> tp = AllocateTasks(*config_.spec, plan, material, poses, arm_, times);
+  if (!tp.ok()) return tp.status();
+  StatusOr<Structure> target = PlanTarget(*config_.spec, plan);
+  if (!target.ok()) return target.status();
+  // A failed robot cannot take tasks: hand them to the healthy one before anything moves.
+  tasks_ = tp->tasks;
+  task_state_.assign(tasks_.size(), kQueued);
+  state_.emplace(*target);
+  steps_ = static_cast<int>(plan.size());
+  next_place_ = 0;
+  delivered_block_.assign(plan.size(), -1);
+  report_ = RunReport{};
+  report_.estimate = tp->estimate;
+  for (int r = 0; r < kRobotCount; ++r) {
+    RobotRun& run = rr_[static_cast<size_t>(r)];
+    run.queue.clear();
+    run.task = -1;
+    if (run.state != RobotState::kFault) run.state = RobotState::kIdle;
+  }
+  const bool both_failed = rr_[0].state == RobotState::kFault && rr_[1].state == RobotState::kFault;
+  if (both_failed) return Status::FailedPrecondition("both mobile robots have failed");
+  for (const Task& t : tasks_) {
+    if (t.kind != TaskKind::kFetch) continue;
+    int r = t.robot;
+    if (rr_[static_cast<size_t>(r)].state == RobotState::kFault) {
+      r = 1 - r;
+      tasks_[static_cast<size_t>(t.index)].robot = r;
+    }
+    rr_[static_cast<size_t>(r)].queue.push_back(static_cast<size_t>(t.index));
+  }
+  run_ = RunState::kRunning;
+  run_start_ = time_;
+  arm_busy_ = 0.0;
+  manual_ = false;
+  TeamEvent e;
+  e.kind = EventKind::kRunStarted;
+  e.message = std::to_string(plan.size()) + " steps, " + std::to_string(tasks_.size()) + " tasks";
+  Emit(e);
+  return Status::Ok();
+}
+
+void TeamExecutor::Step(double dt) {
+  if (estop_ || paused_ || !(dt > 0)) return;
+  carry_ += dt;
+  const double h = config_.step;
+  while (carry_ >= h - 1e-12) {
+    carry_ -= h;
+    Tick();
+  }
+}
+
+void TeamExecutor::RunUntil(double t) {
+  while (time_ < t - 1e-12 && !estop_ && !paused_) {
+    Tick();
+    if (run_ != RunState::kRunning && !manual_) break;
+  }
+}
+
+Status TeamExecutor::RunToEnd(double max_seconds) {
+  const double until = time_ + max_seconds;
+  while (run_ == RunState::kRunning && time_ < until && !estop_ && !paused_) Tick();
+  switch (run_) {
+    case RunState::kSucceeded: return Status::Ok();
+    case RunState::kRunning:
+      return Status::DeadlineExceeded("run not finished after " + F(max_seconds, 0) + " s");
+    case RunState::kCancelled: return Status::Cancelled(report_.message);
+    case RunState::kAborted: return Status::Aborted(report_.message);
+    default: return Status::FailedPrecondition(report_.message);
+  }
+}
+
+void TeamExecutor::Tick() {
+  time_ += config_.step;
+  for (auto& r : robots_) r->Advance(config_.step);
+  sim_arm_->Advance(config_.step);
+  if (run_ == RunState::kRunning || manual_) {
+    for (int r = 0; r < kRobotCount; ++r) TickRobot(r);
+    TickArm();
+  }
+  if (time_ + 1e-9 >= next_pose_) {
+    EmitPoses();
+    next_pose_ += config_.pose_period;
+  }
+}
+
+void TeamExecutor::EndRun(RunState s, std::string message) {
+  if (run_ != RunState::kRunning) return;
+  run_ = s;
+  report_.state = s;
+  report_.message = message;
+  report_.makespan = (s == RunState::kSucceeded ? last_place_end_ : time_) - run_start_;
+  report_.arm_busy = arm_busy_;
+  report_.arm_idle = report_.makespan - arm_busy_;
+  report_.distance_driven = 0.0;
+  report_.astar_fallbacks = 0;
+  for (const auto& r : robots_) {
+    report_.distance_driven += r->Feedback().odometer;
+    report_.astar_fallbacks += r->astar_total();
+  }
+  TeamEvent e;
+  e.kind = EventKind::kRunFinished;
+  e.message = std::string(RunStateName(s)) + ": " + message;
+  Emit(e);
+}
+
+int TeamExecutor::ChooseBlock(int robot, int type, int preferred) const {
+  auto targeted = [&](int id) {
+    for (int o = 0; o < kRobotCount; ++o) {
+      const RobotRun& run = rr_[static_cast<size_t>(o)];
+      if (o != robot && run.task >= 0 && run.block == id) return true;
+    }
+    return false;
+  };
+  for (const BlockState& b : world_->blocks) {
+    if (b.id == preferred && b.area == BlockArea::kMaterial && !targeted(b.id)) return b.id;
+  }
+  const Vec2 at = robots_[static_cast<size_t>(robot)]->Feedback().pose.position();
+  int best = -1;
+  double best_d = std::numeric_limits<double>::infinity();
+  for (const BlockState& b : world_->blocks) {
+    if (b.type != type || b.area != BlockArea::kMaterial || targeted(b.id)) continue;
+    const double d = Distance(b.pose.position(), at);
+    if (d < best_d) best_d = d, best = b.id;
+  }
+  return best;
+}
+
+bool TeamExecutor::SlotUsable(int slot, int robot) const {
+  for (const BlockState& b : world_->blocks) {
+    if (b.area == BlockArea::kUnloading && b.slot == slot) return false;
+  }
+  // Slots are 20 cm apart, exactly a robot's width: two robots never dock at neighbouring slots
+  // at once (they would touch), so a slot next to the other robot's is not usable either.
+  for (int o = 0; o < kRobotCount; ++o) {
+    const int other = rr_[static_cast<size_t>(o)].slot;
+    if (o != robot && other >= 0 && std::abs(other - slot) <= 1) return false;
+  }
+  return true;
+}
+
+bool TeamExecutor::StartFetch(int r, size_t task) {
+  RobotRun& run = rr_[static_cast<size_t>(r)];
+  if (run.fault_pending) {
+    FailRobot(r, run.fault_reason);
+    return false;
+  }
+  const Task& t = tasks_[task];
+  const int block = ChooseBlock(r, t.action.block, t.block_id);
+  if (block < 0) {
+    TeamEvent e;
+    e.kind = EventKind::kTaskFailed;
+    e.task = t.index;
+    e.step = t.step;
+    e.robot = r;
+    e.message = "no " + config_.spec->BlockName(t.action.block) + " left in the material area";
+    Emit(e);
+    task_state_[task] = kFailedTask;
+    EndRun(RunState::kFailed, e.message + " for step " + std::to_string(t.step));
+    return false;
+  }
+  run.task = static_cast<int>(task);
+  run.block = block;
+  run.slot = -1;
+  run.state = RobotState::kBusy;
+  BlockState* b = world_->Find(block);
+  run.heading = GripHeadingFor(b->pose.position(), robots_[static_cast<size_t>(r)]->Feedback().pose.position());
+  run.phase = kToPreGrip;
+  task_state_[task] = kRunning;
+  TeamEvent e;
+  e.kind = EventKind::kTaskStarted;
+  e.task = t.index;
+  e.task_kind = TaskKind::kFetch;
+  e.step = t.step;
+  e.action = t.action;
+  e.robot = r;
+  e.block_id = block;
+  Emit(e);
+  Status s = robots_[static_cast<size_t>(r)]->NavigateTo(PreGripPose(b->pose.position(), run.heading));
+  if (!s.ok()) FailRobot(r, s.message());
+  return s.ok();
+}
+
+void TeamExecutor::TickRobot(int r) {
+  RobotRun& run = rr_[static_cast<size_t>(r)];
+  if (run.state == RobotState::kFault || run.state == RobotState::kStopped) return;
+  MobileRobotDriver& d = *robots_[static_cast<size_t>(r)];
+  if (run.task < 0) {
+    if (run.phase == kGoingHome) {
+      const MobileFeedback fb = d.Feedback();
+      if (fb.activity == DriverActivity::kRunning) return;
+      run.phase = 0;
+    }
+    while (!run.queue.empty() && run_ == RunState::kRunning) {
+      const size_t next = run.queue.front();
+      run.queue.pop_front();
+      if (task_state_[next] != kQueued) continue;
+      StartFetch(r, next);
+      return;
+    }
+    // Nothing to do: park at home so the unloading area stays clear.
+    const Pose2 home = RobotHome(r);
+    const Pose2 at = d.Feedback().pose;
+    if (run_ == RunState::kRunning && Distance(at.position(), home.position()) > 0.02) {
+      run.phase = kGoingHome;
+      run.state = RobotState::kIdle;
+      (void)d.NavigateTo(home);
+    }
+    return;
+  }
+  const MobileFeedback fb = d.Feedback();
+  if (fb.activity == DriverActivity::kRunning) return;
+  Task& t = tasks_[static_cast<size_t>(run.task)];
+  auto fail_task = [&](const std::string& why) {
+    TeamEvent e;
+    e.kind = EventKind::kTaskFailed;
+    e.task = t.index;
+    e.task_kind = t.kind;
+    e.step = t.step;
+    e.action = t.action;
+    e.robot = r;
+    e.block_id = run.block;
+    e.message = why;
+    Emit(e);
+    TeamEvent err = e;
+    err.kind = EventKind::kError;
+    Emit(err);
+    task_state_[static_cast<size_t>(t.index)] = kFailedTask;
+    run.task = -1;
+    run.slot = -1;
+    run.state = RobotState::kIdle;
+    if (manual_) {
+      manual_ = false;
+      report_.message = why;
+      return;
+    }
+    EndRun(RunState::kFailed, "FETCH step " + std::to_string(t.step) + " (" + RobotName(r) +
+                                  "): " + why);
+  };
+  if (fb.activity == DriverActivity::kFailed) {
+    fail_task(fb.error.message());
+    return;
+  }
+  BlockState* b = world_->Find(run.block);
+  auto start = [&](Status s) {
+    if (!s.ok()) fail_task(s.message());
+  };
+  switch (run.phase) {
+    case kToPreGrip:
+      run.phase = kDockIn;
+      start(d.DriveStraight(kDockDistance, run.block));
+      break;
+    case kDockIn:
+      run.phase = kGripping;
+      start(d.Grip(run.block));
+      break;
+    case kGripping: {
+      TeamEvent e;
+      e.kind = EventKind::kBlockPicked;
+      e.task = t.index;
+      e.step = t.step;
+      e.action = t.action;
+      e.robot = r;
+      e.block_id = run.block;
+      Emit(e);
+      run.phase = kDockOut;
+      start(d.DriveStraight(-kDockDistance, run.block));
+      break;
+    }
+    case kDockOut:
+      run.phase = kChooseSlot;
+      [[fallthrough]];
+    case kChooseSlot: {
+      // Slot window: a block may only take a slot when it will be placed within the next three
+      // placements, so the slots never fill up with blocks that must wait for a missing one.
+      int slot = -1;
+      const int n = static_cast<int>(UnloadingSlots().size());
+      const bool in_window = manual_ || t.step <= next_place_ + n - 1;
+      for (int k = 0; k < n && slot < 0 && in_window; ++k) {
+        const int s = manual_ ? k : (t.slot + k) % n;
+        if (SlotUsable(s, r)) slot = s;
+      }
+      if (slot < 0) {
+        // Wait for the arm to clear one, parked at home where nobody needs to pass.
+        const Pose2 home = RobotHome(r);
+        if (Distance(fb.pose.position(), home.position()) > 0.02) start(d.NavigateTo(home));
+        break;
+      }
+      run.slot = slot;
+      t.slot = slot;
+      if (!manual_) tasks_[static_cast<size_t>(t.index) + 0].slot = slot;
+      run.phase = kToPreDrop;
+      const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
+      start(d.NavigateTo(PreGripPose(ds.position, ds.approach_heading)));
+      break;
+    }
+    case kToPreDrop:
+      run.phase = kDockInDrop;
+      start(d.DriveStraight(kDockDistance, -1));
+      break;
+    case kDockInDrop:
+      run.phase = kReleasing;
+      start(d.Release());
+      break;
+    case kReleasing: {
+      TeamEvent e;
+      e.kind = EventKind::kBlockDelivered;
+      e.task = t.index;
+      e.step = t.step;
+      e.action = t.action;
+      e.robot = r;
+      e.block_id = run.block;
+      e.message = "slot " + std::to_string(run.slot);
+      Emit(e);
+      run.phase = kDockOutDrop;
+      start(d.DriveStraight(-kDockDistance, run.block));
+      break;
+    }
+    case kDockOutDrop: {
+      if (b != nullptr && b->area == BlockArea::kUnloading && t.step >= 0 &&
+          static_cast<size_t>(t.step) < delivered_block_.size()) {
+        delivered_block_[static_cast<size_t>(t.step)] = run.block;
+      }
+      task_state_[static_cast<size_t>(t.index)] = kDone;
+      TeamEvent e;
+      e.kind = EventKind::kTaskFinished;
+      e.task = t.index;
+      e.task_kind = TaskKind::kFetch;
+      e.step = t.step;
+      e.action = t.action;
+      e.robot = r;
+      e.block_id = run.block;
+      Emit(e);
+      run.task = -1;
+      run.slot = -1;
+      run.state = RobotState::kIdle;
+      if (manual_) manual_ = false;
+      break;
+    }
+    default: break;
+  }
+}
+
+void TeamExecutor::TickArm() {
+  ArmDriver& arm = *sim_arm_;
+  const ArmFeedback fb = arm.Feedback();
+  if (arm_task_ == -1) {
+    if (manual_ || run_ != RunState::kRunning || next_place_ >= steps_) return;
+    const int block = delivered_block_[static_cast<size_t>(next_place_)];
+    if (block < 0) return;
+    // PLACE task of this step: 2*step+1 in the allocation's numbering.
+    const size_t ti = static_cast<size_t>(2 * next_place_ + 1);
+    Task& t = tasks_[ti];
+    const BlockState* b = world_->Find(block);
+    const bool cube = config_.spec->BlockName(t.action.block) == "CUBE";
+    StatusOr<std::vector<ArmWaypoint>> plan =
+        PlanPlacement(arm_, fb.joints, UnloadingSlots()[static_cast<size_t>(b->slot)], b->pose.theta,
+                      cube, t.action.cell);
+    TeamEvent e;
+    e.task = t.index;
+    e.task_kind = TaskKind::kPlace;
+    e.step = t.step;
+    e.action = t.action;
+    e.robot = kArmRobot;
+    e.block_id = block;
+    if (!plan.ok()) {
+      e.kind = EventKind::kTaskFailed;
+      e.message = plan.status().message();
+      Emit(e);
+      task_state_[ti] = kFailedTask;
+      EndRun(RunState::kFailed, "PLACE step " + std::to_string(t.step) + ": " + e.message);
+      return;
+    }
+    t.block_id = block;
+    t.slot = b->slot;
+    arm_plan_ = std::move(*plan);
+    arm_leg_ = 0;
+    arm_switching_ = false;
+    arm_block_ = block;
+    arm_task_ = static_cast<int>(ti);
+    task_state_[ti] = kRunning;
+    e.kind = EventKind::kTaskStarted;
+    Emit(e);
+    const ArmWaypoint& w = arm_plan_[0];
+    (void)arm.MoveTo(w.target, w.duration);
+    arm_busy_ += w.duration;
+    return;
+  }
+  if (fb.activity == DriverActivity::kRunning) return;
+  const ArmWaypoint& w = arm_plan_[arm_leg_];
+  if (!arm_switching_ && w.magnet_on != fb.magnet_on) {
+    // The move took duration - magnet_time; now switch the magnet.
+    arm_switching_ = true;
+    (void)arm.SetMagnet(w.magnet_on, arm_.config().magnet_time);
+    return;
+  }
+  BlockState* b = world_->Find(arm_block_);
+  const Task* t = arm_task_ >= 0 ? &tasks_[static_cast<size_t>(arm_task_)] : nullptr;
+  auto event = [&](EventKind k) {
+    TeamEvent e;
+    e.kind = k;
+    e.robot = kArmRobot;
+    e.block_id = arm_block_;
+    if (t != nullptr) {
+      e.task = t->index;
+      e.task_kind = TaskKind::kPlace;
+      e.step = t->step;
+      e.action = t->action;
+    } else if (manual_cell_) {
+      e.action = Action{*manual_cell_, b->type};
+    }
+    return e;
+  };
+  if (arm_switching_) {
+    arm_switching_ = false;
+    if (fb.magnet_on) {
+      // Gripped from the slot: the block rides on the arm; the slot is free.
+      b->area = BlockArea::kCarried;
+      b->carrier = kArmRobot;
+      b->slot = -1;
+      world_->map.RemoveBlock(b->id);
+      Emit(event(EventKind::kBlockPicked));
+    } else {
+      const Cell cell = t != nullptr ? t->action.cell : *manual_cell_;
+      const Vec3 c = *CellCentre(cell);
+      b->area = BlockArea::kConstruction;
+      b->carrier = -1;
+      b->cell = cell;
+      b->pose = {c.x, c.y, 0.0};
+      b->z = kBlockSize * cell.level;
+      built_.Set(cell, b->type);
+      if (state_ && t != nullptr) {
+        Status s = state_->Apply(t->action);
+        if (!s.ok()) {
+          TeamEvent e = event(EventKind::kError);
+          e.message = s.message();
+          Emit(e);
+        }
+      }
+      last_place_end_ = time_;
+      Emit(event(EventKind::kBlockPlaced));
+    }
+  }
+  if (b != nullptr && b->area == BlockArea::kCarried && b->carrier == kArmRobot) {
+    const ToolPose tp = arm_.Forward(fb.joints);
+    b->pose = {tp.tip.x, tp.tip.y, tp.yaw};
+    b->z = tp.tip.z - kBlockSize;
+  }
+  ++arm_leg_;
+  if (arm_leg_ < arm_plan_.size()) {
+    const ArmWaypoint& nw = arm_plan_[arm_leg_];
+    const bool switches = nw.magnet_on != arm_plan_[arm_leg_ - 1].magnet_on;
+    const double move = nw.duration - (switches ? arm_.config().magnet_time : 0.0);
+    (void)arm.MoveTo(nw.target, std::max(move, 1e-6));
+    arm_busy_ += nw.duration;
+    return;
+  }
+  // Placement done.
+  if (t != nullptr) {
+    task_state_[static_cast<size_t>(arm_task_)] = kDone;
+    Emit(event(EventKind::kTaskFinished));
+    ++next_place_;
+    arm_task_ = -1;
+    arm_block_ = -1;
+    if (next_place_ >= steps_) {
+      EndRun(RunState::kSucceeded, std::to_string(steps_) + " blocks placed; the construction equals the structure");
+    }
+  } else {
+    arm_task_ = -1;
+    arm_block_ = -1;
+    manual_cell_.reset();
+    manual_ = false;
+  }
+}
+
+void TeamExecutor::FailRobot(int r, const std::string& why) {
+  RobotRun& run = rr_[static_cast<size_t>(r)];
+  robots_[static_cast<size_t>(r)]->Stop();
+  run.state = RobotState::kFault;
+  run.fault_pending = false;
+  run.fault_reason = why;
+  TeamEvent f;
+  f.kind = EventKind::kRobotFault;
+  f.robot = r;
+  f.message = why;
+  Emit(f);
+  if (run.task >= 0) {
+    Task& t = tasks_[static_cast<size_t>(run.task)];
+    TeamEvent e;
+    e.task = t.index;
+    e.step = t.step;
+    e.action = t.action;
+    e.robot = r;
+    e.block_id = run.block;
+    if (run.phase == kDockOutDrop) {
+      // Already dropped in its slot: the delivery stands; only the robot is stuck there.
+      delivered_block_[static_cast<size_t>(t.step)] = run.block;
+      task_state_[static_cast<size_t>(t.index)] = kDone;
+      e.kind = EventKind::kTaskFinished;
+      e.message = "delivered before " + RobotName(r) + " failed";
+      Emit(e);
+    } else {
+      task_state_[static_cast<size_t>(t.index)] = kFailedTask;
+      e.kind = EventKind::kTaskFailed;
+      e.message = RobotName(r) + " failed: " + why;
+      Emit(e);
+      run.queue.push_front(static_cast<size_t>(t.index));
+    }
+    run.task = -1;
+    run.slot = -1;
+  }
+  Reassign(r);
+}
+
+void TeamExecutor::Reassign(int from) {
+  RobotRun& run = rr_[static_cast<size_t>(from)];
+  const int to = 1 - from;
+  RobotRun& other = rr_[static_cast<size_t>(to)];
+  std::vector<size_t> moved(run.queue.begin(), run.queue.end());
+  run.queue.clear();
+  if (run_ != RunState::kRunning) return;
+  if (other.state == RobotState::kFault) {
+    if (!moved.empty() || !other.queue.empty() || next_place_ < steps_) {
+      EndRun(RunState::kFailed,
+             "both mobile robots failed (" + RobotName(0) + ": " + rr_[0].fault_reason + "; " +
+                 RobotName(1) + ": " + rr_[1].fault_reason + "); " + std::to_string(next_place_) +
+                 " of " + std::to_string(steps_) + " blocks placed");
+      for (size_t i = 0; i < task_state_.size(); ++i) {
+        if (task_state_[i] == kQueued) {
+          task_state_[i] = kCancelledTask;
+          TeamEvent e;
+          e.kind = EventKind::kTaskCancelled;
+          e.task = static_cast<int>(i);
+          e.task_kind = tasks_[i].kind;
+          e.step = tasks_[i].step;
+          e.action = tasks_[i].action;
+          e.robot = tasks_[i].robot;
+          Emit(e);
+        }
+      }
+    }
+    return;
+  }
+  for (size_t old : moved) {
+    if (task_state_[old] == kDone) continue;
+    Task copy = tasks_[old];
+    if (task_state_[old] == kQueued) task_state_[old] = kCancelledTask;
+    copy.index = static_cast<int>(tasks_.size());
+    copy.robot = to;
+    tasks_.push_back(copy);
+    task_state_.push_back(kQueued);
+    // Keep the receiving queue in step order.
+    auto pos = std::find_if(other.queue.begin(), other.queue.end(), [&](size_t q) {
+      return tasks_[q].step > copy.step;
+    });
+    other.queue.insert(pos, static_cast<size_t>(copy.index));
+    ++report_.reassigned_tasks;
+    TeamEvent e;
+    e.kind = EventKind::kTaskReassigned;
+    e.task = copy.index;
+    e.step = copy.step;
+    e.action = copy.action;
+    e.robot = to;
+    e.message = "task " + std::to_string(old) + " moved from " + RobotName(from);
+    Emit(e);
+  }
+}
+
+Status TeamExecutor::InjectFault(int robot, FaultTiming when) {
+  if (robot < 0 || robot >= kRobotCount) {
+    return Status::InvalidArgument("robot " + std::to_string(robot) + " is not a mobile robot (0.." +
+                                   std::to_string(kRobotCount - 1) + ")");
+  }
+  RobotRun& run = rr_[static_cast<size_t>(robot)];
+  if (run.state == RobotState::kFault) return Status::Ok();
+  const std::string why = "injected fault at t=" + F(time_);
+  if (when == FaultTiming::kNow) {
+    FailRobot(robot, why);
+  } else {
+    run.fault_pending = true;
+    run.fault_reason = "injected fault at its next task (requested at t=" + F(time_) + ")";
+  }
+  return Status::Ok();
+}
+
+void TeamExecutor::Pause() {
+  if (paused_) return;
+  paused_ = true;
+  TeamEvent e;
+  e.kind = EventKind::kPaused;
+  Emit(e);
+}
+
+void TeamExecutor::Resume() {
+  if (!paused_) return;
+  paused_ = false;
+  TeamEvent e;
+  e.kind = EventKind::kResumed;
+  Emit(e);
+}
+
+void TeamExecutor::Cancel() {
+  if (run_ != RunState::kRunning) return;
+  for (auto& r : robots_) r->Stop();
+  sim_arm_->Stop();
+  for (size_t i = 0; i < task_state_.size(); ++i) {
+    if (task_state_[i] != kQueued && task_state_[i] != kRunning) continue;
+    task_state_[i] = kCancelledTask;
+    TeamEvent e;
+    e.kind = EventKind::kTaskCancelled;
+    e.task = static_cast<int>(i);
+    e.task_kind = tasks_[i].kind;
+    e.step = tasks_[i].step;
+    e.action = tasks_[i].action;
+    e.robot = tasks_[i].robot;
+    Emit(e);
+  }
+  for (RobotRun& run : rr_) {
+    run.queue.clear();
+    run.task = -1;
+    run.slot = -1;
+    if (run.state != RobotState::kFault) run.state = RobotState::kStopped;
+  }
+  arm_task_ = -1;
+  EndRun(RunState::kCancelled, "cancelled: " + std::to_string(next_place_) + " of " +
+                                   std::to_string(steps_) + " blocks placed");
+}
+
+void TeamExecutor::EmergencyStop() {
+  for (auto& r : robots_) r->Stop();
+  sim_arm_->Stop();
+  const bool was = estop_;
+  estop_ = true;
+  for (RobotRun& run : rr_) {
+    if (run.state != RobotState::kFault) run.state = RobotState::kStopped;
+  }
+  if (!was) {
+    TeamEvent e;
+    e.kind = EventKind::kEmergencyStop;
+    e.message = "every robot stopped; latched until cleared";
+    Emit(e);
+  }
+  if (run_ == RunState::kRunning) {
+    for (size_t i = 0; i < task_state_.size(); ++i) {
+      if (task_state_[i] != kQueued && task_state_[i] != kRunning) continue;
+      task_state_[i] = kCancelledTask;
+      TeamEvent e;
+      e.kind = EventKind::kTaskCancelled;
+      e.task = static_cast<int>(i);
+      e.task_kind = tasks_[i].kind;
+      e.step = tasks_[i].step;
+      e.action = tasks_[i].action;
+      e.robot = tasks_[i].robot;
+      e.message = "emergency stop";
+      Emit(e);
+    }
+    for (RobotRun& run : rr_) {
+      run.queue.clear();
+      run.task = -1;
+      run.slot = -1;
+    }
+    arm_task_ = -1;
+    EndRun(RunState::kAborted, "emergency stop: " + std::to_string(next_place_) + " of " +
+                                   std::to_string(steps_) + " blocks placed");
+  }
+  manual_ = false;
+}
+
+void TeamExecutor::ClearEmergencyStop() {
+  estop_ = false;
+  for (RobotRun& run : rr_) {
+    if (run.state == RobotState::kStopped) run.state = RobotState::kIdle;
+  }
+}
+
+Status TeamExecutor::RunManual(const std::function<bool()>& done, const char* what) {
+  const double until = time_ + 600.0;
+  while (!done() && time_ < until && !estop_) Tick();
+  if (estop_) return Status::Aborted(std::string(what) + ": emergency stop");
+  if (!done()) return Status::DeadlineExceeded(std::string(what) + " did not finish in 600 s");
+  return Status::Ok();
+}
+
+StatusOr<int> TeamExecutor::ManualFetch(int robot, int block_type) {
+  if (estop_) return Status::FailedPrecondition("the emergency stop is latched; clear it first");
+  if (run_ == RunState::kRunning) return Status::FailedPrecondition("a run is in progress");
+  if (robot < 0 || robot >= kRobotCount) {
+    return Status::InvalidArgument("robot " + std::to_string(robot) + " is not a mobile robot");
+  }
+  if (!config_.spec->IsValidBlock(block_type)) {
+    return Status::InvalidArgument("block type " + std::to_string(block_type) + " unknown");
+  }
+  RobotRun& run = rr_[static_cast<size_t>(robot)];
+  if (run.state == RobotState::kFault) {
+    return Status::FailedPrecondition(RobotName(robot) + " has failed: " + run.fault_reason);
+  }
+  bool slot_free = false;
+  for (int s = 0; s < static_cast<int>(UnloadingSlots().size()); ++s) slot_free = slot_free || SlotUsable(s, robot);
+  if (!slot_free) return Status::FailedPrecondition("every unloading slot holds a block");
+  if (ChooseBlock(robot, block_type, -1) < 0) {
+    return Status::NotFound("no " + config_.spec->BlockName(block_type) +
+                            " left in the material area");
+  }
+  Task t;
+  t.index = static_cast<int>(tasks_.size());
+  t.kind = TaskKind::kFetch;
+  t.step = -1;
+  t.action = Action{Cell{}, block_type};
+  t.robot = robot;
+  tasks_.push_back(t);
+  task_state_.push_back(kQueued);
+  manual_ = true;
+  report_.message.clear();
+  run.state = RobotState::kIdle;
+  if (!StartFetch(robot, static_cast<size_t>(t.index))) {
+    manual_ = false;
+    return Status::FailedPrecondition(RobotName(robot) + " could not start: " + report_.message);
+  }
+  const int block = run.block;
+  RT_RETURN_IF_ERROR(RunManual([&] { return !manual_; }, "manual fetch"));
+  if (task_state_[static_cast<size_t>(t.index)] != kDone) {
+    return Status::Aborted("manual fetch by " + RobotName(robot) + " failed: " + report_.message);
+  }
+  // Park out of the way of the other robot.
+  (void)robots_[static_cast<size_t>(robot)]->NavigateTo(RobotHome(robot));
+  RT_RETURN_IF_ERROR(RunManual(
+      [&] { return robots_[static_cast<size_t>(robot)]->Feedback().activity != DriverActivity::kRunning; },
+      "parking"));
+  return block;
+}
+
+Status TeamExecutor::ManualPlace(const Cell& cell, int block_id) {
+  if (estop_) return Status::FailedPrecondition("the emergency stop is latched; clear it first");
+  if (run_ == RunState::kRunning) return Status::FailedPrecondition("a run is in progress");
+  const WorkspaceSpec& spec = *config_.spec;
+  if (!spec.Contains(cell) || !CellCentre(cell).ok()) {
+    return Status::InvalidArgument(DescribeCell(cell) + ": outside the " +
+                                   std::to_string(spec.levels()) + "x" + std::to_string(spec.rows()) +
+                                   "x" + std::to_string(spec.cols()) + " workspace");
+  }
+  // The requested block, or the one that has waited longest.
+  BlockState* b = nullptr;
+  for (BlockState& s : world_->blocks) {
+    if (s.area != BlockArea::kUnloading) continue;
+    if (block_id >= 0 ? s.id == block_id : (b == nullptr || s.drop_seq < b->drop_seq)) b = &s;
+  }
+  if (b == nullptr) {
+    return Status::FailedPrecondition(block_id >= 0 ? "block " + std::to_string(block_id) +
+                                                          " is not in the unloading area"
+                                                    : "no block is waiting in the unloading area");
+  }
+  // Support rules through core::State: a target of what is built plus this block.
+  const Action a{cell, b->type};
+  if (built_.BlockAt(cell).has_value()) {
+    return Status::InvalidArgument(spec.Describe(a) + ": the cell is already filled");
+  }
+  Structure target = built_;
+  target.Set(cell, b->type);
+  State check(target);
+  for (int i = 0; i < spec.cell_count(); ++i) {  // cell order is level-major: supports first
+    const std::optional<int> t = built_.BlockAtIndex(i);
+    if (t) RT_RETURN_IF_ERROR(check.Apply(Action{spec.CellAt(i), *t}));
+  }
+  RT_RETURN_IF_ERROR(check.Check(a));
+  StatusOr<std::vector<ArmWaypoint>> plan =
+      PlanPlacement(arm_, sim_arm_->Feedback().joints, UnloadingSlots()[static_cast<size_t>(b->slot)],
+                    b->pose.theta, spec.BlockName(b->type) == "CUBE", cell);
+  if (!plan.ok()) return plan.status();
+  arm_plan_ = std::move(*plan);
+  arm_leg_ = 0;
+  arm_switching_ = false;
+  arm_block_ = b->id;
+  arm_task_ = -2;  // manual
+  manual_cell_ = cell;
+  manual_ = true;
+  (void)sim_arm_->MoveTo(arm_plan_[0].target, arm_plan_[0].duration);
+  const int id = b->id;
+  RT_RETURN_IF_ERROR(RunManual([&] { return !manual_; }, "manual place"));
+  const BlockState* placed = world_->Find(id);
+  if (placed->area != BlockArea::kConstruction) return Status::Internal("the block was not placed");
+  return Status::Ok();
+}
+
+TeamStatus TeamExecutor::Snapshot() const {
+  TeamStatus s;
+  s.time = time_;
+  s.run = run_;
+  s.run_message = report_.message;
+  s.paused = paused_;
+  s.estop_latched = estop_;
+  for (int r = 0; r < kRobotCount; ++r) {
+    const MobileFeedback fb = robots_[static_cast<size_t>(r)]->Feedback();
+    RobotStatus& rs = s.robots[static_cast<size_t>(r)];
+    rs.name = RobotName(r);
+    rs.pose = fb.pose;
+    rs.state = rr_[static_cast<size_t>(r)].state;
+    if (rs.state == RobotState::kIdle && fb.activity == DriverActivity::kRunning) rs.state = RobotState::kBusy;
+    rs.task = rr_[static_cast<size_t>(r)].task;
+    rs.battery = fb.battery;
+    rs.held_block = fb.held_block;
+  }
+  const JointAngles q = sim_arm_->Feedback().joints;
+  for (size_t j = 0; j < static_cast<size_t>(kArmJoints); ++j) s.arm_joints_deg[j] = Deg(q.q[j]);
+  s.arm_task = arm_task_ >= 0 ? arm_task_ : -1;
+  s.blocks = world_->blocks;
+  s.construction = built_;
+  s.placed = built_.block_count();
+  s.total_steps = steps_;
+  s.reassigned_tasks = report_.reassigned_tasks;
+  return s;
+}
+
+}  // namespace robotteam::robots

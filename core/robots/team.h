@@ -1,0 +1,426 @@
+// The robot team: the driver seam for real hardware, its simulated implementation, and the
+// executor that runs a plan's tasks in simulated time.
+//
+//   StatusOr<std::unique_ptr<TeamExecutor>> team = TeamExecutor::Create(TeamConfig{.seed = 7});
+//   (*team)->SetEventSink([](const TeamEvent& e) { std::cout << Describe(e) << "\n"; });
+//   Status s = (*team)->StartPlan(plan);   // FAILED_PRECONDITION if a block type is short
+//   while ((*team)->run_state() == RunState::kRunning) (*team)->Step(0.1);   // sim seconds
+//   TeamStatus st = (*team)->Snapshot();   // poses, tasks, batteries, blocks, construction
+//
+// ## The driver seam (for a ROS 2 / Nav2 or serial driver)
+// MobileRobotDriver and ArmDriver are what the executor asks of hardware. Commands are
+// asynchronous (they start an action and return at once; an error return means it could not
+// start), and the executor polls Feedback() every step to learn when an action has succeeded or
+// failed, like a Nav2 action client. Stop() must halt the hardware at once (an emergency stop)
+// and leave it idle. Advance(dt) is for simulations only: a real driver ignores it, its hardware
+// moves in real time. A real team also needs a world model (the overhead camera's block poses
+// instead of SimWorld) and a traffic rule between its robots equivalent to navigation.h's
+// reservations.
+//
+// ## Time and threads
+// The executor is deterministic given its seed: it runs in fixed steps of TeamConfig::step
+// seconds of simulated time; Step(dt) runs as many whole steps as fit in dt plus any remainder
+// carried from earlier calls. A caller paces it against the wall clock by calling Step(factor *
+// elapsed_wall_seconds) from one thread. TeamExecutor is NOT thread-safe: a gateway that calls
+// it from a worker thread and answers status/cancel requests from others must serialise every
+// call (one mutex around the executor). The event sink is called synchronously from inside
+// Step/Cancel/EmergencyStop/...; it must not call back into the executor.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/robots/allocation.h"
+#include "core/robots/arm.h"
+#include "core/robots/geometry.h"
+#include "core/robots/navigation.h"
+#include "core/state.h"
+#include "core/status.h"
+#include "core/structure.h"
+#include "core/workspace.h"
+
+namespace robotteam::robots {
+
+// ---------------------------------------------------------------------------------------------
+// The driver seam.
+
+// The state of a driver's current action.
+enum class DriverActivity { kIdle, kRunning, kSucceeded, kFailed };
+
+struct MobileFeedback {
+  Pose2 pose;
+  double battery = 1.0;            // 0..1
+  DriverActivity activity = DriverActivity::kIdle;
+  Status error;                    // why the last action failed
+  int held_block = -1;             // block id in the gripper, -1 none
+  double odometer = 0.0;           // metres driven in total
+  bool waiting = false;            // held up by the other robot
+};
+
+class MobileRobotDriver {
+ public:
+  virtual ~MobileRobotDriver() = default;
+  // Drive to `goal` (Nav2 NavigateToPose): position, then heading; avoiding obstacles and other
+  // robots. Succeeds on arrival; fails when the goal is unreachable or the way stays blocked.
+  virtual Status NavigateTo(const Pose2& goal) = 0;
+  // Drive `metres` straight along the current heading (negative: backward): the docking run into
+  // a grip or drop pose and back out. `touch_block` may be touched (the one being docked to).
+  virtual Status DriveStraight(double metres, int touch_block) = 0;
+  // Close the gripper on block `block_id`, which must be in front of it, and lift it.
+  virtual Status Grip(int block_id) = 0;
+  // Set the held block down in front of the robot and open the gripper.
+  virtual Status Release() = 0;
+  // Pose, battery, the current action's state, the held block.
+  virtual MobileFeedback Feedback() const = 0;
+  // Stop now (emergency stop, cancellation, fault): motion halts, a held block stays held.
+  virtual void Stop() = 0;
+  // Simulation only: advance the simulated hardware by dt seconds.
+  virtual void Advance(double dt) { (void)dt; }
+};
+
+struct ArmFeedback {
+  JointAngles joints;
+  bool magnet_on = false;
+  DriverActivity activity = DriverActivity::kIdle;
+  Status error;
+};
+
+class ArmDriver {
+ public:
+  virtual ~ArmDriver() = default;
+  // Joint-space move to `target` in `seconds` (all joints arrive together). Limits are the
+  // driver's to enforce too: a target outside them is INVALID_ARGUMENT and nothing moves.
+  virtual Status MoveTo(const JointAngles& target, double seconds) = 0;
+  // Switch the electromagnet; completes after its switching time.
+  virtual Status SetMagnet(bool on, double seconds) = 0;
+  virtual ArmFeedback Feedback() const = 0;
+  // Stop now: joints hold where they are, the magnet keeps its state (a held block stays held).
+  virtual void Stop() = 0;
+  virtual void Advance(double dt) { (void)dt; }
+};
+
+// ---------------------------------------------------------------------------------------------
+// The simulated world and drivers.
+
+enum class BlockArea { kMaterial, kUnloading, kCarried, kConstruction };
+const char* BlockAreaName(BlockArea a);  // "material", "unloading", "carried", "construction"
+
+struct BlockState {
+  int id = 0;
+  int type = 0;
+  Pose2 pose;                 // on the table (the carrier's gripper position while carried)
+  double z = 0.0;             // bottom face height
+  BlockArea area = BlockArea::kMaterial;
+  int carrier = -1;           // robot index, kArmRobot for the arm, -1 none
+  int slot = -1;              // unloading slot
+  std::optional<Cell> cell;   // construction cell
+  int64_t drop_seq = -1;      // order of arrival in the unloading area (oldest: smallest)
+};
+
+// The physical truth the simulated drivers act on: blocks, robots' poses and reservations.
+struct SimWorld {
+  ObstacleMap map;
+  std::vector<BlockState> blocks;
+  std::array<Pose2, kRobotCount> robot_pose{};
+  std::array<bool, kRobotCount> robot_carrying{};
+  std::array<std::vector<Obb>, kRobotCount> reservation{};
+  std::array<bool, kRobotCount> waiting{};  // held up by the other robot
+  int64_t drops = 0;
+  BlockState* Find(int id);
+};
+
+struct SimTiming {
+  RobotLimits limits;
+  NavParams nav;
+  double grip_time = 1.0;
+  double release_time = 0.5;
+  double battery_per_metre = 0.0025;  // 1 % per 4 m: a charge lasts 400 m
+};
+
+// Simulated mobile robot `index` in `world` (not owned; must outlive it).
+class SimMobileRobot : public MobileRobotDriver {
+ public:
+  SimMobileRobot(int index, SimWorld* world, SimTiming timing);
+  Status NavigateTo(const Pose2& goal) override;
+  Status DriveStraight(double metres, int touch_block) override;
+  Status Grip(int block_id) override;
+  Status Release() override;
+  MobileFeedback Feedback() const override;
+  void Stop() override;
+  void Advance(double dt) override;
+  const NavStats& nav_stats() const { return nav_.stats(); }
+  // Lattice (A*) fallbacks over the robot's whole life.
+  int astar_total() const { return astar_done_ + nav_.stats().astar_runs; }
+  // Puts the robot at `p`, idle, battery full (Reset).
+  void Teleport(const Pose2& p);
+
+ private:
+  enum class Action { kNone, kNavigate, kGrip, kRelease };
+  NavContext Context() const;
+  int index_;
+  SimWorld* world_;
+  SimTiming timing_;
+  Navigator nav_;
+  Action action_ = Action::kNone;
+  double action_left_ = 0.0;
+  int action_block_ = -1;
+  int touch_block_ = -1;
+  int astar_done_ = 0;
+  MobileFeedback fb_;
+};
+
+class SimArm : public ArmDriver {
+ public:
+  SimArm(const ArmKinematics* arm, SimWorld* world);
+  Status MoveTo(const JointAngles& target, double seconds) override;
+  Status SetMagnet(bool on, double seconds) override;
+  ArmFeedback Feedback() const override { return fb_; }
+  void Stop() override;
+  void Advance(double dt) override;
+  void Teleport(const JointAngles& q);
+
+ private:
+  const ArmKinematics* arm_;
+  SimWorld* world_;
+  JointAngles from_, to_;
+  double move_total_ = 0.0, move_done_ = 0.0;
+  double magnet_left_ = 0.0;
+  bool magnet_target_ = false;
+  ArmFeedback fb_;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Events.
+
+enum class EventKind {
+  kRunStarted,
+  kTaskStarted,
+  kTaskFinished,
+  kTaskFailed,
+  kTaskCancelled,
+  kTaskReassigned,
+  kRobotPose,      // every TeamConfig::pose_period, one per mobile robot and one for the arm
+  kBlockPicked,    // a mobile robot gripped a block (robot), or the arm took it (kArmRobot)
+  kBlockDelivered, // dropped in an unloading slot
+  kBlockPlaced,    // put into its construction cell
+  kRobotFault,
+  kError,
+  kPaused,
+  kResumed,
+  kEmergencyStop,
+  kRunFinished,    // message: "succeeded", or the reason it failed / was cancelled / aborted
+};
+const char* EventKindName(EventKind k);
+
+struct TeamEvent {
+  EventKind kind = EventKind::kError;
+  double time = 0.0;          // simulated seconds since the executor was created / reset
+  int task = -1;              // index into the run's task list
+  TaskKind task_kind = TaskKind::kFetch;
+  int robot = -1;             // 0, 1: mobile robots; kArmRobot: the arm
+  int step = -1;              // plan step
+  Action action;
+  int block_id = -1;
+  Pose2 pose;                 // kRobotPose of a mobile robot
+  std::array<double, kArmJoints> joints_deg{};  // kRobotPose of the arm
+  std::string message;
+};
+// One line for logs: "t=12.35 TASK_STARTED task 4 FETCH step 2 mobile-1 block 17 ...".
+std::string Describe(const TeamEvent& e);
+
+// ---------------------------------------------------------------------------------------------
+// The executor.
+
+enum class RunState { kIdle, kRunning, kSucceeded, kFailed, kCancelled, kAborted };
+const char* RunStateName(RunState s);
+enum class RobotState { kIdle, kBusy, kStopped, kFault };
+const char* RobotStateName(RobotState s);
+enum class FaultTiming { kNow, kAtNextTask };
+
+struct TeamConfig {
+  uint64_t seed = 1;                           // the material layout's seed
+  std::vector<int> block_counts = DefaultBlockCounts();
+  double step = 0.05;                          // fixed simulation step (s)
+  double pose_period = 0.2;                    // pose events every this many simulated seconds
+  SimTiming timing;
+  ArmConfig arm;
+  const WorkspaceSpec* spec = &WorkspaceSpec::Default();  // must outlive the executor
+};
+
+struct RobotStatus {
+  std::string name;
+  Pose2 pose;
+  RobotState state = RobotState::kIdle;
+  int task = -1;          // current task index, -1 none
+  double battery = 1.0;
+  int held_block = -1;
+};
+
+struct TeamStatus {
+  double time = 0.0;
+  RunState run = RunState::kIdle;
+  std::string run_message;
+  bool paused = false;
+  bool estop_latched = false;
+  std::array<RobotStatus, kRobotCount> robots;
+  std::array<double, kArmJoints> arm_joints_deg{};
+  int arm_task = -1;
+  std::vector<BlockState> blocks;
+  Structure construction;           // what is built (on the executor's spec)
+  int placed = 0;
+  int total_steps = 0;
+  int reassigned_tasks = 0;
+};
+
+struct RunReport {
+  RunState state = RunState::kIdle;
+  std::string message;
+  double makespan = 0.0;      // run start to the last placement (s)
+  double arm_busy = 0.0;      // seconds the arm was moving
+  double arm_idle = 0.0;      // makespan - arm_busy
+  ScheduleEstimate estimate;  // the allocation's estimate, lower bound included
+  int reassigned_tasks = 0;
+  int astar_fallbacks = 0;
+  double distance_driven = 0.0;
+};
+
+class TeamExecutor {
+ public:
+  // Lays out the material area (GenerateMaterialLayout with config.seed) and parks the team.
+  // Errors are the layout's.
+  static StatusOr<std::unique_ptr<TeamExecutor>> Create(TeamConfig config);
+  ~TeamExecutor();
+
+  void SetEventSink(std::function<void(const TeamEvent&)> sink) { sink_ = std::move(sink); }
+
+  // Allocates `plan` and starts running it. Nothing moves on error: INVALID_ARGUMENT for an
+  // invalid plan (naming the step); FAILED_PRECONDITION when a block type is short ("material
+  // area lacks blocks: ..."), the emergency stop is latched, a run is in progress, or the
+  // construction area is not empty (Reset first).
+  Status StartPlan(const std::vector<Action>& plan);
+
+  // Advances simulated time by dt seconds (fixed steps; see above). Does nothing while paused or
+  // stopped.
+  void Step(double dt);
+  // Steps until simulated time `t` or the run ends.
+  void RunUntil(double t);
+  // Steps until the run ends or `max_seconds` more have passed; returns the run's outcome
+  // (OK when it succeeded, DEADLINE_EXCEEDED when time ran out).
+  Status RunToEnd(double max_seconds = 3600.0);
+
+  void Pause();
+  void Resume();
+  // Cancels the remaining tasks (TASK_CANCELLED each) and stops every robot where it is; a held
+  // block stays held, placed blocks stay placed. The run ends CANCELLED. No-op without a run.
+  void Cancel();
+  // Every robot stops at once; the run (if any) ends ABORTED; the stop latches: StartPlan, manual
+  // commands and Step do nothing until ClearEmergencyStop().
+  void EmergencyStop();
+  void ClearEmergencyStop();
+  bool estop_latched() const { return estop_; }
+
+  // Fault injection: mobile robot `robot` fails now (mid-task) or when it next starts a task.
+  // Its tasks go to the other robot (TASK_REASSIGNED); a block it holds stays on it. When both
+  // robots have failed and fetches remain, the run fails with the reason. INVALID_ARGUMENT for a
+  // bad robot index.
+  Status InjectFault(int robot, FaultTiming when);
+
+  // Manual mode (the AR tablet), each run to completion in simulated time. No run may be in
+  // progress. ManualFetch: robot `robot` fetches a block of type `block_type` (nearest free one)
+  // to a free unloading slot; returns the block id. NOT_FOUND when no such block is left;
+  // FAILED_PRECONDITION when the robot has failed, every slot is full or the stop is latched.
+  StatusOr<int> ManualFetch(int robot, int block_type);
+  // The arm places the block that has waited longest in the unloading area (or `block_id`) at
+  // `cell`. INVALID_ARGUMENT when the cell is outside the grid, already filled or unsupported
+  // (core::State's message, e.g. "CUBE at (level 1, row 0, col 2): nothing beneath it yet");
+  // FAILED_PRECONDITION when no block is waiting.
+  Status ManualPlace(const Cell& cell, int block_id = -1);
+
+  // Everything back to the start: a new layout from `seed`, robots home and healthy, arm ready,
+  // construction empty, time 0. The emergency-stop latch is kept. FAILED_PRECONDITION while a run
+  // is in progress (Cancel first).
+  Status Reset(uint64_t seed);
+
+  TeamStatus Snapshot() const;
+  RunState run_state() const { return run_; }
+  const RunReport& report() const { return report_; }
+  const std::vector<Task>& tasks() const { return tasks_; }
+  double time() const { return time_; }
+  const Structure& construction() const { return built_; }
+  const ArmKinematics& arm() const { return arm_; }
+  const SimWorld& world() const { return *world_; }
+  const SimMobileRobot& sim_robot(int r) const { return *robots_[static_cast<size_t>(r)]; }
+
+ private:
+  explicit TeamExecutor(TeamConfig config);
+  Status Init(uint64_t seed);
+  void Tick();
+  void Emit(TeamEvent e);
+  void EmitPoses();
+  void EndRun(RunState s, std::string message);
+  void TickRobot(int r);
+  void TickArm();
+  void FailRobot(int r, const std::string& why);
+  void Reassign(int from_robot);
+  bool StartFetch(int r, size_t task);
+  bool SlotUsable(int slot, int robot) const;
+  int ChooseBlock(int robot, int type, int preferred) const;
+  Status RunManual(const std::function<bool()>& done, const char* what);
+
+  TeamConfig config_;
+  ArmKinematics arm_;
+  std::unique_ptr<SimWorld> world_;
+  std::array<std::unique_ptr<SimMobileRobot>, kRobotCount> robots_;
+  std::unique_ptr<SimArm> sim_arm_;
+  std::function<void(const TeamEvent&)> sink_;
+
+  double time_ = 0.0;
+  double carry_ = 0.0;        // simulated time not yet stepped
+  double next_pose_ = 0.0;
+  bool paused_ = false;
+  bool estop_ = false;
+  RunState run_ = RunState::kIdle;
+  RunReport report_;
+  double run_start_ = 0.0;
+  bool manual_ = false;       // a manual command is running (no plan)
+
+  // The run.
+  std::vector<Task> tasks_;
+  std::vector<int> task_state_;  // 0 queued, 1 running, 2 done, 3 failed, 4 cancelled
+  std::optional<State> state_;   // the target and what is built toward it
+  Structure built_;
+  int next_place_ = 0;           // plan step the arm places next
+  int steps_ = 0;
+  std::vector<int> delivered_block_;  // per step: block id waiting in its slot, -1 not yet
+
+  // Per mobile robot.
+  struct RobotRun {
+    RobotState state = RobotState::kIdle;
+    bool fault_pending = false;
+    std::string fault_reason;
+    int task = -1;
+    int phase = 0;
+    int block = -1;
+    double heading = 0.0;
+    int slot = -1;
+    std::deque<size_t> queue;  // FETCH task indices assigned, in step order
+  };
+  std::array<RobotRun, kRobotCount> rr_;
+  // The arm.
+  int arm_task_ = -1;
+  size_t arm_leg_ = 0;
+  bool arm_switching_ = false;
+  std::vector<ArmWaypoint> arm_plan_;
+  int arm_block_ = -1;
+  std::optional<Cell> manual_cell_;
+  double arm_busy_ = 0.0;
+  double last_place_end_ = 0.0;
+};
+
+}  // namespace robotteam::robots

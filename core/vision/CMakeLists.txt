@@ -1,0 +1,22 @@
+# core/vision: the overhead camera. Marker localization (OpenCV aruco + calib3d), the synthetic
+# overhead camera (renderer), calibration and markers files, and the library behind
+# `rtctl camera locate`. Public headers are free of OpenCV except opencv_interop.h and
+# internal/; OpenCV is included by io.cc, locator.cc, renderer.cc and annotate.cc only.
+add_library(rt_vision STATIC
+  annotate.cc
+  io.cc
+  locate_tool.cc
+  locator.cc
+  markers_config.cc
+  renderer.cc
+)
+target_link_libraries(rt_vision
+  PUBLIC rt_core opencv_core
+  PRIVATE opencv_imgproc opencv_imgcodecs opencv_aruco opencv_calib3d nlohmann_json::nlohmann_json)
+target_include_directories(rt_vision SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+robotteam_warnings(rt_vision)
+
+# Not a test: the accuracy and speed figures (docs/vision.md). `vision_benchmark --help`.
+add_executable(vision_benchmark vision_benchmark.cc)
+target_link_libraries(vision_benchmark PRIVATE rt_vision opencv_core)
+robotteam_warnings(vision_benchmark)

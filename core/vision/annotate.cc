@@ -1,0 +1,85 @@
+// The annotated picture of a localization (rtctl camera locate --annotate).
+#include <cmath>
+#include <cstdio>
+#include <opencv2/imgproc.hpp>
+
+#include "core/vision/locate_tool.h"
+#include "core/vision/opencv_interop.h"
+
+namespace robotteam::vision {
+namespace {
+
+cv::Point2d P(const Point2& p) { return cv::Point2d(p.x, p.y); }
+
+void Text(cv::Mat& img, const std::string& s, cv::Point org, double scale, cv::Scalar color) {
+  cv::putText(img, s, org, cv::FONT_HERSHEY_SIMPLEX, scale, cv::Scalar(0, 0, 0), 3, cv::LINE_AA);
+  cv::putText(img, s, org, cv::FONT_HERSHEY_SIMPLEX, scale, color, 1, cv::LINE_AA);
+}
+
+}  // namespace
+
+Image AnnotateImage(const Image& image, const Localization& l, double table_length,
+                    double table_width) {
+  Image out = image;
+  if (out.empty()) return out;
+  cv::Mat img = AsMat(out);
+  auto project = [&](double x, double y, double z) -> std::optional<cv::Point> {
+    auto p = l.ProjectToImage(x, y, z);
+    if (!p || !std::isfinite(p->x) || !std::isfinite(p->y) || std::abs(p->x) > 1e5 ||
+        std::abs(p->y) > 1e5) {
+      return std::nullopt;
+    }
+    return cv::Point(static_cast<int>(std::lround(p->x)), static_cast<int>(std::lround(p->y)));
+  };
+  auto line = [&](double x0, double y0, double x1, double y1, cv::Scalar c, int w) {
+    // Through several points so that lens distortion bends it like the image.
+    std::optional<cv::Point> prev;
+    for (int i = 0; i <= 20; ++i) {
+      const double t = i / 20.0;
+      auto p = project(x0 + (x1 - x0) * t, y0 + (y1 - y0) * t, 0);
+      if (p && prev) cv::line(img, *prev, *p, c, w, cv::LINE_AA);
+      prev = p;
+    }
+  };
+  // Table outline and axes (x red, y green) with 10 cm ticks.
+  const cv::Scalar outline(255, 255, 0);
+  line(0, 0, table_length, 0, outline, 1);
+  line(table_length, 0, table_length, table_width, outline, 1);
+  line(table_length, table_width, 0, table_width, outline, 1);
+  line(0, table_width, 0, 0, outline, 1);
+  line(0, 0, 0.5, 0, cv::Scalar(0, 0, 255), 3);
+  line(0, 0, 0, 0.5, cv::Scalar(0, 255, 0), 3);
+  for (int i = 1; i <= 5; ++i) {
+    line(i * 0.1, 0, i * 0.1, 0.02, cv::Scalar(0, 0, 255), 2);
+    line(0, i * 0.1, 0.02, i * 0.1, cv::Scalar(0, 255, 0), 2);
+  }
+  if (auto p = project(0.52, 0.0, 0)) Text(img, "x", *p, 0.6, cv::Scalar(0, 0, 255));
+  if (auto p = project(0.0, 0.52, 0)) Text(img, "y", *p, 0.6, cv::Scalar(0, 255, 0));
+
+  for (const LocatedMarker& m : l.markers) {
+    const cv::Scalar c = m.reference ? cv::Scalar(255, 128, 0) : cv::Scalar(0, 200, 255);
+    std::vector<cv::Point> poly;
+    for (const Point2& q : m.image_corners) {
+      poly.push_back(cv::Point(static_cast<int>(std::lround(q.x)), static_cast<int>(std::lround(q.y))));
+    }
+    cv::polylines(img, poly, true, c, 2, cv::LINE_AA);
+    cv::circle(img, poly[0], 3, cv::Scalar(0, 0, 255), -1, cv::LINE_AA);  // corner 0
+    // Heading arrow from the centre, as long as the marker's side.
+    const double h = m.heading_deg * M_PI / 180.0;
+    auto from = project(m.x, m.y, m.z);
+    auto to = project(m.x + m.side_m * std::cos(h), m.y + m.side_m * std::sin(h), m.z);
+    if (from && to) cv::arrowedLine(img, *from, *to, cv::Scalar(0, 0, 255), 2, cv::LINE_AA, 0, 0.25);
+    char label[96];
+    std::snprintf(label, sizeof(label), "%d (%.3f, %.3f) %.1f", m.id, m.x, m.y, m.heading_deg);
+    const cv::Point2d centre = P(m.image_centre);
+    Text(img, label, cv::Point(static_cast<int>(centre.x) + 8, static_cast<int>(centre.y) - 8),
+         0.4, cv::Scalar(255, 255, 255));
+  }
+  char status[128];
+  std::snprintf(status, sizeof(status), "%s, %d references, rms %.2f px, %zu markers",
+                l.method.c_str(), l.references_seen, l.reference_rms_px, l.markers.size());
+  Text(img, status, cv::Point(10, 22), 0.55, cv::Scalar(255, 255, 255));
+  return out;
+}
+
+}  // namespace robotteam::vision

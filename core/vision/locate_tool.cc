@@ -1,0 +1,86 @@
+// The library behind `rtctl camera locate`: files in, JSON out. No OpenCV headers here.
+#include "core/vision/locate_tool.h"
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+namespace robotteam::vision {
+namespace {
+
+// Rounds to `digits` decimals so that the JSON shows them exactly (0.62564, not
+// 0.6256400000000001): an integer divided by an exact power of ten is the double nearest the
+// decimal, which nlohmann prints in its shortest form.
+double Round(double v, int digits) {
+  const double scale = std::pow(10.0, digits);
+  return std::round(v * scale) / scale;
+}
+
+}  // namespace
+
+StatusOr<LocateFileResult> LocateImageFile(const std::string& image_path,
+                                           const std::string& markers_path,
+                                           const std::string& calibration_path) {
+  MarkersConfig config = MarkersConfig::Default();
+  if (!markers_path.empty()) {
+    StatusOr<MarkersConfig> c = LoadMarkersConfig(markers_path);
+    if (!c.ok()) return c.status();
+    config = std::move(*c);
+  }
+  std::optional<CameraIntrinsics> intrinsics;
+  if (!calibration_path.empty()) {
+    StatusOr<CameraIntrinsics> k = LoadCalibration(calibration_path);
+    if (!k.ok()) return k.status();
+    intrinsics = std::move(*k);
+  }
+  StatusOr<Image> image = LoadImage(image_path);
+  if (!image.ok()) return image.status();
+  StatusOr<Locator> locator = Locator::Create(std::move(config), std::move(intrinsics));
+  if (!locator.ok()) return locator.status();
+  StatusOr<Localization> loc = locator->Locate(*image);
+  if (!loc.ok()) return loc.status().WithContext("image '" + image_path + "'");
+  LocateFileResult out;
+  out.image = std::move(*image);
+  out.localization = std::move(*loc);
+  return out;
+}
+
+std::string LocalizationToJson(const Localization& l, int indent) {
+  // Keys in the fixed point's order: "markers" first, each marker's id, x, y, heading_deg first.
+  using json = nlohmann::ordered_json;
+  json markers = json::array();
+  for (const LocatedMarker& m : l.markers) {
+    json corners = json::array();
+    for (const Point2& p : m.image_corners) {
+      corners.push_back({Round(p.x, 2), Round(p.y, 2)});
+    }
+    markers.push_back({
+        {"id", m.id},
+        {"x", Round(m.x, 5)},
+        {"y", Round(m.y, 5)},
+        {"heading_deg", Round(m.heading_deg, 3)},
+        {"z", Round(m.z, 5)},
+        {"reference", m.reference},
+        {"side_m", Round(m.side_m, 5)},
+        {"corners_px", corners},
+        {"centre_px", {Round(m.image_centre.x, 2), Round(m.image_centre.y, 2)}},
+    });
+    if (m.reference) markers.back()["reprojection_error_px"] = Round(m.reprojection_error_px, 3);
+  }
+  json doc = {{"markers", markers},
+              {"references_seen", l.references_seen},
+              {"method", l.method},
+              {"reference_rms_px", Round(l.reference_rms_px, 3)}};
+  if (l.camera_position) {
+    const auto& c = *l.camera_position;
+    doc["camera"] = {{"x", Round(c[0], 5)}, {"y", Round(c[1], 5)}, {"z", Round(c[2], 5)}};
+  }
+  if (!l.dropped.empty()) doc["dropped"] = l.dropped;
+  return doc.dump(indent);
+}
+
+Status WriteAnnotatedImage(const Image& image, const Localization& localization,
+                           const std::string& out_path) {
+  return SaveImage(AnnotateImage(image, localization), out_path);
+}
+
+}  // namespace robotteam::vision

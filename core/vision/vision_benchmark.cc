@@ -1,0 +1,270 @@
+// The overhead camera's figures: localization accuracy over random layouts and camera poses,
+// detection rate under noise and blur, and time per 1280x720 frame (one thread).
+//
+//   vision_benchmark [--frames N] [--grid-frames N] [--timing-frames N] [--seed S]
+//
+// Prints Markdown tables (docs/vision-figures.md holds a run). Errors are against the scene's
+// ground truth; only markers the scene shows (not covered by a block above) count.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <map>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "core/vision/default_workspace.h"
+#include "core/vision/locator.h"
+#include "core/vision/scene.h"
+
+namespace rv = robotteam::vision;
+
+namespace {
+
+struct Stats {
+  std::vector<double> v;
+  void Add(double x) { v.push_back(x); }
+  double Mean() const {
+    double s = 0;
+    for (double x : v) s += x;
+    return v.empty() ? 0 : s / v.size();
+  }
+  double Pct(double p) const {
+    if (v.empty()) return 0;
+    std::vector<double> s = v;
+    std::sort(s.begin(), s.end());
+    const std::size_t i = std::min(s.size() - 1, static_cast<std::size_t>(std::ceil(p * s.size())) - 1);
+    return s[i];
+  }
+  double Max() const { return v.empty() ? 0 : *std::max_element(v.begin(), v.end()); }
+};
+
+struct Tally {
+  Stats pos_mm, head_deg;
+  int expected = 0, found = 0, frames = 0, rejected = 0;
+};
+
+double AngleDiff(double a, double b) {
+  double d = std::fmod(std::abs(a - b), 360.0);
+  return d > 180 ? 360 - d : d;
+}
+
+std::string Kind(const rv::Scene& s, int id) {
+  for (const auto& r : s.reference_markers) {
+    if (r.id == id) return "reference";
+  }
+  for (const auto& r : s.robots) {
+    if (r.id == id) return "robot";
+  }
+  for (const auto& b : s.blocks) {
+    if (b.id == id) return b.shape == rv::BlockShape::kCube ? "cube" : "cylinder";
+  }
+  return "other";
+}
+
+// Renders and localizes one frame; adds to `all` and to `by_kind`.
+void RunFrame(rv::Renderer& renderer, const rv::Scene& scene, const rv::RenderOptions& opt,
+              const rv::Locator& locator, Tally* all, std::map<std::string, Tally>* by_kind,
+              bool pass_heights) {
+  rv::Image frame = renderer.Render(scene, opt);
+  rv::LocateOptions lo;
+  std::vector<rv::TruthMarker> truth = rv::SceneMarkers(scene);
+  if (pass_heights) {
+    for (const rv::TruthMarker& t : truth) lo.height_by_id[t.id] = t.z;
+  }
+  all->frames++;
+  auto r = locator.Locate(frame, lo);
+  for (const rv::TruthMarker& t : truth) {
+    all->expected++;
+    Tally* k = by_kind ? &(*by_kind)[Kind(scene, t.id)] : nullptr;
+    if (k) k->expected++;
+    if (!r.ok()) continue;
+    const rv::LocatedMarker* m = r->Find(t.id);
+    if (m == nullptr) continue;
+    const double e = std::hypot(m->x - t.x, m->y - t.y) * 1000;
+    const double h = AngleDiff(m->heading_deg, t.heading_deg);
+    all->found++;
+    all->pos_mm.Add(e);
+    all->head_deg.Add(h);
+    if (k) {
+      k->found++;
+      k->pos_mm.Add(e);
+      k->head_deg.Add(h);
+    }
+  }
+  if (!r.ok()) all->rejected++;
+}
+
+void PrintAccuracyRow(const char* name, const Tally& t) {
+  std::printf("| %s | %d | %.2f %% | %.2f | %.2f | %.2f | %.3f | %.3f | %.3f |\n", name,
+              t.expected, 100.0 * t.found / std::max(1, t.expected), t.pos_mm.Mean(),
+              t.pos_mm.Pct(0.95), t.pos_mm.Max(), t.head_deg.Mean(), t.head_deg.Pct(0.95),
+              t.head_deg.Max());
+}
+
+void AccuracyHeader() {
+  std::printf(
+      "| markers | seen in truth | detected | pos mean mm | pos p95 mm | pos max mm | heading "
+      "mean deg | heading p95 deg | heading max deg |\n|---|---|---|---|---|---|---|---|---|\n");
+}
+
+long Arg(int argc, char** argv, const char* name, long def) {
+  for (int i = 1; i + 1 < argc; ++i) {
+    if (std::strcmp(argv[i], name) == 0) return std::atol(argv[i + 1]);
+  }
+  return def;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--help") == 0) {
+      std::printf(
+          "vision_benchmark [--frames N=200] [--grid-frames N=20] [--timing-frames N=100] "
+          "[--seed S=1]\n");
+      return 0;
+    }
+  }
+  const long frames = Arg(argc, argv, "--frames", 200);
+  const long grid_frames = Arg(argc, argv, "--grid-frames", 20);
+  const long timing_frames = Arg(argc, argv, "--timing-frames", 100);
+  const std::uint64_t seed = static_cast<std::uint64_t>(Arg(argc, argv, "--seed", 1));
+  cv::setNumThreads(1);
+
+  rv::Renderer renderer;
+  const rv::CameraIntrinsics k = rv::DefaultIntrinsics();
+  rv::CameraIntrinsics kd = k;  // a moderately distorted lens
+  kd.distortion = {-0.25, 0.08, 0.0008, -0.0005, 0.0};
+  auto pnp = rv::Locator::Create(rv::MarkersConfig::Default(), k);
+  auto pnp_d = rv::Locator::Create(rv::MarkersConfig::Default(), kd);
+  auto homo = rv::Locator::Create(rv::MarkersConfig::Default(), std::nullopt);
+  if (!pnp.ok() || !pnp_d.ok() || !homo.ok()) {
+    std::fprintf(stderr, "cannot create the locators\n");
+    return 1;
+  }
+
+  std::printf("## Accuracy: %ld random layouts and camera poses (seed %llu)\n\n", frames,
+              static_cast<unsigned long long>(seed));
+  std::printf(
+      "Each frame: a random layout (2 robots, 12 blocks in stacks of 1-3, cubes and cylinders), "
+      "a random camera pose (2.1 +- 0.05 m high, +-3 cm, pitch/roll +-2 deg, yaw +-2 deg or "
+      "reversed), noise sigma 2, blur sigma 0.6, random brightness/contrast/gradient. Heights: "
+      "the block's true level is given per frame (LocateOptions), as the gateway does.\n\n");
+  struct Case {
+    const char* name;
+    const rv::Locator* locator;
+    const rv::CameraIntrinsics* k;
+    bool heights;
+  };
+  const Case cases[] = {{"pnp, no distortion", &*pnp, &k, true},
+                        {"pnp, distorted lens (k1 = -0.25) + calibration", &*pnp_d, &kd, true},
+                        {"pnp, block heights from the default config (level 0)", &*pnp, &k, false},
+                        {"homography (no intrinsics, plane z = 0)", &*homo, &k, false}};
+  for (const Case& c : cases) {
+    Tally all;
+    std::map<std::string, Tally> by_kind;
+    for (long f = 0; f < frames; ++f) {
+      const std::uint64_t s = seed * 1000003ULL + static_cast<std::uint64_t>(f);
+      rv::Scene scene = rv::RandomScene(s);
+      rv::RenderOptions opt;
+      opt.intrinsics = *c.k;
+      opt.pose = rv::RandomCameraPose(s, {}, *c.k);
+      opt.noise_sigma = 2;
+      opt.blur_sigma = 0.6;
+      opt.contrast = 0.85 + 0.3 * ((s * 7919) % 100) / 100.0;
+      opt.brightness = -15 + 30 * ((s * 104729) % 100) / 100.0;
+      opt.gradient = 0.3 * ((s * 31) % 100) / 100.0;
+      opt.gradient_angle_deg = static_cast<double>((s * 37) % 360);
+      opt.seed = s;
+      RunFrame(renderer, scene, opt, *c.locator, &all, &by_kind, c.heights);
+    }
+    std::printf("### %s (%d frames rejected)\n\n", c.name, all.rejected);
+    AccuracyHeader();
+    PrintAccuracyRow("all", all);
+    for (const char* kind : {"reference", "robot", "cube", "cylinder"}) {
+      PrintAccuracyRow(kind, by_kind[kind]);
+    }
+    std::printf("\n");
+  }
+
+  std::printf("## Detection rate under noise and blur (pnp, %ld frames per cell)\n\n", grid_frames);
+  std::printf(
+      "Cell: detected / shown markers (all kinds), then p95 position error (mm) of the detected "
+      "ones; rejected frames (fewer than 3 references) count as nothing detected.\n\n");
+  const double noises[] = {0, 3, 6, 10, 16};
+  const double blurs[] = {0, 0.8, 1.2, 1.6, 2.0};
+  std::printf("| noise sigma \\ blur sigma |");
+  for (double b : blurs) std::printf(" %.1f px |", b);
+  std::printf("\n|---|");
+  for (std::size_t i = 0; i < std::size(blurs); ++i) std::printf("---|");
+  std::printf("\n");
+  for (double n : noises) {
+    std::printf("| %.0f |", n);
+    for (double b : blurs) {
+      Tally t;
+      for (long f = 0; f < grid_frames; ++f) {
+        const std::uint64_t s = seed * 7777777ULL + static_cast<std::uint64_t>(f);
+        rv::Scene scene = rv::RandomScene(s);
+        rv::RenderOptions opt;
+        opt.pose = rv::RandomCameraPose(s);
+        opt.noise_sigma = n;
+        opt.blur_sigma = b;
+        opt.seed = s;
+        RunFrame(renderer, scene, opt, *pnp, &t, nullptr, true);
+      }
+      std::printf(" %.1f %% / %.2f mm |", 100.0 * t.found / std::max(1, t.expected),
+                  t.pos_mm.Pct(0.95));
+    }
+    std::printf("\n");
+  }
+
+  std::printf("\n## Time per 1280x720 frame, one thread (cv::setNumThreads(1)), %ld frames\n\n",
+              timing_frames);
+  Stats render_ms, locate_ms, locate_d_ms, locate_h_ms, render_d_ms;
+  rv::Renderer renderer_d;  // its own lens maps
+  rv::Image frame, frame_d;
+  for (long f = 0; f < timing_frames; ++f) {
+    const std::uint64_t s = seed * 55555ULL + static_cast<std::uint64_t>(f);
+    rv::Scene scene = rv::RandomScene(s);
+    rv::RenderOptions opt;
+    opt.pose = rv::RandomCameraPose(s);
+    opt.noise_sigma = 2;
+    opt.blur_sigma = 0.6;
+    opt.seed = s;
+    auto t0 = std::chrono::steady_clock::now();
+    renderer.RenderInto(scene, opt, &frame);
+    auto t1 = std::chrono::steady_clock::now();
+    auto r = pnp->Locate(frame);
+    auto t2 = std::chrono::steady_clock::now();
+    auto rh = homo->Locate(frame);
+    auto t3 = std::chrono::steady_clock::now();
+    opt.intrinsics = kd;
+    renderer_d.RenderInto(scene, opt, &frame_d);
+    auto t4 = std::chrono::steady_clock::now();
+    auto rd = pnp_d->Locate(frame_d);
+    auto t5 = std::chrono::steady_clock::now();
+    (void)r;
+    (void)rh;
+    (void)rd;
+    auto ms = [](auto a, auto b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
+    render_ms.Add(ms(t0, t1));
+    render_d_ms.Add(ms(t3, t4));
+    locate_ms.Add(ms(t1, t2));
+    locate_h_ms.Add(ms(t2, t3));
+    locate_d_ms.Add(ms(t4, t5));
+  }
+  std::printf("| step | median ms | p95 ms | frames/s at the median |\n|---|---|---|---|\n");
+  auto row = [](const char* name, const Stats& s) {
+    std::printf("| %s | %.2f | %.2f | %.1f |\n", name, s.Pct(0.5), s.Pct(0.95), 1000.0 / s.Pct(0.5));
+  };
+  row("render (noise 2, blur 0.6)", render_ms);
+  row("render with lens distortion (maps cached)", render_d_ms);
+  row("locate, pnp", locate_ms);
+  row("locate, pnp with lens distortion", locate_d_ms);
+  row("locate, homography", locate_h_ms);
+  return 0;
+}

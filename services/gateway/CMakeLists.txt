@@ -1,0 +1,7 @@
+add_library(rt_gateway STATIC team_control.cc gateway_service.cc camera_map.cc)
+target_link_libraries(rt_gateway PUBLIC rt_server rt_robots rt_vision PRIVATE opencv_videoio)
+robotteam_warnings(rt_gateway)
+
+add_executable(gateway main.cc)
+target_link_libraries(gateway PRIVATE rt_gateway CLI11::CLI11)
+robotteam_warnings(gateway)

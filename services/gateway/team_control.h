@@ -1,0 +1,164 @@
+// The robot gateway's state: the robot team (core/robots' TeamExecutor), the jobs it runs, their
+// event logs, manual (AR tablet) sessions, and the workspace map. The gRPC service is a thin
+// edge over this class.
+//
+//   TeamControl team(options, std::move(executor), &planner, &store);
+//   team.Start();                                  // the pacing thread: simulated time runs
+//   StatusOr<v1::Job> job = team.Build(request);   // plans (predictor), checks, starts
+//   team.WaitForEvents(job->name(), /*after=*/0, &events, deadline);
+//
+// Jobs run one at a time: Build and ExecutePlan are refused (FAILED_PRECONDITION) while a job
+// is running or paused, while the emergency stop is latched, or while the construction area
+// holds blocks (ResetWorkspace first), and every check (structure, plan, material, predictor)
+// happens before anything moves. Simulated time advances on the pacing thread at
+// options.speed times the wall clock.
+//
+// Manual sessions (the AR tablet) command the same team when no job runs; each placement is
+// recorded and a session whose structure is complete is submitted to the store as an AR_TABLET
+// demonstration. Sessions are written to data_dir/sessions on every change, so a draft survives a
+// restart; an ended unfinished session stays a DRAFT and is never submitted.
+//
+// Thread-safe: every method may be called from any thread (one mutex serialises the executor).
+#pragma once
+
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "core/robots/team.h"
+#include "core/status.h"
+#include "robotteam/v1/gateway.pb.h"
+#include "robotteam/v1/predictor.pb.h"
+#include "services/common/store_client.h"
+
+namespace robotteam::gateway {
+
+// Where plans come from (the predictor service in production; a test may give its own).
+class PlanSource {
+ public:
+  virtual ~PlanSource() = default;
+  // UNAVAILABLE when the planner cannot be reached; its own errors otherwise.
+  virtual StatusOr<v1::Plan> Plan(const v1::PlanRequest& request) = 0;
+};
+
+// Where finished manual demonstrations go (the store in production).
+class DemonstrationSink {
+ public:
+  virtual ~DemonstrationSink() = default;
+  virtual StatusOr<std::string> Submit(const v1::SubmitDemonstrationRequest& request) = 0;
+};
+
+// Produces the workspace map; by default it is read off the simulation's ground truth, and the
+// camera localiser replaces it (services/gateway/camera_map.h).
+class MapSource {
+ public:
+  virtual ~MapSource() = default;
+  // Called under TeamControl's lock with the simulation's state; fills the map (and may keep
+  // the last one when a frame is rejected).
+  virtual void Update(const robots::TeamStatus& truth, v1::WorkspaceMap* map) = 0;
+  // The latest frame as PNG, annotated on request; UNIMPLEMENTED without a camera.
+  virtual StatusOr<v1::CameraFrame> Frame(const robots::TeamStatus& truth, bool annotate) = 0;
+};
+
+struct TeamControlOptions {
+  // Simulated seconds per wall-clock second.
+  double speed = 10;
+  std::chrono::milliseconds tick{20};
+  // Job records, sessions: sessions persist here.
+  std::string data_dir = "gateway-data";
+  // Ended jobs kept in memory (oldest dropped first).
+  int max_jobs_kept = 200;
+  uint64_t layout_seed = 1;
+  // A job's whole-run time budget in simulated seconds.
+  double max_job_seconds = 6 * 3600;
+};
+
+class TeamControl {
+ public:
+  TeamControl(TeamControlOptions options, std::unique_ptr<robots::TeamExecutor> team,
+              PlanSource* planner, DemonstrationSink* store, MapSource* map);
+  ~TeamControl();
+
+  // Loads the sessions of an earlier run and starts the pacing thread.
+  [[nodiscard]] Status Start();
+  // Stops the pacing thread; a running job is cancelled (its robots stop where they are).
+  void Shutdown();
+
+  [[nodiscard]] StatusOr<v1::Job> Build(const v1::BuildRequest& request);
+  [[nodiscard]] StatusOr<v1::Job> ExecutePlan(const v1::ExecutePlanRequest& request);
+  [[nodiscard]] StatusOr<v1::Job> GetJob(const std::string& name) const;
+  // Newest first; `after` is a job id (0: from the newest).
+  std::vector<v1::Job> ListJobs(int64_t after, int limit, int64_t* next) const;
+  // Events of `name` with sequence > after, waiting until there is one, the job has ended,
+  // `deadline` passes or shutdown. Returns false when nothing more will come.
+  bool WaitForEvents(const std::string& name, int64_t after, std::vector<v1::JobEvent>* events,
+                     std::chrono::steady_clock::time_point deadline) const;
+  [[nodiscard]] StatusOr<v1::Job> Cancel(const std::string& name);
+  [[nodiscard]] StatusOr<v1::Job> Pause(const std::string& name);
+  [[nodiscard]] StatusOr<v1::Job> Resume(const std::string& name);
+  v1::TeamStatus EmergencyStop(const std::string& reason);
+  v1::TeamStatus ClearEmergencyStop();
+  v1::TeamStatus GetStatus() const;
+  [[nodiscard]] StatusOr<v1::CameraFrame> CameraFrame(bool annotate) const;
+  [[nodiscard]] StatusOr<v1::TeamStatus> ResetWorkspace(const v1::ResetWorkspaceRequest& request);
+  [[nodiscard]] StatusOr<v1::TeamStatus> InjectFault(const v1::InjectFaultRequest& request);
+
+  [[nodiscard]] StatusOr<v1::ManualSession> StartManualSession(
+      const v1::StartManualSessionRequest& request);
+  [[nodiscard]] StatusOr<v1::ManualSession> SendManualCommand(
+      const v1::SendManualCommandRequest& request);
+  [[nodiscard]] StatusOr<v1::ManualSession> GetManualSession(const std::string& name) const;
+  std::vector<v1::ManualSession> ListManualSessions(int64_t after, int limit, int64_t* next) const;
+  [[nodiscard]] StatusOr<v1::ManualSession> EndManualSession(const std::string& name);
+
+ private:
+  struct JobRecord {
+    v1::Job job;
+    std::vector<v1::JobEvent> events;
+    double start_time = 0;  // executor time at the job's start
+  };
+
+  StatusOr<v1::Job> StartJob(v1::Job::Kind kind, const std::string& grid,
+                             const std::vector<Action>& plan, const v1::Plan& plan_proto,
+                             const std::string& client_request_id);
+  Status CheckCanStart(const char* what) const;  // under mu_
+  void OnEvent(const robots::TeamEvent& e);                   // under mu_ (the executor's sink)
+  void Append(JobRecord& record, v1::JobEvent event);         // under mu_
+  void RefreshJob(JobRecord& record) const;                   // under mu_
+  void FillStatus(v1::TeamStatus* out) const;                 // under mu_
+  JobRecord* FindJob(const std::string& name);
+  const JobRecord* FindJob(const std::string& name) const;
+  v1::ManualSession* FindSession(const std::string& name);
+  void PersistSession(const v1::ManualSession& session) const;  // under mu_
+  // Submits a complete session as an AR_TABLET demonstration; returns its name.
+  StatusOr<std::string> Submit(const v1::ManualSession& session);  // under mu_
+  void PacingLoop();
+
+  const TeamControlOptions options_;
+  std::unique_ptr<robots::TeamExecutor> team_;
+  PlanSource* planner_;
+  DemonstrationSink* store_;
+  MapSource* map_;
+  const WorkspaceSpec& spec_;
+
+  mutable std::mutex mu_;
+  mutable std::condition_variable changed_;
+  std::map<int64_t, std::unique_ptr<JobRecord>> jobs_;
+  std::map<std::string, std::string> by_request_id_;
+  int64_t next_job_ = 1;
+  JobRecord* active_ = nullptr;  // the job the executor runs, if any
+  std::map<int64_t, v1::ManualSession> sessions_;
+  int64_t next_session_ = 1;
+  std::string active_session_;  // the ACTIVE manual session commanding the team, if any
+  mutable v1::WorkspaceMap map_state_;
+  bool shutdown_ = false;
+  std::thread pacer_;
+};
+
+}  // namespace robotteam::gateway

@@ -1,0 +1,306 @@
+#include "core/robots/team.h"
+
+#include <map>
+#include <random>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "core/generate.h"
+
+namespace robotteam::robots {
+namespace {
+
+using ::testing::HasSubstr;
+
+struct Recorder {
+  std::vector<TeamEvent> events;
+  void Attach(TeamExecutor& t) {
+    t.SetEventSink([this](const TeamEvent& e) { events.push_back(e); });
+  }
+  int Count(EventKind k) const {
+    return static_cast<int>(std::count_if(events.begin(), events.end(), [k](const TeamEvent& e) { return e.kind == k; }));
+  }
+};
+
+std::unique_ptr<TeamExecutor> MakeTeam(uint64_t seed) {
+  StatusOr<std::unique_ptr<TeamExecutor>> t = TeamExecutor::Create(TeamConfig{.seed = seed});
+  EXPECT_TRUE(t.ok()) << t.status().ToString();
+  return std::move(*t);
+}
+
+// A random plan that the default inventory covers, of about `blocks` blocks.
+std::vector<Action> RandomPlan(uint64_t seed, double fill, Structure* out = nullptr) {
+  std::mt19937_64 rng(seed);
+  for (;;) {
+    Structure s = RandomValidStructure(WorkspaceSpec::Default(), rng, fill);
+    if (!CheckInventory(s, DefaultBlockCounts()).ok()) continue;
+    if (out) *out = s;
+    return RandomValidOrder(s, rng);
+  }
+}
+
+// Event-stream invariants shared by the tests.
+void CheckEventOrder(const std::vector<TeamEvent>& ev, double pose_period) {
+  std::map<int, int> started, ended;  // task -> event index
+  int last_placed_step = -1;
+  double last_pose_time = -1;
+  double prev_time = 0;
+  for (size_t i = 0; i < ev.size(); ++i) {
+    const TeamEvent& e = ev[i];
+    EXPECT_GE(e.time + 1e-9, prev_time);
+    prev_time = e.time;
+    switch (e.kind) {
+      case EventKind::kTaskStarted: EXPECT_TRUE(started.emplace(e.task, static_cast<int>(i)).second); break;
+      case EventKind::kTaskFinished:
+      case EventKind::kTaskFailed:
+        EXPECT_TRUE(started.count(e.task)) << Describe(e);
+        EXPECT_TRUE(ended.emplace(e.task, static_cast<int>(i)).second) << Describe(e);
+        break;
+      case EventKind::kBlockPlaced:
+        EXPECT_EQ(e.step, last_placed_step + 1) << "placements in plan order";
+        last_placed_step = e.step;
+        break;
+      case EventKind::kRobotPose:
+        if (e.robot == 0) {
+          if (last_pose_time >= 0) {
+            EXPECT_NEAR(e.time - last_pose_time, pose_period, 1e-6);
+          }
+          last_pose_time = e.time;
+        }
+        break;
+      default: break;
+    }
+  }
+}
+
+TEST(RobotsTeamTest, RandomPlansBuildTheirStructure) {
+  for (uint64_t seed : {1u, 2u, 3u}) {
+    auto team = MakeTeam(seed);
+    Recorder rec;
+    rec.Attach(*team);
+    Structure target;
+    const std::vector<Action> plan = RandomPlan(seed, 0.4, &target);
+    ASSERT_TRUE(team->StartPlan(plan).ok());
+    const Status s = team->RunToEnd(3600);
+    ASSERT_TRUE(s.ok()) << s.ToString();
+    EXPECT_EQ(team->construction(), target);
+    EXPECT_EQ(rec.Count(EventKind::kBlockPlaced), static_cast<int>(plan.size()));
+    EXPECT_EQ(rec.Count(EventKind::kBlockDelivered), static_cast<int>(plan.size()));
+    EXPECT_EQ(rec.Count(EventKind::kTaskFinished), static_cast<int>(2 * plan.size()));
+    EXPECT_EQ(rec.Count(EventKind::kRunFinished), 1);
+    CheckEventOrder(rec.events, 0.2);
+    const RunReport& r = team->report();
+    EXPECT_EQ(r.state, RunState::kSucceeded);
+    EXPECT_GT(r.makespan, 0);
+    EXPECT_GE(r.makespan + 1e-6, r.arm_busy);
+    EXPECT_NEAR(r.arm_idle, r.makespan - r.arm_busy, 1e-6);
+    const TeamStatus st = team->Snapshot();
+    EXPECT_EQ(st.placed, static_cast<int>(plan.size()));
+    for (const RobotStatus& rs : st.robots) EXPECT_LT(rs.battery, 1.0);
+    int in_construction = 0;
+    for (const BlockState& b : st.blocks) {
+      if (b.area == BlockArea::kConstruction) {
+        ++in_construction;
+        ASSERT_TRUE(b.cell.has_value());
+        EXPECT_EQ(target.BlockAt(*b.cell), b.type);
+      }
+    }
+    EXPECT_EQ(in_construction, static_cast<int>(plan.size()));
+  }
+}
+
+TEST(RobotsTeamTest, SameSeedSameRun) {
+  std::vector<std::string> runs[2];
+  for (auto& out : runs) {
+    auto team = MakeTeam(9);
+    team->SetEventSink([&](const TeamEvent& e) {
+      if (e.kind != EventKind::kRobotPose) out.push_back(Describe(e));
+    });
+    ASSERT_TRUE(team->StartPlan(RandomPlan(9, 0.3)).ok());
+    // Paced in uneven wall-clock slices: the fixed step keeps it deterministic.
+    for (int i = 0; team->run_state() == RunState::kRunning && i < 100000; ++i) team->Step(0.013 * (1 + i % 7));
+  }
+  EXPECT_EQ(runs[0], runs[1]);
+}
+
+TEST(RobotsTeamTest, MissingBlockTypeIsRejectedBeforeAnythingMoves) {
+  auto team = MakeTeam(4);
+  Recorder rec;
+  rec.Attach(*team);
+  const Structure s = *Structure::ParseValid(WorkspaceSpec::Default(), "xxxxx/xxxxx/xxxxx");
+  std::mt19937_64 rng(1);
+  const TeamStatus before = team->Snapshot();
+  const Status st = team->StartPlan(RandomValidOrder(s, rng));
+  EXPECT_EQ(st.code(), StatusCode::kFailedPrecondition);
+  EXPECT_THAT(st.message(), HasSubstr("CUBE needed 15, available 12"));
+  team->Step(5.0);
+  const TeamStatus after = team->Snapshot();
+  for (int r = 0; r < kRobotCount; ++r) EXPECT_EQ(after.robots[r].pose, before.robots[r].pose);
+  EXPECT_EQ(rec.Count(EventKind::kTaskStarted), 0);
+  EXPECT_EQ(team->run_state(), RunState::kIdle);
+}
+
+TEST(RobotsTeamTest, FaultMidTaskIsReassignedAndTheBuildCompletes) {
+  auto team = MakeTeam(5);
+  Recorder rec;
+  rec.Attach(*team);
+  Structure target;
+  const std::vector<Action> plan = RandomPlan(5, 0.4, &target);
+  ASSERT_TRUE(team->StartPlan(plan).ok());
+  // Run until mobile-1 has picked a block, then fail it while it carries it.
+  for (int i = 0; i < 100000 && rec.Count(EventKind::kBlockPicked) == 0; ++i) team->Step(0.05);
+  const int held = team->Snapshot().robots[0].held_block >= 0 ? 0 : 1;
+  ASSERT_TRUE(team->InjectFault(held, FaultTiming::kNow).ok());
+  const int stuck = team->Snapshot().robots[static_cast<size_t>(held)].held_block;
+  EXPECT_GE(stuck, 0);
+  ASSERT_TRUE(team->RunToEnd(3600).ok()) << team->report().message;
+  EXPECT_EQ(team->construction(), target);
+  EXPECT_GE(team->report().reassigned_tasks, 1);
+  EXPECT_GE(rec.Count(EventKind::kTaskReassigned), 1);
+  EXPECT_EQ(rec.Count(EventKind::kRobotFault), 1);
+  const TeamStatus st = team->Snapshot();
+  EXPECT_EQ(st.robots[static_cast<size_t>(held)].state, RobotState::kFault);
+  EXPECT_EQ(st.robots[static_cast<size_t>(held)].held_block, stuck);  // still on the robot
+  CheckEventOrder(rec.events, 0.2);
+}
+
+TEST(RobotsTeamTest, FaultAtNextTaskIsReassigned) {
+  auto team = MakeTeam(6);
+  Structure target;
+  const std::vector<Action> plan = RandomPlan(6, 0.35, &target);
+  ASSERT_TRUE(team->StartPlan(plan).ok());
+  ASSERT_TRUE(team->InjectFault(1, FaultTiming::kAtNextTask).ok());
+  ASSERT_TRUE(team->RunToEnd(3600).ok()) << team->report().message;
+  EXPECT_EQ(team->construction(), target);
+  EXPECT_EQ(team->Snapshot().robots[1].state, RobotState::kFault);
+}
+
+TEST(RobotsTeamTest, BothRobotsFailingFailsTheRunWithTheExactConstruction) {
+  auto team = MakeTeam(7);
+  Recorder rec;
+  rec.Attach(*team);
+  const std::vector<Action> plan = RandomPlan(7, 0.5);
+  ASSERT_GE(plan.size(), 6u);
+  ASSERT_TRUE(team->StartPlan(plan).ok());
+  for (int i = 0; i < 100000 && rec.Count(EventKind::kBlockPlaced) < 2; ++i) team->Step(0.05);
+  ASSERT_TRUE(team->InjectFault(0, FaultTiming::kNow).ok());
+  team->Step(3.0);
+  ASSERT_TRUE(team->InjectFault(1, FaultTiming::kNow).ok());
+  const Status s = team->RunToEnd(600);
+  EXPECT_EQ(team->run_state(), RunState::kFailed);
+  EXPECT_THAT(team->report().message, HasSubstr("both mobile robots failed"));
+  EXPECT_THAT(team->report().message, HasSubstr("blocks placed"));
+  EXPECT_FALSE(s.ok());
+  // The construction is exactly the first placed steps of the plan.
+  Structure expect(WorkspaceSpec::Default());
+  const int placed = rec.Count(EventKind::kBlockPlaced);
+  for (int i = 0; i < placed; ++i) expect.Set(plan[static_cast<size_t>(i)].cell, plan[static_cast<size_t>(i)].block);
+  EXPECT_EQ(team->construction(), expect);
+  EXPECT_LT(placed, static_cast<int>(plan.size()));
+}
+
+TEST(RobotsTeamTest, EmergencyStopStopsEverythingAndLatches) {
+  auto team = MakeTeam(8);
+  Recorder rec;
+  rec.Attach(*team);
+  ASSERT_TRUE(team->StartPlan(RandomPlan(8, 0.4)).ok());
+  for (int i = 0; i < 100000 && rec.Count(EventKind::kBlockPicked) < 2; ++i) team->Step(0.05);
+  team->EmergencyStop();
+  EXPECT_EQ(team->run_state(), RunState::kAborted);
+  const TeamStatus a = team->Snapshot();
+  team->Step(10.0);
+  const TeamStatus b = team->Snapshot();
+  EXPECT_EQ(a.time, b.time);  // latched: nothing advances
+  for (int r = 0; r < kRobotCount; ++r) {
+    EXPECT_EQ(a.robots[r].pose, b.robots[r].pose);
+    EXPECT_EQ(b.robots[r].state, RobotState::kStopped);
+  }
+  EXPECT_TRUE(b.estop_latched);
+  EXPECT_EQ(rec.Count(EventKind::kEmergencyStop), 1);
+  // Held blocks stay held; placed stay placed.
+  for (const BlockState& blk : b.blocks) {
+    if (blk.area == BlockArea::kCarried && blk.carrier < kRobotCount) {
+      EXPECT_EQ(b.robots[static_cast<size_t>(blk.carrier)].held_block, blk.id);
+    }
+  }
+  EXPECT_EQ(team->StartPlan(RandomPlan(8, 0.4)).code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(team->ManualFetch(0, 0).status().code(), StatusCode::kFailedPrecondition);
+  team->ClearEmergencyStop();
+  team->Step(1.0);
+  EXPECT_GT(team->Snapshot().time, b.time);
+}
+
+TEST(RobotsTeamTest, CancelEndsTheRunAndCancelsRemainingTasks) {
+  auto team = MakeTeam(10);
+  Recorder rec;
+  rec.Attach(*team);
+  const std::vector<Action> plan = RandomPlan(10, 0.4);
+  ASSERT_TRUE(team->StartPlan(plan).ok());
+  team->RunUntil(20.0);
+  team->Cancel();
+  EXPECT_EQ(team->run_state(), RunState::kCancelled);
+  EXPECT_GT(rec.Count(EventKind::kTaskCancelled), 0);
+  const double t = team->time();
+  team->Step(5.0);
+  EXPECT_EQ(team->Snapshot().robots[0].pose, team->Snapshot().robots[0].pose);
+  EXPECT_GT(team->time(), t);  // time still runs; nothing is scheduled
+  EXPECT_EQ(team->StartPlan(plan).code(), team->construction().empty() ? StatusCode::kOk : StatusCode::kFailedPrecondition);
+}
+
+TEST(RobotsTeamTest, PauseHoldsTime) {
+  auto team = MakeTeam(11);
+  ASSERT_TRUE(team->StartPlan(RandomPlan(11, 0.3)).ok());
+  team->Step(3.0);
+  team->Pause();
+  const double t = team->time();
+  const Pose2 p = team->Snapshot().robots[0].pose;
+  team->Step(5.0);
+  EXPECT_EQ(team->time(), t);
+  EXPECT_EQ(team->Snapshot().robots[0].pose, p);
+  team->Resume();
+  team->Step(1.0);
+  EXPECT_GT(team->time(), t);
+}
+
+TEST(RobotsTeamTest, ManualFetchAndPlace) {
+  auto team = MakeTeam(12);
+  Recorder rec;
+  rec.Attach(*team);
+  StatusOr<int> a = team->ManualFetch(0, 0);
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  StatusOr<int> b = team->ManualFetch(1, 1);
+  ASSERT_TRUE(b.ok()) << b.status().ToString();
+  // Unsupported cell: the core rules' message.
+  const Status bad = team->ManualPlace(Cell{1, 0, 0});
+  EXPECT_EQ(bad.code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(bad.message(), HasSubstr("nothing beneath it yet"));
+  EXPECT_EQ(team->ManualPlace(Cell{3, 0, 0}).code(), StatusCode::kInvalidArgument);
+  ASSERT_TRUE(team->ManualPlace(Cell{0, 1, 2}).ok());  // the older block: the cube
+  EXPECT_EQ(team->construction().BlockAt(Cell{0, 1, 2}), 0);
+  EXPECT_THAT(team->ManualPlace(Cell{0, 1, 2}).message(), HasSubstr("already filled"));
+  ASSERT_TRUE(team->ManualPlace(Cell{1, 1, 2}).ok());
+  EXPECT_EQ(team->construction().BlockAt(Cell{1, 1, 2}), 1);
+  EXPECT_EQ(team->ManualPlace(Cell{0, 0, 0}).code(), StatusCode::kFailedPrecondition);  // none waiting
+  EXPECT_EQ(rec.Count(EventKind::kBlockPlaced), 2);
+  // Reset puts everything back.
+  ASSERT_TRUE(team->Reset(13).ok());
+  const TeamStatus st = team->Snapshot();
+  EXPECT_TRUE(st.construction.empty());
+  EXPECT_EQ(st.time, 0.0);
+  for (const BlockState& blk : st.blocks) EXPECT_EQ(blk.area, BlockArea::kMaterial);
+}
+
+TEST(RobotsTeamTest, ManualFetchRunsOutOfATypeClearly) {
+  TeamConfig cfg;
+  cfg.block_counts = {1, 3};
+  auto team = std::move(*TeamExecutor::Create(cfg));
+  ASSERT_TRUE(team->ManualFetch(0, 0).ok());
+  StatusOr<int> none = team->ManualFetch(1, 0);
+  EXPECT_EQ(none.status().code(), StatusCode::kNotFound);
+  EXPECT_THAT(none.status().message(), HasSubstr("no CUBE left"));
+  EXPECT_EQ(team->InjectFault(3, FaultTiming::kNow).code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace robotteam::robots

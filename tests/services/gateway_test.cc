@@ -1,0 +1,455 @@
+// The RobotGateway through real gRPC channels: a real store, a real predictor serving a small
+// trained model, and the gateway over the simulated team.
+#include <gmock/gmock.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include "core/robots/geometry.h"
+#include "robotteam/v1/gateway.grpc.pb.h"
+#include "services/gateway/camera_map.h"
+#include "services/gateway/gateway_service.h"
+#include "services/gateway/team_control.h"
+#include "tests/services/service_fixtures.h"
+
+namespace robotteam {
+namespace {
+
+using ::testing::HasSubstr;
+namespace v1 = robotteam::v1;
+
+class GatewayServer {
+ public:
+  GatewayServer(const std::string& store_address, const std::string& predictor_address,
+                const std::string& data_dir, bool camera = false)
+      : store_({.address = store_address}),
+        sink_(store_),
+        planner_({.address = predictor_address}, std::chrono::seconds(5)) {
+    auto executor = robots::TeamExecutor::Create(robots::TeamConfig{.seed = 3});
+    if (!executor.ok()) throw std::runtime_error(executor.status().ToString());
+    if (camera) {
+      auto map = gateway::CameraMap::Create(WorkspaceSpec::Default(), {});
+      if (!map.ok()) throw std::runtime_error(map.status().ToString());
+      camera_ = std::move(*map);
+    }
+    team_ = std::make_unique<gateway::TeamControl>(
+        gateway::TeamControlOptions{.speed = 5000, .tick = std::chrono::milliseconds(5),
+                                    .data_dir = data_dir},
+        std::move(*executor), &planner_, &sink_, camera_.get());
+    if (Status s = team_->Start(); !s.ok()) throw std::runtime_error(s.ToString());
+    host_ = std::make_unique<server::ServiceHost>("gateway", server::ServerOptions{});
+    service_ = std::make_unique<gateway::GatewayService>(*team_, host_->authorizer());
+    host_->AddService(service_.get(), v1::RobotGateway::service_full_name());
+    host_->OnShutdown([this] { team_->Shutdown(); });
+    if (Status s = host_->Start(); !s.ok()) throw std::runtime_error(s.ToString());
+    stub_ = v1::RobotGateway::NewStub(
+        grpc::CreateChannel(host_->address(), grpc::InsecureChannelCredentials()));
+  }
+  ~GatewayServer() { host_->Shutdown(); }
+
+  v1::RobotGateway::Stub& stub() { return *stub_; }
+
+  grpc::Status Build(const std::string& grid, v1::Job* job, const std::string& request_id = "") {
+    grpc::ClientContext ctx;
+    v1::BuildRequest request;
+    request.set_grid(grid);
+    request.set_client_request_id(request_id);
+    return stub_->Build(&ctx, request, job);
+  }
+  // The job's events to its end (poses included).
+  std::vector<v1::JobEvent> Follow(const std::string& job) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+    v1::StreamJobEventsRequest request;
+    request.set_name(job);
+    request.set_include_poses(true);
+    auto reader = stub_->StreamJobEvents(&ctx, request);
+    std::vector<v1::JobEvent> events;
+    v1::JobEvent e;
+    while (reader->Read(&e)) events.push_back(e);
+    grpc::Status s = reader->Finish();
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    return events;
+  }
+  v1::Job Get(const std::string& name) {
+    grpc::ClientContext ctx;
+    v1::GetJobRequest request;
+    request.set_name(name);
+    v1::Job job;
+    EXPECT_TRUE(stub_->GetJob(&ctx, request, &job).ok());
+    return job;
+  }
+  v1::TeamStatus TeamState() {
+    grpc::ClientContext ctx;
+    v1::TeamStatus status;
+    EXPECT_TRUE(stub_->GetStatus(&ctx, {}, &status).ok());
+    return status;
+  }
+  grpc::Status Reset(std::map<std::string, int> material = {}) {
+    grpc::ClientContext ctx;
+    v1::ResetWorkspaceRequest request;
+    for (const auto& [k, v] : material) (*request.mutable_material())[k] = v;
+    v1::TeamStatus status;
+    return stub_->ResetWorkspace(&ctx, request, &status);
+  }
+  grpc::Status Fault(const std::string& robot, v1::InjectFaultRequest::When when) {
+    grpc::ClientContext ctx;
+    v1::InjectFaultRequest request;
+    request.set_robot(robot);
+    request.set_when(when);
+    v1::TeamStatus status;
+    return stub_->InjectFault(&ctx, request, &status);
+  }
+
+ private:
+  server::StoreClient store_;
+  gateway::StoreSink sink_;
+  gateway::PredictorPlanSource planner_;
+  std::unique_ptr<gateway::CameraMap> camera_;
+  std::unique_ptr<gateway::TeamControl> team_;
+  std::unique_ptr<server::ServiceHost> host_;
+  std::unique_ptr<gateway::GatewayService> service_;
+  std::unique_ptr<v1::RobotGateway::Stub> stub_;
+};
+
+class GatewayTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    data_ = store_.SubmitSynthetic(
+        {.structures = 16, .test_structures = 12, .demonstrators = 4, .demos_per_structure = 2});
+    model_ = testing::TrainAndUpload(client_, data_.train, testing::SmallNetwork(), true);
+    ASSERT_TRUE(predictor_.WaitForModel(model_));
+    // An unseen structure the default material area (12 of each type) can build.
+    for (const auto& s : data_.test_structures) {
+      const std::vector<int> counts = robots::CountByType(s.structure);
+      if (counts[0] <= 12 && counts[1] <= 12 && s.structure.block_count() >= 6) {
+        unseen_ = s.structure.ToText();
+        break;
+      }
+    }
+    ASSERT_FALSE(unseen_.empty());
+  }
+
+  testing::StoreServer store_;
+  server::StoreClient client_{{.address = store_.address(), .max_message_bytes = 64 << 20}};
+  testing::PredictorServer predictor_{store_.address()};
+  testing::TempDir dir_;
+  synth::SynthDataset data_;
+  std::string model_;
+  std::string unseen_;
+};
+
+TEST_F(GatewayTest, BuildOfAnUnseenStructureCompletesWithAnOrderedCompleteEventStream) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+  v1::Job job;
+  grpc::Status s = gateway.Build(unseen_, &job);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(job.plan().model(), model_);
+  std::vector<v1::JobEvent> events = gateway.Follow(job.name());
+  ASSERT_FALSE(events.empty());
+  for (size_t i = 0; i < events.size(); ++i) {
+    ASSERT_EQ(events[i].sequence(), static_cast<int64_t>(i) + 1);  // no gaps
+    if (i > 0) {
+      EXPECT_GE(events[i].sim_time_s(), events[i - 1].sim_time_s());
+    }
+  }
+  EXPECT_EQ(events.front().job_state(), v1::Job::RUNNING);
+  EXPECT_EQ(events.back().job_state(), v1::Job::SUCCEEDED);
+  // Placements in the plan's order; poses reported.
+  int placed = 0, poses = 0;
+  for (const auto& e : events) {
+    if (e.has_robot_pose()) ++poses;
+    if (e.has_block() && e.block().kind() == v1::BlockEvent::PLACED) {
+      const auto& want = job.plan().steps(placed).action();
+      EXPECT_EQ(e.block().action().SerializeAsString(), want.SerializeAsString()) << placed;
+      ++placed;
+    }
+  }
+  EXPECT_EQ(placed, job.plan().steps_size());
+  EXPECT_GT(poses, 0);
+
+  v1::Job done = gateway.Get(job.name());
+  EXPECT_EQ(done.state(), v1::Job::SUCCEEDED) << done.error();
+  EXPECT_EQ(done.construction_grid(), unseen_);
+  EXPECT_EQ(gateway.TeamState().construction_grid(), unseen_);
+  for (const auto& t : done.tasks()) EXPECT_EQ(t.state(), v1::Task::DONE);
+  EXPECT_GE(done.report().makespan_s(), done.report().makespan_lower_bound_s());
+  EXPECT_GT(done.report().makespan_lower_bound_s(), 0);
+
+  // The area is full now: another build is refused until a reset.
+  v1::Job again;
+  s = gateway.Build(unseen_, &again);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(s.error_message(), HasSubstr("ResetWorkspace first"));
+  ASSERT_TRUE(gateway.Reset().ok());
+  EXPECT_TRUE(gateway.Build(unseen_, &again).ok());
+}
+
+TEST_F(GatewayTest, UnreachablePredictorFailsFastWithUnavailableAndNothingMoves) {
+  // A port nothing listens on.
+  GatewayServer gateway(store_.address(), "127.0.0.1:1", dir_.path());
+  const v1::TeamStatus before = gateway.TeamState();
+  v1::Job job;
+  const auto start = std::chrono::steady_clock::now();
+  grpc::Status s = gateway.Build(unseen_, &job);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_THAT(s.error_message(), HasSubstr("predictor"));
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(6));
+  const v1::TeamStatus after = gateway.TeamState();
+  EXPECT_TRUE(after.active_job().empty());
+  EXPECT_EQ(after.robots(0).pose().SerializeAsString(), before.robots(0).pose().SerializeAsString());
+  EXPECT_EQ(after.construction_grid(), before.construction_grid());
+}
+
+TEST_F(GatewayTest, AMissingBlockTypeIsFailedPreconditionBeforeAnythingMoves) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+  ASSERT_TRUE(gateway.Reset({{"CUBE", 12}, {"CYLINDER", 0}}).ok());
+  v1::Job job;
+  grpc::Status s = gateway.Build("xo.../...../.....", &job);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(s.error_message(), HasSubstr("CYLINDER needed 1, available 0"));
+  EXPECT_TRUE(gateway.TeamState().active_job().empty());
+}
+
+TEST_F(GatewayTest, ARobotFailingMidTaskHandsItsTaskToTheOtherAndTheBuildCompletes) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+  ASSERT_TRUE(gateway.Fault("robots/mobile-1", v1::InjectFaultRequest::NEXT_TASK).ok());
+  v1::Job job;
+  ASSERT_TRUE(gateway.Build(unseen_, &job).ok());
+  gateway.Follow(job.name());
+  v1::Job done = gateway.Get(job.name());
+  EXPECT_EQ(done.state(), v1::Job::SUCCEEDED) << done.error();
+  EXPECT_EQ(done.construction_grid(), unseen_);
+  EXPECT_GE(done.report().reassigned_tasks(), 1);
+  EXPECT_EQ(gateway.TeamState().robots(0).state(), v1::Robot::FAULT);
+}
+
+TEST_F(GatewayTest, BothRobotsFailingFailsTheJobWithTheReasonAndTheExactConstruction) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+  ASSERT_TRUE(gateway.Fault("robots/mobile-1", v1::InjectFaultRequest::NEXT_TASK).ok());
+  ASSERT_TRUE(gateway.Fault("robots/mobile-2", v1::InjectFaultRequest::NEXT_TASK).ok());
+  v1::Job job;
+  ASSERT_TRUE(gateway.Build(unseen_, &job).ok());
+  std::vector<v1::JobEvent> events = gateway.Follow(job.name());
+  v1::Job done = gateway.Get(job.name());
+  EXPECT_EQ(done.state(), v1::Job::FAILED);
+  EXPECT_FALSE(done.error().empty());
+  EXPECT_EQ(done.construction_grid(), gateway.TeamState().construction_grid());
+  EXPECT_EQ(events.back().construction_grid(), done.construction_grid());
+  EXPECT_EQ(gateway.Fault("robots/arm", v1::InjectFaultRequest::NOW).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+TEST_F(GatewayTest, EmergencyStopAbortsLatchesAndRefusesUntilCleared) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+  v1::Job job;
+  ASSERT_TRUE(gateway.Build(unseen_, &job).ok());
+  {
+    grpc::ClientContext ctx;
+    v1::EmergencyStopRequest request;
+    request.set_reason("drill");
+    v1::TeamStatus status;
+    ASSERT_TRUE(gateway.stub().EmergencyStop(&ctx, request, &status).ok());
+    EXPECT_TRUE(status.emergency_stopped());
+  }
+  gateway.Follow(job.name());
+  v1::Job stopped = gateway.Get(job.name());
+  EXPECT_EQ(stopped.state(), v1::Job::ABORTED);
+  v1::TeamStatus status = gateway.TeamState();
+  EXPECT_TRUE(status.emergency_stopped());
+  EXPECT_EQ(stopped.construction_grid(), status.construction_grid());
+  for (const auto& r : status.robots()) EXPECT_NE(r.state(), v1::Robot::BUSY) << r.name();
+  ASSERT_TRUE(gateway.Reset().ok());
+  v1::Job refused;
+  grpc::Status s = gateway.Build(unseen_, &refused);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(s.error_message(), HasSubstr("emergency stop is latched"));
+  grpc::ClientContext ctx;
+  ASSERT_TRUE(gateway.stub().ClearEmergencyStop(&ctx, {}, &status).ok());
+  EXPECT_FALSE(status.emergency_stopped());
+  EXPECT_TRUE(gateway.Build(unseen_, &refused).ok());
+}
+
+TEST_F(GatewayTest, CancelAnswersAtOnceAlsoForAnEndedJobAndRetriesAreIdempotent) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+  v1::Job job, retry;
+  ASSERT_TRUE(gateway.Build(unseen_, &job, "tablet-42").ok());
+  ASSERT_TRUE(gateway.Build(unseen_, &retry, "tablet-42").ok());
+  EXPECT_EQ(job.name(), retry.name());
+  grpc::ClientContext ctx;
+  v1::CancelJobRequest cancel;
+  cancel.set_name(job.name());
+  v1::Job out;
+  ASSERT_TRUE(gateway.stub().CancelJob(&ctx, cancel, &out).ok());
+  EXPECT_TRUE(out.state() == v1::Job::CANCELLED || out.state() == v1::Job::SUCCEEDED);
+  grpc::ClientContext again;
+  v1::Job unchanged;
+  ASSERT_TRUE(gateway.stub().CancelJob(&again, cancel, &unchanged).ok());
+  EXPECT_EQ(unchanged.state(), out.state());
+  grpc::ClientContext missing;
+  cancel.set_name("jobs/99");
+  EXPECT_EQ(gateway.stub().CancelJob(&missing, cancel, &out).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+TEST_F(GatewayTest, ExecutePlanNamesTheBadStepAndNothingMoves) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+  // A tower built top first: the structure is fine, the order is not.
+  v1::ExecutePlanRequest request;
+  auto* top = request.mutable_plan()->add_steps();
+  top->mutable_action()->set_level(1);
+  top->mutable_action()->set_block("CUBE");
+  request.mutable_plan()->add_steps()->mutable_action()->set_block("CUBE");
+  grpc::ClientContext ctx;
+  v1::Job job;
+  grpc::Status s = gateway.stub().ExecutePlan(&ctx, request, &job);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("plan: step 1: CUBE at (level 1, row 0, col 0)"));
+  EXPECT_TRUE(gateway.TeamState().active_job().empty());
+}
+
+TEST_F(GatewayTest, ManualSessionRecordsPlacementsAndSubmitsTheCompleteBuild) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+  auto command = [&](const std::string& session, auto fill, v1::ManualSession* out) {
+    grpc::ClientContext ctx;
+    v1::SendManualCommandRequest request;
+    request.set_session(session);
+    fill(request);
+    return gateway.stub().SendManualCommand(&ctx, request, out);
+  };
+  auto fetch = [](const char* block) {
+    return [block](v1::SendManualCommandRequest& r) { r.mutable_fetch()->set_block(block); };
+  };
+  auto place = [](int level, int row, int col) {
+    return [=](v1::SendManualCommandRequest& r) {
+      r.mutable_place()->set_level(level);
+      r.mutable_place()->set_row(row);
+      r.mutable_place()->set_col(col);
+    };
+  };
+  v1::ManualSession session;
+  {
+    grpc::ClientContext ctx;
+    v1::StartManualSessionRequest request;
+    request.set_grid("xo.../...../.....|x..../...../.....");
+    request.set_demonstrator("p07");
+    ASSERT_TRUE(gateway.stub().StartManualSession(&ctx, request, &session).ok());
+  }
+  v1::ManualSession out;
+  ASSERT_TRUE(command(session.name(), fetch("CUBE"), &out).ok());
+  // The cube cannot go on level 1 yet: refused with the rule, nothing placed.
+  grpc::Status s = command(session.name(), place(1, 0, 0), &out);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("place:"));
+  ASSERT_TRUE(command(session.name(), place(0, 0, 0), &out).ok()) << out.last_message();
+  ASSERT_TRUE(command(session.name(), fetch("CUBE"), &out).ok());
+  ASSERT_TRUE(command(session.name(), place(1, 0, 0), &out).ok());
+  ASSERT_TRUE(command(session.name(), fetch("CYLINDER"), &out).ok());
+  ASSERT_TRUE(command(session.name(), place(0, 0, 1), &out).ok());
+  EXPECT_EQ(out.state(), v1::ManualSession::SUBMITTED) << out.last_message();
+  ASSERT_FALSE(out.demonstration().empty());
+  EXPECT_EQ(out.actions_size(), 3);
+
+  grpc::ClientContext ctx;
+  v1::GetDemonstrationRequest get;
+  get.set_name(out.demonstration());
+  v1::Demonstration stored;
+  ASSERT_TRUE(client_.stub().GetDemonstration(&ctx, get, &stored).ok());
+  EXPECT_EQ(stored.source(), v1::AR_TABLET);
+  EXPECT_EQ(stored.demonstrator(), "p07");
+  EXPECT_EQ(stored.actions_size(), 3);
+  EXPECT_EQ(stored.actions(1).level(), 1);
+}
+
+TEST_F(GatewayTest, AnUnfinishedSessionBecomesADraftThatSurvivesARestartAndIsNeverSubmitted) {
+  std::string name;
+  {
+    GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+    grpc::ClientContext ctx;
+    v1::StartManualSessionRequest request;
+    request.set_grid("xx.../...../.....");
+    request.set_demonstrator("p03");
+    v1::ManualSession session;
+    ASSERT_TRUE(gateway.stub().StartManualSession(&ctx, request, &session).ok());
+    name = session.name();
+    grpc::ClientContext fetch_ctx;
+    v1::SendManualCommandRequest fetch;
+    fetch.set_session(name);
+    fetch.mutable_fetch()->set_block("CUBE");
+    ASSERT_TRUE(gateway.stub().SendManualCommand(&fetch_ctx, fetch, &session).ok());
+    grpc::ClientContext place_ctx;
+    v1::SendManualCommandRequest place;
+    place.set_session(name);
+    place.mutable_place()->set_col(1);
+    ASSERT_TRUE(gateway.stub().SendManualCommand(&place_ctx, place, &session).ok());
+    grpc::ClientContext end_ctx;
+    v1::EndManualSessionRequest end;
+    end.set_name(name);
+    ASSERT_TRUE(gateway.stub().EndManualSession(&end_ctx, end, &session).ok());
+    EXPECT_EQ(session.state(), v1::ManualSession::DRAFT);
+  }
+  GatewayServer restarted(store_.address(), predictor_.address(), dir_.path());
+  grpc::ClientContext ctx;
+  v1::GetManualSessionRequest get;
+  get.set_name(name);
+  v1::ManualSession draft;
+  ASSERT_TRUE(restarted.stub().GetManualSession(&ctx, get, &draft).ok());
+  EXPECT_EQ(draft.state(), v1::ManualSession::DRAFT);
+  EXPECT_EQ(draft.actions_size(), 1);
+  EXPECT_TRUE(draft.demonstration().empty());
+  grpc::ClientContext list_ctx;
+  v1::ListDemonstrationsRequest list;
+  list.mutable_filter()->add_sources(v1::AR_TABLET);
+  v1::ListDemonstrationsResponse demos;
+  ASSERT_TRUE(client_.stub().ListDemonstrations(&list_ctx, list, &demos).ok());
+  EXPECT_EQ(demos.demonstrations_size(), 0);
+}
+
+TEST_F(GatewayTest, TheMapComesFromCameraFramesAndShowsTheBuiltStructure) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path(), /*camera=*/true);
+  v1::Job job;
+  ASSERT_TRUE(gateway.Build(unseen_, &job).ok());
+  gateway.Follow(job.name());
+  ASSERT_EQ(gateway.Get(job.name()).state(), v1::Job::SUCCEEDED);
+  // Wait for a frame taken after the last placement.
+  v1::TeamStatus status;
+  std::set<std::string> seen_cells;
+  auto built = Structure::ParseValid(WorkspaceSpec::Default(), unseen_);
+  ASSERT_TRUE(built.ok());
+  std::set<std::string> want;  // each column's top block: what the camera can see
+  const WorkspaceSpec& spec = WorkspaceSpec::Default();
+  for (int row = 0; row < spec.rows(); ++row) {
+    for (int col = 0; col < spec.cols(); ++col) {
+      for (int level = spec.levels() - 1; level >= 0; --level) {
+        if (auto b = built->BlockAt({level, row, col})) {
+          want.insert(std::to_string(level) + "," + std::to_string(row) + "," + std::to_string(col));
+          break;
+        }
+      }
+    }
+  }
+  for (int i = 0; i < 200 && seen_cells != want; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(25));
+    status = gateway.TeamState();
+    seen_cells.clear();
+    for (const auto& b : status.map().blocks()) {
+      if (b.area() == v1::MapBlock::CONSTRUCTION && !b.stale() && b.has_placed_at()) {
+        seen_cells.insert(std::to_string(b.placed_at().level()) + "," +
+                          std::to_string(b.placed_at().row()) + "," +
+                          std::to_string(b.placed_at().col()));
+      }
+    }
+  }
+  EXPECT_EQ(seen_cells, want);
+  EXPECT_GT(status.map().frames(), 0);
+  EXPECT_EQ(status.map().frames_rejected(), 0) << status.map().last_rejection();
+
+  grpc::ClientContext ctx;
+  v1::GetCameraFrameRequest request;
+  request.set_annotate(true);
+  v1::CameraFrame frame;
+  ASSERT_TRUE(gateway.stub().GetCameraFrame(&ctx, request, &frame).ok());
+  EXPECT_EQ(frame.width(), 1280);
+  EXPECT_EQ(frame.png().substr(1, 3), "PNG");
+}
+
+}  // namespace
+}  // namespace robotteam
