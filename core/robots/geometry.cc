@@ -115,7 +115,7 @@ Obb CarriedBlockFootprint(const Pose2& p) {
 
 Pose2 RobotHome(int robot) {
   // Beside the unloading area, just far enough from the table edge to turn in place.
-  return robot == 0 ? Pose2{1.25, 0.19, 0.0} : Pose2{1.25, 1.01, 0.0};
+  return robot == 0 ? Pose2{1.28, 0.186, 0.0} : Pose2{1.28, 1.014, 0.0};
 }
 
 Pose2 GripPose(Vec2 block, double heading) {

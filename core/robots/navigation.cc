@@ -250,6 +250,7 @@ void Navigator::Step(double dt, Pose2& pose, const NavContext& ctx) {
   if (!has_segment_) {
     if (!PlanNext(pose, ctx)) return;
     wait_total_ = 0.0;
+    last_replan_ = 0.0;
   }
   // Execute the current segment within the speed limits.
   bool done = false;
@@ -388,6 +389,12 @@ bool Navigator::PlanSubgoal(const Pose2& pose, const NavContext& ctx) {
       return true;
     }
     if (SegmentFreeStatic(turn, ctx, margin / 2)) {
+      // The other robot is in the way of the turn: wait, and now and then look for an approach
+      // that arrives already facing the right way.
+      if (wait_total_ - last_replan_ >= 2.0) {
+        last_replan_ = wait_total_;
+        return PlanPath(pose, ctx, true) && PlanNext(pose, ctx);
+      }
       Wait(ctx, "final turn");
       return false;
     }
@@ -446,6 +453,10 @@ bool Navigator::PlanSubgoal(const Pose2& pose, const NavContext& ctx) {
     }
   }
   if (blocked_by_robot) {
+    if (wait_total_ - last_replan_ >= 2.0) {
+      last_replan_ = wait_total_;
+      return PlanPath(pose, ctx, true) && PlanNext(pose, ctx);  // a way around it, if any
+    }
     Wait(ctx, "subgoal");
     return false;
   }

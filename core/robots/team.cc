@@ -374,7 +374,9 @@ Status TeamExecutor::Init(uint64_t seed) {
     rr_[static_cast<size_t>(r)] = RobotRun{};
   }
   sim_arm_ = std::make_unique<SimArm>(&arm_, world_.get());
-  time_ = carry_ = next_pose_ = 0.0;
+  time_ = carry_ = 0.0;
+  ticks_ = 0;
+  pose_every_ = std::max<int64_t>(1, std::llround(config_.pose_period / config_.step));
   paused_ = false;
   run_ = RunState::kIdle;
   report_ = RunReport{};
@@ -512,17 +514,16 @@ Status TeamExecutor::RunToEnd(double max_seconds) {
 }
 
 void TeamExecutor::Tick() {
-  time_ += config_.step;
+  ++ticks_;
+  time_ = static_cast<double>(ticks_) * config_.step;
   for (auto& r : robots_) r->Advance(config_.step);
   sim_arm_->Advance(config_.step);
   if (run_ == RunState::kRunning || manual_) {
+    ResolveDeadlock();
     for (int r = 0; r < kRobotCount; ++r) TickRobot(r);
     TickArm();
   }
-  if (time_ + 1e-9 >= next_pose_) {
-    EmitPoses();
-    next_pose_ += config_.pose_period;
-  }
+  if (ticks_ % pose_every_ == 0) EmitPoses();
 }
 
 void TeamExecutor::EndRun(RunState s, std::string message) {
@@ -571,6 +572,18 @@ bool TeamExecutor::SlotUsable(int slot, int robot) const {
   for (const BlockState& b : world_->blocks) {
     if (b.area == BlockArea::kUnloading && b.slot == slot) return false;
   }
+  // A failed robot parked near the slot's approach makes it unusable.
+  const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
+  const Pose2 pre = PreGripPose(ds.position, ds.approach_heading);
+  const Obb approach{pre.position() - 0.1 * Heading(pre.theta), pre.theta, 0.30, 0.20};
+  for (int o = 0; o < kRobotCount; ++o) {
+    if (o == robot || rr_[static_cast<size_t>(o)].state != RobotState::kFault) continue;
+    const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(o)],
+                                  world_->robot_carrying[static_cast<size_t>(o)]);
+    for (int k = 0; k < body.count; ++k) {
+      if (Intersects(approach, body.parts[k])) return false;
+    }
+  }
   // Slots are 20 cm apart, exactly a robot's width: two robots never dock at neighbouring slots
   // at once (they would touch), so a slot next to the other robot's is not usable either.
   for (int o = 0; o < kRobotCount; ++o) {
@@ -603,6 +616,7 @@ bool TeamExecutor::StartFetch(int r, size_t task) {
   run.task = static_cast<int>(task);
   run.block = block;
   run.slot = -1;
+  run.yields = 0;
   run.state = RobotState::kBusy;
   BlockState* b = world_->Find(block);
   run.heading = GripHeadingFor(b->pose.position(), robots_[static_cast<size_t>(r)]->Feedback().pose.position());
@@ -617,7 +631,7 @@ bool TeamExecutor::StartFetch(int r, size_t task) {
   e.robot = r;
   e.block_id = block;
   Emit(e);
-  Status s = robots_[static_cast<size_t>(r)]->NavigateTo(PreGripPose(b->pose.position(), run.heading));
+  Status s = Navigate(r, PreGripPose(b->pose.position(), run.heading));
   if (!s.ok()) FailRobot(r, s.message());
   return s.ok();
 }
@@ -626,6 +640,17 @@ void TeamExecutor::TickRobot(int r) {
   RobotRun& run = rr_[static_cast<size_t>(r)];
   if (run.state == RobotState::kFault || run.state == RobotState::kStopped) return;
   MobileRobotDriver& d = *robots_[static_cast<size_t>(r)];
+  if (run.yielding) {
+    const DriverActivity a = d.Feedback().activity;
+    if (a == DriverActivity::kRunning) return;
+    run.yielding = false;
+    // Parked out of the way for a moment; now carry on where it left off. A robot that could not
+    // even get out of the way fails its task below, with the navigator's reason.
+    if (a != DriverActivity::kFailed) {
+      (void)Navigate(r, run.nav_goal);
+      return;
+    }
+  }
   if (run.task < 0) {
     if (run.phase == kGoingHome) {
       const MobileFeedback fb = d.Feedback();
@@ -645,7 +670,7 @@ void TeamExecutor::TickRobot(int r) {
     if (run_ == RunState::kRunning && Distance(at.position(), home.position()) > 0.02) {
       run.phase = kGoingHome;
       run.state = RobotState::kIdle;
-      (void)d.NavigateTo(home);
+      (void)Navigate(r, home);
     }
     return;
   }
@@ -689,6 +714,7 @@ void TeamExecutor::TickRobot(int r) {
   switch (run.phase) {
     case kToPreGrip:
       run.phase = kDockIn;
+      run.navigating = false;
       start(d.DriveStraight(kDockDistance, run.block));
       break;
     case kDockIn:
@@ -724,7 +750,7 @@ void TeamExecutor::TickRobot(int r) {
       if (slot < 0) {
         // Wait for the arm to clear one, parked at home where nobody needs to pass.
         const Pose2 home = RobotHome(r);
-        if (Distance(fb.pose.position(), home.position()) > 0.02) start(d.NavigateTo(home));
+        if (Distance(fb.pose.position(), home.position()) > 0.02) start(Navigate(r, home));
         break;
       }
       run.slot = slot;
@@ -732,11 +758,12 @@ void TeamExecutor::TickRobot(int r) {
       if (!manual_) tasks_[static_cast<size_t>(t.index) + 0].slot = slot;
       run.phase = kToPreDrop;
       const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
-      start(d.NavigateTo(PreGripPose(ds.position, ds.approach_heading)));
+      start(Navigate(r, PreGripPose(ds.position, ds.approach_heading)));
       break;
     }
     case kToPreDrop:
       run.phase = kDockInDrop;
+      run.navigating = false;
       start(d.DriveStraight(kDockDistance, -1));
       break;
     case kDockInDrop:
@@ -780,6 +807,59 @@ void TeamExecutor::TickRobot(int r) {
     }
     default: break;
   }
+}
+
+Status TeamExecutor::Navigate(int r, const Pose2& goal) {
+  RobotRun& run = rr_[static_cast<size_t>(r)];
+  run.nav_goal = goal;
+  run.navigating = true;
+  return robots_[static_cast<size_t>(r)]->NavigateTo(goal);
+}
+
+// The traffic rule on top of navigation's reservations: when the robots hold each other up, one
+// of them parks at its home (clear of the lanes and slots) and resumes afterwards. Both waiting
+// (one for 3 s): mobile-2 yields, or mobile-1 when mobile-2 cannot (docking, already home). One
+// waiting 3 s for a healthy robot that stands still: that one moves home. A failed robot never
+// moves; the waiting one then finds a way around or fails with the navigator's reason. Each robot
+// yields at most 3 times per task, so this cannot cycle for ever.
+void TeamExecutor::ResolveDeadlock() {
+  for (int r = 0; r < kRobotCount; ++r) {
+    RobotRun& run = rr_[static_cast<size_t>(r)];
+    const MobileFeedback fb = robots_[static_cast<size_t>(r)]->Feedback();
+    run.waited = fb.waiting ? run.waited + config_.step : 0.0;
+  }
+  auto can_yield = [&](int r) {
+    const RobotRun& run = rr_[static_cast<size_t>(r)];
+    const MobileFeedback fb = robots_[static_cast<size_t>(r)]->Feedback();
+    if (run.state == RobotState::kFault || run.yielding || run.yields >= 3) return false;
+    // Only while driving somewhere (resumed afterwards), idle, or waiting for a slot: a robot
+    // between the steps of a grip or a drop stays put.
+    const bool driving = run.navigating && fb.activity == DriverActivity::kRunning;
+    if (!driving && run.task >= 0 && run.phase != kChooseSlot) return false;
+    return Distance(fb.pose.position(), RobotHome(r).position()) > 0.05;
+  };
+  int yielder = -1;
+  const bool w0 = rr_[0].waited > 0.5, w1 = rr_[1].waited > 0.5;
+  const bool long_wait = rr_[0].waited > 3.0 || rr_[1].waited > 3.0;
+  if (!long_wait) return;
+  if (w0 && w1) {
+    yielder = can_yield(1) ? 1 : (can_yield(0) ? 0 : -1);
+  } else {
+    const int other = rr_[0].waited > 3.0 ? 1 : 0;
+    const MobileFeedback fb = robots_[static_cast<size_t>(other)]->Feedback();
+    if (fb.activity != DriverActivity::kRunning && can_yield(other)) yielder = other;
+  }
+  if (yielder < 0) return;
+  RobotRun& run = rr_[static_cast<size_t>(yielder)];
+  MobileRobotDriver& d = *robots_[static_cast<size_t>(yielder)];
+  const Pose2 resume = run.nav_goal;
+  const bool was_navigating = run.navigating && d.Feedback().activity == DriverActivity::kRunning;
+  d.Stop();
+  ++run.yields;
+  run.yielding = was_navigating;
+  (void)Navigate(yielder, RobotHome(yielder));
+  if (was_navigating) run.nav_goal = resume;
+  rr_[0].waited = rr_[1].waited = 0.0;
 }
 
 void TeamExecutor::TickArm() {

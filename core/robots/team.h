@@ -248,6 +248,7 @@ struct TeamConfig {
   std::vector<int> block_counts = DefaultBlockCounts();
   double step = 0.05;                          // fixed simulation step (s)
   double pose_period = 0.2;                    // pose events every this many simulated seconds
+                                               // (rounded to whole steps)
   SimTiming timing;
   ArmConfig arm;
   const WorkspaceSpec* spec = &WorkspaceSpec::Default();  // must outlive the executor
@@ -369,6 +370,8 @@ class TeamExecutor {
   void FailRobot(int r, const std::string& why);
   void Reassign(int from_robot);
   bool StartFetch(int r, size_t task);
+  Status Navigate(int r, const Pose2& goal);
+  void ResolveDeadlock();
   bool SlotUsable(int slot, int robot) const;
   int ChooseBlock(int robot, int type, int preferred) const;
   Status RunManual(const std::function<bool()>& done, const char* what);
@@ -380,9 +383,10 @@ class TeamExecutor {
   std::unique_ptr<SimArm> sim_arm_;
   std::function<void(const TeamEvent&)> sink_;
 
-  double time_ = 0.0;
+  double time_ = 0.0;         // ticks_ * step: no drift from adding steps
+  int64_t ticks_ = 0;
   double carry_ = 0.0;        // simulated time not yet stepped
-  double next_pose_ = 0.0;
+  int64_t pose_every_ = 4;    // ticks between pose events
   bool paused_ = false;
   bool estop_ = false;
   RunState run_ = RunState::kIdle;
@@ -410,6 +414,11 @@ class TeamExecutor {
     double heading = 0.0;
     int slot = -1;
     std::deque<size_t> queue;  // FETCH task indices assigned, in step order
+    Pose2 nav_goal;            // the goal of the last NavigateTo, to resume after yielding
+    bool navigating = false;   // the current command is a NavigateTo
+    bool yielding = false;     // parked at home to let the other robot pass
+    double waited = 0.0;       // seconds held up by the other robot, in a row
+    int yields = 0;            // times it made way during the current task
   };
   std::array<RobotRun, kRobotCount> rr_;
   // The arm.

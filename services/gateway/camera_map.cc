@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <cmath>
 #include <opencv2/videoio.hpp>
 
@@ -30,7 +31,7 @@ v1::MapBlock::Area AreaAt(double x, double y) {
 // The construction cell under (x, y) on level 0, if any.
 std::optional<Cell> CellUnder(const WorkspaceSpec& spec, double x, double y) {
   std::optional<Cell> best;
-  double best_d = 0.03;  // within 3 cm of a cell centre
+  double best_d = 0.015;  // within 1.5 cm of a cell centre (cells are 5 cm apart)
   for (int row = 0; row < spec.rows(); ++row) {
     for (int col = 0; col < spec.cols(); ++col) {
       StatusOr<robots::Vec3> c = robots::CellCentre(Cell{0, row, col});
@@ -149,21 +150,35 @@ void CameraMap::Update(const robots::TeamStatus& truth, v1::WorkspaceMap* map) {
   }
   ++m.frames;
   map->set_frames(map->frames() + 1);
-  // First pass on the table plane; blocks found over a construction column are then located
-  // again at the height of that column's top block, which the gateway's own construction state
-  // gives.
-  StatusOr<vision::Localization> located = m.locator.Locate(m.frame);
-  if (located.ok()) {
+  // Stacked blocks differ only in height, and a marker's table position depends on the height
+  // assumed for it (parallax). So the frame is localised once per construction level; a block
+  // marker is taken at the level whose position falls on a cell whose column's top block (the
+  // gateway's own construction state) is on that level, and at table height otherwise.
+  std::vector<StatusOr<vision::Localization>> passes;
+  for (int level = 0; level < m.spec.levels(); ++level) {
     vision::LocateOptions heights;
-    for (const vision::LocatedMarker& marker : located->markers) {
+    for (const robots::BlockState& b : truth.blocks) {
+      heights.height_by_id[b.id] = kBlockHeight * (level + 1);
+    }
+    passes.push_back(m.locator.Locate(m.frame, heights));
+    if (!passes.back().ok()) break;  // the frame itself is rejected
+  }
+  StatusOr<vision::Localization> located = passes.front();
+  if (located.ok()) {
+    for (vision::LocatedMarker& marker : located->markers) {
       if (marker.reference || marker.id < robots::kFirstBlockMarkerId) continue;
-      heights.height_by_id[marker.id] = kBlockHeight;
-      if (std::optional<Cell> under = CellUnder(m.spec, marker.x, marker.y)) {
-        const int top = TopLevel(truth.construction, under->row, under->col);
-        if (top >= 0) heights.height_by_id[marker.id] = kBlockHeight * (top + 1);
+      for (int level = m.spec.levels() - 1; level > 0; --level) {
+        const auto& pass = passes[static_cast<size_t>(level)]->markers;
+        auto it = std::find_if(pass.begin(), pass.end(),
+                               [&](const vision::LocatedMarker& x) { return x.id == marker.id; });
+        if (it == pass.end()) continue;
+        std::optional<Cell> under = CellUnder(m.spec, it->x, it->y);
+        if (under && TopLevel(truth.construction, under->row, under->col) == level) {
+          marker = *it;
+          break;
+        }
       }
     }
-    located = m.locator.Locate(m.frame, heights);
   }
   if (!located.ok()) {
     map->set_frames_rejected(map->frames_rejected() + 1);

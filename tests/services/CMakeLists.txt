@@ -56,14 +56,15 @@ target_link_libraries(predictor_tests PRIVATE rt_predictor rt_demostore rt_synth
 robotteam_warnings(predictor_tests)
 gtest_discover_tests(predictor_tests DISCOVERY_TIMEOUT 60)
 
-# rtctl train/plan against real demostore, trainer and predictor processes.
+# rtctl train/plan/build and the tablet against real processes of all four services.
 add_test(NAME RtctlTrainPlan.TrainStreamsProgressRegistersAndPlanBuildsTheStructure
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/rtctl_train_plan_test.sh
-    $<TARGET_FILE:demostore> $<TARGET_FILE:trainer> $<TARGET_FILE:predictor> $<TARGET_FILE:rtctl>)
+    $<TARGET_FILE:demostore> $<TARGET_FILE:trainer> $<TARGET_FILE:predictor>
+    $<TARGET_FILE:gateway> $<TARGET_FILE:rtctl> $<TARGET_FILE:tablet>)
 set_tests_properties(RtctlTrainPlan.TrainStreamsProgressRegistersAndPlanBuildsTheStructure
   PROPERTIES TIMEOUT 300)
 
 add_executable(gateway_tests gateway_test.cc)
-target_link_libraries(gateway_tests PRIVATE rt_gateway rt_predictor rt_demostore rt_synth GTest::gmock GTest::gtest_main)
+target_link_libraries(gateway_tests PRIVATE rt_gateway rt_tablet rt_predictor rt_demostore rt_synth GTest::gmock GTest::gtest_main)
 robotteam_warnings(gateway_tests)
 gtest_discover_tests(gateway_tests DISCOVERY_TIMEOUT 60)

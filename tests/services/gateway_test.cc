@@ -4,6 +4,7 @@
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
+#include "clients/tablet/tablet_client.h"
 #include "core/robots/geometry.h"
 #include "robotteam/v1/gateway.grpc.pb.h"
 #include "services/gateway/camera_map.h"
@@ -109,6 +110,9 @@ class GatewayServer {
   std::unique_ptr<server::ServiceHost> host_;
   std::unique_ptr<gateway::GatewayService> service_;
   std::unique_ptr<v1::RobotGateway::Stub> stub_;
+
+ public:
+  std::string address() const { return host_->address(); }
 };
 
 class GatewayTest : public ::testing::Test {
@@ -401,6 +405,32 @@ TEST_F(GatewayTest, AnUnfinishedSessionBecomesADraftThatSurvivesARestartAndIsNev
   v1::ListDemonstrationsResponse demos;
   ASSERT_TRUE(client_.stub().ListDemonstrations(&list_ctx, list, &demos).ok());
   EXPECT_EQ(demos.demonstrations_size(), 0);
+}
+
+TEST_F(GatewayTest, TabletClientBuildsByHandAndWatchesAnAutonomousBuild) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+  tablet::TabletClient tablet({.address = gateway.address()});
+  auto session = tablet.StartManual("xx.../...../.....", "p11");
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  auto fetched = tablet.Fetch(session->name(), "CUBE");
+  ASSERT_TRUE(fetched.ok()) << fetched.status().ToString();
+  auto refused = tablet.Place(session->name(), Cell{1, 0, 0});
+  EXPECT_EQ(refused.status().code(), StatusCode::kInvalidArgument);
+  ASSERT_TRUE(tablet.Place(session->name(), Cell{0, 0, 1}).ok());
+  ASSERT_TRUE(tablet.Fetch(session->name(), "CUBE", "robots/mobile-2").ok());
+  auto done = tablet.Place(session->name(), Cell{0, 0, 0});
+  ASSERT_TRUE(done.ok()) << done.status().ToString();
+  EXPECT_EQ(done->state(), v1::ManualSession::SUBMITTED);
+
+  ASSERT_TRUE(gateway.Reset().ok());
+  int placed = 0;
+  auto job = tablet.Build(unseen_, [&](const v1::JobEvent& e) {
+    if (e.has_block() && e.block().kind() == v1::BlockEvent::PLACED) ++placed;
+  });
+  ASSERT_TRUE(job.ok()) << job.status().ToString();
+  EXPECT_EQ(job->state(), v1::Job::SUCCEEDED) << job->error();
+  EXPECT_EQ(placed, job->plan().steps_size());
+  EXPECT_EQ(job->construction_grid(), unseen_);
 }
 
 TEST_F(GatewayTest, TheMapComesFromCameraFramesAndShowsTheBuiltStructure) {

@@ -1,11 +1,12 @@
 #!/bin/bash
-# rtctl train and plan against real demostore, trainer and predictor processes:
-# train --wait --promote streams progress to the end and registers the model with its metrics;
-# the predictor picks it up; plan --json builds the structure exactly; an invalid structure is
-# exit code 4 with the reason.
-# Usage: rtctl_train_plan_test.sh DEMOSTORE TRAINER PREDICTOR RTCTL
+# rtctl (and the tablet front end) against real demostore, trainer, predictor and gateway
+# processes: train --wait --promote streams progress to the end and registers the model with its
+# metrics; the predictor picks it up; plan --json builds the structure exactly; an invalid
+# structure is exit code 4 with the reason; build --wait builds an unseen structure with the
+# simulated team and status shows it; the tablet builds one by hand and it lands in the store.
+# Usage: rtctl_train_plan_test.sh DEMOSTORE TRAINER PREDICTOR GATEWAY RTCTL TABLET
 set -euo pipefail
-DEMOSTORE=$1 TRAINER=$2 PREDICTOR=$3 RTCTL=$4
+DEMOSTORE=$1 TRAINER=$2 PREDICTOR=$3 GATEWAY=$4 RTCTL=$5 TABLET=$6
 DIR=$(mktemp -d)
 PIDS=()
 cleanup() {
@@ -34,6 +35,9 @@ start trainer "$TRAINER" --store "$ROBOTTEAM_STORE" --data-dir "$DIR/trainer"
 export ROBOTTEAM_TRAINER=127.0.0.1:$PORT
 start predictor "$PREDICTOR" --store "$ROBOTTEAM_STORE"
 export ROBOTTEAM_PREDICTOR=127.0.0.1:$PORT
+start gateway "$GATEWAY" --store "$ROBOTTEAM_STORE" --predictor "$ROBOTTEAM_PREDICTOR" \
+  --data-dir "$DIR/gateway" --speed 2000
+export ROBOTTEAM_GATEWAY=127.0.0.1:$PORT
 
 "$RTCTL" synth --out "$DIR/train.jsonl" --test-out "$DIR/test.jsonl" --structures 40 \
   --test-structures 5 --demonstrators 8 --per-structure 2 --seed 5 2>/dev/null
@@ -69,4 +73,23 @@ code=$?
 set -e
 [ "$code" = 4 ] || fail "invalid structure: exit code $code, want 4 ($err)"
 echo "$err" | grep -q "nothing beneath it" || fail "invalid structure: $err"
+# An unseen structure the material area (12 cubes, 12 cylinders) can supply.
+BUILD_GRID=$(grep -o '"grid": *"[^"]*"' "$DIR/test.jsonl" | sed 's/.*"\([^"]*\)"$/\1/' | awk '{
+  x = gsub(/x/, "x"); o = gsub(/o/, "o"); if (x <= 12 && o <= 12 && x + o >= 4) { print; exit } }')
+[ -n "$BUILD_GRID" ] || fail "no buildable unseen structure"
+"$RTCTL" build "$BUILD_GRID" --wait >"$DIR/build.out" 2>"$DIR/build.err" ||
+  fail "build: $(cat "$DIR/build.out" "$DIR/build.err")"
+grep -q "BUILD  SUCCEEDED" "$DIR/build.out" || fail "build said: $(cat "$DIR/build.out")"
+"$RTCTL" --json status | grep -q "\"construction_grid\":\"$BUILD_GRID\"" ||
+  fail "status does not show the built structure"
+
+# The tablet, by hand: a two-block row, with one refused placement on the way.
+"$RTCTL" reset >/dev/null
+printf 'fetch CUBE\nplace 1 0 0\nplace 0 0 0\nfetch CUBE\nplace 0 0 1\n' |
+  "$TABLET" manual --grid "xx.../...../....." --as p42 >"$DIR/tablet.out" ||
+  fail "tablet: $(cat "$DIR/tablet.out")"
+grep -q "refused" "$DIR/tablet.out" || fail "the invalid placement was not refused"
+grep -q "SUBMITTED" "$DIR/tablet.out" || fail "tablet: $(cat "$DIR/tablet.out")"
+"$RTCTL" --json demos list --demonstrator p42 | grep -q '"source":"AR_TABLET"' ||
+  fail "the tablet's demonstration is not in the store"
 echo "ok"
