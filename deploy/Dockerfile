@@ -52,7 +52,7 @@ COPY proto/ /usr/local/share/robotteam/proto/
 # State lives in volumes mounted at these folders (created here so that a new named volume takes
 # the robotteam user's ownership).
 RUN useradd --system --uid 10001 --user-group --home-dir /var/lib/robotteam --shell /usr/sbin/nologin robotteam \
- && mkdir -p /var/lib/robotteam/demostore /var/lib/robotteam/trainer \
+ && mkdir -p /var/lib/robotteam/demostore /var/lib/robotteam/trainer /var/lib/robotteam/gateway \
  && chown -R robotteam:robotteam /var/lib/robotteam
 USER robotteam:robotteam
 WORKDIR /var/lib/robotteam

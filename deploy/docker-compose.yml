@@ -109,7 +109,9 @@ services:
         export ROBOTTEAM_GATEWAY_STORE_TOKEN="$$(cat /run/secrets/robotteam_service_token)"
         ROBOTTEAM_GATEWAY_PREDICTOR_TOKEN="$$(cat /run/secrets/robotteam_service_token)" &&
         exec gateway --listen=0.0.0.0:50054 --store=demostore:50051 --predictor=predictor:50053
-        --token-file=/run/secrets/robotteam_tokens
+        --data-dir=/var/lib/robotteam/gateway --token-file=/run/secrets/robotteam_tokens
+    volumes:
+      - gateway-data:/var/lib/robotteam/gateway
     ports:
       - "${ROBOTTEAM_PUBLISH_HOST:-127.0.0.1}:50054:50054"
     depends_on:
@@ -126,8 +128,10 @@ services:
 volumes:
   # The SQLite database (WAL mode: back it up with sqlite3 .backup, docs/operations.md).
   demostore-db:
-  # The trainer's job records and checkpoints.
+  # The trainer's job records (a job running at shutdown is re-queued and starts over).
   trainer-data:
+  # The gateway's manual sessions (drafts survive restarts).
+  gateway-data:
 
 secrets:
   # `TOKEN ROLE` lines (services/common/auth.h); mounted at /run/secrets/robotteam_tokens.

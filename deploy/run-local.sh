@@ -133,7 +133,8 @@ start demostore "$STORE" --db "$DATA/demostore.db" \
   || { echo "run-local: demostore is required" >&2; exit 1; }
 start trainer "$TRAINER" --store "$(reach "$STORE")" --data-dir "$DATA/trainer" || true
 start predictor "$PREDICTOR" --store "$(reach "$STORE")" || true
-start gateway "$GATEWAY" --store "$(reach "$STORE")" --predictor "$(reach "$PREDICTOR")" || true
+start gateway "$GATEWAY" --store "$(reach "$STORE")" --predictor "$(reach "$PREDICTOR")" \
+  --data-dir "$DATA/gateway" || true
 
 echo "run-local: ${#PIDS[@]} services running (${NAMES[*]}); Ctrl-C stops them"
 # Until a signal arrives or a service exits on its own (which stops the rest).

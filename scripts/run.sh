@@ -98,9 +98,11 @@ echo
 echo "== 5. a plan for an unseen structure"
 # The first unseen structure of 10 blocks or more that the material area can supply (12 cubes
 # and 12 cylinders lie there; docs/robots.md).
-GRID=$(grep -o '"grid": *"[^"]*"' "$OUT/unseen.jsonl" | sed 's/.*"\([^"]*\)"$/\1/' | awk '{
-  x = gsub(/x/, "x"); o = gsub(/o/, "o");
-  if (x <= 12 && o <= 12 && x + o >= 10) { print; exit } }')
+GRID=$(awk '{
+  if (!match($0, /"grid": *"[^"]*"/)) next
+  g = substr($0, RSTART, RLENGTH); sub(/^"grid": *"/, "", g); sub(/"$/, "", g)
+  x = gsub(/x/, "x", g); o = gsub(/o/, "o", g)
+  if (x <= 12 && o <= 12 && x + o >= 10) { print g; exit } }' "$OUT/unseen.jsonl")
 "$RTCTL" plan "$GRID" --png "$OUT/plan.png" | tee "$OUT/plan.txt"
 
 echo

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "clients/rtctl/rtctl.h"
+#include "core/vision/locate_tool.h"
 
 namespace robotteam::rtctl {
 namespace {
@@ -305,6 +306,30 @@ Result CameraFrame(const Client& client, const std::string& out, bool annotate) 
   return std::nullopt;
 }
 
+// Localises the markers of an image file (no service needed): design.md's fixed point.
+Result Locate(const Client& client, const std::string& image, const std::string& markers,
+              const std::string& calibration, const std::string& annotate) {
+  StatusOr<vision::LocateFileResult> r = vision::LocateImageFile(image, markers, calibration);
+  if (!r.ok()) return Fail(r.status(), image);
+  if (!annotate.empty()) {
+    if (Status s = vision::WriteAnnotatedImage(r->image, r->localization, annotate); !s.ok()) {
+      return Fail(s, "--annotate");
+    }
+    fprintf(stderr, "annotated image written to %s\n", annotate.c_str());
+  }
+  if (client.globals().json) {
+    printf("%s\n", vision::LocalizationToJson(r->localization).c_str());
+    return std::nullopt;
+  }
+  printf("%s: %d reference markers seen, %s\n", image.c_str(), r->localization.references_seen,
+         r->localization.method.c_str());
+  for (const auto& m : r->localization.markers) {
+    printf("  id %-3d %s x %.4f m  y %.4f m  heading %7.2f deg  (z %.3f m)\n", m.id,
+           m.reference ? "ref " : "    ", m.x, m.y, m.heading_deg, m.z);
+  }
+  return std::nullopt;
+}
+
 }  // namespace
 
 void AddGatewayCommands(CLI::App& app, Runner& run) {
@@ -373,6 +398,15 @@ void AddGatewayCommands(CLI::App& app, Runner& run) {
   frame->add_option("--out", frame_out, "PNG file")->required();
   frame->add_flag("--annotate", annotate, "Draw the detected markers and the map");
   run.Bind(frame, [&run] { return CameraFrame(run.client, frame_out, annotate); });
+  static std::string image, markers, calibration, annotate_out;
+  auto* locate = camera->add_subcommand("locate", "Find the markers of an image and their table positions");
+  locate->add_option("image", image, "Image file (PNG, JPEG, ...)")->required();
+  locate->add_option("--markers", markers,
+                     "Markers file (JSON: dictionary, reference markers); default: the default workspace");
+  locate->add_option("--calibration", calibration,
+                     "OpenCV YAML camera calibration (without it: a homography on the table plane)");
+  locate->add_option("--annotate", annotate_out, "Also write the image with what was found drawn on it");
+  run.Bind(locate, [&run] { return Locate(run.client, image, markers, calibration, annotate_out); });
 }
 
 }  // namespace robotteam::rtctl

@@ -19,6 +19,8 @@ int Run(int argc, char** argv) {
   Globals g;
   CLI::App app{"rtctl: the robotteam command line"};
   app.require_subcommand(1);
+  // Global flags (--json, addresses, --token) may also come after the subcommand.
+  app.fallthrough();
   app.footer(
       "Exit codes: 0 ok; 1 the service failed the request; 2 usage; 3 service unreachable; "
       "4 invalid input; 5 not found; 6 unauthenticated or permission denied.\n"

@@ -72,19 +72,19 @@ double DistanceTo(const Obb& o, Vec2 p) {
 
 Rect TableRect() { return {0.0, 0.0, kTableLength, kTableWidth}; }
 Rect MaterialArea() { return {0.17, 0.04, 0.96, 1.16}; }
-Rect UnloadingArea() { return {1.41, 0.37, 1.47, 0.83}; }
+Rect UnloadingArea() { return {1.41, 0.42, 1.47, 0.78}; }
 Rect ConstructionArea() {
   const double h = kCellPitch / 2;
   return {kGridOriginX - h, kGridOriginY - h, kGridOriginX + (kGridRows - 1) * kCellPitch + h,
           kGridOriginY + (kGridCols - 1) * kCellPitch + h};
 }
-Rect ArmKeepOut() { return {1.47, 0.25, kTableLength, 0.95}; }
+Rect ArmKeepOut() { return {1.50, 0.33, kTableLength, 0.87}; }
 
 std::span<const DropSlot> UnloadingSlots() {
   static const std::array<DropSlot, 3> kSlots{{
-      {{1.44, 0.40}, 0.0},
+      {{1.44, 0.45}, 0.0},
       {{1.44, 0.60}, 0.0},
-      {{1.44, 0.80}, 0.0},
+      {{1.44, 0.75}, 0.0},
   }};
   return kSlots;
 }
@@ -114,8 +114,9 @@ Obb CarriedBlockFootprint(const Pose2& p) {
 }
 
 Pose2 RobotHome(int robot) {
-  // Beside the unloading area, just far enough from the table edge to turn in place.
-  return robot == 0 ? Pose2{1.28, 0.186, 0.0} : Pose2{1.28, 1.014, 0.0};
+  // Beside the unloading area, just far enough from the table edge to turn in place, and clear of
+  // the turning circle of a robot at a slot's pre-drop pose.
+  return robot == 0 ? Pose2{1.40, 0.186, 0.0} : Pose2{1.40, 1.014, 0.0};
 }
 
 Pose2 GripPose(Vec2 block, double heading) {

@@ -132,7 +132,8 @@ Rect UnloadingArea();
 // The footprint of the 3 x 5 cell grid.
 Rect ConstructionArea();
 // Where mobile robots never drive: the arm's base, the construction area and the arm's sweep
-// between them. A robot docked at a slot stops 4.5 cm short of its -x edge.
+// between them. A robot docked at a slot stops 10.5 cm short of its -x edge, the block it holds
+// 3.5 cm short.
 Rect ArmKeepOut();
 
 // The arm's base axis on the table (z = 0 is the table top; the shoulder height is in arm.h).
@@ -143,7 +144,8 @@ struct DropSlot {
   Vec2 position;
   double approach_heading = 0.0;
 };
-// Three slots 20 cm apart; robots drop at slots 0 and 2 side by side, slot 1 alone.
+// Three slots 15 cm apart; two robots never use neighbouring slots at once (team.h), so they drop
+// side by side only at slots 0 and 2.
 std::span<const DropSlot> UnloadingSlots();
 
 // The cell's centre (z: the middle of the block on that level) and the top face centre (where the

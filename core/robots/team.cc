@@ -29,6 +29,7 @@ enum Phase {
   kReleasing,
   kDockOutDrop,
   kGoingHome,  // no task: parking
+  kPuttingDown,
 };
 
 }  // namespace
@@ -554,14 +555,31 @@ int TeamExecutor::ChooseBlock(int robot, int type, int preferred) const {
     }
     return false;
   };
+  // A block whose approach a failed robot blocks is skipped.
+  auto obstructed = [&](const BlockState& b) {
+    const Vec2 p = b.pose.position();
+    const double h = GripHeadingFor(p, robots_[static_cast<size_t>(robot)]->Feedback().pose.position());
+    const std::array<Obb, 2> lane = ApproachLane(p, h, 0.19);  // room to turn at the pre-grip pose
+    for (int o = 0; o < kRobotCount; ++o) {
+      if (o == robot || rr_[static_cast<size_t>(o)].state != RobotState::kFault) continue;
+      const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(o)],
+                                    world_->robot_carrying[static_cast<size_t>(o)]);
+      for (int k = 0; k < body.count; ++k) {
+        if (Intersects(lane[0], body.parts[k])) return true;
+      }
+    }
+    return false;
+  };
   for (const BlockState& b : world_->blocks) {
-    if (b.id == preferred && b.area == BlockArea::kMaterial && !targeted(b.id)) return b.id;
+    if (b.id == preferred && b.area == BlockArea::kMaterial && !targeted(b.id) && !obstructed(b)) {
+      return b.id;
+    }
   }
   const Vec2 at = robots_[static_cast<size_t>(robot)]->Feedback().pose.position();
   int best = -1;
   double best_d = std::numeric_limits<double>::infinity();
   for (const BlockState& b : world_->blocks) {
-    if (b.type != type || b.area != BlockArea::kMaterial || targeted(b.id)) continue;
+    if (b.type != type || b.area != BlockArea::kMaterial || targeted(b.id) || obstructed(b)) continue;
     const double d = Distance(b.pose.position(), at);
     if (d < best_d) best_d = d, best = b.id;
   }
@@ -575,7 +593,8 @@ bool TeamExecutor::SlotUsable(int slot, int robot) const {
   // A failed robot parked near the slot's approach makes it unusable.
   const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
   const Pose2 pre = PreGripPose(ds.position, ds.approach_heading);
-  const Obb approach{pre.position() - 0.1 * Heading(pre.theta), pre.theta, 0.30, 0.20};
+  // The chassis at the pre-drop pose and along the docking run.
+  const Obb approach{pre.position() + 0.05 * Heading(pre.theta), pre.theta, 0.20, 0.11};
   for (int o = 0; o < kRobotCount; ++o) {
     if (o == robot || rr_[static_cast<size_t>(o)].state != RobotState::kFault) continue;
     const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(o)],
@@ -596,6 +615,7 @@ bool TeamExecutor::SlotUsable(int slot, int robot) const {
 bool TeamExecutor::StartFetch(int r, size_t task) {
   RobotRun& run = rr_[static_cast<size_t>(r)];
   if (run.fault_pending) {
+    run.queue.push_front(task);  // not started: it goes to the other robot with the rest
     FailRobot(r, run.fault_reason);
     return false;
   }
@@ -617,6 +637,7 @@ bool TeamExecutor::StartFetch(int r, size_t task) {
   run.block = block;
   run.slot = -1;
   run.yields = 0;
+  run.slot_wait = 0.0;
   run.state = RobotState::kBusy;
   BlockState* b = world_->Find(block);
   run.heading = GripHeadingFor(b->pose.position(), robots_[static_cast<size_t>(r)]->Feedback().pose.position());
@@ -742,23 +763,83 @@ void TeamExecutor::TickRobot(int r) {
       // placements, so the slots never fill up with blocks that must wait for a missing one.
       int slot = -1;
       const int n = static_cast<int>(UnloadingSlots().size());
-      const bool in_window = manual_ || t.step <= next_place_ + n - 1;
+      // A block placed within the next n placements may take any usable slot; a later one only
+      // when another slot stays free, so the block the arm needs next always finds one (a single
+      // robot holding a later step must not wait for steps it has yet to fetch itself).
+      int empty = 0;
+      for (int s = 0; s < n; ++s) {
+        bool used = false;
+        for (const BlockState& blk : world_->blocks) {
+          used = used || (blk.area == BlockArea::kUnloading && blk.slot == s);
+        }
+        for (int o = 0; o < kRobotCount; ++o) used = used || (o != r && rr_[static_cast<size_t>(o)].slot == s);
+        empty += used ? 0 : 1;
+      }
+      const bool in_window = manual_ || t.step <= next_place_ + n - 1 || empty >= 2;
       for (int k = 0; k < n && slot < 0 && in_window; ++k) {
         const int s = manual_ ? k : (t.slot + k) % n;
         if (SlotUsable(s, r)) slot = s;
       }
+      const bool own_earlier = std::any_of(run.queue.begin(), run.queue.end(), [&](size_t q) {
+        return task_state_[q] == kQueued && tasks_[q].step < t.step;
+      });
+      if (slot < 0 && !in_window && own_earlier) {
+        // It holds a later block while an earlier step is its own to fetch (after a fault moved
+        // it here): set this block down where it stands and fetch the earlier one first.
+        run.phase = kPuttingDown;
+        start(d.Release());
+        break;
+      }
       if (slot < 0) {
+        run.slot_wait += config_.step;
+        if (run.slot_wait > 120.0) {
+          std::string why = "no unloading slot usable for 120 s:";
+          for (int s = 0; s < n; ++s) {
+            why += " slot " + std::to_string(s) + (SlotUsable(s, r) ? " free" : " unusable") +
+                   (s + 1 < n ? "," : "");
+          }
+          why += " (a failed robot near a slot makes it unusable)";
+          fail_task(why);
+          break;
+        }
         // Wait for the arm to clear one, parked at home where nobody needs to pass.
         const Pose2 home = RobotHome(r);
         if (Distance(fb.pose.position(), home.position()) > 0.02) start(Navigate(r, home));
         break;
       }
       run.slot = slot;
+      run.slot_wait = 0.0;
       t.slot = slot;
       if (!manual_) tasks_[static_cast<size_t>(t.index) + 0].slot = slot;
       run.phase = kToPreDrop;
       const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
       start(Navigate(r, PreGripPose(ds.position, ds.approach_heading)));
+      break;
+    }
+    case kPuttingDown: {
+      // The block lies on the table again (area material): the step is fetched anew later.
+      task_state_[static_cast<size_t>(t.index)] = kCancelledTask;
+      TeamEvent e;
+      e.kind = EventKind::kTaskCancelled;
+      e.task = t.index;
+      e.step = t.step;
+      e.action = t.action;
+      e.robot = r;
+      e.block_id = run.block;
+      e.message = "set down to fetch an earlier step first";
+      Emit(e);
+      Task copy = t;
+      copy.index = static_cast<int>(tasks_.size());
+      copy.block_id = run.block;
+      tasks_.push_back(copy);
+      task_state_.push_back(kQueued);
+      auto pos = std::find_if(run.queue.begin(), run.queue.end(),
+                              [&](size_t q) { return tasks_[q].step > copy.step; });
+      run.queue.insert(pos, static_cast<size_t>(copy.index));
+      ++report_.reassigned_tasks;
+      run.task = -1;
+      run.slot = -1;
+      run.state = RobotState::kIdle;
       break;
     }
     case kToPreDrop:

@@ -419,6 +419,7 @@ class TeamExecutor {
     bool yielding = false;     // parked at home to let the other robot pass
     double waited = 0.0;       // seconds held up by the other robot, in a row
     int yields = 0;            // times it made way during the current task
+    double slot_wait = 0.0;    // seconds waiting for an unloading slot
   };
   std::array<RobotRun, kRobotCount> rr_;
   // The arm.

@@ -665,7 +665,11 @@ StatusOr<std::string> TeamControl::Submit(const v1::ManualSession& session) {
   demo->set_demonstrator(session.demonstrator());
   demo->set_source(v1::AR_TABLET);
   *demo->mutable_actions() = session.actions();
-  submit.set_client_request_id(session.name());  // a retry stores it once
+  // A retry stores it once; the creation time keeps sessions of different gateways (or data
+  // directories) that share a number apart.
+  submit.set_client_request_id("gateway:" + session.name() + ":" +
+                               std::to_string(convert::TimestampToMillis(session.create_time())) +
+                               ":" + session.demonstrator());
   return store_->Submit(submit);
 }
 

@@ -1,13 +1,17 @@
 #include "services/trainer/training_config.h"
 
+#include <sstream>
 #include <string>
 #include <thread>
 
 namespace robotteam::trainer {
 namespace {
 
-Status Negative(const std::string& field, double value) {
-  return Status::InvalidArgument(field + ": " + std::to_string(value) + " is negative");
+template <typename T>
+Status Negative(const std::string& field, T value) {
+  std::ostringstream text;
+  text << field << ": " << value << " is negative";
+  return Status::InvalidArgument(text.str());
 }
 
 // `base` with the non-zero fields of `over` laid over it (repeated fields replace).

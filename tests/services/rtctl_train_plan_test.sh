@@ -57,7 +57,7 @@ for _ in $(seq 1 100); do
 done
 "$RTCTL" health store trainer predictor >/dev/null || fail "not every service is serving"
 
-GRID=$(head -n 1 "$DIR/test.jsonl" | sed 's/.*"grid": *"\([^"]*\)".*/\1/')
+GRID=$(sed -n '1s/.*"grid": *"\([^"]*\)".*/\1/p' "$DIR/test.jsonl")
 "$RTCTL" --json plan "$GRID" >"$DIR/plan.json" || fail "plan failed"
 "$RTCTL" plan "$GRID" --png "$DIR/plan.png" >"$DIR/plan.txt" 2>/dev/null || fail "plan (grids) failed"
 grep -q "^1: p=" "$DIR/plan.txt" || fail "plan printed no grids: $(cat "$DIR/plan.txt")"
@@ -74,14 +74,27 @@ set -e
 [ "$code" = 4 ] || fail "invalid structure: exit code $code, want 4 ($err)"
 echo "$err" | grep -q "nothing beneath it" || fail "invalid structure: $err"
 # An unseen structure the material area (12 cubes, 12 cylinders) can supply.
-BUILD_GRID=$(grep -o '"grid": *"[^"]*"' "$DIR/test.jsonl" | sed 's/.*"\([^"]*\)"$/\1/' | awk '{
-  x = gsub(/x/, "x"); o = gsub(/o/, "o"); if (x <= 12 && o <= 12 && x + o >= 4) { print; exit } }')
+BUILD_GRID=$(awk '{
+  if (!match($0, /"grid": *"[^"]*"/)) next
+  g = substr($0, RSTART, RLENGTH); sub(/^"grid": *"/, "", g); sub(/"$/, "", g)
+  x = gsub(/x/, "x", g); o = gsub(/o/, "o", g)
+  if (x <= 12 && o <= 12 && x + o >= 4) { print g; exit } }' "$DIR/test.jsonl")
 [ -n "$BUILD_GRID" ] || fail "no buildable unseen structure"
 "$RTCTL" build "$BUILD_GRID" --wait >"$DIR/build.out" 2>"$DIR/build.err" ||
   fail "build: $(cat "$DIR/build.out" "$DIR/build.err")"
 grep -q "BUILD  SUCCEEDED" "$DIR/build.out" || fail "build said: $(cat "$DIR/build.out")"
 "$RTCTL" --json status | grep -q "\"construction_grid\":\"$BUILD_GRID\"" ||
   fail "status does not show the built structure"
+
+# The camera's frame, and the markers found in it by rtctl alone (design.md's fixed point).
+"$RTCTL" camera frame --out "$DIR/frame.png" 2>/dev/null || fail "camera frame"
+"$RTCTL" --json camera locate "$DIR/frame.png" --annotate "$DIR/annotated.png" >"$DIR/locate.json" \
+  2>/dev/null || fail "camera locate: $(cat "$DIR/locate.json")"
+for id in 0 1 2 3 4 5; do
+  grep -q "{\"id\":$id,\"x\":" "$DIR/locate.json" || fail "marker $id not found: $(head -c 300 "$DIR/locate.json")"
+done
+grep -q '"heading_deg"' "$DIR/locate.json" || fail "no headings"
+[ -s "$DIR/annotated.png" ] || fail "no annotated image"
 
 # The tablet, by hand: a two-block row, with one refused placement on the way.
 "$RTCTL" reset >/dev/null

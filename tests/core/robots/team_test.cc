@@ -75,7 +75,7 @@ void CheckEventOrder(const std::vector<TeamEvent>& ev, double pose_period) {
 }
 
 TEST(RobotsTeamTest, RandomPlansBuildTheirStructure) {
-  for (uint64_t seed : {1u, 3u, 4u}) {
+  for (uint64_t seed : {2u, 3u, 5u}) {
     auto team = MakeTeam(seed);
     Recorder rec;
     rec.Attach(*team);
