@@ -1,4 +1,4 @@
-// Figures for docs/robots-figures.md: navigation success over random layouts, FK/IK error over
+// Figures for docs/benchmarks.md: navigation success over random layouts, FK/IK error over
 // every arm target, and simulated builds (makespan against its lower bound, arm idle, wall time).
 //
 //   robots_benchmark [--layouts N] [--builds N] [--seed S]

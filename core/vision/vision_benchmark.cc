@@ -3,7 +3,7 @@
 //
 //   vision_benchmark [--frames N] [--grid-frames N] [--timing-frames N] [--seed S]
 //
-// Prints Markdown tables (docs/vision-figures.md holds a run). Errors are against the scene's
+// Prints Markdown tables (docs/benchmarks.md holds a run). Errors are against the scene's
 // ground truth; only markers the scene shows (not covered by a block above) count.
 #include <algorithm>
 #include <chrono>

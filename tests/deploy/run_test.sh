@@ -20,7 +20,7 @@ docker-compose -f "$SRC/deploy/docker-compose.yml" config -q || fail "docker-com
 services=$(docker-compose -f "$SRC/deploy/docker-compose.yml" config --services | sort | tr '\n' ' ')
 [ "$services" = "demostore gateway predictor trainer " ] || fail "services are: $services"
 volumes=$(docker-compose -f "$SRC/deploy/docker-compose.yml" config --volumes | sort | tr '\n' ' ')
-[ "$volumes" = "demostore-db trainer-data " ] || fail "volumes are: $volumes"
+[ "$volumes" = "demostore-db gateway-data trainer-data " ] || fail "volumes are: $volumes"
 echo "ok: services $services; volumes $volumes"
 checks=$((checks + 1))
 

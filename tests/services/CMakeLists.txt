@@ -41,7 +41,7 @@ robotteam_warnings(rtctl_eval_tests)
 gtest_discover_tests(rtctl_eval_tests DISCOVERY_TIMEOUT 30)
 
 add_executable(auth_matrix_tests auth_matrix_test.cc)
-target_link_libraries(auth_matrix_tests PRIVATE rt_demostore rt_test_util GTest::gmock GTest::gtest_main)
+target_link_libraries(auth_matrix_tests PRIVATE rt_demostore rt_trainer rt_predictor rt_gateway rt_synth rt_test_util GTest::gmock GTest::gtest_main)
 robotteam_warnings(auth_matrix_tests)
 gtest_discover_tests(auth_matrix_tests DISCOVERY_TIMEOUT 30)
 
