@@ -94,8 +94,9 @@ grpc::Status GatewayService::StreamJobEvents(grpc::ServerContext* ctx,
   if (request->after_sequence() < 0) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "after_sequence: negative");
   }
-  RT_ASSIGN_OR_RETURN_GRPC(job, team_.GetJob(request->name()));
-  (void)job;
+  if (StatusOr<v1::Job> job = team_.GetJob(request->name()); !job.ok()) {
+    return ToGrpc(job.status());
+  }
   int64_t after = request->after_sequence();
   std::vector<v1::JobEvent> events;
   while (true) {

@@ -63,7 +63,9 @@ grpc::Status TrainerService::StreamTrainingProgress(
     grpc::ServerContext* ctx, const v1::StreamTrainingProgressRequest* request,
     grpc::ServerWriter<v1::TrainingProgress>* writer) {
   RT_AUTHORIZE(auth_, ctx, v1::Trainer, "StreamTrainingProgress");
-  RT_ASSIGN_OR_RETURN_GRPC(job, jobs_.Get(request->name()));
+  if (StatusOr<v1::TrainingJob> job = jobs_.Get(request->name()); !job.ok()) {
+    return ToGrpc(job.status());
+  }
   // The latest record at once (if any), then every later one.
   std::vector<v1::TrainingProgress> records;
   size_t next = 0;
@@ -83,7 +85,6 @@ grpc::Status TrainerService::StreamTrainingProgress(
     if (!more) break;
     if (ctx->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
   }
-  (void)job;
   return grpc::Status::OK;
 }
 
