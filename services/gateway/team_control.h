@@ -145,7 +145,7 @@ class TeamControl {
   PlanSource* planner_;
   DemonstrationSink* store_;
   MapSource* map_;
-  const WorkspaceSpec& spec_;
+  const WorkspaceSpec spec_;  // a value: a replaced executor must not take it along
 
   mutable std::mutex mu_;
   mutable std::condition_variable changed_;
