@@ -20,6 +20,7 @@ constexpr int kMaxExtent = 64;
 constexpr int kMaxChannels = 4096;
 constexpr int kMaxUnits = 65536;
 constexpr int kMaxOutputs = 1 << 20;
+constexpr int kMaxEmbeddingDim = 256;
 constexpr int64_t kMaxParameters = int64_t{1} << 28;
 // Inference runs in chunks of this many samples: big enough for efficient GEMMs, small enough
 // that a thread's scratch stays a few MB whatever batch a caller passes.
@@ -82,6 +83,10 @@ Status Architecture::Validate() const {
   RT_RETURN_IF_ERROR(CheckRange("rows", rows, 1, kMaxExtent));
   RT_RETURN_IF_ERROR(CheckRange("cols", cols, 1, kMaxExtent));
   RT_RETURN_IF_ERROR(CheckRange("outputs", outputs, 1, kMaxOutputs));
+  if (embedding_rows != 0 || embedding_dim != 0) {
+    RT_RETURN_IF_ERROR(CheckRange("embedding_rows", embedding_rows, 1, kMaxUnits));
+    RT_RETURN_IF_ERROR(CheckRange("embedding_dim", embedding_dim, 1, kMaxEmbeddingDim));
+  }
   for (size_t i = 0; i < conv_channels.size(); ++i) {
     RT_RETURN_IF_ERROR(CheckRange("conv_channels[" + std::to_string(i) + "]", conv_channels[i],
                                   1, kMaxChannels));
@@ -94,8 +99,8 @@ Status Architecture::Validate() const {
     return Status::InvalidArgument("dropout: " + std::to_string(dropout) + " is not in [0, 1)");
   }
   const int64_t positions = int64_t{levels} * rows * cols;
-  int64_t params = 0;
-  int64_t width = input_channels;
+  int64_t params = int64_t{embedding_rows} * embedding_dim;
+  int64_t width = input_channels + embedding_dim;
   for (int c : conv_channels) {
     params += 27 * width * c + c;
     width = c;
@@ -120,14 +125,17 @@ std::string Architecture::ToString() const {
   return "input " + std::to_string(input_channels) + "x" + std::to_string(levels) + "x" +
          std::to_string(rows) + "x" + std::to_string(cols) + ", conv " + Join(conv_channels) +
          ", dense " + Join(dense_units) + ", dropout " + d + ", outputs " +
-         std::to_string(outputs);
+         std::to_string(outputs) +
+         (embedding_dim > 0 ? ", embedding " + std::to_string(embedding_rows) + "x" +
+                                  std::to_string(embedding_dim)
+                            : "");
 }
 
 // Activations of every layer (kept for the backward pass), gradient ping-pong buffers and the
 // convolutions' scratch, for up to `capacity` samples. Grown, never shrunk.
 template <typename T>
 struct BasicModel<T>::Buffers {
-  std::vector<T> x0;  // the input transposed to channels-last
+  std::vector<T> x0;  // the input transposed to channels-last, embedding channels appended
   std::vector<std::vector<T>> conv_out;
   std::vector<std::vector<T>> dense_out;
   std::vector<T> logits;
@@ -168,6 +176,7 @@ void BasicModel<T>::Build(const Architecture& arch) {
   arch_ = arch;
   positions_ = arch.levels * arch.rows * arch.cols;
   input_size_ = arch.input_channels * positions_;
+  x0_channels_ = arch.input_channels + arch.embedding_dim;
   int64_t offset = 0;
   auto add = [&](std::string name, std::vector<int64_t> shape, int fan_in) {
     TensorInfo t{std::move(name), std::move(shape), offset, 0, fan_in};
@@ -175,7 +184,7 @@ void BasicModel<T>::Build(const Architecture& arch) {
     offset += t.size;
     tensors_.push_back(std::move(t));
   };
-  int width = arch.input_channels;
+  int width = x0_channels_;
   for (size_t i = 0; i < arch.conv_channels.size(); ++i) {
     const int out = arch.conv_channels[i];
     convs_.emplace_back(Conv3dShape{width, out, arch.levels, arch.rows, arch.cols});
@@ -194,6 +203,7 @@ void BasicModel<T>::Build(const Architecture& arch) {
     add(n + "/bias", {out}, 0);
     width = out;
   }
+  if (arch.embedding_dim > 0) add("embedding", {arch.embedding_rows, arch.embedding_dim}, 0);
   params_.assign(static_cast<size_t>(offset), T(0));
   grads_.assign(static_cast<size_t>(offset), T(0));
 }
@@ -203,6 +213,7 @@ BasicModel<T>::BasicModel(const BasicModel& o)
     : arch_(o.arch_),
       positions_(o.positions_),
       input_size_(o.input_size_),
+      x0_channels_(o.x0_channels_),
       convs_(o.convs_),
       denses_(o.denses_),
       tensors_(o.tensors_),
@@ -249,10 +260,11 @@ typename BasicModel<T>::Runtime& BasicModel<T>::runtime() {
 template <typename T>
 void BasicModel<T>::ReserveBuffers(Buffers& buf, int batch, bool training) const {
   const int64_t n = batch;
-  Grow(buf.x0, n * input_size_);
+  const int64_t x0_size = int64_t{x0_channels_} * positions_;
+  Grow(buf.x0, n * x0_size);
   if (buf.conv_out.size() < convs_.size()) buf.conv_out.resize(convs_.size());
   if (buf.dense_out.size() + 1 < denses_.size()) buf.dense_out.resize(denses_.size() - 1);
-  int64_t widest = input_size_;
+  int64_t widest = x0_size;
   int64_t scratch = 0;
   int64_t index_scratch = 0;
   for (size_t i = 0; i < convs_.size(); ++i) {
@@ -277,19 +289,33 @@ void BasicModel<T>::ReserveBuffers(Buffers& buf, int batch, bool training) const
 }
 
 template <typename T>
-void BasicModel<T>::ForwardPass(const T* inputs, int n, Buffers& buf, bool training,
-                                const uint8_t* const* keep, T* logits) const {
+int BasicModel<T>::PersonRow(const int* persons, int s) const {
+  if (persons == nullptr) return 0;
+  const int row = persons[s];
+  return row >= 0 && row < arch_.embedding_rows ? row : 0;
+}
+
+template <typename T>
+void BasicModel<T>::ForwardPass(const T* inputs, const int* persons, int n, Buffers& buf,
+                                bool training, const uint8_t* const* keep, T* logits) const {
   const bool sparse_conv = !training;
   const bool sparse_dense = !training && n <= kSparseDenseMaxBatch;
-  // [channels][positions] -> [positions][channels], per sample.
+  // [channels][positions] -> [positions][channels], per sample, then the sample's embedding
+  // row in the last channels of every position.
   const int ci = arch_.input_channels;
+  const int cx = x0_channels_;
+  const int dim = arch_.embedding_dim;
   const int P = positions_;
+  const T* embedding = dim > 0 ? params_.data() + tensors_.back().offset : nullptr;
   for (int s = 0; s < n; ++s) {
     const T* in = inputs + int64_t{s} * input_size_;
-    T* out = buf.x0.data() + int64_t{s} * input_size_;
+    T* out = buf.x0.data() + int64_t{s} * P * cx;
     for (int c = 0; c < ci; ++c) {
-      for (int p = 0; p < P; ++p) out[p * ci + c] = in[c * P + p];
+      for (int p = 0; p < P; ++p) out[p * cx + c] = in[c * P + p];
     }
+    if (dim == 0) continue;
+    const T* e = embedding + int64_t{PersonRow(persons, s)} * dim;
+    for (int p = 0; p < P; ++p) std::copy(e, e + dim, out + p * cx + ci);
   }
   const T* a = buf.x0.data();
   for (size_t i = 0; i < convs_.size(); ++i) {
@@ -334,25 +360,26 @@ typename BasicModel<T>::Buffers& BasicModel<T>::InferenceBuffers() {
 }
 
 template <typename T>
-void BasicModel<T>::Forward(const T* inputs, int batch, T* logits) const {
+void BasicModel<T>::Forward(const T* inputs, int batch, T* logits, const int* persons) const {
   Buffers& buf = InferenceBuffers();
   for (int s0 = 0; s0 < batch; s0 += kInferenceChunk) {
     const int n = std::min(kInferenceChunk, batch - s0);
     ReserveBuffers(buf, n, /*training=*/false);
-    ForwardPass(inputs + int64_t{s0} * input_size_, n, buf, /*training=*/false, nullptr,
-                logits + int64_t{s0} * arch_.outputs);
+    ForwardPass(inputs + int64_t{s0} * input_size_, persons ? persons + s0 : nullptr, n, buf,
+                /*training=*/false, nullptr, logits + int64_t{s0} * arch_.outputs);
   }
 }
 
 template <typename T>
-void BasicModel<T>::Probabilities(const T* input, const uint8_t* valid_mask, T* probs) const {
-  Probabilities(input, 1, valid_mask, probs);
+void BasicModel<T>::Probabilities(const T* input, const uint8_t* valid_mask, T* probs,
+                                  int person) const {
+  Probabilities(input, 1, valid_mask, probs, &person);
 }
 
 template <typename T>
 void BasicModel<T>::Probabilities(const T* inputs, int batch, const uint8_t* valid_masks,
-                                  T* probs) const {
-  Forward(inputs, batch, probs);
+                                  T* probs, const int* persons) const {
+  Forward(inputs, batch, probs, persons);
   const int o = arch_.outputs;
   for (int s = 0; s < batch; ++s) {
     T* row = probs + int64_t{s} * o;
@@ -370,7 +397,7 @@ bool BasicModel<T>::TargetsInRange(const int* targets, int batch) const {
 
 template <typename T>
 double BasicModel<T>::Loss(const T* inputs, const int* targets, int batch,
-                           const uint8_t* valid_masks) const {
+                           const uint8_t* valid_masks, const int* persons) const {
   if (!TargetsInRange(targets, batch)) return std::numeric_limits<double>::quiet_NaN();
   Buffers& buf = InferenceBuffers();
   double total = 0;
@@ -378,8 +405,8 @@ double BasicModel<T>::Loss(const T* inputs, const int* targets, int batch,
   for (int s0 = 0; s0 < batch; s0 += kInferenceChunk) {
     const int n = std::min(kInferenceChunk, batch - s0);
     ReserveBuffers(buf, n, /*training=*/false);
-    ForwardPass(inputs + int64_t{s0} * input_size_, n, buf, /*training=*/false, nullptr,
-                buf.logits.data());
+    ForwardPass(inputs + int64_t{s0} * input_size_, persons ? persons + s0 : nullptr, n, buf,
+                /*training=*/false, nullptr, buf.logits.data());
     total += SoftmaxCrossEntropyForward(buf.logits.data(), n, o, targets + s0,
                                         valid_masks ? valid_masks + int64_t{s0} * o : nullptr,
                                         buf.probs.data());
@@ -388,10 +415,10 @@ double BasicModel<T>::Loss(const T* inputs, const int* targets, int batch,
 }
 
 template <typename T>
-T BasicModel<T>::ShardGradients(const T* inputs, const int* targets, const uint8_t* masks, int n,
-                                const uint8_t* const* keep, T scale, Buffers& buf,
-                                T* grads) const {
-  ForwardPass(inputs, n, buf, /*training=*/true, keep, buf.logits.data());
+T BasicModel<T>::ShardGradients(const T* inputs, const int* persons, const int* targets,
+                                const uint8_t* masks, int n, const uint8_t* const* keep, T scale,
+                                Buffers& buf, T* grads) const {
+  ForwardPass(inputs, persons, n, buf, /*training=*/true, keep, buf.logits.data());
   const int o = arch_.outputs;
   const T loss =
       SoftmaxCrossEntropyForward(buf.logits.data(), n, o, targets, masks, buf.probs.data());
@@ -401,15 +428,18 @@ T BasicModel<T>::ShardGradients(const T* inputs, const int* targets, const uint8
 
   auto grad_of = [&](int layer, int which) { return grads + tensors_[2 * layer + which].offset; };
   const int first_dense = static_cast<int>(convs_.size());
+  // The first layer's input gradient is needed only to learn the embedding.
+  const bool embedding = arch_.embedding_dim > 0;
   for (int j = static_cast<int>(denses_.size()) - 1; j >= 0; --j) {
     const int layer = first_dense + j;
     const T* in = j > 0 ? buf.dense_out[j - 1].data()
                         : (convs_.empty() ? buf.x0.data() : buf.conv_out.back().data());
-    const bool need_input_grad = j > 0 || !convs_.empty();
+    const bool need_input_grad = j > 0 || !convs_.empty() || embedding;
     denses_[j].Backward(in, g, n, Kernel(layer), grad_of(layer, 0), grad_of(layer, 1),
                         need_input_grad ? other : nullptr);
     if (!need_input_grad) break;
     std::swap(g, other);
+    if (j == 0 && convs_.empty()) break;  // g is dL/dx0
     if (j > 0) {
       const int64_t count = int64_t{n} * denses_[j - 1].out();
       if (keep != nullptr && arch_.dropout > 0) DropoutApply(keep[j - 1], arch_.dropout, g, count);
@@ -422,18 +452,35 @@ T BasicModel<T>::ShardGradients(const T* inputs, const int* targets, const uint8
   }
   for (int i = static_cast<int>(convs_.size()) - 1; i >= 0; --i) {
     const T* in = i > 0 ? buf.conv_out[i - 1].data() : buf.x0.data();
-    convs_[i].Backward(in, g, n, Kernel(i), grad_of(i, 0), grad_of(i, 1), i > 0 ? other : nullptr,
-                       buf.scratch.data());
-    if (i == 0) break;
+    convs_[i].Backward(in, g, n, Kernel(i), grad_of(i, 0), grad_of(i, 1),
+                       i > 0 || embedding ? other : nullptr, buf.scratch.data());
+    if (i == 0) {
+      std::swap(g, other);  // g is dL/dx0
+      break;
+    }
     std::swap(g, other);
     ReluBackward(buf.conv_out[i - 1].data(), g, int64_t{n} * convs_[i - 1].output_size());
+  }
+  if (embedding) {
+    // Each sample's row gets the sum over cells of the gradient of its broadcast channels.
+    const int ci = arch_.input_channels, cx = x0_channels_, dim = arch_.embedding_dim;
+    T* ge = grads + tensors_.back().offset;
+    std::fill(ge, ge + tensors_.back().size, T(0));  // the layers write theirs; this one adds
+    for (int s = 0; s < n; ++s) {
+      T* row = ge + int64_t{PersonRow(persons, s)} * dim;
+      const T* gs = g + int64_t{s} * positions_ * cx;
+      for (int p = 0; p < positions_; ++p) {
+        for (int k = 0; k < dim; ++k) row[k] += gs[p * cx + ci + k];
+      }
+    }
   }
   return loss;
 }
 
 template <typename T>
 double BasicModel<T>::ShardedGradients(const T* inputs, const int* targets, int batch,
-                                       std::mt19937_64& rng, const uint8_t* valid_masks) {
+                                       std::mt19937_64& rng, const uint8_t* valid_masks,
+                                       const int* persons) {
   assert(batch >= 1);
   Runtime& rt = runtime();
   // Dropout masks for the whole batch, drawn here in sample order so they do not depend on the
@@ -468,7 +515,7 @@ double BasicModel<T>::ShardedGradients(const T* inputs, const int* targets, int 
       keep[j] = dropout ? rt.keep[j].data() + int64_t{begin} * arch_.dense_units[j] : nullptr;
     }
     rt.shard_loss[static_cast<size_t>(s)] = static_cast<double>(ShardGradients(
-        inputs + int64_t{begin} * input_size_, targets + begin,
+        inputs + int64_t{begin} * input_size_, persons ? persons + begin : nullptr, targets + begin,
         valid_masks ? valid_masks + int64_t{begin} * o : nullptr, n, dropout ? keep.data() : nullptr,
         scale, buf, grads));
   };
@@ -495,11 +542,12 @@ void BasicModel<T>::ReduceGradients(int64_t begin, int64_t end) {
 
 template <typename T>
 double BasicModel<T>::ComputeGradients(const T* inputs, const int* targets, int batch,
-                                       std::mt19937_64& rng, const uint8_t* valid_masks) {
+                                       std::mt19937_64& rng, const uint8_t* valid_masks,
+                                       const int* persons) {
   if (batch < 1 || !TargetsInRange(targets, batch)) {
     return std::numeric_limits<double>::quiet_NaN();
   }
-  const double loss = ShardedGradients(inputs, targets, batch, rng, valid_masks);
+  const double loss = ShardedGradients(inputs, targets, batch, rng, valid_masks, persons);
   ReduceGradients(0, parameter_count());
   shards_used_ = 1;
   return loss;
@@ -508,11 +556,11 @@ double BasicModel<T>::ComputeGradients(const T* inputs, const int* targets, int 
 template <typename T>
 double BasicModel<T>::TrainStep(const T* inputs, const int* targets, int batch,
                                 BasicOptimizer<T>& optimizer, std::mt19937_64& rng,
-                                const uint8_t* valid_masks) {
+                                const uint8_t* valid_masks, const int* persons) {
   if (batch < 1 || !TargetsInRange(targets, batch)) {
     return std::numeric_limits<double>::quiet_NaN();
   }
-  const double loss = ShardedGradients(inputs, targets, batch, rng, valid_masks);
+  const double loss = ShardedGradients(inputs, targets, batch, rng, valid_masks, persons);
   const int64_t count = parameter_count();
   optimizer.BeginStep(count);
   // Each thread adds up and applies its own range of parameters; ranges are multiples of 16

@@ -18,7 +18,9 @@
 //
 // Inputs are State::Encode's layout, [input_channels][levels][rows][cols] per sample (the block
 // types first; extra channels, such as history, after them); outputs are indexed like action ids
-// (block * cell_count + cell). The model computes in T: BasicModel<float> (Model) trains and
+// (block * cell_count + cell). A model with an embedding also takes one row index per sample
+// (`persons`; null means row 0 for every sample, and an index outside [0, embedding_rows) is
+// read as row 0, so a caller's bad index cannot read out of bounds). The model computes in T: BasicModel<float> (Model) trains and
 // serves; BasicModel<double> exists for the finite-difference gradient checks.
 //
 // Speed: training runs the convolutions as im2col + Eigen GEMM; inference uses the layers'
@@ -69,6 +71,11 @@ struct Architecture {
   int rows = 0;
   int cols = 0;
   int outputs = 0;  // logits: one per action
+  // A learned per-person embedding: `embedding_rows` vectors of `embedding_dim` values; each
+  // sample names its row, whose vector is broadcast to every cell as embedding_dim extra input
+  // channels of the first layer (after the caller's input_channels). Both 0: no embedding.
+  int embedding_rows = 0;
+  int embedding_dim = 0;
 
   // The paper's network for a workspace: input channels = block types (+ extra), outputs = all
   // actions (90 for the default workspace, 135 with three block types).
@@ -79,7 +86,8 @@ struct Architecture {
   // exceed 2^28 parameters.
   Status Validate() const;
 
-  // "input 2x3x3x5, conv 32-64, dense 256, dropout 0, outputs 90".
+  // "input 2x3x3x5, conv 32-64, dense 256, dropout 0, outputs 90" (", embedding 51x8" when
+  // there is one).
   std::string ToString() const;
 
   friend bool operator==(const Architecture&, const Architecture&) = default;
@@ -115,20 +123,21 @@ class BasicModel {
 
   // Inference (no dropout): logits[batch][outputs] for inputs[batch][input_size()]. Large batches
   // run in chunks of 64 samples, so memory stays bounded. Precondition: batch >= 0.
-  void Forward(const T* inputs, int batch, T* logits) const;
+  void Forward(const T* inputs, int batch, T* logits, const int* persons = nullptr) const;
 
   // The action distribution of one state: softmax over all outputs, or, when valid_mask is not
   // null (output_size() bytes, non-zero = valid, e.g. State::ValidActionMask), over the valid
   // actions only, giving exactly 0 to the others. If no action is valid, all are 0.
-  void Probabilities(const T* input, const uint8_t* valid_mask, T* probs) const;
+  void Probabilities(const T* input, const uint8_t* valid_mask, T* probs, int person = 0) const;
   // The same for a batch; valid_masks is null or batch x outputs bytes.
-  void Probabilities(const T* inputs, int batch, const uint8_t* valid_masks, T* probs) const;
+  void Probabilities(const T* inputs, int batch, const uint8_t* valid_masks, T* probs,
+                     const int* persons = nullptr) const;
 
   // Mean negative log-likelihood of the targets (inference mode), e.g. for validation. With
   // valid_masks (batch x outputs bytes, or null) it is the masked softmax's: +infinity if a
   // target is masked out. NaN if a target is outside [0, outputs).
   double Loss(const T* inputs, const int* targets, int batch,
-              const uint8_t* valid_masks = nullptr) const;
+              const uint8_t* valid_masks = nullptr, const int* persons = nullptr) const;
 
   // One minibatch step: forward (with dropout drawn from rng), softmax cross-entropy against
   // targets (action ids; with valid_masks, batch x outputs bytes, the masked softmax), backward,
@@ -137,17 +146,20 @@ class BasicModel {
   // write out of bounds). Draws from rng only when dropout > 0 (one 64-bit draw per two hidden
   // units of each sample).
   double TrainStep(const T* inputs, const int* targets, int batch, BasicOptimizer<T>& optimizer,
-                   std::mt19937_64& rng, const uint8_t* valid_masks = nullptr);
+                   std::mt19937_64& rng, const uint8_t* valid_masks = nullptr,
+                   const int* persons = nullptr);
 
   // TrainStep without the update: fills flat_gradients() with the gradient of the mean loss and
   // returns that loss. For gradient checks and for callers with their own update.
   double ComputeGradients(const T* inputs, const int* targets, int batch, std::mt19937_64& rng,
-                          const uint8_t* valid_masks = nullptr);
+                          const uint8_t* valid_masks = nullptr, const int* persons = nullptr);
 
   // The weights by name, in layer order: conv{i}/kernel [3,3,3,in,out] and conv{i}/bias [out]
   // for each convolution, dense{j}/kernel [in,out] and dense{j}/bias [out] for each hidden dense
-  // layer, logits/kernel [in,outputs] and logits/bias [outputs]. A dense layer after the
-  // convolutions reads the last volume flattened as [levels][rows][cols][channels].
+  // layer, logits/kernel [in,outputs] and logits/bias [outputs], then embedding [rows,dim] when
+  // there is one (initialised to 0: every person starts as the unknown one). A dense layer after
+  // the convolutions reads the last volume flattened as [levels][rows][cols][channels]; the
+  // first layer's input channels are input_channels then embedding_dim.
   std::vector<NamedTensor> Parameters() const;
   // Replaces every weight; the tensors may come in any order. INVALID_ARGUMENT, leaving the model
   // unchanged, when a tensor is missing, unexpected or given twice, has another shape
@@ -193,16 +205,17 @@ class BasicModel {
   // Forward pass of n samples into `logits` (which may be buf's own). Training uses the GEMM
   // paths and applies the dropout masks `keep` (null: none); inference uses the sparse paths for
   // small batches.
-  void ForwardPass(const T* inputs, int n, Buffers& buf, bool training, const uint8_t* const* keep,
-                   T* logits) const;
+  void ForwardPass(const T* inputs, const int* persons, int n, Buffers& buf, bool training,
+                   const uint8_t* const* keep, T* logits) const;
+  int PersonRow(const int* persons, int s) const;
   // One shard of a training step: forward, loss, backward into `grads` (the sum over the shard
   // of each sample's gradient times `scale`). Returns the shard's summed loss.
-  T ShardGradients(const T* inputs, const int* targets, const uint8_t* masks, int n,
-                   const uint8_t* const* keep, T scale, Buffers& buf, T* grads) const;
+  T ShardGradients(const T* inputs, const int* persons, const int* targets, const uint8_t* masks,
+                   int n, const uint8_t* const* keep, T scale, Buffers& buf, T* grads) const;
   // Computes every shard's gradient; afterwards, shard 0's is in grads_ and the others in the
   // runtime's buffers, not yet added (TrainStep adds them while it updates).
   double ShardedGradients(const T* inputs, const int* targets, int batch, std::mt19937_64& rng,
-                          const uint8_t* valid_masks);
+                          const uint8_t* valid_masks, const int* persons);
   // grads_[begin, end) += the other shards' gradients, in shard order.
   void ReduceGradients(int64_t begin, int64_t end);
   Runtime& runtime();
@@ -210,6 +223,7 @@ class BasicModel {
   Architecture arch_;
   int positions_ = 0;
   int input_size_ = 0;
+  int x0_channels_ = 0;  // input_channels + embedding_dim
   std::vector<Conv3d<T>> convs_;
   std::vector<Dense<T>> denses_;  // hidden layers, then the output layer
   std::vector<TensorInfo> tensors_;

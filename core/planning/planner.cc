@@ -15,9 +15,9 @@ double SafeLog(double p) { return std::log(std::max(p, 1e-45)); }
 // The policy's masked distribution, made usable: if it gives the valid actions no mass at all,
 // they share it evenly (so the plan still goes on with valid actions only).
 void MaskedDistribution(const training::NextActionPolicy& policy, const State& state,
-                        std::span<const int> history, std::vector<float>& probs,
+                        const training::PolicyContext& context, std::vector<float>& probs,
                         std::vector<int>& valid) {
-  policy.Distribution(state, history, /*masked=*/true, probs.data());
+  policy.Distribution(state, context, /*masked=*/true, probs.data());
   valid.clear();
   state.AppendValidActionIds(&valid);
   double mass = 0;
@@ -62,7 +62,8 @@ StatusOr<PlanResult> Plan(const training::NextActionPolicy& policy, const Struct
     }
     candidates.clear();
     for (size_t b = 0; b < beams.size(); ++b) {
-      MaskedDistribution(policy, beams[b].state, beams[b].actions, probs, valid);
+      MaskedDistribution(policy, beams[b].state,
+                         {.history = beams[b].actions, .person = options.person}, probs, valid);
       for (int a : valid) {
         candidates.push_back({.parent = static_cast<int>(b), .action = a,
                               .probability = probs[a],
@@ -75,8 +76,8 @@ StatusOr<PlanResult> Plan(const training::NextActionPolicy& policy, const Struct
       if (x.parent != y.parent) return x.parent < y.parent;
       return x.action < y.action;
     });
-    // Keep the best `beam_width` distinct states: two orders reaching the same construction
-    // have the same future under a state-only policy, so only the likelier one is worth keeping.
+    // Keep the best `beam_width` candidates, one per construction unless the options say
+    // otherwise (see PlanOptions::merge_equal_states).
     std::vector<Partial> next;
     std::map<std::vector<int8_t>, int> seen;
     for (const Candidate& c : candidates) {
@@ -84,7 +85,10 @@ StatusOr<PlanResult> Plan(const training::NextActionPolicy& policy, const Struct
       State state = beams[c.parent].state;
       state.ApplyUnchecked(c.action);
       std::vector<int8_t> key(state.built().cells().begin(), state.built().cells().end());
-      if (options.beam_width > 1 && !seen.emplace(std::move(key), 0).second) continue;
+      if (options.beam_width > 1 && options.merge_equal_states &&
+          !seen.emplace(std::move(key), 0).second) {
+        continue;
+      }
       Partial p{.state = std::move(state), .actions = beams[c.parent].actions,
                 .probabilities = beams[c.parent].probabilities,
                 .log_likelihood = c.log_likelihood};
@@ -104,7 +108,7 @@ StatusOr<PlanResult> Plan(const training::NextActionPolicy& policy, const Struct
 }
 
 StatusOr<PlanScore> ScorePlan(const training::NextActionPolicy& policy, const Structure& structure,
-                              const std::vector<int>& actions) {
+                              const std::vector<int>& actions, std::string_view person) {
   RT_RETURN_IF_ERROR(structure.Validate().WithContext("structure"));
   const WorkspaceSpec& spec = structure.spec();
   const int n = spec.action_count();
@@ -121,7 +125,9 @@ StatusOr<PlanScore> ScorePlan(const training::NextActionPolicy& policy, const St
                                      " is outside 0.." + std::to_string(n - 1));
     }
     RT_RETURN_IF_ERROR(state.Check(spec.ActionAt(a)).WithContext(step));
-    MaskedDistribution(policy, state, std::span<const int>(actions.data(), i), probs, valid);
+    MaskedDistribution(policy, state,
+                       {.history = std::span<const int>(actions.data(), i), .person = person},
+                       probs, valid);
     int rank = 1;
     for (int v : valid) rank += probs[v] > probs[a] ? 1 : 0;
     firsts += rank == 1 ? 1 : 0;

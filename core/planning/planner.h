@@ -16,6 +16,8 @@
 
 #include <chrono>
 #include <optional>
+#include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/state.h"
@@ -31,6 +33,12 @@ struct PlanOptions {
   int beam_width = 1;
   // Checked between steps; DEADLINE_EXCEEDED when it has passed.
   std::optional<std::chrono::steady_clock::time_point> deadline;
+  // Who the plan is for (a personalised policy plans as that person would; empty: unknown).
+  std::string person;
+  // Beam search keeps one partial plan per construction: under a state-only policy two orders
+  // reaching the same construction have the same future. A history-aware policy's futures
+  // differ, so its caller turns this off (the beam then spends slots on reorderings).
+  bool merge_equal_states = true;
 };
 
 struct PlanResult {
@@ -60,7 +68,8 @@ struct PlanScore {
 // the structure is incomplete: ...").
 [[nodiscard]] StatusOr<PlanScore> ScorePlan(const training::NextActionPolicy& policy,
                                             const Structure& structure,
-                                            const std::vector<int>& actions);
+                                            const std::vector<int>& actions,
+                                            std::string_view person = {});
 
 // The state after placing `built` toward `target`: each built block must be one the target
 // has, of the same type, and stand on level 0 or on a built block. INVALID_ARGUMENT naming the

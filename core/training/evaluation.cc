@@ -39,12 +39,12 @@ int ArgMax(const std::vector<float>& probs) {
 }  // namespace
 
 std::vector<int> GreedyRollout(const NextActionPolicy& policy, const Structure& structure,
-                               bool masked, bool* complete) {
+                               bool masked, bool* complete, std::string_view person) {
   State state(structure);
   std::vector<int> history;
   std::vector<float> probs(structure.spec().action_count());
   while (!state.IsComplete()) {
-    policy.Distribution(state, history, masked, probs.data());
+    policy.Distribution(state, {.history = history, .person = person}, masked, probs.data());
     int action = ArgMax(probs);
     if (masked && !state.CanApply(action)) {
       // The policy gave no valid action any mass: fall back to the first valid one.
@@ -82,7 +82,8 @@ StatusOr<EvaluationResult> Evaluate(const NextActionPolicy& policy,
     std::vector<float> probs(demo.structure.spec().action_count());
     std::vector<int> history;
     Status replayed = ReplayDemonstration(demo, [&](const State& state, int action, int) {
-      policy.Distribution(state, history, /*masked=*/true, probs.data());
+      policy.Distribution(state, {.history = history, .person = demo.demonstrator},
+                          /*masked=*/true, probs.data());
       const Standing standing = StandingOf(probs, action);
       for (int k = 0; k < 5; ++k) hits[k] += standing.InTopK(k + 1);
       nll_sum -= std::log(std::max(static_cast<double>(probs[action]), 1e-30));

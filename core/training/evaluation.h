@@ -5,7 +5,8 @@
 //          r.structures);
 //
 // Definitions (docs/evaluation.md):
-// - Teacher forcing: each demonstration is replayed; at every state the policy's masked
+// - Teacher forcing: each demonstration is replayed; at every state the policy is given the
+//   demonstration's own prefix as the history and its demonstrator as the person, and its masked
 //   distribution (only valid actions, as the predictor serves) ranks the actions, and the
 //   demonstrated action counts for top-k if it is among the k most probable; ties are split
 //   evenly (with t actions tied where the top-k boundary falls, each gets the same fraction of
@@ -14,7 +15,8 @@
 // - Per structure (demonstrations grouped by their structure): the fraction of its states whose
 //   demonstrated action was the policy's unique top-1; all-correct when that is 1, over-75 when
 //   above 0.75.
-// - Roll-outs, once per distinct structure: greedy from the empty state; masked takes the most
+// - Roll-outs, once per distinct structure, for an unknown person: greedy from the empty state;
+//   masked takes the most
 //   probable valid action each step (it always completes a valid structure); unmasked takes the
 //   most probable action of the raw distribution and stops at the first invalid one.
 // - nll: the mean over states of -log P(demonstrated action) under the masked distribution.
@@ -23,6 +25,7 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/demonstration.h"
@@ -57,10 +60,10 @@ struct EvaluationResult {
 StatusOr<EvaluationResult> Evaluate(const NextActionPolicy& policy,
                                     const std::vector<Demonstration>& demonstrations);
 
-// A greedy roll-out from the empty state. Returns the action ids taken; *complete tells whether
-// they built the structure. Masked, it always completes a valid structure (if the policy gives
-// no valid action any mass, the first valid action is taken).
+// A greedy roll-out from the empty state, for `person` (empty: unknown). Returns the action ids
+// taken; *complete tells whether they built the structure. Masked, it always completes a valid
+// structure (if the policy gives no valid action any mass, the first valid action is taken).
 std::vector<int> GreedyRollout(const NextActionPolicy& policy, const Structure& structure,
-                               bool masked, bool* complete);
+                               bool masked, bool* complete, std::string_view person = {});
 
 }  // namespace robotteam::training

@@ -4,22 +4,23 @@
 
 namespace robotteam::training {
 
-void NetworkPolicy::Distribution(const State& state, std::span<const int>, bool masked,
+void NetworkPolicy::Distribution(const State& state, const PolicyContext& context, bool masked,
                                  float* probs) const {
-  thread_local std::vector<float> input;
+  thread_local std::vector<float> x;
   thread_local std::vector<uint8_t> mask;
-  input.resize(model_.input_size());
-  state.Encode(input.data());
+  x.resize(model_.input_size());
+  input_.Encode(state, context.history, x.data());
+  const int person = input_.PersonRow(context.person);
   if (!masked) {
-    model_.Probabilities(input.data(), nullptr, probs);
+    model_.Probabilities(x.data(), nullptr, probs, person);
     return;
   }
   mask.resize(state.spec().action_count());
   state.FillValidActionMask(mask.data());
-  model_.Probabilities(input.data(), mask.data(), probs);
+  model_.Probabilities(x.data(), mask.data(), probs, person);
 }
 
-void RowMajorPolicy::Distribution(const State& state, std::span<const int>, bool,
+void RowMajorPolicy::Distribution(const State& state, const PolicyContext&, bool,
                                   float* probs) const {
   const WorkspaceSpec& spec = state.spec();
   std::fill(probs, probs + spec.action_count(), 0.0f);
@@ -35,7 +36,7 @@ void RowMajorPolicy::Distribution(const State& state, std::span<const int>, bool
   }
 }
 
-void UniformValidPolicy::Distribution(const State& state, std::span<const int>, bool,
+void UniformValidPolicy::Distribution(const State& state, const PolicyContext&, bool,
                                       float* probs) const {
   const int n = state.spec().action_count();
   int valid = 0;

@@ -1,55 +1,68 @@
 // A next-action policy: anything that gives a distribution over the next placement, so that a
 // trained network, a trivial rule and an oracle are evaluated by the same code.
 //
-//   NetworkPolicy net(model);                       // a trained nn::Model, state-only input
+//   NetworkPolicy net(model, input);                // a trained nn::Model and what it is fed
 //   std::vector<float> probs(spec.action_count());
-//   net.Distribution(state, history, /*masked=*/true, probs.data());
+//   net.Distribution(state, {.history = actions_so_far, .person = "p07"}, /*masked=*/true,
+//                    probs.data());
 //
 // Implementations must be safe to call from several threads at once when const.
 #pragma once
 
 #include <span>
+#include <string_view>
 #include <vector>
 
 #include "core/nn/model.h"
 #include "core/state.h"
+#include "core/training/model_input.h"
 
 namespace robotteam::training {
+
+// What a policy may know besides the state. A policy uses what it can and ignores the rest.
+struct PolicyContext {
+  std::span<const int> history;  // the action ids placed so far, in order
+  std::string_view person;       // who is building; empty: unknown
+};
 
 class NextActionPolicy {
  public:
   virtual ~NextActionPolicy() = default;
-  // Fills probs[0 .. action_count()) with P(action | state, history); `history` holds the
-  // action ids placed so far, in order. masked: invalid actions get exactly 0 and the rest sum
-  // to 1 (when any action is valid); otherwise the policy's raw distribution over all actions.
-  virtual void Distribution(const State& state, std::span<const int> history, bool masked,
+  // Fills probs[0 .. action_count()) with P(action | state, context). masked: invalid actions
+  // get exactly 0 and the rest sum to 1 (when any action is valid); otherwise the policy's raw
+  // distribution over all actions.
+  virtual void Distribution(const State& state, const PolicyContext& context, bool masked,
                             float* probs) const = 0;
 };
 
-// The paper's network over the state alone (State::Encode as its input). The model must outlive
-// the policy and have input_size() == action_count() of the states it is given.
+// A trained network, fed as `input` says (the state; the history if it is history-aware; the
+// person's embedding row if it has one). The model must outlive the policy and take `input` for
+// the states' workspace (ModelInput::CheckArchitecture).
 class NetworkPolicy final : public NextActionPolicy {
  public:
-  explicit NetworkPolicy(const nn::Model& model) : model_(model) {}
-  void Distribution(const State& state, std::span<const int> history, bool masked,
+  explicit NetworkPolicy(const nn::Model& model, ModelInput input = {})
+      : model_(model), input_(std::move(input)) {}
+  void Distribution(const State& state, const PolicyContext& context, bool masked,
                     float* probs) const override;
+  const ModelInput& input() const { return input_; }
 
  private:
   const nn::Model& model_;
+  const ModelInput input_;
 };
 
 // The first valid action in bottom-up, row-major cell order (then block type order): the
 // trivial "bottom-up row by row" rule of design.md. Probability 1 on that action.
 class RowMajorPolicy final : public NextActionPolicy {
  public:
-  void Distribution(const State& state, std::span<const int> history, bool masked,
+  void Distribution(const State& state, const PolicyContext& context, bool masked,
                     float* probs) const override;
 };
 
 // Uniform over the valid actions (masked or not: it never proposes an invalid one).
 class UniformValidPolicy final : public NextActionPolicy {
  public:
-  void Distribution(const State& state, std::span<const int> history, bool masked,
+  void Distribution(const State& state, const PolicyContext& context, bool masked,
                     float* probs) const override;
 };
 

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <memory>
 #include <set>
+#include <span>
+#include <string>
 
 #include "core/generate.h"
 #include "core/nn/optimizer.h"
@@ -26,6 +28,14 @@ Status CheckOptions(const TrainingOptions& o) {
   RT_RETURN_IF_ERROR(positive("learning_rate", o.learning_rate));
   RT_RETURN_IF_ERROR(positive("threads", o.threads));
   RT_RETURN_IF_ERROR(positive("self_training_top_k", o.self_training_top_k));
+  if (o.embedding_dim < 0 || o.embedding_dim > 256) {
+    return Status::InvalidArgument("embedding_dim: " + std::to_string(o.embedding_dim) +
+                                   " is not in 0..256");
+  }
+  if (!(o.unknown_person_rate >= 0 && o.unknown_person_rate <= 1)) {
+    return Status::InvalidArgument("unknown_person_rate: " +
+                                   std::to_string(o.unknown_person_rate) + " is not in [0, 1]");
+  }
   if (o.validation_fraction < 0 || o.validation_fraction >= 1) {
     return Status::InvalidArgument("validation_fraction: " + std::to_string(o.validation_fraction) +
                                    " is not in [0, 1)");
@@ -43,25 +53,46 @@ void Shuffle(std::vector<size_t>& v, std::mt19937_64& rng) {
   }
 }
 
+// The examples as the network sees them: inputs, targets and embedding rows.
+struct Batch {
+  std::vector<float> inputs;
+  std::vector<int> targets;
+  std::vector<int> persons;
+};
+
+void FillBatch(const WorkspaceSpec& spec, const ModelInput& input,
+               const std::vector<TrainingExample>& data, const std::vector<int>& rows,
+               std::span<const size_t> indices, Batch& b) {
+  const size_t in = static_cast<size_t>(input.input_size(spec));
+  b.inputs.resize(indices.size() * in);
+  b.targets.resize(indices.size());
+  b.persons.resize(indices.size());
+  for (size_t i = 0; i < indices.size(); ++i) {
+    const TrainingExample& e = data[indices[i]];
+    input.Encode(spec, e.state, e.history, b.inputs.data() + i * in);
+    b.targets[i] = e.action;
+    b.persons[i] = rows[indices[i]];
+  }
+}
+
 // Loss and top-1 of the network on examples[indices] (inference, no dropout).
-std::pair<double, double> Score(const nn::Model& model, const std::vector<TrainingExample>& data,
-                                const std::vector<size_t>& indices) {
+std::pair<double, double> Score(const WorkspaceSpec& spec, const ModelInput& input,
+                                const nn::Model& model, const std::vector<TrainingExample>& data,
+                                const std::vector<int>& rows, const std::vector<size_t>& indices) {
   if (indices.empty()) return {0, 0};
-  constexpr int kChunk = 256;
-  const int in = model.input_size(), out = model.output_size();
-  std::vector<float> inputs(static_cast<size_t>(kChunk) * in), logits(static_cast<size_t>(kChunk) * out);
-  std::vector<int> targets(kChunk);
+  constexpr size_t kChunk = 256;
+  const int out = model.output_size();
+  std::vector<float> logits(kChunk * out);
+  Batch b;
   double loss_sum = 0;
   int64_t correct = 0;
   for (size_t start = 0; start < indices.size(); start += kChunk) {
-    const int n = static_cast<int>(std::min<size_t>(kChunk, indices.size() - start));
-    for (int i = 0; i < n; ++i) {
-      const TrainingExample& e = data[indices[start + i]];
-      std::copy(e.state.begin(), e.state.end(), inputs.begin() + static_cast<size_t>(i) * in);
-      targets[i] = e.action;
-    }
-    loss_sum += model.Loss(inputs.data(), targets.data(), n) * n;
-    model.Forward(inputs.data(), n, logits.data());
+    const size_t count = std::min(kChunk, indices.size() - start);
+    FillBatch(spec, input, data, rows, std::span(indices).subspan(start, count), b);
+    const int n = static_cast<int>(count);
+    const std::vector<int>& targets = b.targets;
+    loss_sum += model.Loss(b.inputs.data(), targets.data(), n, nullptr, b.persons.data()) * n;
+    model.Forward(b.inputs.data(), n, logits.data(), b.persons.data());
     for (int i = 0; i < n; ++i) {
       const float* row = logits.data() + static_cast<size_t>(i) * out;
       correct += (std::max_element(row, row + out) - row) == targets[i] ? 1 : 0;
@@ -73,17 +104,18 @@ std::pair<double, double> Score(const nn::Model& model, const std::vector<Traini
 
 // Step 2 of Algorithm 2 for one structure: sample among the top-k raw actions; stop at the
 // first invalid one; return the valid pairs.
-std::vector<TrainingExample> SelfTrainingRollout(const nn::Model& model, const Structure& target,
-                                                 int top_k, int64_t group,
-                                                 std::mt19937_64& rng) {
+// The roll-out is the unknown person's, with its own history.
+std::vector<TrainingExample> SelfTrainingRollout(const nn::Model& model, const ModelInput& input,
+                                                 const Structure& target, int top_k,
+                                                 int64_t group, std::mt19937_64& rng) {
   std::vector<TrainingExample> pairs;
   State state(target);
   const int n = target.spec().action_count();
-  std::vector<float> input(model.input_size()), probs(n);
-  std::vector<int> order(n);
+  std::vector<float> x(model.input_size()), probs(n);
+  std::vector<int> order(n), history;
   while (!state.IsComplete()) {
-    state.Encode(input.data());
-    model.Probabilities(input.data(), nullptr, probs.data());
+    input.Encode(state, history, x.data());
+    model.Probabilities(x.data(), nullptr, probs.data(), /*person=*/0);
     for (int i = 0; i < n; ++i) order[i] = i;
     const int k = std::min(top_k, n);
     std::partial_sort(order.begin(), order.begin() + k, order.end(),
@@ -100,8 +132,10 @@ std::vector<TrainingExample> SelfTrainingRollout(const nn::Model& model, const S
       }
     }
     if (!state.CanApply(action)) break;
-    pairs.push_back({state.Encoding(), action, group});
+    pairs.push_back({.state = state.Encoding(), .action = action, .group = group,
+                     .history = history});
     state.ApplyUnchecked(action);
+    history.push_back(action);
   }
   return pairs;
 }
@@ -115,11 +149,20 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
   RT_RETURN_IF_ERROR(CheckOptions(options));
   if (examples.empty()) return Status::InvalidArgument("no training examples");
   for (size_t i = 0; i < examples.size(); ++i) {
-    if (static_cast<int>(examples[i].state.size()) != spec.action_count() ||
-        examples[i].action < 0 || examples[i].action >= spec.action_count()) {
+    const TrainingExample& e = examples[i];
+    if (static_cast<int>(e.state.size()) != spec.action_count() || e.action < 0 ||
+        e.action >= spec.action_count()) {
       return Status::InvalidArgument("example " + std::to_string(i) +
                                      ": state or action does not fit the " + spec.ToString() +
                                      " workspace");
+    }
+    for (size_t h = 0; h < e.history.size(); ++h) {
+      if (e.history[h] < 0 || e.history[h] >= spec.action_count()) {
+        return Status::InvalidArgument("example " + std::to_string(i) + ": history[" +
+                                       std::to_string(h) + "]: " + std::to_string(e.history[h]) +
+                                       " is not an action id of the " + spec.ToString() +
+                                       " workspace");
+      }
     }
   }
   for (size_t i = 0; i < unlabelled.size(); ++i) {
@@ -131,13 +174,19 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
     if (!valid.ok()) return valid.WithContext("unlabelled structure " + std::to_string(i));
   }
 
-  nn::Architecture arch = nn::Architecture::ForWorkspace(spec);
-  arch.conv_channels = options.conv_channels;
-  arch.dense_units = options.dense_units;
-  arch.dropout = options.dropout;
+  ModelInput input{.encoding = options.input_encoding, .embedding_dim = options.embedding_dim};
+  if (input.uses_person()) {
+    std::set<std::string> people;
+    for (const auto& e : examples) {
+      if (!e.person.empty()) people.insert(e.person);
+    }
+    input.demonstrators.assign(people.begin(), people.end());
+  }
+  const nn::Architecture arch = input.ArchitectureFor(spec, options.conv_channels,
+                                                      options.dense_units, options.dropout);
   StatusOr<nn::Model> created = nn::Model::Create(arch, options.seed);
   if (!created.ok()) return created.status();
-  TrainingOutcome outcome{.model = std::move(*created)};
+  TrainingOutcome outcome{.model = std::move(*created), .input = input};
   nn::Model& model = outcome.model;
   model.set_threads(options.threads);
   std::unique_ptr<nn::Optimizer> optimizer;
@@ -153,6 +202,8 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
 
   // Hold out whole structures.
   std::vector<TrainingExample> data = examples;
+  std::vector<int> rows(data.size());  // each example's embedding row
+  for (size_t i = 0; i < data.size(); ++i) rows[i] = input.PersonRow(data[i].person);
   std::set<int64_t> group_set;
   for (const auto& e : data) group_set.insert(e.group);
   std::vector<int64_t> groups(group_set.begin(), group_set.end());
@@ -170,10 +221,8 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
   }
   if (train_idx.empty()) return Status::InvalidArgument("every example was held out for validation");
 
-  const int in = model.input_size();
   const int batch = options.batch_size;
-  std::vector<float> inputs(static_cast<size_t>(batch) * in);
-  std::vector<int> targets(batch);
+  Batch b;
   const int total_epochs = options.epochs * (options.self_training_rounds + 1);
   int epochs_done = 0;
   const auto start = Clock::now();
@@ -183,12 +232,14 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
     if (round > 0) {
       for (size_t s = 0; s < unlabelled.size(); ++s) {
         // Negative groups: self-training pairs never go to validation.
-        auto pairs = SelfTrainingRollout(model, unlabelled[s], options.self_training_top_k,
+        auto pairs = SelfTrainingRollout(model, input, unlabelled[s],
+                                         options.self_training_top_k,
                                          -static_cast<int64_t>(s) - 1, rng);
         outcome.self_training_pairs += static_cast<int64_t>(pairs.size());
         for (auto& p : pairs) {
           train_idx.push_back(data.size());
           data.push_back(std::move(p));
+          rows.push_back(0);
         }
       }
     }
@@ -199,13 +250,17 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
       Shuffle(train_idx, rng);
       double loss_sum = 0;
       for (size_t begin = 0; begin < train_idx.size(); begin += batch) {
-        const int n = static_cast<int>(std::min<size_t>(batch, train_idx.size() - begin));
-        for (int i = 0; i < n; ++i) {
-          const TrainingExample& e = data[train_idx[begin + i]];
-          std::copy(e.state.begin(), e.state.end(), inputs.begin() + static_cast<size_t>(i) * in);
-          targets[i] = e.action;
+        const size_t count = std::min<size_t>(batch, train_idx.size() - begin);
+        FillBatch(spec, input, data, rows, std::span(train_idx).subspan(begin, count), b);
+        if (input.uses_person()) {
+          for (int& row : b.persons) {
+            if (UniformDouble(rng) < options.unknown_person_rate) row = 0;
+          }
         }
-        loss_sum += model.TrainStep(inputs.data(), targets.data(), n, *optimizer, rng) * n;
+        const int n = static_cast<int>(count);
+        loss_sum += model.TrainStep(b.inputs.data(), b.targets.data(), n, *optimizer, rng,
+                                    nullptr, b.persons.data()) *
+                    n;
       }
       samples_done += static_cast<int64_t>(train_idx.size());
       ++epochs_done;
@@ -218,8 +273,9 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
       // Training accuracy on (at most) 2,000 of the training examples, in inference mode.
       std::vector<size_t> sample(train_idx.begin(),
                                  train_idx.begin() + std::min<size_t>(2000, train_idx.size()));
-      report.train_top1 = Score(model, data, sample).second;
-      std::tie(report.validation_loss, report.validation_top1) = Score(model, data, val_idx);
+      report.train_top1 = Score(spec, input, model, data, rows, sample).second;
+      std::tie(report.validation_loss, report.validation_top1) =
+          Score(spec, input, model, data, rows, val_idx);
       const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
       report.samples_per_second = elapsed > 0 ? static_cast<double>(samples_done) / elapsed : 0;
       report.eta_seconds = elapsed / epochs_done * (total_epochs - epochs_done);

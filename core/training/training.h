@@ -16,16 +16,25 @@
 // of the raw distribution (proportionally to their probabilities); stop at the first invalid
 // action; add the valid (state, action) pairs to the training set; then train again.
 //
+// Model kinds (options.input_encoding, options.embedding_dim; see model_input.h): the paper's
+// state-only input; the state plus the build's history (each example carries its own prefix);
+// and either with a per-demonstrator embedding, whose rows are the examples' demonstrators in
+// sorted order after row 0, the unknown person. Row 0 is trained on everyone: each time an
+// example is drawn into a minibatch, it is shown as the unknown person with probability
+// unknown_person_rate, so an unknown name gets a population-average prediction.
+//
 // Deterministic: the same examples, options and seed give the same model (for the same thread
 // count). Runs on the calling thread plus options.threads - 1 training threads.
 #pragma once
 
 #include <cstdint>
 #include <functional>
+#include <string>
 #include <vector>
 
 #include "core/nn/model.h"
 #include "core/status.h"
+#include "core/training/model_input.h"
 #include "core/structure.h"
 #include "core/workspace.h"
 
@@ -37,6 +46,8 @@ struct TrainingExample {
   std::vector<int8_t> state;  // State::Encoding(), [types][levels][rows][cols]
   int action = 0;
   int64_t group = 0;
+  std::vector<int> history;  // the action ids placed before `state`, in order
+  std::string person;        // the demonstrator; empty: unknown
 };
 
 enum class OptimizerKind { kAdam, kSgdMomentum };
@@ -57,6 +68,9 @@ struct TrainingOptions {
   int self_training_top_k = 3;
   uint64_t seed = 1;
   int threads = 1;
+  InputEncoding input_encoding = InputEncoding::kStateOnly;
+  int embedding_dim = 0;             // 0: no per-demonstrator embedding
+  double unknown_person_rate = 0.2;  // with an embedding: see above
 };
 
 struct EpochReport {
@@ -78,14 +92,16 @@ struct TrainingOutcome {
   double best_validation_top1 = 0;
   int64_t self_training_pairs = 0;  // pairs added by step 2, over all rounds
   std::vector<int64_t> validation_groups;
+  ModelInput input;  // what the model is fed (its NetworkPolicy needs it)
 };
 
 // Returns false to cancel.
 using ProgressCallback = std::function<bool(const EpochReport&)>;
 
-// INVALID_ARGUMENT for an empty example set, an example whose state size or action does not fit
-// `spec`, or bad options (named: "batch_size: 0 is not positive"); CANCELLED when `progress`
-// returned false (nothing is returned then).
+// INVALID_ARGUMENT for an empty example set, an example whose state size, action or history
+// does not fit `spec` ("example 7: history[2]: 500 is not an action id of ..."), or bad options
+// (named: "batch_size: 0 is not positive"); CANCELLED when `progress` returned false (nothing is
+// returned then).
 StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
                                 const std::vector<TrainingExample>& examples,
                                 const std::vector<Structure>& unlabelled,

@@ -167,6 +167,92 @@ TEST(NnModelTest, WholeNetGradientMatchesFiniteDifferences) {
   }
 }
 
+// The embedding's gradient (the first layer's input gradient summed over cells per row),
+// with and without convolutions, and with rows shared between samples.
+TEST(NnModelTest, EmbeddingGradientMatchesFiniteDifferences) {
+  for (bool with_convs : {true, false}) {
+    Architecture a = Architecture::ForWorkspace(WorkspaceSpec::Default());
+    a.conv_channels = with_convs ? std::vector<int>{3} : std::vector<int>{};
+    a.dense_units = {5};
+    a.embedding_rows = 3;
+    a.embedding_dim = 2;
+    StatusOr<BasicModel<double>> m = BasicModel<double>::Create(a, 5);
+    ASSERT_TRUE(m.ok());
+    std::vector<NamedTensor> p = m->Parameters();
+    ASSERT_EQ(p.back().name, "embedding");
+    EXPECT_EQ(p.back().shape, (std::vector<int64_t>{3, 2}));
+    std::mt19937_64 init(6);
+    for (NamedTensor& t : p) {
+      if (t.shape.size() != 1 && t.name != "embedding") continue;
+      for (float& v : t.values) v = static_cast<float>(UniformDouble(init) * 0.4 - 0.2);
+    }
+    ASSERT_TRUE(m->SetParameters(p).ok());
+    const Data d = RandomPairs(WorkspaceSpec::Default(), 4, 12);
+    const std::vector<double> x = ToScalar<double>(d.inputs);
+    const int persons[] = {2, 0, 2, 1};
+    std::mt19937_64 rng(1);
+    m->ComputeGradients(x.data(), d.targets.data(), 4, rng, nullptr, persons);
+    const std::vector<double> analytic(m->flat_gradients().begin(), m->flat_gradients().end());
+    std::span<double> w = m->mutable_flat_parameters();
+    const double h = 1e-6;
+    double worst = 0;
+    for (size_t i = 0; i < w.size(); ++i) {
+      const double saved = w[i];
+      w[i] = saved + h;
+      const double plus = m->Loss(x.data(), d.targets.data(), 4, nullptr, persons);
+      w[i] = saved - h;
+      const double minus = m->Loss(x.data(), d.targets.data(), 4, nullptr, persons);
+      w[i] = saved;
+      const double numeric = (plus - minus) / (2 * h);
+      const double denom = std::max({std::abs(numeric), std::abs(analytic[i]), 1e-4});
+      worst = std::max(worst, std::abs(numeric - analytic[i]) / denom);
+    }
+    EXPECT_LT(worst, 1e-4) << (with_convs ? "with convolutions" : "dense only");
+  }
+}
+
+// The same state with different targets per person can only be fitted through the embedding.
+TEST(NnModelTest, EmbeddingLetsPeopleDifferOnTheSameState) {
+  Architecture a = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  a.conv_channels = {4};
+  a.dense_units = {16};
+  a.embedding_rows = 3;
+  a.embedding_dim = 2;
+  StatusOr<Model> m = Model::Create(a, 2);
+  ASSERT_TRUE(m.ok());
+  const Data d = RandomPairs(WorkspaceSpec::Default(), 1, 13);
+  std::vector<float> inputs;
+  for (int i = 0; i < 2; ++i) inputs.insert(inputs.end(), d.inputs.begin(), d.inputs.end());
+  const int targets[] = {d.targets[0], (d.targets[0] + 1) % 90};
+  const int persons[] = {1, 2};
+  Adam adam({.learning_rate = 1e-2});
+  std::mt19937_64 rng(1);
+  for (int step = 0; step < 200; ++step) m->TrainStep(inputs.data(), targets, 2, adam, rng, nullptr, persons);
+  std::vector<float> probs(90);
+  for (int i = 0; i < 2; ++i) {
+    m->Probabilities(inputs.data(), nullptr, probs.data(), persons[i]);
+    EXPECT_EQ(std::max_element(probs.begin(), probs.end()) - probs.begin(), targets[i]) << i;
+  }
+  // An index outside the table reads row 0, the unknown person, which nobody trained.
+  std::vector<float> unknown(90), outside(90);
+  m->Probabilities(inputs.data(), nullptr, unknown.data(), 0);
+  m->Probabilities(inputs.data(), nullptr, outside.data(), 99);
+  EXPECT_EQ(unknown, outside);
+}
+
+TEST(NnModelTest, EmbeddingShapeIsValidatedNamingTheField) {
+  Architecture a = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  a.embedding_rows = 4;
+  a.embedding_dim = 0;
+  EXPECT_THAT(a.Validate().message(), HasSubstr("embedding_dim: 0 is not in 1..256"));
+  a.embedding_rows = 0;
+  a.embedding_dim = 8;
+  EXPECT_THAT(a.Validate().message(), HasSubstr("embedding_rows: 0 is not in 1..65536"));
+  a.embedding_rows = 51;
+  EXPECT_TRUE(a.Validate().ok());
+  EXPECT_THAT(a.ToString(), HasSubstr("embedding 51x8"));
+}
+
 TEST(NnModelTest, OverfitsATinyDataSetToFullTop1) {
   const Data d = RandomPairs(WorkspaceSpec::Default(), 16, 5);
   StatusOr<Model> m = Model::Create(Architecture::ForWorkspace(WorkspaceSpec::Default()), 2);

@@ -56,7 +56,7 @@ TEST(PlannerTest, APolicyThatNeverProposesAValidActionStillGetsAValidPlan) {
   // Row-major ignores masking requests but a uniform-zero policy is the worst case.
   class Nothing final : public training::NextActionPolicy {
    public:
-    void Distribution(const State& s, std::span<const int>, bool, float* p) const override {
+    void Distribution(const State& s, const training::PolicyContext&, bool, float* p) const override {
       std::fill(p, p + s.spec().action_count(), 0.0f);
     }
   } nothing;

@@ -135,13 +135,10 @@ TEST(TrainingTest, SameSeedGivesTheSameModel) {
     EXPECT_EQ(a->history[e].train_loss, b->history[e].train_loss) << "epoch " << e;
     EXPECT_EQ(a->history[e].validation_top1, b->history[e].validation_top1) << "epoch " << e;
   }
-  // Equal up to rounding: the losses and accuracies above are bit-identical, but core/nn's
-  // weights still differ in the last bits between runs in some process environments (heap
-  // layout); see the session note. Bit-identity is what issue 4 asks of core/nn.
+  // Bit-identical weights, whatever the heap layout (see EIGEN_FAST_MATH in CMakeLists.txt).
   ASSERT_EQ(a->model.parameter_count(), b->model.parameter_count());
   for (int64_t i = 0; i < a->model.parameter_count(); ++i) {
-    ASSERT_NEAR(a->model.flat_parameters()[i], b->model.flat_parameters()[i], 1e-5)
-        << "parameter " << i;
+    ASSERT_EQ(a->model.flat_parameters()[i], b->model.flat_parameters()[i]) << "parameter " << i;
   }
   o.seed = 6;
   auto c = Train(WorkspaceSpec::Default(), examples, {}, o, nullptr);
@@ -166,6 +163,100 @@ TEST(TrainingTest, SelfTrainingAddsValidPairsFromUnlabelledStructures) {
   EXPECT_GT(out->self_training_pairs, 0);
   EXPECT_EQ(rounds.size(), 18u);
   EXPECT_EQ(rounds.back(), 2);
+}
+
+// Two people build the same row, "pa" as c0 c2 c1 c3 c4 and "pb" as c2 c0 c4 c1 c3. After
+// {c0, c2} the state is the same but the next block is not: only the order tells (pa's last
+// block was c2, pb's c0). The first step is a coin toss for anyone who does not know the person.
+// So the best top-1 is 0.8 from the state, 0.9 with the history, 1.0 knowing the person.
+std::vector<Demonstration> TwoOrdersOfOneRow(int copies) {
+  const Structure row = *Structure::ParseValid(WorkspaceSpec::Default(), "xxxxx/...../.....");
+  std::vector<Demonstration> demos;
+  for (int i = 0; i < copies; ++i) {
+    for (const auto& [person, order] : {std::pair{"pa", std::vector<int>{0, 2, 1, 3, 4}},
+                                        std::pair{"pb", std::vector<int>{2, 0, 4, 1, 3}}}) {
+      Demonstration d{.structure = row, .demonstrator = person};
+      for (int col : order) d.actions.push_back(Action{Cell{0, 0, col}, 0});
+      demos.push_back(std::move(d));
+    }
+  }
+  return demos;
+}
+
+std::vector<TrainingExample> ExamplesWithHistory(const std::vector<Demonstration>& demos) {
+  std::vector<TrainingExample> out;
+  for (size_t i = 0; i < demos.size(); ++i) {
+    auto pairs = Replay(demos[i]);
+    std::vector<int> history;
+    for (auto& p : *pairs) {
+      out.push_back({.state = p.state, .action = p.action, .group = static_cast<int64_t>(i),
+                     .history = history, .person = demos[i].demonstrator});
+      history.push_back(p.action);
+    }
+  }
+  return out;
+}
+
+double TrainedTop1(InputEncoding encoding, int embedding_dim) {
+  const auto demos = TwoOrdersOfOneRow(16);
+  TrainingOptions o = Small();
+  o.validation_fraction = 0;
+  o.epochs = 60;
+  o.input_encoding = encoding;
+  o.embedding_dim = embedding_dim;
+  auto out = Train(WorkspaceSpec::Default(), ExamplesWithHistory(demos), {}, o, nullptr);
+  EXPECT_TRUE(out.ok()) << out.status().ToString();
+  if (!out.ok()) return 0;
+  EXPECT_EQ(out->input.uses_person(), embedding_dim > 0);
+  if (embedding_dim > 0) {
+    EXPECT_EQ(out->input.demonstrators, (std::vector<std::string>{"pa", "pb"}));
+  }
+  auto r = Evaluate(NetworkPolicy(out->model, out->input), demos);
+  EXPECT_TRUE(r.ok());
+  return r.ok() ? r->top_k[0] : 0;
+}
+
+TEST(TrainingTest, AStateOnlyModelCannotTellTwoOrdersApart) {
+  EXPECT_LE(TrainedTop1(InputEncoding::kStateOnly, 0), 0.8 + 1e-9);
+}
+
+TEST(TrainingTest, AHistoryAwareModelReadsTheOrderSoFar) {
+  EXPECT_GE(TrainedTop1(InputEncoding::kStateAndHistory, 0), 0.9 - 1e-9);
+}
+
+TEST(TrainingTest, APersonalisedModelKnowsWhoIsBuilding) {
+  EXPECT_GE(TrainedTop1(InputEncoding::kStateOnly, 4), 1.0 - 1e-9);
+}
+
+TEST(TrainingTest, AnUnknownPersonGetsThePopulationsPrediction) {
+  const auto demos = TwoOrdersOfOneRow(16);
+  TrainingOptions o = Small();
+  o.validation_fraction = 0;
+  o.epochs = 60;
+  o.embedding_dim = 4;
+  auto out = Train(WorkspaceSpec::Default(), ExamplesWithHistory(demos), {}, o, nullptr);
+  ASSERT_TRUE(out.ok());
+  NetworkPolicy net(out->model, out->input);
+  const State empty(demos[0].structure);
+  std::vector<float> pa(90), pb(90), nobody(90), stranger(90);
+  net.Distribution(empty, {.person = "pa"}, true, pa.data());
+  net.Distribution(empty, {.person = "pb"}, true, pb.data());
+  net.Distribution(empty, {}, true, nobody.data());
+  net.Distribution(empty, {.person = "p99"}, true, stranger.data());
+  EXPECT_GT(pa[0], 0.9);  // pa starts at c0
+  EXPECT_GT(pb[2], 0.9);  // pb at c2
+  // Row 0 saw both: neither start dominates, and every unknown name is row 0.
+  EXPECT_GT(nobody[0], 0.2);
+  EXPECT_GT(nobody[2], 0.2);
+  EXPECT_EQ(nobody, stranger);
+}
+
+TEST(TrainingTest, AHistoryOutsideTheWorkspaceIsRefusedNamingTheStep) {
+  auto examples = ExamplesWithHistory(TwoOrdersOfOneRow(1));
+  examples[3].history[1] = 500;
+  auto out = Train(WorkspaceSpec::Default(), examples, {}, Small(), nullptr);
+  EXPECT_EQ(out.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(out.status().message(), HasSubstr("example 3: history[1]: 500 is not an action id"));
 }
 
 TEST(TrainingTest, CallbackCancels) {
