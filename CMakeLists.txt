@@ -28,6 +28,15 @@ if(ROBOTTEAM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()
+if(ROBOTTEAM_TSAN)
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+endif()
+
+# Eigen's default fast math computes a float vector's sqrt from an rsqrt approximation, while the
+# scalar elements before an aligned boundary use std::sqrt: an optimizer update would then depend
+# on where the heap put its buffer. Exact sqrt everywhere (and in every translation unit alike).
+add_compile_definitions(EIGEN_FAST_MATH=0)
 
 # Our own code is warning-free; generated protobuf code is not held to that.
 function(robotteam_warnings target)
