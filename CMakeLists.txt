@@ -18,6 +18,18 @@ option(ROBOTTEAM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSani
 # Only the parts that need neither gRPC nor OpenCV (core/, storage/ and their tests): the quick
 # build the sanitizer step of CI uses.
 option(ROBOTTEAM_UNIT_ONLY "Build only core/, storage/ and their unit tests" OFF)
+# The libFuzzer targets of tests/fuzz/ (clang only), run for a bounded time as CTest tests. With
+# UNIT_ONLY they also bring the protobuf messages (not gRPC) and the wire <-> core conversion,
+# which the request-validation targets need, so CI's sanitizer build can run them.
+option(ROBOTTEAM_FUZZ "Build the libFuzzer targets in tests/fuzz/ (clang)" OFF)
+# ThreadSanitizer on everything we compile; it cannot be combined with ROBOTTEAM_SANITIZE.
+option(ROBOTTEAM_TSAN "Build with ThreadSanitizer" OFF)
+if(ROBOTTEAM_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "ROBOTTEAM_FUZZ needs clang: configure with -DCMAKE_CXX_COMPILER=clang++")
+endif()
+if(ROBOTTEAM_TSAN AND ROBOTTEAM_SANITIZE)
+  message(FATAL_ERROR "ROBOTTEAM_TSAN and ROBOTTEAM_SANITIZE cannot be combined")
+endif()
 
 if(ROBOTTEAM_NATIVE)
   add_compile_options(-march=native)
@@ -51,8 +63,10 @@ find_package(GTest REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 # OpenCV in every build: core/vision and its tests also run in the sanitizer (UNIT_ONLY) build.
 find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs aruco calib3d highgui videoio)
-if(NOT ROBOTTEAM_UNIT_ONLY)
+if(NOT ROBOTTEAM_UNIT_ONLY OR ROBOTTEAM_FUZZ)
   find_package(Protobuf REQUIRED)
+endif()
+if(NOT ROBOTTEAM_UNIT_ONLY)
   find_package(gRPC CONFIG REQUIRED)
   find_package(spdlog REQUIRED)
   find_package(CLI11 CONFIG REQUIRED)
@@ -68,5 +82,9 @@ if(NOT ROBOTTEAM_UNIT_ONLY)
   add_subdirectory(proto)
   add_subdirectory(services)
   add_subdirectory(clients)
+elseif(ROBOTTEAM_FUZZ)
+  # Only the fuzz targets' share of the services: the messages and the conversion at the edge.
+  add_subdirectory(proto)
+  add_subdirectory(services/common)
 endif()
 add_subdirectory(tests)

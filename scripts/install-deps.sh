@@ -1,6 +1,7 @@
 #!/bin/sh
 # Installs the Debian 12 packages robotteam builds and tests with. Idempotent: a package already
-# present is left alone, and apt is not touched at all when nothing is missing.
+# present is left alone, and apt is not touched at all when nothing is missing. clang and
+# libclang-rt-14-dev (libFuzzer's runtime, libclang_rt.fuzzer) build the sanitizer and fuzz stage.
 set -eu
 
 PACKAGES="build-essential cmake pkg-config \
@@ -8,7 +9,8 @@ PACKAGES="build-essential cmake pkg-config \
   libeigen3-dev libopencv-dev libopencv-contrib-dev \
   libspdlog-dev libsqlite3-dev libgtest-dev libgmock-dev libbenchmark-dev \
   nlohmann-json3-dev libcli11-dev libssl-dev openssl sqlite3 python3 \
-  python3-grpcio python3-protobuf docker-compose xvfb xauth xdotool"
+  python3-grpcio python3-protobuf docker-compose xvfb xauth xdotool \
+  clang libclang-rt-14-dev"
 
 missing=""
 for p in $PACKAGES; do

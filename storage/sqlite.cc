@@ -28,6 +28,17 @@ StatusCode CodeForSqlite(int rc) {
   }
 }
 
+// A full database says which file: the operator must know which volume (or --max-db-bytes)
+// to grow.
+void NameFileIfFull(sqlite3* db, int rc, std::string* message) {
+  if ((rc & 0xFF) != SQLITE_FULL || db == nullptr) return;
+  const char* file = sqlite3_db_filename(db, "main");
+  if (file == nullptr || *file == '\0') return;
+  *message += " (database ";
+  *message += file;
+  *message += ")";
+}
+
 Status SqliteError(sqlite3* db, int rc, std::string_view op) {
   StatusCode code = CodeForSqlite(rc);
   if (code == StatusCode::kOk) code = StatusCode::kInternal;  // an unexpected ROW/DONE
@@ -39,6 +50,7 @@ Status SqliteError(sqlite3* db, int rc, std::string_view op) {
   std::string message(op);
   message += ": ";
   message += text;
+  NameFileIfFull(db, rc, &message);
   return Status(code, std::move(message));
 }
 
@@ -163,6 +175,7 @@ Status Connection::Exec(const char* sql, std::string_view op) {
   message += ": ";
   message += error != nullptr ? error : sqlite3_errstr(rc);
   sqlite3_free(error);
+  NameFileIfFull(db_, rc, &message);
   StatusCode code = CodeForSqlite(rc);
   if (code == StatusCode::kOk) code = StatusCode::kInternal;
   return Status(code, std::move(message));

@@ -745,6 +745,21 @@ StatusOr<std::unique_ptr<Store>> Store::Open(const std::string& path, StoreOptio
   RT_RETURN_IF_ERROR(w.Exec("PRAGMA foreign_keys = ON; PRAGMA synchronous = FULL;",
                             "database " + path + ": set pragmas"));
   RT_RETURN_IF_ERROR(Migrate(w, path));
+  if (options.max_db_bytes < 0) {
+    return Status::InvalidArgument("max_db_bytes: " + std::to_string(options.max_db_bytes) +
+                                   " must not be negative");
+  }
+  if (options.max_db_bytes > 0) {
+    // Only the writer connection writes, so its limit is the file's. SQLite keeps a limit below
+    // the current size at the current size: an existing file is never refused at Open.
+    StatusOr<int64_t> page_size = w.QueryInt("PRAGMA page_size", "read page size");
+    if (!page_size.ok()) return page_size.status().WithContext("database " + path);
+    const int64_t pages = std::max<int64_t>(1, options.max_db_bytes / *page_size);
+    // PRAGMA takes no bound parameters; the number is an integer computed here.
+    const std::string limit = "PRAGMA max_page_count = " + std::to_string(pages);
+    RT_RETURN_IF_ERROR(w.QueryInt(limit.c_str(), "set max_page_count").status().WithContext(
+        "database " + path));
+  }
   return std::unique_ptr<Store>(new Store(path, std::move(options), std::move(*writer)));
 }
 
@@ -1188,6 +1203,28 @@ StatusOr<ModelRecord> Store::PutModel(const ModelRecord& meta, const std::string
   StatusOr<Transaction> txn = Transaction::Begin(*writer_, Transaction::kImmediate);
   if (!txn.ok()) return txn.status();
   const int64_t now = NowMs();
+  if (!meta.training_job.empty()) {
+    StatusOr<Connection::StatementLease> earlier = writer_->Cached(
+        "SELECT version FROM models WHERE training_job = ? AND artifact_sha256 = ? "
+        "ORDER BY version LIMIT 1",
+        "find repeated model upload");
+    if (!earlier.ok()) return earlier.status();
+    (*earlier)->Bind(1, meta.training_job).Bind(2, sha);
+    StatusOr<bool> found = (*earlier)->Step();
+    if (!found.ok()) return found.status();
+    if (*found) {
+      const int64_t version = (*earlier)->Int(0);
+      StatusOr<ModelRecord> model = LoadModel(*writer_, version);
+      if (!model.ok()) return model.status();
+      if (promote && !model->production) {
+        RT_RETURN_IF_ERROR(SetProduction(*writer_, model->workspace_id, version, now));
+        RT_RETURN_IF_ERROR(txn->Commit());
+        model->production = true;
+        model->promote_time_ms = now;
+      }
+      return model;
+    }
+  }
   ModelRecord record = meta;
   record.workspace_id = ws->id;
   record.create_time_ms = meta.create_time_ms != 0 ? meta.create_time_ms : now;

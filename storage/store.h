@@ -145,6 +145,10 @@ struct StoreOptions {
   int max_idle_readers = 4;
   // Unix ms for create and promote times; the system clock when empty. For tests.
   std::function<int64_t()> clock;
+  // The database file may grow to about this many bytes (SQLite's max_page_count); 0 means no
+  // limit but the volume's. A write beyond it fails as on a full disk: RESOURCE_EXHAUSTED
+  // "...: database or disk is full (database /p)", and reads go on.
+  int64_t max_db_bytes = 0;
 };
 
 class Store {
@@ -266,7 +270,10 @@ class Store {
   //   "artifact checksum mismatch: the record says X, the artifact's SHA-256 is Y"
   //   "artifact size mismatch: the record says 10, the artifact has 12 bytes" (if size given)
   // NOT_FOUND for the workspace. `promote` makes it the workspace's production model in the same
-  // transaction. meta.version and meta.production are ignored. Returns the stored record.
+  // transaction. meta.version and meta.production are ignored. Returns the stored record. A
+  // repeated upload (the same training_job, not empty, and the same artifact) stores nothing
+  // new and returns the earlier version (promoted if asked), so a trainer may retry an upload
+  // whose answer it lost.
   StatusOr<ModelRecord> PutModel(const ModelRecord& meta, const std::string& artifact,
                                  bool promote);
   // NOT_FOUND "model version 7 not found".

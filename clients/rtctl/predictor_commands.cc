@@ -21,6 +21,63 @@ struct PlanFlags {
   int per_row = 5;
 };
 
+struct PredictFlags {
+  std::string grid;
+  std::string built;
+  std::vector<std::string> after;  // cells "level,row,col", in placement order
+  std::string model;
+  std::string person;
+  int top_k = 5;
+  bool raw = false;
+};
+
+// A personalised model falls back to its "unknown person" row for a name it does not know;
+// say so, since the plan is then not that person's. Only for the serving model (a pinned
+// --model is not looked up).
+void NoteUnknownPerson(const Client& client, const std::string& person, const std::string& model) {
+  if (person.empty() || !model.empty()) return;
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().predictor);
+  v1::ServingModel serving;
+  if (!client.Predictor()->GetServingModel(&ctx, {}, &serving).ok()) return;
+  const v1::ModelArchitecture& a = serving.architecture();
+  if (a.demonstrator_embedding_dim() == 0) {
+    fprintf(stderr, "note: %s does not know who is building; --as %s changes nothing\n",
+            serving.model().c_str(), person.c_str());
+    return;
+  }
+  for (const std::string& d : a.demonstrators()) {
+    if (d == person) return;
+  }
+  fprintf(stderr, "note: %s has not seen %s; planning as an unknown person\n",
+          serving.model().c_str(), person.c_str());
+}
+
+// "level,row,col" cells in order, each given the block the target has there.
+StatusOr<std::vector<v1::Action>> ActionsAt(const WorkspaceSpec& spec, const std::string& grid,
+                                            const std::vector<std::string>& cells) {
+  StatusOr<Structure> target = Structure::Parse(spec, grid);
+  if (!target.ok()) return target.status().WithContext("grid");
+  std::vector<v1::Action> out;
+  for (size_t i = 0; i < cells.size(); ++i) {
+    const std::string where = "--after " + cells[i] + " (step " + std::to_string(i + 1) + ")";
+    Cell c{};
+    char extra = 0;
+    if (std::sscanf(cells[i].c_str(), "%d,%d,%d%c", &c.level, &c.row, &c.col, &extra) != 3) {
+      return Status::InvalidArgument(where + ": expected level,row,col");
+    }
+    if (!spec.Contains(c)) {
+      return Status::InvalidArgument(where + ": outside the " + spec.ToString() + " workspace");
+    }
+    const std::optional<int> block = target->BlockAt(c);
+    if (!block) return Status::InvalidArgument(where + ": the structure has no block there");
+    v1::Action a;
+    convert::ActionToProto(spec, Action{c, *block}, &a);
+    out.push_back(std::move(a));
+  }
+  return out;
+}
+
 // One step's picture: the levels side by side; placed blocks by their symbol, the step's new
 // block in upper case (or '#'), cells still to build as ':'.
 std::vector<std::string> StepLines(const Structure& target, const Structure& built,
@@ -84,6 +141,7 @@ Result PlanCommand(const Client& client, const PlanFlags& f) {
   }
   if (!f.model.empty()) request.mutable_selector()->set_model(ModelName(f.model));
   request.mutable_selector()->set_demonstrator(f.person);
+  NoteUnknownPerson(client, f.person, f.model);
   v1::PlanResponse response;
   grpc::Status s = client.Predictor()->Plan(&ctx, request, &response);
   if (!s.ok()) return Fail(s, "plan");
@@ -118,15 +176,20 @@ Result PlanCommand(const Client& client, const PlanFlags& f) {
   return std::nullopt;
 }
 
-Result Predict(const Client& client, const std::string& grid, const std::string& built,
-               int top_k, bool raw) {
+Result Predict(const Client& client, const PredictFlags& f) {
+  v1::PredictNextRequest request;
+  request.set_grid(f.grid);
+  request.set_built_grid(f.built);
+  StatusOr<std::vector<v1::Action>> after = ActionsAt(WorkspaceSpec::Default(), f.grid, f.after);
+  if (!after.ok()) return Fail(after.status(), "predict");
+  for (v1::Action& a : *after) *request.add_actions_so_far() = std::move(a);
+  request.set_top_k(f.top_k);
+  request.set_raw_distribution(f.raw);
+  if (!f.model.empty()) request.mutable_selector()->set_model(ModelName(f.model));
+  request.mutable_selector()->set_demonstrator(f.person);
+  NoteUnknownPerson(client, f.person, f.model);
   grpc::ClientContext ctx;
   client.Prepare(&ctx, client.globals().predictor);
-  v1::PredictNextRequest request;
-  request.set_grid(grid);
-  request.set_built_grid(built);
-  request.set_top_k(top_k);
-  request.set_raw_distribution(raw);
   v1::PredictNextResponse response;
   grpc::Status s = client.Predictor()->PredictNext(&ctx, request, &response);
   if (!s.ok()) return Fail(s, "predict");
@@ -172,15 +235,18 @@ void AddPredictorCommands(CLI::App& app, Runner& run) {
   plan->add_option("--per-row", f.per_row, "Steps per row of grids")->capture_default_str();
   run.Bind(plan, [&run] { return PlanCommand(run.client, f); });
 
-  static std::string grid, built;
-  static int top_k = 5;
-  static bool raw = false;
+  static PredictFlags p;
   auto* predict = app.add_subcommand("predict", "The next actions a person would take");
-  predict->add_option("grid", grid, "The structure (text form)")->required();
-  predict->add_option("--built", built, "What is built so far (text form)");
-  predict->add_option("--top-k", top_k)->capture_default_str();
-  predict->add_flag("--raw", raw, "The model's raw distribution, invalid actions included");
-  run.Bind(predict, [&run] { return Predict(run.client, grid, built, top_k, raw); });
+  predict->add_option("grid", p.grid, "The structure (text form)")->required();
+  predict->add_option("--built", p.built, "What is built so far (text form; state-only models)");
+  predict->add_option("--after", p.after,
+                      "The cells placed so far, in order, as level,row,col (history-aware "
+                      "models need the order)");
+  predict->add_option("--model", p.model, "Version to use (default: the serving model)");
+  predict->add_option("--as", p.person, "Predict for this person (personalised models)");
+  predict->add_option("--top-k", p.top_k)->capture_default_str();
+  predict->add_flag("--raw", p.raw, "The model's raw distribution, invalid actions included");
+  run.Bind(predict, [&run] { return Predict(run.client, p); });
 
   run.Bind(app.add_subcommand("serving", "Which model the predictor serves"),
            [&run] { return Serving(run.client); });

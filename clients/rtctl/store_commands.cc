@@ -11,6 +11,7 @@
 #include "clients/rtctl/rtctl.h"
 #include "core/jsonl.h"
 #include "core/synth/dataset.h"
+#include "core/synth/reference.h"
 #include "core/training/evaluation.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "services/common/convert.h"
@@ -276,8 +277,11 @@ Result Synth(const std::string& out_path, const std::string& test_path,
 
 // Downloads a model version from the store and evaluates it here on a JSONL file (the
 // demonstrations need not be in the store).
-Result Eval(const Client& client, const std::string& version,
-                            const std::string& path, bool reference) {
+// With `ceilings`, the file's demonstrations must come from the synthetic people of that
+// SynthConfig (`rtctl synth` with the same flags): the Bayes ceilings (a) state only, (b) state
+// and history, (c) knowing the person are added to the reference figures.
+Result Eval(const Client& client, const std::string& version, const std::string& path,
+            bool reference, const std::optional<synth::SynthConfig>& ceilings) {
   server::StoreClient store(client.Options(client.globals().store));
   const std::string name = ModelName(version);
   StatusOr<server::StoreClient::DownloadedModel> downloaded = store.DownloadModel(name);
@@ -296,7 +300,7 @@ Result Eval(const Client& client, const std::string& version,
     if (!*next) break;
     demos.push_back(demo);
   }
-  training::NetworkPolicy policy(loaded->model);
+  training::NetworkPolicy policy(loaded->model, loaded->input);
   StatusOr<training::EvaluationResult> result = training::Evaluate(policy, demos);
   if (!result.ok()) return Fail(result.status(), path);
   v1::EvaluationMetrics metrics;
@@ -306,6 +310,16 @@ Result Eval(const Client& client, const std::string& version,
     auto uniform = training::Evaluate(training::UniformValidPolicy(), demos);
     (*metrics.mutable_reference())["row_major_top1"] = row_major->top_k[0];
     (*metrics.mutable_reference())["uniform_valid_top1"] = uniform->top_k[0];
+  }
+  if (ceilings) {
+    const synth::SynthDataset data = synth::GenerateDataset(loaded->spec, *ceilings);
+    std::vector<synth::GeneratedStructure> structures = data.train_structures;
+    structures.insert(structures.end(), data.test_structures.begin(), data.test_structures.end());
+    StatusOr<synth::Ceilings> c = synth::ComputeCeilings(structures, data.people, demos);
+    if (!c.ok()) return Fail(c.status().WithContext("--ceilings-synth-seed"), path);
+    (*metrics.mutable_reference())["ceiling_state_top1"] = c->state_only.expected;
+    (*metrics.mutable_reference())["ceiling_history_top1"] = c->state_and_history.expected;
+    (*metrics.mutable_reference())["ceiling_person_top1"] = c->known_person.expected;
   }
   if (client.globals().json) {
     metrics.clear_per_structure();
@@ -481,7 +495,19 @@ void AddStoreCommands(CLI::App& app, Runner& run) {
   eval->add_option("--model", eval_model, "Version (7, models/7 or production)")->required();
   eval->add_option("file", eval_file, "JSONL demonstrations")->required()->check(CLI::ExistingFile);
   eval->add_flag("--reference", eval_reference, "Also the trivial rules' top-1 (row-major, uniform)");
-  run.Bind(eval, [&] { return Eval(run.client, eval_model, eval_file, eval_reference); });
+  static uint64_t ceilings_seed = 0;
+  auto* ceilings = eval->add_option(
+      "--ceilings-synth-seed", ceilings_seed,
+      "The file came from `rtctl synth --seed N` (default sizes): also the ceilings of what any "
+      "predictor can reach on it (state only, with the history, knowing the person)");
+  run.Bind(eval, [&, ceilings] {
+    std::optional<synth::SynthConfig> config;
+    if (ceilings->count() > 0) {
+      config.emplace();
+      config->seed = ceilings_seed;
+    }
+    return Eval(run.client, eval_model, eval_file, eval_reference, config);
+  });
 
 }
 

@@ -98,6 +98,15 @@ Status Architecture::Validate() const {
   if (!(dropout >= 0 && dropout < 1)) {  // also rejects NaN
     return Status::InvalidArgument("dropout: " + std::to_string(dropout) + " is not in [0, 1)");
   }
+  const int64_t params = ParameterCount();
+  if (params > kMaxParameters) {
+    return Status::InvalidArgument("the network would have " + std::to_string(params) +
+                                   " parameters, more than " + std::to_string(kMaxParameters));
+  }
+  return Status::Ok();
+}
+
+int64_t Architecture::ParameterCount() const {
   const int64_t positions = int64_t{levels} * rows * cols;
   int64_t params = int64_t{embedding_rows} * embedding_dim;
   int64_t width = input_channels + embedding_dim;
@@ -111,11 +120,7 @@ Status Architecture::Validate() const {
     width = u;
   }
   params += width * outputs + outputs;
-  if (params > kMaxParameters) {
-    return Status::InvalidArgument("the network would have " + std::to_string(params) +
-                                   " parameters, more than " + std::to_string(kMaxParameters));
-  }
-  return Status::Ok();
+  return params;
 }
 
 std::string Architecture::ToString() const {

@@ -85,6 +85,10 @@ struct Architecture {
   // "dropout: 1 is not in [0, 1)", "levels: 0 is not in 1..64", ...; also when the network would
   // exceed 2^28 parameters.
   Status Validate() const;
+  // The number of parameters (weights, biases, the embedding table), computed from the shape
+  // alone, so that a caller can check what it was given before building the network.
+  // Precondition: Validate() is OK (the fields are in range, so the count cannot overflow).
+  int64_t ParameterCount() const;
 
   // "input 2x3x3x5, conv 32-64, dense 256, dropout 0, outputs 90" (", embedding 51x8" when
   // there is one).

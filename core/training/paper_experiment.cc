@@ -1,15 +1,22 @@
 // The paper's experiment on human-like synthetic data: 300 training structures, 50 unseen test
 // structures, 50 people; Algorithm 2 with the paper's network; the paper's table beside ours,
 // with the trivial rules and the ceilings of what any predictor could reach on the same data.
+// With --kinds, one model per kind on the same data: the paper's state-only input, the state
+// plus the build's history, and the history plus a per-demonstrator embedding (issue 10).
 //
 //   build/core/training/paper_experiment [--seed 1] [--epochs 30] [--threads 2]
-//       [--self-training-rounds 0] [--validation 0.1] [--dropout 0]
+//       [--self-training-rounds 0] [--validation 0.1] [--dropout 0] [--weight-decay 0]
+//       [--patience 0] [--conv 32,64] [--dense 256] [--embedding-dim 8]
+//       [--kinds state,history,person]
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <map>
+#include <optional>
+#include <sstream>
 #include <string>
+#include <vector>
 
 #include "core/replay.h"
 #include "core/synth/dataset.h"
@@ -20,10 +27,39 @@
 namespace robotteam {
 namespace {
 
+std::vector<int> Ints(const char* text) {
+  std::vector<int> out;
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, ',')) out.push_back(std::atoi(item.c_str()));
+  return out;
+}
+
+struct Kind {
+  std::string name;  // "state", "history", "person"
+  training::InputEncoding encoding;
+  bool person;
+};
+
+std::optional<Kind> KindNamed(const std::string& name) {
+  if (name == "state") return Kind{name, training::InputEncoding::kStateOnly, false};
+  if (name == "history") return Kind{name, training::InputEncoding::kStateAndHistory, false};
+  if (name == "person") return Kind{name, training::InputEncoding::kStateAndHistory, true};
+  return std::nullopt;
+}
+
+void Row(const std::string& name, const training::EvaluationResult& r) {
+  printf("%-40s", name.c_str());
+  for (double a : r.top_k) printf(" %7.1f", 100 * a);
+  printf("\n");
+}
+
 int Run(int argc, char** argv) {
   synth::SynthConfig config;
   training::TrainingOptions options;
   options.threads = 2;
+  int embedding_dim = 8;
+  std::vector<Kind> kinds = {*KindNamed("state")};
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     const char* value = argv[i + 1];
@@ -39,6 +75,28 @@ int Run(int argc, char** argv) {
       options.validation_fraction = std::atof(value);
     } else if (flag == "--dropout") {
       options.dropout = static_cast<float>(std::atof(value));
+    } else if (flag == "--weight-decay") {
+      options.weight_decay = std::atof(value);
+    } else if (flag == "--patience") {
+      options.early_stopping_patience = std::atoi(value);
+    } else if (flag == "--conv") {
+      options.conv_channels = Ints(value);
+    } else if (flag == "--dense") {
+      options.dense_units = Ints(value);
+    } else if (flag == "--embedding-dim") {
+      embedding_dim = std::atoi(value);
+    } else if (flag == "--kinds") {
+      kinds.clear();
+      std::stringstream in(value);
+      std::string name;
+      while (std::getline(in, name, ',')) {
+        std::optional<Kind> k = KindNamed(name);
+        if (!k) {
+          fprintf(stderr, "--kinds: %s is not state, history or person\n", name.c_str());
+          return 2;
+        }
+        kinds.push_back(*k);
+      }
     } else {
       fprintf(stderr, "unknown flag %s\n", flag.c_str());
       return 2;
@@ -52,7 +110,12 @@ int Run(int argc, char** argv) {
   for (const Demonstration& d : data.train) {
     const int64_t group = group_of.emplace(d.structure.ToText(), group_of.size()).first->second;
     StatusOr<std::vector<StateActionPair>> pairs = Replay(d);
-    for (auto& p : *pairs) examples.push_back({std::move(p.state), p.action, group});
+    std::vector<int> history;
+    for (auto& p : *pairs) {
+      examples.push_back({.state = std::move(p.state), .action = p.action, .group = group,
+                          .history = history, .person = d.demonstrator});
+      history.push_back(p.action);
+    }
   }
   // Self-training structures: the unseen test structures' shapes are not used; fresh ones are.
   std::vector<Structure> unlabelled;
@@ -63,66 +126,90 @@ int Run(int argc, char** argv) {
       unlabelled.push_back(g.structure);
     }
   }
-
-  const auto start = std::chrono::steady_clock::now();
-  auto trained = training::Train(spec, examples, unlabelled, options,
-                                 [](const training::EpochReport& r) {
-                                   fprintf(stderr,
-                                           "round %d epoch %2d/%d loss %.3f train %.3f val %.3f "
-                                           "%.0f samples/s\n",
-                                           r.round, r.epoch, r.epochs, r.train_loss,
-                                           r.train_top1, r.validation_top1, r.samples_per_second);
-                                   return true;
-                                 });
-  if (!trained.ok()) {
-    fprintf(stderr, "%s\n", trained.status().ToString().c_str());
-    return 1;
-  }
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  training::NetworkPolicy net(trained->model);
-  auto train_eval = *training::Evaluate(net, data.train);
-  auto test_eval = *training::Evaluate(net, data.test);
-  auto row_major = *training::Evaluate(training::RowMajorPolicy(), data.test);
-  auto uniform = *training::Evaluate(training::UniformValidPolicy(), data.test);
-  auto ceilings = synth::ComputeCeilings(data.test_structures, data.people, data.test);
-
   printf("data: %zu training demonstrations (%zu pairs) of %d structures, %zu test "
          "demonstrations of %d unseen structures, %d people, seed %llu\n",
          data.train.size(), examples.size(), config.structures, data.test.size(),
          config.test_structures, config.demonstrators,
          static_cast<unsigned long long>(config.seed));
-  printf("training: %d epochs, batch %d, %d threads, %.1f s, best validation top-1 %.3f\n\n",
-         options.epochs, options.batch_size, options.threads, seconds,
-         trained->best_validation_top1);
-  printf("%-34s %8s %8s %8s %8s %8s\n", "top-k state accuracy (%)", "top-1", "top-2", "top-3",
-         "top-4", "top-5");
-  printf("%-34s %8.1f %8.1f %8.1f %8.1f %8.1f\n", "paper, train", 88.6, 92.9, 95.3, 97.5, 98.6);
-  printf("%-34s %8.1f %8.1f %8.1f %8.1f %8.1f\n", "paper, test", 75.6, 83.1, 87.4, 90.4, 92.1);
-  auto row = [](const char* name, const training::EvaluationResult& r) {
-    printf("%-34s", name);
-    for (double a : r.top_k) printf(" %8.1f", 100 * a);
-    printf("\n");
+
+  struct Trained {
+    std::string name;
+    training::EvaluationResult train, test;
   };
-  row("ours, train (masked)", train_eval);
-  row("ours, test (masked)", test_eval);
-  row("row-major rule, test", row_major);
-  row("uniform over valid, test", uniform);
+  std::vector<Trained> results;
+  for (const Kind& kind : kinds) {
+    training::TrainingOptions o = options;
+    o.input_encoding = kind.encoding;
+    o.embedding_dim = kind.person ? embedding_dim : 0;
+    const auto start = std::chrono::steady_clock::now();
+    auto trained = training::Train(spec, examples, unlabelled, o,
+                                   [&](const training::EpochReport& r) {
+                                     fprintf(stderr,
+                                             "%s: round %d epoch %2d/%d loss %.3f train %.3f "
+                                             "val %.3f %.0f samples/s\n",
+                                             kind.name.c_str(), r.round, r.epoch, r.epochs,
+                                             r.train_loss, r.train_top1, r.validation_top1,
+                                             r.samples_per_second);
+                                     return true;
+                                   });
+    if (!trained.ok()) {
+      fprintf(stderr, "%s\n", trained.status().ToString().c_str());
+      return 1;
+    }
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    printf("%s model: %s; %zu epochs, batch %d, %d threads, %.1f s, best validation top-1 "
+           "%.3f\n",
+           kind.name.c_str(), trained->model.architecture().ToString().c_str(),
+           trained->history.size(), o.batch_size, o.threads, seconds,
+           trained->best_validation_top1);
+    training::NetworkPolicy net(trained->model, trained->input);
+    results.push_back({kind.name, *training::Evaluate(net, data.train),
+                       *training::Evaluate(net, data.test)});
+  }
+  auto row_major = *training::Evaluate(training::RowMajorPolicy(), data.test);
+  auto uniform = *training::Evaluate(training::UniformValidPolicy(), data.test);
+  auto ceilings = synth::ComputeCeilings(data.test_structures, data.people, data.test);
+
+  printf("\n%-40s %7s %7s %7s %7s %7s\n", "top-k state accuracy (%)", "top-1", "top-2",
+         "top-3", "top-4", "top-5");
+  printf("%-40s %7.1f %7.1f %7.1f %7.1f %7.1f\n", "paper, train", 88.6, 92.9, 95.3, 97.5, 98.6);
+  printf("%-40s %7.1f %7.1f %7.1f %7.1f %7.1f\n", "paper, test", 75.6, 83.1, 87.4, 90.4, 92.1);
+  for (const Trained& t : results) {
+    Row(t.name + " model, train (masked)", t.train);
+    Row(t.name + " model, test (masked)", t.test);
+  }
+  Row("row-major rule, test", row_major);
+  Row("uniform over valid, test", uniform);
   if (ceilings.ok()) {
-    printf("%-34s %8.1f\n", "ceiling (a) state only, test", 100 * ceilings->state_only.expected);
-    printf("%-34s %8.1f\n", "ceiling (b) state + history, test",
+    printf("%-40s %7.1f\n", "ceiling (a) state only, test", 100 * ceilings->state_only.expected);
+    printf("%-40s %7.1f\n", "ceiling (b) state + history, test",
            100 * ceilings->state_and_history.expected);
-    printf("%-34s %8.1f\n", "ceiling (c) knowing the person", 100 * ceilings->known_person.expected);
+    printf("%-40s %7.1f\n", "ceiling (c) knowing the person, test",
+           100 * ceilings->known_person.expected);
   } else {
     printf("ceilings: %s\n", ceilings.status().ToString().c_str());
   }
-  printf("\n%-34s %8s %8s\n", "unseen structures", "paper", "ours");
-  printf("%-34s %8d %8d\n", "whole sequence right", 34, test_eval.structures_all_correct);
-  printf("%-34s %8d %8d\n", "over 75 % of states right", 45, test_eval.structures_over_75);
-  printf("%-34s %8s %8d\n", "greedy roll-out complete, masked", "-", test_eval.rollout_complete_masked);
-  printf("%-34s %8s %8d\n", "greedy roll-out complete, unmasked", "-",
-         test_eval.rollout_complete_unmasked);
-  printf("%-34s %8s %8.3f\n", "mean NLL (nats per state)", "-", test_eval.nll);
+  printf("\n%-36s %7s", "unseen structures", "paper");
+  for (const Trained& t : results) printf(" %9s", t.name.c_str());
+  printf("\n");
+  auto line = [&](const char* name, const char* paper, auto value) {
+    printf("%-36s %7s", name, paper);
+    for (const Trained& t : results) printf(" %9s", value(t.test).c_str());
+    printf("\n");
+  };
+  auto count = [](int n) { return std::to_string(n); };
+  line("whole sequence right", "34", [&](const auto& r) { return count(r.structures_all_correct); });
+  line("over 75 % of states right", "45", [&](const auto& r) { return count(r.structures_over_75); });
+  line("greedy roll-out complete, masked", "-",
+       [&](const auto& r) { return count(r.rollout_complete_masked); });
+  line("greedy roll-out complete, unmasked", "-",
+       [&](const auto& r) { return count(r.rollout_complete_unmasked); });
+  line("mean NLL (nats per state)", "-", [](const auto& r) {
+    char text[32];
+    snprintf(text, sizeof text, "%.3f", r.nll);
+    return std::string(text);
+  });
   return 0;
 }
 

@@ -1,11 +1,19 @@
-# The bootstrap every service runs on.
-add_library(rt_server STATIC server.cc client.cc auth.cc convert.cc store_client.cc files.cc)
-target_link_libraries(rt_server
-  PUBLIC rt_core rt_proto gRPC::grpc++ spdlog::spdlog
-  PRIVATE gRPC::grpc++_reflection CLI11::CLI11)
-robotteam_warnings(rt_server)
+# Wire <-> core conversion: protobuf messages only, no gRPC, so that the fuzz targets of the
+# sanitizer (UNIT_ONLY) build can link it.
+add_library(rt_convert STATIC convert.cc)
+target_link_libraries(rt_convert PUBLIC rt_core rt_proto_messages)
+robotteam_warnings(rt_convert)
 
-# The model artifact format, shared by the trainer and the predictor.
+# The model artifact format, shared by the trainer and the predictor (no gRPC either).
 add_library(rt_model_artifact STATIC model_artifact.cc metrics.cc)
-target_link_libraries(rt_model_artifact PUBLIC rt_nn rt_training rt_server rt_proto)
+target_link_libraries(rt_model_artifact PUBLIC rt_nn rt_training rt_convert rt_proto_messages)
 robotteam_warnings(rt_model_artifact)
+
+if(NOT ROBOTTEAM_UNIT_ONLY)
+  # The bootstrap every service runs on.
+  add_library(rt_server STATIC server.cc client.cc auth.cc store_client.cc files.cc limits.cc)
+  target_link_libraries(rt_server
+    PUBLIC rt_core rt_convert rt_proto gRPC::grpc++ spdlog::spdlog
+    PRIVATE gRPC::grpc++_reflection CLI11::CLI11)
+  robotteam_warnings(rt_server)
+endif()

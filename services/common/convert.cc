@@ -79,6 +79,14 @@ StatusOr<Demonstration> DemonstrationFromProto(const WorkspaceSpec& spec,
   demo.structure_id = proto.structure_label();
   demo.demonstrator = proto.demonstrator();
   demo.source = SourceFromProto(proto.source());
+  // A valid demonstration places one block per filled cell, so no more actions than cells;
+  // checked before converting any, so a request padded with actions costs nothing more.
+  if (proto.actions_size() > spec.cell_count()) {
+    return Status::InvalidArgument(
+        "actions: " + std::to_string(proto.actions_size()) + " placements, over the limit of " +
+        std::to_string(spec.cell_count()) +
+        " (max_actions_per_demonstration: one per cell of the workspace)");
+  }
   demo.actions.reserve(proto.actions_size());
   for (int i = 0; i < proto.actions_size(); ++i) {
     StatusOr<Action> action = ActionFromProto(spec, proto.actions(i));

@@ -33,7 +33,8 @@ v1::DemoSource SourceToProto(DemoSource source);
 DemoSource SourceFromProto(v1::DemoSource source);
 
 // Reads grid, structure_label, demonstrator, source and actions; does not validate the order
-// (ValidateDemonstration does). Errors: "grid: character 7 ...", "step 2: field \"block\": ...".
+// (ValidateDemonstration does). Errors: "grid: character 7 ...", "step 2: field \"block\": ...",
+// "actions: 46 placements, over the limit of 45 (max_actions_per_demonstration: ...)".
 StatusOr<Demonstration> DemonstrationFromProto(const WorkspaceSpec& spec,
                                                const v1::Demonstration& proto);
 // Fills grid, structure_label, demonstrator, source and actions.

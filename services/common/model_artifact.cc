@@ -5,33 +5,62 @@
 
 namespace robotteam::artifact {
 
-void ArchitectureToProto(const nn::Architecture& arch, v1::ModelArchitecture* proto) {
+void ArchitectureToProto(const nn::Architecture& arch, const training::ModelInput& input,
+                         v1::ModelArchitecture* proto) {
   proto->clear_conv_channels();
   for (int c : arch.conv_channels) proto->add_conv_channels(c);
   proto->clear_dense_units();
   for (int d : arch.dense_units) proto->add_dense_units(d);
   proto->set_dropout(arch.dropout);
-  proto->set_input_encoding(v1::STATE_ONLY);
+  proto->set_input_encoding(input.uses_history() ? v1::STATE_AND_HISTORY : v1::STATE_ONLY);
+  proto->set_demonstrator_embedding_dim(input.embedding_dim);
+  proto->clear_demonstrators();
+  for (const std::string& d : input.demonstrators) proto->add_demonstrators(d);
 }
 
-nn::Architecture ArchitectureFromProto(const v1::ModelArchitecture& proto,
-                                       const WorkspaceSpec& spec) {
-  nn::Architecture arch = nn::Architecture::ForWorkspace(spec);
-  arch.conv_channels.assign(proto.conv_channels().begin(), proto.conv_channels().end());
-  arch.dense_units.assign(proto.dense_units().begin(), proto.dense_units().end());
-  arch.dropout = proto.dropout();
-  return arch;
+StatusOr<Network> ArchitectureFromProto(const v1::ModelArchitecture& proto,
+                                        const WorkspaceSpec& spec) {
+  training::ModelInput input;
+  switch (proto.input_encoding()) {
+    case v1::INPUT_ENCODING_UNSPECIFIED:
+    case v1::STATE_ONLY:
+      break;
+    case v1::STATE_AND_HISTORY:
+      input.encoding = training::InputEncoding::kStateAndHistory;
+      break;
+    default:
+      return Status::InvalidArgument("architecture.input_encoding: " +
+                                     std::to_string(proto.input_encoding()) +
+                                     " is not a known encoding");
+  }
+  if (proto.demonstrator_embedding_dim() < 0) {
+    return Status::InvalidArgument("architecture.demonstrator_embedding_dim: " +
+                                   std::to_string(proto.demonstrator_embedding_dim()) +
+                                   " is negative");
+  }
+  input.embedding_dim = proto.demonstrator_embedding_dim();
+  if (input.uses_person()) {
+    input.demonstrators.assign(proto.demonstrators().begin(), proto.demonstrators().end());
+  }
+  std::vector<int> conv(proto.conv_channels().begin(), proto.conv_channels().end());
+  std::vector<int> dense(proto.dense_units().begin(), proto.dense_units().end());
+  nn::Architecture arch = input.ArchitectureFor(spec, std::move(conv), std::move(dense),
+                                                proto.dropout());
+  return Network{.arch = std::move(arch), .input = std::move(input)};
 }
 
 StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const WorkspaceSpec& spec,
-                                             v1::ModelPayload metadata) {
+                                             v1::ModelPayload metadata,
+                                             const training::ModelInput& input) {
   const nn::Architecture& arch = model.architecture();
-  if (arch.input_channels != spec.type_count() || arch.outputs != spec.action_count() ||
-      arch.levels != spec.levels() || arch.rows != spec.rows() || arch.cols != spec.cols()) {
+  Status takes = input.CheckArchitecture(spec, arch);
+  if (!takes.ok() || arch.outputs != spec.action_count() || arch.levels != spec.levels() ||
+      arch.rows != spec.rows() || arch.cols != spec.cols()) {
     return Status::InvalidArgument("the model (" + arch.ToString() + ") does not fit the " +
-                                   spec.ToString() + " workspace");
+                                   spec.ToString() + " workspace" +
+                                   (takes.ok() ? "" : ": " + takes.message()));
   }
-  ArchitectureToProto(arch, metadata.mutable_architecture());
+  ArchitectureToProto(arch, input, metadata.mutable_architecture());
   convert::SpecToProto(spec, metadata.mutable_workspace());
   metadata.clear_tensors();
   for (const nn::NamedTensor& t : model.Parameters()) {
@@ -74,11 +103,22 @@ StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes) {
   }
   StatusOr<WorkspaceSpec> spec = convert::SpecFromProto(payload.workspace());
   if (!spec.ok()) return spec.status().WithContext("artifact: workspace");
-  nn::Architecture arch = ArchitectureFromProto(payload.architecture(), *spec);
-  if (Status valid = arch.Validate(); !valid.ok()) {
+  StatusOr<Network> network = ArchitectureFromProto(payload.architecture(), *spec);
+  if (!network.ok()) return network.status().WithContext("artifact");
+  if (Status valid = network->arch.Validate(); !valid.ok()) {
     return valid.WithContext("artifact: architecture");
   }
-  StatusOr<nn::Model> model = nn::Model::Create(arch, 0);
+  // The values are counted before the network is built: a payload of a few bytes can declare an
+  // architecture of 2^28 parameters, and building and initialising that first took minutes and
+  // gigabytes before the missing tensors were noticed (found by tests/fuzz/model_artifact).
+  int64_t values = 0;
+  for (const v1::Tensor& t : payload.tensors()) values += t.values_size();
+  if (const int64_t params = network->arch.ParameterCount(); values != params) {
+    return Status::InvalidArgument("artifact: tensors hold " + std::to_string(values) +
+                                   " values, the architecture has " + std::to_string(params) +
+                                   " parameters");
+  }
+  StatusOr<nn::Model> model = nn::Model::Create(network->arch, 0);
   if (!model.ok()) return model.status().WithContext("artifact: architecture");
   std::vector<nn::NamedTensor> tensors;
   tensors.reserve(payload.tensors_size());
@@ -88,7 +128,8 @@ StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes) {
   }
   if (Status set = model->SetParameters(tensors); !set.ok()) return set.WithContext("artifact");
   payload.clear_tensors();
-  return LoadedModel{.model = std::move(*model), .spec = *spec, .metadata = std::move(payload),
+  return LoadedModel{.model = std::move(*model), .input = std::move(network->input),
+                     .spec = *spec, .metadata = std::move(payload),
                      .sha256 = Sha256Hex(bytes)};
 }
 

@@ -17,6 +17,7 @@
 
 #include "core/nn/model.h"
 #include "core/status.h"
+#include "core/training/model_input.h"
 #include "core/workspace.h"
 #include "robotteam/v1/model.pb.h"
 
@@ -27,28 +28,39 @@ inline constexpr uint32_t kFormatVersion = 1;
 
 struct LoadedModel {
   nn::Model model;
+  training::ModelInput input;  // what the network is fed (history, embedding rows)
   WorkspaceSpec spec;
   v1::ModelPayload metadata;  // everything but the tensors
   std::string sha256;         // of the whole artifact, as the registry records it
 };
 
-// The network, its workspace and the metadata as artifact bytes. `metadata`'s architecture,
-// workspace and tensors are filled from `model` and `spec` (whatever it holds there is replaced).
-// INVALID_ARGUMENT when the model does not fit the spec (input or output sizes).
+// The network, its input, its workspace and the metadata as artifact bytes. `metadata`'s
+// architecture, workspace and tensors are filled from `model`, `input` and `spec` (whatever it
+// holds there is replaced). INVALID_ARGUMENT when the model does not take `input` in the spec
+// (input channels, embedding rows, output size).
 StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const WorkspaceSpec& spec,
-                                             v1::ModelPayload metadata);
+                                             v1::ModelPayload metadata,
+                                             const training::ModelInput& input = {});
 
 // Errors, each naming what is wrong:
 //   DATA_LOSS "artifact: not a model artifact (unparsable)" / "... payload checksum mismatch"
 //     / "... payload unparsable" (damage or truncation)
 //   FAILED_PRECONDITION "artifact: format version 9 is newer than this build reads (1)"
 //   INVALID_ARGUMENT "artifact: workspace: ...", "artifact: architecture: ...",
+//     "artifact: architecture.input_encoding: 7 is not a known encoding",
 //     "artifact: the architecture does not fit the workspace (...)", "artifact: tensor ...: ..."
 StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes);
 
-// Conversions between the proto architecture and nn's (input channels, sizes and outputs come
-// from the workspace).
-void ArchitectureToProto(const nn::Architecture& arch, v1::ModelArchitecture* proto);
-nn::Architecture ArchitectureFromProto(const v1::ModelArchitecture& proto, const WorkspaceSpec& spec);
+// Conversions between the proto architecture and nn's shape plus the model's input (input
+// channels, sizes and outputs come from the workspace and the input encoding).
+void ArchitectureToProto(const nn::Architecture& arch, const training::ModelInput& input,
+                         v1::ModelArchitecture* proto);
+struct Network {
+  nn::Architecture arch;
+  training::ModelInput input;
+};
+// INVALID_ARGUMENT for an unknown input encoding or a negative embedding size, naming the field.
+StatusOr<Network> ArchitectureFromProto(const v1::ModelArchitecture& proto,
+                                        const WorkspaceSpec& spec);
 
 }  // namespace robotteam::artifact

@@ -109,6 +109,11 @@ void AddServerFlags(CLI::App& app, std::string_view prefix, ServerOptions* o) {
       ->envname(env("shutdown-grace"))
       ->check(CLI::Range(0.0, 3600.0))
       ->capture_default_str();
+  app.add_option("--max-streams-per-client", o->max_streams_per_client,
+                 "Streaming calls one client connection may have open at once")
+      ->envname(env("max-streams-per-client"))
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
 }
 
 Status InitLogging(std::string_view service_name, std::string_view format,
@@ -179,8 +184,18 @@ grpc::Status Authorizer::Authorize(const grpc::ServerContextBase& context,
   return ToGrpc(CheckRole(role, it->second).WithContext(MethodKey(service, method)));
 }
 
+StatusOr<StreamLimiter::Slot> Authorizer::AdmitStream(const grpc::ServerContextBase& context,
+                                                      std::string_view method) const {
+  if (streams_ == nullptr) return StreamLimiter::Slot();
+  return streams_->Acquire(context.peer(), method);
+}
+
 ServiceHost::ServiceHost(std::string name, ServerOptions options)
-    : name_(std::move(name)), options_(std::move(options)) {}
+    : name_(std::move(name)),
+      options_(std::move(options)),
+      streams_(std::make_unique<StreamLimiter>(options_.max_streams_per_client)) {
+  authorizer_.streams_ = streams_.get();
+}
 
 ServiceHost::~ServiceHost() {
   if (server_) {

@@ -34,6 +34,7 @@
 
 #include "core/status.h"
 #include "services/common/auth.h"
+#include "services/common/limits.h"
 
 namespace CLI {
 class App;
@@ -58,13 +59,16 @@ struct ServerOptions {
   std::string log_level = "info";
   // On SIGTERM, calls in flight get this long to finish before they are cancelled.
   double shutdown_grace_seconds = 10;
+  // Streaming calls one client (one connection) may have open at once; see StreamLimiter.
+  int max_streams_per_client = 16;
 };
 
 // The environment variable that overrides a flag: EnvName("DEMOSTORE", "db") == "ROBOTTEAM_DEMOSTORE_DB".
 std::string EnvName(std::string_view service_prefix, std::string_view flag);
 
 // Registers --listen, --token-file, --tls-cert, --tls-key, --tls-client-ca, --max-message-bytes,
-// --log-format, --log-level and --shutdown-grace, each overridable by EnvName(prefix, flag).
+// --log-format, --log-level, --shutdown-grace and --max-streams-per-client, each overridable by
+// EnvName(prefix, flag).
 void AddServerFlags(CLI::App& app, std::string_view service_prefix, ServerOptions* options);
 
 // Configures the default spdlog logger (stderr; text or JSON lines). INVALID_ARGUMENT for an
@@ -86,9 +90,15 @@ class Authorizer {
   // The caller's role (kAdmin in open mode, kNone without a valid token).
   Role CallerRole(const grpc::ServerContextBase& context) const;
   bool open_mode() const { return !tokens_.has_value(); }
+  // Admission of a streaming call: a slot of the host's StreamLimiter for the call's peer, or
+  // RESOURCE_EXHAUSTED naming max_streams_per_client. Without a host (a bare Authorizer), every
+  // stream is admitted.
+  StatusOr<StreamLimiter::Slot> AdmitStream(const grpc::ServerContextBase& context,
+                                            std::string_view method) const;
 
  private:
   friend class ServiceHost;
+  StreamLimiter* streams_ = nullptr;  // the host's; thread-safe
   std::optional<TokenTable> tokens_;
   std::unordered_map<std::string, Role> method_roles_;  // "pkg.Service/Method" -> role
 };
@@ -101,6 +111,12 @@ class Authorizer {
                                                      method);                                \
     if (!rt_auth_.ok()) return rt_auth_;                                                     \
   } while (false)
+
+// Opens a streaming handler, after RT_AUTHORIZE: holds one of the caller's stream slots until
+// the handler returns, or returns RESOURCE_EXHAUSTED when the caller holds them all.
+#define RT_ADMIT_STREAM(authorizer, context, method)                                   \
+  auto rt_stream_slot_ = (authorizer).AdmitStream(*(context), method);                 \
+  if (!rt_stream_slot_.ok()) return ::robotteam::server::ToGrpc(rt_stream_slot_.status())
 
 // In a handler: evaluates a StatusOr expression; on failure returns its status translated to
 // gRPC, otherwise binds `lhs` to the value.
@@ -134,6 +150,8 @@ class ServiceHost {
   // "host:port" with the bound port.
   std::string address() const;
   const Authorizer& authorizer() const { return authorizer_; }
+  // The open streaming calls per client (RT_ADMIT_STREAM counts them here).
+  const StreamLimiter& streams() const { return *streams_; }
   // Health status of one service (its full name) and of the server as a whole ("").
   void SetServing(std::string_view service, bool serving);
   grpc::Server* server() { return server_.get(); }
@@ -147,6 +165,7 @@ class ServiceHost {
  private:
   std::string name_;
   ServerOptions options_;
+  std::unique_ptr<StreamLimiter> streams_;
   Authorizer authorizer_;
   std::vector<std::pair<grpc::Service*, std::string>> services_;
   std::vector<std::function<void()>> shutdown_hooks_;

@@ -11,11 +11,20 @@ constexpr size_t kUploadChunkBytes = 1 << 20;
 // Whole-set reads and artifact moves may take far longer than one request.
 constexpr std::chrono::minutes kBulkTimeout{10};
 
-Status Named(const grpc::Status& s, std::string_view call) {
-  return FromGrpc(s).WithContext(std::string(call));
+}  // namespace
+
+bool IsTransient(const Status& status) {
+  return status.code() == StatusCode::kUnavailable ||
+         status.code() == StatusCode::kDeadlineExceeded;
 }
 
-}  // namespace
+Status StoreClient::Named(const grpc::Status& s, std::string_view call) const {
+  Status status = FromGrpc(s).WithContext(std::string(call));
+  // When the store itself cannot be reached, say which store: the caller's logs and job errors
+  // then point at the address to check.
+  if (IsTransient(status)) status = status.WithContext("demonstration store " + options_.address);
+  return status;
+}
 
 StoreClient::StoreClient(ChannelOptions options, std::chrono::milliseconds timeout)
     : options_(std::move(options)),

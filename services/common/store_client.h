@@ -9,7 +9,8 @@
 //   StatusOr<v1::Model> stored = store.UploadModel(artifact_bytes, metadata, /*promote=*/true);
 //
 // Every call has a deadline (the constructor's timeout, longer for whole-set reads). Errors are
-// the store's status, translated, with the call named ("StreamReplay: ..."). Thread-safe: the
+// the store's status, translated, with the call named ("StreamReplay: ..."), and the store's
+// address when it could not be reached. Thread-safe: the
 // channel and stub are shared; each call has its own context.
 #pragma once
 
@@ -43,6 +44,10 @@ struct ReplaySet {
   int64_t pairs = 0;
 };
 
+// UNAVAILABLE or DEADLINE_EXCEEDED: the peer could not be reached or did not answer in time,
+// so the same call may succeed when tried again.
+bool IsTransient(const Status& status);
+
 class StoreClient {
  public:
   explicit StoreClient(ChannelOptions options,
@@ -72,6 +77,10 @@ class StoreClient {
   void Prepare(grpc::ClientContext* context, std::chrono::milliseconds timeout) const;
 
  private:
+  // The store's status, translated, with the call named; transient failures also name the
+  // store's address ("demonstration store 127.0.0.1:50051: UploadModel: ...").
+  Status Named(const grpc::Status& s, std::string_view call) const;
+
   ChannelOptions options_;
   std::chrono::milliseconds timeout_;
   std::shared_ptr<grpc::Channel> channel_;

@@ -16,7 +16,6 @@ namespace {
 
 using server::ToGrpc;
 
-constexpr int kMaxPageSize = 1000;
 constexpr int kDefaultChunkPairs = 1024;
 constexpr int kMaxChunkPairs = 8192;
 // Well under any sensible --max-message-bytes.
@@ -27,14 +26,10 @@ grpc::Status Invalid(const std::string& message) {
 }
 
 StatusOr<storage::Page> PageFrom(int32_t page_size, const std::string& token) {
-  if (page_size < 0) return Status::InvalidArgument("page_size: must not be negative");
-  if (page_size > kMaxPageSize) {
-    return Status::InvalidArgument("page_size: " + std::to_string(page_size) + " is over the limit of " +
-                                   std::to_string(kMaxPageSize));
-  }
+  RT_RETURN_IF_ERROR(server::ValidatePageSize("page_size", page_size));
   StatusOr<int64_t> after = convert::ParsePageToken(token);
   if (!after.ok()) return after.status();
-  return storage::Page{.page_size = page_size == 0 ? 50 : page_size, .after_id = *after};
+  return storage::Page{.page_size = server::EffectivePageSize(page_size), .after_id = *after};
 }
 
 void WorkspaceToProto(const storage::WorkspaceRecord& w, v1::Workspace* out) {
@@ -255,6 +250,7 @@ grpc::Status DemostoreService::BatchSubmitDemonstrations(
     grpc::ServerContext* ctx, grpc::ServerReader<v1::BatchSubmitDemonstrationsRequest>* reader,
     v1::BatchSubmitDemonstrationsResponse* out) {
   RT_AUTHORIZE(auth_, ctx, v1::DemonstrationStore, "BatchSubmitDemonstrations");
+  RT_ADMIT_STREAM(auth_, ctx, "BatchSubmitDemonstrations");
   v1::BatchSubmitDemonstrationsRequest request;
   bool first = true;
   bool all_or_nothing = true;
@@ -361,6 +357,7 @@ grpc::Status DemostoreService::StreamReplay(grpc::ServerContext* ctx,
                                             const v1::StreamReplayRequest* request,
                                             grpc::ServerWriter<v1::StreamReplayResponse>* writer) {
   RT_AUTHORIZE(auth_, ctx, v1::DemonstrationStore, "StreamReplay");
+  RT_ADMIT_STREAM(auth_, ctx, "StreamReplay");
   if (request->chunk_size() < 0 || request->chunk_size() > kMaxChunkPairs) {
     return Invalid("chunk_size: " + std::to_string(request->chunk_size()) + " is outside 0.." +
                    std::to_string(kMaxChunkPairs));
@@ -441,6 +438,7 @@ grpc::Status DemostoreService::UploadModel(grpc::ServerContext* ctx,
                                            grpc::ServerReader<v1::UploadModelRequest>* reader,
                                            v1::Model* out) {
   RT_AUTHORIZE(auth_, ctx, v1::DemonstrationStore, "UploadModel");
+  RT_ADMIT_STREAM(auth_, ctx, "UploadModel");
   v1::UploadModelRequest request;
   if (!reader->Read(&request) || !request.has_model()) {
     return Invalid("the first message must carry the model's metadata (field \"model\")");
@@ -488,6 +486,7 @@ grpc::Status DemostoreService::DownloadModel(grpc::ServerContext* ctx,
                                              const v1::DownloadModelRequest* request,
                                              grpc::ServerWriter<v1::DownloadModelResponse>* writer) {
   RT_AUTHORIZE(auth_, ctx, v1::DemonstrationStore, "DownloadModel");
+  RT_ADMIT_STREAM(auth_, ctx, "DownloadModel");
   RT_ASSIGN_OR_RETURN_GRPC(record, ResolveModel(request->name()));
   RT_ASSIGN_OR_RETURN_GRPC(artifact, store_.ReadArtifact(record.version));
   v1::DownloadModelResponse message;
@@ -529,6 +528,7 @@ grpc::Status DemostoreService::WatchProductionModel(grpc::ServerContext* ctx,
                                                     const v1::WatchProductionModelRequest* request,
                                                     grpc::ServerWriter<v1::Model>* writer) {
   RT_AUTHORIZE(auth_, ctx, v1::DemonstrationStore, "WatchProductionModel");
+  RT_ADMIT_STREAM(auth_, ctx, "WatchProductionModel");
   RT_ASSIGN_OR_RETURN_GRPC(workspace, convert::ParseWorkspaceName(request->workspace()));
   int64_t sent_version = 0;
   int64_t seen_changes = -1;

@@ -21,6 +21,13 @@ int main(int argc, char** argv) {
   app.add_option("--db", db, "SQLite database file (created if missing)")
       ->envname(server::EnvName("DEMOSTORE", "db"))
       ->capture_default_str();
+  storage::StoreOptions store_options;
+  app.add_option("--max-db-bytes", store_options.max_db_bytes,
+                 "Largest size of the database file in bytes (0: as large as the volume allows); "
+                 "writes beyond it fail as on a full disk")
+      ->envname(server::EnvName("DEMOSTORE", "max_db_bytes"))
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
   if (Status s = server::InitLogging("demostore", options.log_format, options.log_level);
@@ -28,12 +35,15 @@ int main(int argc, char** argv) {
     fprintf(stderr, "demostore: %s\n", s.ToString().c_str());
     return 2;
   }
-  StatusOr<std::unique_ptr<storage::Store>> store = storage::Store::Open(db);
+  StatusOr<std::unique_ptr<storage::Store>> store = storage::Store::Open(db, store_options);
   if (!store.ok()) {
     spdlog::error("cannot open the database: {}", store.status().ToString());
     return 1;
   }
-  spdlog::info("database {} (schema version {})", db, storage::Store::kSchemaVersion);
+  spdlog::info("database {} (schema version {}{})", db, storage::Store::kSchemaVersion,
+               store_options.max_db_bytes > 0
+                   ? ", at most " + std::to_string(store_options.max_db_bytes) + " bytes"
+                   : "");
 
   server::ServiceHost host("demostore", options);
   demostore::DemostoreService service(**store, host.authorizer());

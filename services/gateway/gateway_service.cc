@@ -1,21 +1,18 @@
 #include "services/gateway/gateway_service.h"
 
+#include <thread>
+
 #include "services/common/convert.h"
 
 namespace robotteam::gateway {
 namespace {
 
 using server::ToGrpc;
-constexpr int kDefaultPageSize = 50;
-constexpr int kMaxPageSize = 1000;
 
 // Page size and token of a List call; INVALID_ARGUMENT naming the field.
 Status PageOf(int page_size, const std::string& token, int* limit, int64_t* after) {
-  if (page_size < 0 || page_size > kMaxPageSize) {
-    return Status::InvalidArgument("page_size: " + std::to_string(page_size) + " is outside 0.." +
-                                   std::to_string(kMaxPageSize));
-  }
-  *limit = page_size ? page_size : kDefaultPageSize;
+  RT_RETURN_IF_ERROR(server::ValidatePageSize("page_size", page_size));
+  *limit = server::EffectivePageSize(page_size);
   StatusOr<int64_t> parsed = convert::ParsePageToken(token);
   if (!parsed.ok()) return parsed.status();
   *after = *parsed;
@@ -36,15 +33,41 @@ PredictorPlanSource::PredictorPlanSource(server::ChannelOptions options,
                                          std::chrono::milliseconds timeout)
     : options_(std::move(options)),
       timeout_(timeout),
-      stub_(v1::Predictor::NewStub(server::MakeChannel(options_))) {}
+      channel_(server::MakeChannel(options_)),
+      stub_(v1::Predictor::NewStub(channel_)) {}
 
 StatusOr<v1::Plan> PredictorPlanSource::Plan(const v1::PlanRequest& request) {
-  grpc::ClientContext ctx;
-  server::PrepareContext(&ctx, options_, timeout_);
-  v1::PlanResponse response;
-  grpc::Status s = stub_->Plan(&ctx, request, &response);
-  if (!s.ok()) return server::FromGrpc(s);
-  return response.plan();
+  // A predictor restarting is unreachable for a moment: a Plan is read-only, so it is tried
+  // again for up to kRetryWindow (within the deadline) before the Build fails; nothing has
+  // moved by then. The retries wait for the channel to connect (wait_for_ready) until the
+  // window ends, after resetting its reconnect backoff so that it tries at once.
+  constexpr auto kRetryWindow = std::chrono::milliseconds(4000);
+  constexpr auto kRetryPause = std::chrono::milliseconds(250);
+  const auto start = std::chrono::system_clock::now();
+  const auto deadline = start + timeout_;
+  const auto window_end = std::min(deadline, start + kRetryWindow);
+  Status unreachable;
+  for (int attempt = 0;; ++attempt) {
+    grpc::ClientContext ctx;
+    server::PrepareContext(&ctx, options_, timeout_);
+    ctx.set_deadline(attempt == 0 ? deadline : window_end);
+    ctx.set_wait_for_ready(attempt > 0);
+    v1::PlanResponse response;
+    grpc::Status s = stub_->Plan(&ctx, request, &response);
+    if (s.ok()) return response.plan();
+    const auto now = std::chrono::system_clock::now();
+    const bool waited_out = attempt > 0 && s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED;
+    if (s.error_code() == grpc::StatusCode::UNAVAILABLE) unreachable = server::FromGrpc(s);
+    if ((s.error_code() != grpc::StatusCode::UNAVAILABLE && !waited_out) ||
+        now + kRetryPause >= window_end) {
+      if (unreachable.ok()) return server::FromGrpc(s);
+      const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(now - start).count();
+      return unreachable.WithContext("Plan at " + options_.address + " (unreachable for " +
+                                     std::to_string(ms) + " ms)");
+    }
+    std::this_thread::sleep_for(kRetryPause);
+    grpc::experimental::ChannelResetConnectionBackoff(channel_.get());
+  }
 }
 
 StatusOr<std::string> StoreSink::Submit(const v1::SubmitDemonstrationRequest& request) {
@@ -91,6 +114,7 @@ grpc::Status GatewayService::StreamJobEvents(grpc::ServerContext* ctx,
                                              const v1::StreamJobEventsRequest* request,
                                              grpc::ServerWriter<v1::JobEvent>* writer) {
   RT_AUTHORIZE(auth_, ctx, v1::RobotGateway, "StreamJobEvents");
+  RT_ADMIT_STREAM(auth_, ctx, "StreamJobEvents");
   if (request->after_sequence() < 0) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "after_sequence: negative");
   }

@@ -19,8 +19,9 @@
 
 namespace robotteam::gateway {
 
-// Plans from the predictor service; every call has `timeout` as its deadline, so an unreachable
-// predictor fails the Build fast with UNAVAILABLE (or DEADLINE_EXCEEDED).
+// Plans from the predictor service; every call has `timeout` as its deadline. An unreachable
+// predictor is tried again for up to 4 s (a restart), then fails the Build with UNAVAILABLE
+// naming its address (or DEADLINE_EXCEEDED).
 class PredictorPlanSource final : public PlanSource {
  public:
   explicit PredictorPlanSource(server::ChannelOptions options,
@@ -30,6 +31,7 @@ class PredictorPlanSource final : public PlanSource {
  private:
   server::ChannelOptions options_;
   std::chrono::milliseconds timeout_;
+  std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::Predictor::Stub> stub_;
 };
 

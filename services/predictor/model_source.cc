@@ -50,7 +50,7 @@ Status SelfCheck(const ServedModel& m) {
 ServedModel::ServedModel(std::string name_in, artifact::LoadedModel loaded_in)
     : name(std::move(name_in)),
       loaded(std::move(loaded_in)),
-      policy(loaded.model),
+      policy(loaded.model, loaded.input),
       load_time_ms(NowMillis()) {}
 
 ModelSource::ModelSource(const server::StoreClient& store, ModelSourceOptions options)

@@ -39,16 +39,30 @@ StatusOr<Structure> Target(const WorkspaceSpec& spec, const std::string& grid) {
   return s;
 }
 
-// Where the request's build stands: its actions so far applied in order, or its built grid.
-StatusOr<State> CurrentState(const WorkspaceSpec& spec, const Structure& target,
-                             const v1::PredictNextRequest& r) {
+// Where the request's build stands, and how it got there.
+struct Progress {
+  State state;
+  std::vector<int> history;  // empty when given as a built grid
+};
+
+// The request's actions so far applied in order, or its built grid. A history-aware model
+// needs the order, so it refuses a built grid rather than guess one.
+StatusOr<Progress> CurrentState(const ServedModel& model, const Structure& target,
+                                const v1::PredictNextRequest& r) {
+  const WorkspaceSpec& spec = model.loaded.spec;
   if (r.actions_so_far_size() > 0 && !r.built_grid().empty()) {
     return Status::InvalidArgument("give actions_so_far or built_grid, not both");
   }
   if (!r.built_grid().empty()) {
+    if (model.loaded.input.uses_history()) {
+      return Status::InvalidArgument("built_grid: " + model.name +
+                                     " is history-aware; give the order as actions_so_far");
+    }
     StatusOr<Structure> built = Structure::Parse(spec, r.built_grid());
     if (!built.ok()) return built.status().WithContext("built_grid");
-    return planning::StateFromBuilt(target, *built);
+    StatusOr<State> state = planning::StateFromBuilt(target, *built);
+    if (!state.ok()) return state.status();
+    return Progress{.state = std::move(*state)};
   }
   StatusOr<std::vector<int>> ids = ActionIds(spec, r.actions_so_far());
   if (!ids.ok()) return ids.status().WithContext("actions_so_far");
@@ -57,12 +71,13 @@ StatusOr<State> CurrentState(const WorkspaceSpec& spec, const Structure& target,
     Status s = state.Apply(spec.ActionAt((*ids)[i]));
     if (!s.ok()) return s.WithContext("actions_so_far: step " + std::to_string(i + 1));
   }
-  return state;
+  return Progress{.state = std::move(state), .history = std::move(*ids)};
 }
 
 void FillModel(const ServedModel& m, v1::ServingModel* out) {
   out->set_model(m.name);
-  artifact::ArchitectureToProto(m.loaded.model.architecture(), out->mutable_architecture());
+  artifact::ArchitectureToProto(m.loaded.model.architecture(), m.loaded.input,
+                                out->mutable_architecture());
   convert::SpecToProto(m.loaded.spec, out->mutable_workspace());
   convert::MillisToTimestamp(m.load_time_ms, out->mutable_load_time());
 }
@@ -77,7 +92,8 @@ Status PredictorService::Predict(const std::vector<const v1::PredictNextRequest*
                                  std::vector<v1::PredictNextResponse*>& responses) {
   struct Item {
     std::shared_ptr<const ServedModel> model;
-    State state;
+    Progress progress;
+    int person;  // embedding row
     int top_k;
     bool raw;
   };
@@ -93,13 +109,14 @@ Status PredictorService::Predict(const std::vector<const v1::PredictNextRequest*
     const WorkspaceSpec& spec = (*model)->loaded.spec;
     StatusOr<Structure> target = Target(spec, r.grid());
     if (!target.ok()) return named(target.status());
-    StatusOr<State> state = CurrentState(spec, *target, r);
-    if (!state.ok()) return named(state.status());
+    StatusOr<Progress> progress = CurrentState(**model, *target, r);
+    if (!progress.ok()) return named(progress.status());
+    const int person = (*model)->loaded.input.PersonRow(r.selector().demonstrator());
     if (r.top_k() < 0) {
       return named(Status::InvalidArgument("top_k: " + std::to_string(r.top_k()) + " is negative"));
     }
     const int top_k = std::min(r.top_k() == 0 ? kDefaultTopK : r.top_k(), spec.action_count());
-    items.push_back({std::move(*model), std::move(*state), top_k, r.raw_distribution()});
+    items.push_back({std::move(*model), std::move(*progress), person, top_k, r.raw_distribution()});
   }
 
   // One forward pass per model over all of its states.
@@ -112,19 +129,24 @@ Status PredictorService::Predict(const std::vector<const v1::PredictNextRequest*
     const int in = net.input_size(), out = spec.action_count();
     std::vector<float> inputs(static_cast<size_t>(n) * in), probs(static_cast<size_t>(n) * out);
     std::vector<uint8_t> masks(static_cast<size_t>(n) * out, 1);
+    std::vector<int> persons(n);
     for (int k = 0; k < n; ++k) {
       const Item& item = items[indices[k]];
-      item.state.Encode(inputs.data() + static_cast<size_t>(k) * in);
-      if (!item.raw) item.state.FillValidActionMask(masks.data() + static_cast<size_t>(k) * out);
+      const State& state = item.progress.state;
+      model->loaded.input.Encode(state, item.progress.history,
+                                 inputs.data() + static_cast<size_t>(k) * in);
+      if (!item.raw) state.FillValidActionMask(masks.data() + static_cast<size_t>(k) * out);
+      persons[k] = item.person;
     }
-    net.Probabilities(inputs.data(), n, masks.data(), probs.data());
+    net.Probabilities(inputs.data(), n, masks.data(), probs.data(), persons.data());
     std::vector<int> order(out);
     for (int k = 0; k < n; ++k) {
       const Item& item = items[indices[k]];
+      const State& state = item.progress.state;
       const float* p = probs.data() + static_cast<size_t>(k) * out;
       order.clear();
       for (int a = 0; a < out; ++a) {
-        if (item.raw || item.state.CanApply(a)) order.push_back(a);
+        if (item.raw || state.CanApply(a)) order.push_back(a);
       }
       const int keep = std::min<int>(item.top_k, static_cast<int>(order.size()));
       std::partial_sort(order.begin(), order.begin() + keep, order.end(),
@@ -136,7 +158,7 @@ Status PredictorService::Predict(const std::vector<const v1::PredictNextRequest*
         convert::ActionToProto(spec, spec.ActionAt(order[j]), scored->mutable_action());
         scored->set_action_id(order[j]);
         scored->set_probability(p[order[j]]);
-        scored->set_valid(item.state.CanApply(order[j]));
+        scored->set_valid(state.CanApply(order[j]));
       }
     }
   }
@@ -178,6 +200,8 @@ grpc::Status PredictorService::Plan(grpc::ServerContext* ctx, const v1::PlanRequ
   const WorkspaceSpec& spec = model->loaded.spec;
   RT_ASSIGN_OR_RETURN_GRPC(target, Target(spec, request->grid()));
   planning::PlanOptions options;
+  options.person = request->selector().demonstrator();
+  options.merge_equal_states = !model->loaded.input.uses_history();
   if (request->strategy() == v1::BEAM) {
     options.beam_width = request->beam_width() == 0 ? kDefaultBeamWidth : request->beam_width();
     if (options.beam_width < 1 || options.beam_width > limits_.max_beam_width) {
@@ -213,7 +237,8 @@ grpc::Status PredictorService::ScorePlan(grpc::ServerContext* ctx,
   RT_ASSIGN_OR_RETURN_GRPC(target, Target(spec, request->grid()));
   StatusOr<std::vector<int>> ids = ActionIds(spec, request->actions());
   if (!ids.ok()) return ToGrpc(ids.status().WithContext("actions"));
-  StatusOr<planning::PlanScore> score = planning::ScorePlan(model->policy, target, *ids);
+  StatusOr<planning::PlanScore> score =
+      planning::ScorePlan(model->policy, target, *ids, request->selector().demonstrator());
   if (!score.ok()) return ToGrpc(score.status().WithContext("actions"));
   out->set_log_likelihood(score->log_likelihood);
   out->set_top1_fraction(score->top1_fraction);

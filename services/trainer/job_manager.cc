@@ -332,13 +332,45 @@ void JobManager::RunJob(const std::string& name) {
   changed_.notify_all();
 }
 
+template <typename Call>
+auto JobManager::RetryStore(const std::string& name, std::string_view what, const Call& call)
+    -> decltype(call()) {
+  const auto give_up = std::chrono::steady_clock::now() +
+                       std::chrono::milliseconds(
+                           static_cast<int64_t>(options_.store_retry_seconds * 1000));
+  auto backoff = std::chrono::milliseconds(200);
+  while (true) {
+    auto result = call();
+    if (result.ok() || !server::IsTransient(result.status())) return result;
+    const auto now = std::chrono::steady_clock::now();
+    if (now >= give_up) {
+      return result.status().WithContext(std::string(what) + ": the store stayed unreachable for " +
+                                         std::to_string(static_cast<int>(
+                                             options_.store_retry_seconds)) +
+                                         " s");
+    }
+    backoff = std::min(backoff, std::chrono::duration_cast<std::chrono::milliseconds>(
+                                    give_up - now + std::chrono::milliseconds(1)));
+    spdlog::warn("{}: {}: {}; retrying in {} ms", name, what, result.status().ToString(),
+                 backoff.count());
+    // Sleep in slices, so that a cancel or a shutdown is not held up by the backoff.
+    for (auto slept = std::chrono::milliseconds(0); slept < backoff;
+         slept += std::chrono::milliseconds(50)) {
+      if (StopRequested(name)) return Status::Cancelled(std::string(what) + ": stopped");
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    backoff = std::min(backoff * 2, std::chrono::milliseconds(2000));
+  }
+}
+
 Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   auto stop = [&] { return StopRequested(name); };
   v1::TrainingProgress loading;
   loading.set_phase(v1::TrainingProgress::LOADING);
   AddProgress(name, loading);
 
-  StatusOr<server::ReplaySet> replay = store_.ReadReplay(job.data_filter(), stop);
+  StatusOr<server::ReplaySet> replay = RetryStore(
+      name, "loading", [&] { return store_.ReadReplay(job.data_filter(), stop); });
   if (!replay.ok()) return replay.status();
   if (replay->demonstrations.empty()) {
     return Status::FailedPrecondition("data_filter selects no demonstrations in the store");
@@ -372,7 +404,9 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
     StatusOr<int64_t> group = convert::ParseName(d.structure, "structures");
     if (!group.ok()) return Status::DataLoss("StreamReplay: " + group.status().message());
     for (size_t i = 0; i < d.actions.size(); ++i) {
-      examples.push_back({.state = d.states[i], .action = d.actions[i], .group = *group});
+      examples.push_back({.state = d.states[i], .action = d.actions[i], .group = *group,
+                          .history = std::vector<int>(d.actions.begin(), d.actions.begin() + i),
+                          .person = d.demonstration.demonstrator});
     }
   }
   for (const auto& s : test) job.add_test_structures(s);
@@ -434,7 +468,7 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   evaluating.set_phase(v1::TrainingProgress::EVALUATING);
   AddProgress(name, evaluating);
   const std::vector<Demonstration>& eval_set = test_demos.empty() ? train_demos : test_demos;
-  training::NetworkPolicy policy(best->model);
+  training::NetworkPolicy policy(best->model, best->input);
   StatusOr<training::EvaluationResult> result = training::Evaluate(policy, eval_set);
   if (!result.ok()) return result.status().WithContext("evaluation");
   v1::EvaluationMetrics metrics;
@@ -455,7 +489,8 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   Stamp(payload.mutable_create_time());
   *payload.mutable_metrics() = metrics;
   for (auto& row : search) *payload.add_search() = row;
-  StatusOr<std::string> bytes = artifact::SerializeModelArtifact(best->model, spec, payload);
+  StatusOr<std::string> bytes =
+      artifact::SerializeModelArtifact(best->model, spec, payload, best->input);
   if (!bytes.ok()) return bytes.status();
   v1::Model meta;
   meta.set_workspace(WorkspaceOf(job.data_filter()));
@@ -463,8 +498,10 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   v1::EvaluationMetrics summary = metrics;
   summary.clear_per_structure();  // the registry keeps the summary; the artifact has it all
   *meta.mutable_metrics() = summary;
-  *meta.mutable_architecture() = effective.architecture();
-  StatusOr<v1::Model> stored = store_.UploadModel(*bytes, meta, job.promote());
+  artifact::ArchitectureToProto(best->model.architecture(), best->input,
+                                meta.mutable_architecture());
+  StatusOr<v1::Model> stored = RetryStore(
+      name, "publishing", [&] { return store_.UploadModel(*bytes, meta, job.promote()); });
   if (!stored.ok()) return stored.status();
 
   v1::TrainingProgress done;

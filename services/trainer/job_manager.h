@@ -15,6 +15,9 @@
 // queued ones run; one found RUNNING was interrupted by a crash and is marked FAILED with the
 // round and epoch it reached (re-running it could crash again); one running at a graceful
 // Shutdown is put back in the queue and starts over (the same seed gives the same model).
+// A store that cannot be reached while a job loads its data or publishes its model is retried
+// for store_retry_seconds, then the job fails naming the store; an upload retried after a lost
+// answer is stored once (the store recognises the job's artifact).
 //
 // Thread-safe: every method may be called from any thread.
 #pragma once
@@ -41,6 +44,9 @@ struct JobManagerOptions {
   int max_queued_jobs = 16;
   // Self-training structures per job at most.
   int max_self_training_grids = 10000;
+  // How long a job keeps retrying a store it cannot reach (reading its data, publishing its
+  // model) before it fails naming the store; 0 fails at the first such error.
+  double store_retry_seconds = 60;
 };
 
 class JobManager {
@@ -84,6 +90,11 @@ class JobManager {
   void RunJob(const std::string& name);
   // The job's body; returns the model name and metrics through `job`.
   Status Execute(const std::string& name, v1::TrainingJob job);
+  // Runs `call` (a store call returning StatusOr) again while it fails with a transient error,
+  // backing off, for up to options_.store_retry_seconds; stops early when the job is stopped.
+  template <typename Call>
+  auto RetryStore(const std::string& name, std::string_view what, const Call& call)
+      -> decltype(call());
   // Under mu_.
   void Persist(const Entry& entry) const;
   void AddProgress(const std::string& name, v1::TrainingProgress progress);

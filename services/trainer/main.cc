@@ -35,6 +35,11 @@ int main(int argc, char** argv) {
       ->envname(server::EnvName("TRAINER", "max_queued_jobs"))
       ->check(CLI::Range(1, 10000))
       ->capture_default_str();
+  app.add_option("--store-retry", job_options.store_retry_seconds,
+                 "Seconds a job retries an unreachable store before it fails")
+      ->envname(server::EnvName("TRAINER", "store_retry"))
+      ->check(CLI::Range(0.0, 86400.0))
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
   if (Status s = server::InitLogging("trainer", options.log_format, options.log_level); !s.ok()) {

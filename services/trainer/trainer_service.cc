@@ -12,8 +12,6 @@ namespace robotteam::trainer {
 namespace {
 
 using server::ToGrpc;
-constexpr int kDefaultPageSize = 50;
-constexpr int kMaxPageSize = 1000;
 constexpr int kMaxInlineDemonstrations = 100'000;
 
 }  // namespace
@@ -44,15 +42,12 @@ grpc::Status TrainerService::ListTrainingJobs(grpc::ServerContext* ctx,
                                               const v1::ListTrainingJobsRequest* request,
                                               v1::ListTrainingJobsResponse* out) {
   RT_AUTHORIZE(auth_, ctx, v1::Trainer, "ListTrainingJobs");
-  if (request->page_size() < 0 || request->page_size() > kMaxPageSize) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                        "page_size: " + std::to_string(request->page_size()) + " is outside 0.." +
-                            std::to_string(kMaxPageSize));
+  if (Status s = server::ValidatePageSize("page_size", request->page_size()); !s.ok()) {
+    return ToGrpc(s);
   }
   RT_ASSIGN_OR_RETURN_GRPC(after, convert::ParsePageToken(request->page_token()));
   int64_t next = 0;
-  for (auto& job : jobs_.List(after, request->page_size() ? request->page_size() : kDefaultPageSize,
-                              &next)) {
+  for (auto& job : jobs_.List(after, server::EffectivePageSize(request->page_size()), &next)) {
     *out->add_jobs() = std::move(job);
   }
   out->set_next_page_token(convert::MakePageToken(next));
@@ -63,6 +58,7 @@ grpc::Status TrainerService::StreamTrainingProgress(
     grpc::ServerContext* ctx, const v1::StreamTrainingProgressRequest* request,
     grpc::ServerWriter<v1::TrainingProgress>* writer) {
   RT_AUTHORIZE(auth_, ctx, v1::Trainer, "StreamTrainingProgress");
+  RT_ADMIT_STREAM(auth_, ctx, "StreamTrainingProgress");
   if (StatusOr<v1::TrainingJob> job = jobs_.Get(request->name()); !job.ok()) {
     return ToGrpc(job.status());
   }
@@ -131,7 +127,7 @@ grpc::Status TrainerService::EvaluateModel(grpc::ServerContext* ctx,
                                                        [ctx] { return ctx->IsCancelled(); }));
     for (auto& d : replay.demonstrations) demos.push_back(std::move(d.demonstration));
   }
-  training::NetworkPolicy policy(loaded.model);
+  training::NetworkPolicy policy(loaded.model, loaded.input);
   RT_ASSIGN_OR_RETURN_GRPC(result, training::Evaluate(policy, demos));
   artifact::MetricsToProto(result, out->mutable_metrics());
   if (request->include_reference()) {

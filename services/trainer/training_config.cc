@@ -1,5 +1,6 @@
 #include "services/trainer/training_config.h"
 
+#include <cmath>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -46,13 +47,27 @@ v1::TrainingConfig Overlay(v1::TrainingConfig base, const v1::TrainingConfig& ov
 StatusOr<training::TrainingOptions> Parse(const v1::TrainingConfig& c, const std::string& at) {
   training::TrainingOptions o;
   const v1::ModelArchitecture& a = c.architecture();
-  if (a.input_encoding() == v1::STATE_AND_HISTORY) {
-    return Status::Unimplemented(at + ".architecture.input_encoding: STATE_AND_HISTORY is not "
-                                 "supported by this trainer yet (only STATE_ONLY)");
+  switch (a.input_encoding()) {
+    case v1::INPUT_ENCODING_UNSPECIFIED:
+    case v1::STATE_ONLY:
+      break;
+    case v1::STATE_AND_HISTORY:
+      o.input_encoding = training::InputEncoding::kStateAndHistory;
+      break;
+    default:
+      return Status::InvalidArgument(at + ".architecture.input_encoding: " +
+                                     std::to_string(a.input_encoding()) +
+                                     " is not a known encoding");
   }
-  if (a.demonstrator_embedding_dim() != 0 || a.demonstrators_size() != 0) {
-    return Status::Unimplemented(at + ".architecture.demonstrator_embedding_dim: demonstrator "
-                                 "embeddings are not supported by this trainer yet");
+  if (a.demonstrator_embedding_dim() < 0 || a.demonstrator_embedding_dim() > 256) {
+    return Status::InvalidArgument(at + ".architecture.demonstrator_embedding_dim: " +
+                                   std::to_string(a.demonstrator_embedding_dim()) +
+                                   " is outside 0..256");
+  }
+  o.embedding_dim = a.demonstrator_embedding_dim();
+  if (a.demonstrators_size() != 0) {
+    return Status::InvalidArgument(at + ".architecture.demonstrators: set by the trainer (the "
+                                   "training data's demonstrators), not by the config");
   }
   if (a.conv_channels_size() > 0) o.conv_channels.assign(a.conv_channels().begin(), a.conv_channels().end());
   if (a.dense_units_size() > 0) o.dense_units.assign(a.dense_units().begin(), a.dense_units().end());
@@ -70,7 +85,8 @@ StatusOr<training::TrainingOptions> Parse(const v1::TrainingConfig& c, const std
                                      " is outside 1..8192");
     }
   }
-  if (a.dropout() < 0 || a.dropout() >= 1) {
+  // Written as !(in range) so that NaN is refused too (found by tests/fuzz/trainer_config).
+  if (!(a.dropout() >= 0 && a.dropout() < 1)) {
     return Status::InvalidArgument(at + ".architecture.dropout: " + std::to_string(a.dropout()) +
                                    " is not in [0, 1)");
   }
@@ -82,17 +98,25 @@ StatusOr<training::TrainingOptions> Parse(const v1::TrainingConfig& c, const std
   if (c.batch_size() > 65536) return Status::InvalidArgument(at + ".batch_size: over 65536");
   if (c.batch_size() > 0) o.batch_size = c.batch_size();
   if (c.learning_rate() < 0) return Negative(at + ".learning_rate", c.learning_rate());
+  if (!std::isfinite(c.learning_rate())) {
+    return Status::InvalidArgument(at + ".learning_rate: " + std::to_string(c.learning_rate()) +
+                                   " is not finite");
+  }
   if (c.learning_rate() > 0) o.learning_rate = c.learning_rate();
   o.optimizer = c.optimizer() == v1::SGD_MOMENTUM ? training::OptimizerKind::kSgdMomentum
                                                   : training::OptimizerKind::kAdam;
-  if (c.momentum() < 0 || c.momentum() >= 1) {
+  if (!(c.momentum() >= 0 && c.momentum() < 1)) {
     return Status::InvalidArgument(at + ".momentum: " + std::to_string(c.momentum()) +
                                    " is not in [0, 1)");
   }
   if (c.momentum() > 0) o.momentum = c.momentum();
   if (c.weight_decay() < 0) return Negative(at + ".weight_decay", c.weight_decay());
+  if (!std::isfinite(c.weight_decay())) {
+    return Status::InvalidArgument(at + ".weight_decay: " + std::to_string(c.weight_decay()) +
+                                   " is not finite");
+  }
   o.weight_decay = c.weight_decay();
-  if (c.validation_fraction() < 0 || c.validation_fraction() >= 1) {
+  if (!(c.validation_fraction() >= 0 && c.validation_fraction() < 1)) {
     return Status::InvalidArgument(at + ".validation_fraction: " +
                                    std::to_string(c.validation_fraction()) + " is not in [0, 1)");
   }
@@ -128,7 +152,10 @@ v1::TrainingConfig ConfigFromOptions(const training::TrainingOptions& o) {
   for (int ch : o.conv_channels) a->add_conv_channels(ch);
   for (int u : o.dense_units) a->add_dense_units(u);
   a->set_dropout(o.dropout);
-  a->set_input_encoding(v1::STATE_ONLY);
+  a->set_input_encoding(o.input_encoding == training::InputEncoding::kStateAndHistory
+                            ? v1::STATE_AND_HISTORY
+                            : v1::STATE_ONLY);
+  a->set_demonstrator_embedding_dim(o.embedding_dim);
   c.set_epochs(o.epochs);
   c.set_batch_size(o.batch_size);
   c.set_learning_rate(o.learning_rate);

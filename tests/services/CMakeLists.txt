@@ -68,3 +68,19 @@ add_executable(gateway_tests gateway_test.cc)
 target_link_libraries(gateway_tests PRIVATE rt_gateway rt_tablet rt_predictor rt_demostore rt_synth GTest::gmock GTest::gtest_main)
 robotteam_warnings(gateway_tests)
 gtest_discover_tests(gateway_tests DISCOVERY_TIMEOUT 60)
+
+# Issue 9, item 3: each limit breached over loopback is refused with the limit named.
+add_executable(limits_tests limits_test.cc)
+target_link_libraries(limits_tests PRIVATE rt_gateway rt_trainer rt_predictor rt_demostore rt_synth GTest::gmock GTest::gtest_main)
+robotteam_warnings(limits_tests)
+gtest_discover_tests(limits_tests DISCOVERY_TIMEOUT 60)
+
+# Issue 9, item 5: faults across services, with the service binaries as child processes.
+add_executable(fault_tests fault_test.cc)
+target_link_libraries(fault_tests PRIVATE rt_gateway rt_trainer rt_predictor rt_demostore rt_synth GTest::gmock GTest::gtest_main)
+target_compile_definitions(fault_tests PRIVATE
+  DEMOSTORE_BINARY="$<TARGET_FILE:demostore>" TRAINER_BINARY="$<TARGET_FILE:trainer>"
+  PREDICTOR_BINARY="$<TARGET_FILE:predictor>" GATEWAY_BINARY="$<TARGET_FILE:gateway>")
+add_dependencies(fault_tests demostore trainer predictor gateway)
+robotteam_warnings(fault_tests)
+gtest_discover_tests(fault_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)

@@ -8,6 +8,7 @@
 #include "core/sha256.h"
 #include "core/state.h"
 #include "robotteam/v1/model.pb.h"
+#include "services/common/convert.h"
 #include "services/common/model_artifact.h"
 
 namespace robotteam::artifact {
@@ -92,6 +93,32 @@ TEST(ModelArtifactTest, MismatchedTensorShapeIsNamed) {
   StatusOr<LoadedModel> loaded = ParseModelArtifact(artifact.SerializeAsString());
   EXPECT_EQ(loaded.status().code(), StatusCode::kInvalidArgument);
   EXPECT_THAT(loaded.status().message(), HasSubstr("artifact: tensor"));
+}
+
+// A payload of a few bytes declaring a network of ~2^28 parameters and no tensors: refused by
+// counting the values before the network is built (building it first took minutes and
+// gigabytes; found by tests/fuzz/model_artifact).
+TEST(ModelArtifactTest, HugeArchitectureWithoutTensorsIsRefusedBeforeBuilding) {
+  v1::ModelPayload payload;
+  payload.mutable_architecture()->add_conv_channels(1024);
+  payload.mutable_architecture()->add_conv_channels(1024);
+  payload.mutable_architecture()->add_dense_units(4096);
+  convert::SpecToProto(WorkspaceSpec::Default(), payload.mutable_workspace());
+  v1::ModelArtifact artifact;
+  artifact.set_format_version(kFormatVersion);
+  artifact.set_payload(payload.SerializeAsString());
+  artifact.set_payload_sha256(Sha256Hex(artifact.payload()));
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(artifact.SerializeAsString());
+  EXPECT_EQ(loaded.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(loaded.status().message(), HasSubstr("artifact: tensors hold 0 values"));
+}
+
+// The count the loader checks against is the one the network really has.
+TEST(ModelArtifactTest, ParameterCountMatchesTheBuiltNetwork) {
+  nn::Model model = SmallModel(WorkspaceSpec::PaperThreeTypes());
+  int64_t values = 0;
+  for (const nn::NamedTensor& t : model.Parameters()) values += static_cast<int64_t>(t.values.size());
+  EXPECT_EQ(model.architecture().ParameterCount(), values);
 }
 
 TEST(ModelArtifactTest, ModelThatDoesNotFitTheWorkspaceIsRefused) {

@@ -36,11 +36,12 @@ namespace robotteam::testing {
 
 class StoreServer {
  public:
-  StoreServer() {
-    auto store = storage::Store::Open(dir_.File("store.db"));
+  explicit StoreServer(server::ServerOptions options = {},
+                       storage::StoreOptions store_options = {}) {
+    auto store = storage::Store::Open(dir_.File("store.db"), std::move(store_options));
     if (!store.ok()) throw std::runtime_error(store.status().ToString());
     store_ = std::move(*store);
-    host_ = std::make_unique<server::ServiceHost>("demostore", server::ServerOptions{});
+    host_ = std::make_unique<server::ServiceHost>("demostore", std::move(options));
     service_ = std::make_unique<demostore::DemostoreService>(*store_, host_->authorizer());
     host_->AddService(service_.get(), v1::DemonstrationStore::service_full_name());
     host_->OnShutdown([this] { service_->Shutdown(); });
@@ -50,6 +51,7 @@ class StoreServer {
 
   std::string address() const { return host_->address(); }
   storage::Store& store() { return *store_; }
+  server::ServiceHost& host() { return *host_; }
 
   // Submits the training part of a synthetic data set; returns the data set.
   synth::SynthDataset SubmitSynthetic(const synth::SynthConfig& config) {

@@ -12,6 +12,7 @@
 #include "services/trainer/job_manager.h"
 #include "services/trainer/trainer_service.h"
 #include "tests/services/service_fixtures.h"
+#include "tests/services/trainer_fixture.h"
 
 namespace robotteam {
 namespace {
@@ -19,74 +20,8 @@ namespace {
 using ::testing::HasSubstr;
 namespace v1 = robotteam::v1;
 
-// A network small enough to train in a second.
-v1::TrainingConfig TinyConfig(int epochs = 3) {
-  v1::TrainingConfig c;
-  c.mutable_architecture()->add_conv_channels(4);
-  c.mutable_architecture()->add_dense_units(16);
-  c.set_epochs(epochs);
-  c.set_batch_size(32);
-  c.set_seed(7);
-  c.set_threads(1);
-  return c;
-}
-
-class TrainerServer {
- public:
-  TrainerServer(const std::string& store_address, const std::string& data_dir,
-                int max_queued = 16)
-      : store_({.address = store_address, .max_message_bytes = 64 << 20}),
-        jobs_({.data_dir = data_dir, .max_queued_jobs = max_queued}, store_) {
-    if (Status s = jobs_.Start(); !s.ok()) throw std::runtime_error(s.ToString());
-    host_ = std::make_unique<server::ServiceHost>("trainer", server::ServerOptions{});
-    service_ = std::make_unique<trainer::TrainerService>(jobs_, store_, host_->authorizer());
-    host_->AddService(service_.get(), v1::Trainer::service_full_name());
-    host_->OnShutdown([this] { jobs_.Shutdown(); });
-    if (Status s = host_->Start(); !s.ok()) throw std::runtime_error(s.ToString());
-    stub_ = v1::Trainer::NewStub(grpc::CreateChannel(host_->address(),
-                                                     grpc::InsecureChannelCredentials()));
-  }
-  ~TrainerServer() { host_->Shutdown(); }
-
-  v1::Trainer::Stub& stub() { return *stub_; }
-  trainer::JobManager& jobs() { return jobs_; }
-
-  grpc::Status Create(const v1::TrainingJob& job, v1::TrainingJob* out) {
-    grpc::ClientContext ctx;
-    v1::CreateTrainingJobRequest request;
-    *request.mutable_job() = job;
-    return stub_->CreateTrainingJob(&ctx, request, out);
-  }
-  // Follows the progress stream to its end.
-  std::vector<v1::TrainingProgress> Follow(const std::string& name) {
-    grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
-    v1::StreamTrainingProgressRequest request;
-    request.set_name(name);
-    auto reader = stub_->StreamTrainingProgress(&ctx, request);
-    std::vector<v1::TrainingProgress> records;
-    v1::TrainingProgress p;
-    while (reader->Read(&p)) records.push_back(p);
-    grpc::Status s = reader->Finish();
-    EXPECT_TRUE(s.ok()) << s.error_message();
-    return records;
-  }
-  v1::TrainingJob Get(const std::string& name) {
-    grpc::ClientContext ctx;
-    v1::GetTrainingJobRequest request;
-    request.set_name(name);
-    v1::TrainingJob job;
-    EXPECT_TRUE(stub_->GetTrainingJob(&ctx, request, &job).ok());
-    return job;
-  }
-
- private:
-  server::StoreClient store_;
-  trainer::JobManager jobs_;
-  std::unique_ptr<server::ServiceHost> host_;
-  std::unique_ptr<trainer::TrainerService> service_;
-  std::unique_ptr<v1::Trainer::Stub> stub_;
-};
+using testing::TinyConfig;
+using testing::TrainerServer;
 
 class TrainerTest : public ::testing::Test {
  protected:
@@ -169,11 +104,84 @@ TEST_F(TrainerTest, BadConfigAndBadSelfTrainingGridAreRefusedNamingTheField) {
   s = trainer.Create(job, &out);
   EXPECT_THAT(s.error_message(), HasSubstr("test_fraction"));
 
-  // A history-aware config is refused clearly rather than trained as something else.
+  // The embedding's rows come from the data, never from the config.
   job.set_test_fraction(0);
-  job.mutable_config()->mutable_architecture()->set_input_encoding(v1::STATE_AND_HISTORY);
+  job.mutable_config()->mutable_architecture()->set_demonstrator_embedding_dim(4);
+  job.mutable_config()->mutable_architecture()->add_demonstrators("p01");
   s = trainer.Create(job, &out);
-  EXPECT_EQ(s.error_code(), grpc::StatusCode::UNIMPLEMENTED);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("config.architecture.demonstrators: set by the trainer"));
+}
+
+// Issue 10 end to end: the trainer trains a history-aware, personalised model from the store;
+// the artifact says what it needs; the predictor serves it, refusing a request without the order.
+TEST_F(TrainerTest, AHistoryAwarePersonalisedModelIsTrainedAndServed) {
+  TrainerServer trainer(store_.address(), dir_.path());
+  v1::TrainingJob job;
+  *job.mutable_config() = TinyConfig();
+  job.mutable_config()->mutable_architecture()->set_input_encoding(v1::STATE_AND_HISTORY);
+  job.mutable_config()->mutable_architecture()->set_demonstrator_embedding_dim(3);
+  job.set_promote(true);
+  v1::TrainingJob created;
+  ASSERT_TRUE(trainer.Create(job, &created).ok());
+  trainer.Follow(created.name());
+  v1::TrainingJob done = trainer.Get(created.name());
+  ASSERT_EQ(done.state(), v1::TrainingJob::SUCCEEDED) << done.error();
+
+  server::StoreClient client({.address = store_.address(), .max_message_bytes = 64 << 20});
+  auto downloaded = client.DownloadModel(done.model());
+  ASSERT_TRUE(downloaded.ok());
+  auto loaded = artifact::ParseModelArtifact(downloaded->artifact);
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  EXPECT_TRUE(loaded->input.uses_history());
+  EXPECT_EQ(loaded->input.embedding_dim, 3);
+  EXPECT_EQ(loaded->input.demonstrators.size(), 4u);  // the four synthetic people
+  EXPECT_EQ(loaded->metadata.architecture().input_encoding(), v1::STATE_AND_HISTORY);
+  EXPECT_EQ(downloaded->model.architecture().demonstrators_size(), 4);
+
+  testing::PredictorServer predictor(store_.address());
+  ASSERT_TRUE(predictor.WaitForModel(done.model()));
+  const std::string grid = data_.test_structures[0].structure.ToText();
+  const std::string person = loaded->input.demonstrators[1];
+
+  v1::PredictNextRequest request;
+  request.set_grid(grid);
+  request.set_built_grid(grid);
+  {
+    grpc::ClientContext ctx;
+    v1::PredictNextResponse response;
+    grpc::Status s = predictor.stub().PredictNext(&ctx, request, &response);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_THAT(s.error_message(), HasSubstr("is history-aware; give the order as actions_so_far"));
+  }
+  v1::PlanRequest plan_request;
+  plan_request.set_grid(grid);
+  plan_request.mutable_selector()->set_demonstrator(person);
+  grpc::ClientContext plan_ctx;
+  v1::PlanResponse plan;
+  ASSERT_TRUE(predictor.stub().Plan(&plan_ctx, plan_request, &plan).ok());
+  EXPECT_EQ(plan.plan().steps_size(), data_.test_structures[0].structure.block_count());
+
+  // The person's plan scored as that person: each step was their first choice.
+  v1::ScorePlanRequest score_request;
+  score_request.set_grid(grid);
+  for (const auto& step : plan.plan().steps()) *score_request.add_actions() = step.action();
+  score_request.mutable_selector()->set_demonstrator(person);
+  grpc::ClientContext score_ctx;
+  v1::ScorePlanResponse score;
+  ASSERT_TRUE(predictor.stub().ScorePlan(&score_ctx, score_request, &score).ok());
+  EXPECT_DOUBLE_EQ(score.top1_fraction(), 1.0);
+
+  // The order so far is accepted; an unknown person falls back to the unknown row.
+  request.clear_built_grid();
+  *request.add_actions_so_far() = plan.plan().steps(0).action();
+  for (const std::string& who : {person, std::string("nobody")}) {
+    request.mutable_selector()->set_demonstrator(who);
+    grpc::ClientContext ctx;
+    v1::PredictNextResponse response;
+    ASSERT_TRUE(predictor.stub().PredictNext(&ctx, request, &response).ok()) << who;
+    EXPECT_FALSE(response.actions().empty());
+  }
 }
 
 TEST_F(TrainerTest, ClientRequestIdMakesARetryIdempotent) {

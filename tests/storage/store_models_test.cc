@@ -57,6 +57,23 @@ TEST_F(StoreTest, PutModelRefusesAChecksumOrSizeMismatch) {
   EXPECT_EQ(list->total, 0);
 }
 
+TEST_F(StoreTest, RepeatedUploadOfAJobsArtifactStoresOneVersion) {
+  // A trainer that lost the answer to its upload sends it again: one version, promoted if asked.
+  const std::string artifact = "the same weights";
+  StatusOr<ModelRecord> first = store_->PutModel(Meta(artifact), artifact, false);
+  ASSERT_TRUE(first.ok()) << first.status().ToString();
+  StatusOr<ModelRecord> again = store_->PutModel(Meta(artifact), artifact, true);
+  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  EXPECT_EQ(again->version, first->version);
+  EXPECT_TRUE(again->production);
+  // Another job's model with the same bytes, and a job's new artifact, are new versions.
+  EXPECT_EQ(store_->PutModel(Meta(artifact, "job-2"), artifact, false)->version, 2);
+  EXPECT_EQ(store_->PutModel(Meta("other weights"), "other weights", false)->version, 3);
+  StatusOr<PageResult<ModelRecord>> list = store_->ListModels("default", Page{});
+  ASSERT_TRUE(list.ok());
+  EXPECT_EQ(list->total, 3);
+}
+
 TEST_F(StoreTest, NoProductionModelBeforeAnyIsPromoted) {
   EXPECT_EQ(store_->GetProductionModel("default").status(),
             Status::NotFound("no production model for workspace \"default\""));

@@ -16,6 +16,28 @@ std::string ReadFile(const std::string& path) {
   return s.str();
 }
 
+TEST_F(StoreTest, MaxDbBytesFailsWritesAsAFullDiskNamingTheFileAndReadsGoOn) {
+  store_.reset();
+  StatusOr<std::unique_ptr<Store>> small = Store::Open(path_, {.max_db_bytes = 128 << 10});
+  ASSERT_TRUE(small.ok()) << small.status().ToString();
+  Status full;
+  int stored = 0;
+  for (int i = 0; i < 5000 && full.ok(); ++i) {
+    StatusOr<SubmitResult> r = (*small)->SubmitDemonstration("default", MakeDemo(NthGrid(i)), "");
+    if (r.ok()) ++stored;
+    full = r.status();
+  }
+  EXPECT_EQ(full.code(), StatusCode::kResourceExhausted) << full.ToString();
+  EXPECT_THAT(full.message(), HasSubstr("database or disk is full (database " + path_ + ")"));
+  EXPECT_GT(stored, 0);
+  DemoFilter all;
+  StatusOr<int64_t> n = (*small)->CountDemonstrations(all);
+  ASSERT_TRUE(n.ok()) << n.status().ToString();
+  EXPECT_EQ(*n, stored);
+  EXPECT_TRUE((*small)->IntegrityCheck().ok());
+  EXPECT_EQ(Store::Open(path_, {.max_db_bytes = -1}).status().code(), StatusCode::kInvalidArgument);
+}
+
 TEST_F(StoreTest, NewDatabaseHasTheBuiltInWorkspaces) {
   StatusOr<std::vector<WorkspaceRecord>> all = store_->ListWorkspaces();
   ASSERT_TRUE(all.ok()) << all.status().ToString();

@@ -1,0 +1,38 @@
+#!/bin/sh
+# The sanitizer runs that do not fit CI's 30 minutes (docs/reliability.md, "Sanitizers"):
+#   asan: the whole tree (services, clients and their tests included) built with
+#         AddressSanitizer + UndefinedBehaviorSanitizer in build-asan-full/, every CTest test;
+#   tsan: the whole tree built with ThreadSanitizer in build-tsan/, the services' tests (the
+#         multi-threaded part: gRPC handlers, job queues, the pacing and camera threads).
+# gcc, as the main build. Usage: scripts/sanitize-all.sh [asan|tsan|all] (default all); extra
+# CTest arguments through CTEST_ARGS (e.g. CTEST_ARGS='-R Trainer'), gtest ones for the TSan
+# binaries through GTEST_ARGS. Exit status: non-zero if
+# any run had a failure. Takes about an hour on 2 cores.
+set -eu
+cd "$(dirname "$0")/.."
+mode=${1:-all}
+status=0
+
+if [ "$mode" = asan ] || [ "$mode" = all ]; then
+  echo "== the whole tree under AddressSanitizer + UndefinedBehaviorSanitizer (build-asan-full)"
+  cmake -S . -B build-asan-full -DCMAKE_BUILD_TYPE=RelWithDebInfo -DROBOTTEAM_SANITIZE=ON >/dev/null
+  cmake --build build-asan-full -j2
+  # shellcheck disable=SC2086
+  (cd build-asan-full && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
+    ctest --output-on-failure -j2 --timeout 1200 ${CTEST_ARGS:-}) || status=1
+fi
+
+if [ "$mode" = tsan ] || [ "$mode" = all ]; then
+  echo "== the services' tests under ThreadSanitizer (build-tsan)"
+  cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DROBOTTEAM_TSAN=ON >/dev/null
+  cmake --build build-tsan -j2 --target trainer_tests predictor_tests gateway_tests \
+    demostore_tests auth_matrix_tests
+  # Only third-party reports are suppressed (tests/tsan.supp says why); a report makes its
+  # test binary exit non-zero. Each binary runs whole (gtest), one after the other.
+  for t in trainer_tests predictor_tests gateway_tests demostore_tests auth_matrix_tests; do
+    echo "-- $t"
+    TSAN_OPTIONS="exitcode=66 second_deadlock_stack=1 suppressions=$(pwd)/tests/tsan.supp" \
+      "build-tsan/tests/services/$t" ${GTEST_ARGS:-} || status=1
+  done
+fi
+exit $status
