@@ -6,10 +6,12 @@
 #   2. generate demonstrations of 300 structures by 50 human-like synthetic people (and 50
 #      unseen test structures) and submit them through the store; a file with a bad line is
 #      refused whole;
-#   3. train on the store's replay stream (Algorithm 2) with a live progress bar; the model is
-#      registered with its metrics and promoted; the predictor loads it;
-#   4. evaluate on the 50 unseen structures: the paper's table beside ours;
-#   5. plan an unseen structure as a person would (the plan as a sequence of grids);
+#   3. train on the store's replay stream (Algorithm 2) with a live progress bar: a model that
+#      sees the build's history and who is building (issue 10); it is registered with its
+#      metrics and promoted; the predictor loads it;
+#   4. evaluate on the 50 unseen structures: the paper's table beside ours, the trivial rules
+#      and the ceilings of what any predictor could reach;
+#   5. plan an unseen structure as person p07 would (the plan as a sequence of grids);
 #   6. build it with the simulated robot team, progress from the gateway's event stream, the map
 #      from the overhead camera's frames;
 #   7. write the pictures (plan, training curve, the final workspace as the camera sees it) and
@@ -81,7 +83,9 @@ echo "a file with a bad line is refused whole: $(cat "$OUT/bad.err")"
 
 echo
 echo "== 3. training on the store's replay stream ($EPOCHS epochs, held-out structures for validation)"
-"$RTCTL" train --epochs "$EPOCHS" --patience 4 --seed 7 --wait --promote \
+# The history-aware, personalised model trained over the valid actions (docs/results.md).
+"$RTCTL" train --epochs "$EPOCHS" --patience 4 --seed 7 --masked-loss --input history \
+  --person-embedding 8 --wait --promote \
   --curve "$OUT/training-curve.png" | tee "$OUT/train.txt"
 MODEL=$(grep -o 'model models/[0-9]*' "$OUT/train.txt" | head -n 1 | cut -d' ' -f2)
 for _ in $(seq 1 100); do
@@ -92,7 +96,8 @@ done
 
 echo
 echo "== 4. evaluation on the 50 unseen structures"
-"$RTCTL" eval --model "$MODEL" --reference "$OUT/unseen.jsonl" | tee "$OUT/evaluation.txt"
+"$RTCTL" eval --model "$MODEL" --reference --ceilings-synth-seed 7 "$OUT/unseen.jsonl" |
+  tee "$OUT/evaluation.txt"
 
 echo
 echo "== 5. a plan for an unseen structure"
@@ -103,7 +108,7 @@ GRID=$(awk '{
   g = substr($0, RSTART, RLENGTH); sub(/^"grid": *"/, "", g); sub(/"$/, "", g)
   x = gsub(/x/, "x", g); o = gsub(/o/, "o", g)
   if (x <= 12 && o <= 12 && x + o >= 10) { print g; exit } }' "$OUT/unseen.jsonl")
-"$RTCTL" plan "$GRID" --png "$OUT/plan.png" | tee "$OUT/plan.txt"
+"$RTCTL" plan "$GRID" --as p07 --png "$OUT/plan.png" | tee "$OUT/plan.txt"
 
 echo
 echo "== 6. building it with the simulated robot team"
@@ -116,9 +121,10 @@ echo
 echo "== summary ($(( $(date +%s) - START )) s)"
 TOP1=$(grep '^top-1 state accuracy' "$OUT/evaluation.txt" | awk '{print $NF}')
 ROW=$(grep '^row_major_top1' "$OUT/evaluation.txt" | awk '{print $NF}')
+CEILING=$(grep '^ceiling_history_top1' "$OUT/evaluation.txt" | awk '{print $NF}')
 echo "demonstrations:    $(wc -l < "$OUT/demos.jsonl") of 300 structures by 50 people, stored in $OUT/demostore.db"
 echo "model:             $MODEL (trained on the store's replay stream, promoted, served)"
-echo "unseen top-1:      $TOP1 (paper 75.6 %; bottom-up row-major rule $ROW)"
+echo "unseen top-1:      $TOP1 (paper 75.6 %; bottom-up row-major rule $ROW; best any predictor of the order so far could do $CEILING)"
 echo "plan:              $GRID ($(grep -c '^[0-9]*: p=' "$OUT/plan.txt" || true) rows of steps)"
 echo "build:             $(grep -o 'jobs/[0-9]*  BUILD  [A-Z]*' "$OUT/build.txt")"
 grep 'construction\|makespan' "$OUT/build.txt" | sed 's/^ */                   /'

@@ -21,6 +21,10 @@ struct TrainFlags {
   double learning_rate = 0;
   double dropout = 0;
   int patience = 0;
+  double weight_decay = 0;
+  bool masked_loss = false;
+  std::string encoding = "state";  // or "history"
+  int embedding_dim = 0;
   std::string unlabelled;
   std::string request_id;
   std::string curve;
@@ -117,6 +121,11 @@ Result Train(const Client& client, const TrainFlags& f) {
   config->set_learning_rate(f.learning_rate);
   config->set_early_stopping_patience(f.patience);
   config->mutable_architecture()->set_dropout(static_cast<float>(f.dropout));
+  config->set_weight_decay(f.weight_decay);
+  config->set_masked_loss(f.masked_loss);
+  config->mutable_architecture()->set_input_encoding(f.encoding == "history" ? v1::STATE_AND_HISTORY
+                                                                             : v1::STATE_ONLY);
+  config->mutable_architecture()->set_demonstrator_embedding_dim(f.embedding_dim);
   job->set_test_fraction(f.test_fraction);
   job->set_promote(f.promote);
   job->set_client_request_id(f.request_id);
@@ -239,6 +248,16 @@ void AddTrainerCommands(CLI::App& app, Runner& run) {
   train->add_option("--dropout", f.dropout, "Dropout after hidden dense layers")
       ->check(CLI::Range(0.0, 0.99));
   train->add_option("--patience", f.patience, "Stop after this many epochs without improvement");
+  train->add_option("--weight-decay", f.weight_decay, "Decoupled weight decay (default 0)");
+  train->add_flag("--masked-loss", f.masked_loss,
+                  "Train over the valid actions only, as the model is served (generalises far "
+                  "better; the paper trains over all actions)");
+  train->add_option("--input", f.encoding, "What the network sees: state (the paper's) or history")
+      ->check(CLI::IsMember({"state", "history"}))
+      ->capture_default_str();
+  train->add_option("--person-embedding", f.embedding_dim,
+                    "Learn a per-demonstrator embedding of this size (0: none)")
+      ->check(CLI::Range(0, 256));
   train->add_option("--demonstrator", f.demonstrators, "Train only on these people's data");
   train->add_option("--request-id", f.request_id, "Makes a retried train command idempotent");
   train->add_option("--curve", f.curve, "With --wait: write the training curve to this PNG");

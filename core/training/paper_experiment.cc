@@ -7,7 +7,7 @@
 //   build/core/training/paper_experiment [--seed 1] [--epochs 30] [--threads 2]
 //       [--self-training-rounds 0] [--validation 0.1] [--dropout 0] [--weight-decay 0]
 //       [--patience 0] [--conv 32,64] [--dense 256] [--embedding-dim 8]
-//       [--kinds state,history,person]
+//       [--kinds state,history,person] [--masked-loss 1]
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -83,6 +83,8 @@ int Run(int argc, char** argv) {
       options.conv_channels = Ints(value);
     } else if (flag == "--dense") {
       options.dense_units = Ints(value);
+    } else if (flag == "--masked-loss") {
+      options.masked_loss = std::atoi(value) != 0;
     } else if (flag == "--embedding-dim") {
       embedding_dim = std::atoi(value);
     } else if (flag == "--kinds") {

@@ -53,32 +53,56 @@ void Shuffle(std::vector<size_t>& v, std::mt19937_64& rng) {
   }
 }
 
-// The examples as the network sees them: inputs, targets and embedding rows.
+// The examples as the network sees them: inputs, targets, embedding rows and valid actions.
 struct Batch {
   std::vector<float> inputs;
   std::vector<int> targets;
   std::vector<int> persons;
+  std::vector<uint8_t> masks;
 };
+
+// The valid actions of an encoded state (State::Encoding: +1 still to build, -1 built): the
+// target needs the block there, and the cell is on level 0 or stands on a built block.
+void FillValidMask(const WorkspaceSpec& spec, std::span<const int8_t> state, uint8_t* mask) {
+  const int cells = spec.cell_count();
+  const int per_level = spec.cells_per_level();
+  for (int a = 0; a < spec.action_count(); ++a) {
+    const int cell = a % cells;
+    bool valid = state[a] == 1;
+    if (valid && cell >= per_level) {
+      valid = false;
+      for (int t = 0; t < spec.type_count(); ++t) {
+        if (state[t * cells + cell - per_level] == -1) valid = true;
+      }
+    }
+    mask[a] = valid ? 1 : 0;
+  }
+}
 
 void FillBatch(const WorkspaceSpec& spec, const ModelInput& input,
                const std::vector<TrainingExample>& data, const std::vector<int>& rows,
                std::span<const size_t> indices, Batch& b) {
   const size_t in = static_cast<size_t>(input.input_size(spec));
+  const size_t actions = static_cast<size_t>(spec.action_count());
   b.inputs.resize(indices.size() * in);
   b.targets.resize(indices.size());
   b.persons.resize(indices.size());
+  b.masks.resize(indices.size() * actions);
   for (size_t i = 0; i < indices.size(); ++i) {
     const TrainingExample& e = data[indices[i]];
     input.Encode(spec, e.state, e.history, b.inputs.data() + i * in);
     b.targets[i] = e.action;
     b.persons[i] = rows[indices[i]];
+    FillValidMask(spec, e.state, b.masks.data() + i * actions);
   }
 }
 
-// Loss and top-1 of the network on examples[indices] (inference, no dropout).
+// Loss (masked when trained so) and top-1 among the valid actions of the network on
+// examples[indices] (inference, no dropout).
 std::pair<double, double> Score(const WorkspaceSpec& spec, const ModelInput& input,
                                 const nn::Model& model, const std::vector<TrainingExample>& data,
-                                const std::vector<int>& rows, const std::vector<size_t>& indices) {
+                                const std::vector<int>& rows, const std::vector<size_t>& indices,
+                                bool masked_loss) {
   if (indices.empty()) return {0, 0};
   constexpr size_t kChunk = 256;
   const int out = model.output_size();
@@ -91,11 +115,18 @@ std::pair<double, double> Score(const WorkspaceSpec& spec, const ModelInput& inp
     FillBatch(spec, input, data, rows, std::span(indices).subspan(start, count), b);
     const int n = static_cast<int>(count);
     const std::vector<int>& targets = b.targets;
-    loss_sum += model.Loss(b.inputs.data(), targets.data(), n, nullptr, b.persons.data()) * n;
+    loss_sum += model.Loss(b.inputs.data(), targets.data(), n,
+                           masked_loss ? b.masks.data() : nullptr, b.persons.data()) *
+                n;
     model.Forward(b.inputs.data(), n, logits.data(), b.persons.data());
     for (int i = 0; i < n; ++i) {
       const float* row = logits.data() + static_cast<size_t>(i) * out;
-      correct += (std::max_element(row, row + out) - row) == targets[i] ? 1 : 0;
+      const uint8_t* valid = b.masks.data() + static_cast<size_t>(i) * out;
+      int best = -1;
+      for (int a = 0; a < out; ++a) {
+        if (valid[a] && (best < 0 || row[a] > row[best])) best = a;
+      }
+      correct += best == targets[i] ? 1 : 0;
     }
   }
   const double n = static_cast<double>(indices.size());
@@ -259,7 +290,8 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
         }
         const int n = static_cast<int>(count);
         loss_sum += model.TrainStep(b.inputs.data(), b.targets.data(), n, *optimizer, rng,
-                                    nullptr, b.persons.data()) *
+                                    options.masked_loss ? b.masks.data() : nullptr,
+                                    b.persons.data()) *
                     n;
       }
       samples_done += static_cast<int64_t>(train_idx.size());
@@ -273,9 +305,9 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
       // Training accuracy on (at most) 2,000 of the training examples, in inference mode.
       std::vector<size_t> sample(train_idx.begin(),
                                  train_idx.begin() + std::min<size_t>(2000, train_idx.size()));
-      report.train_top1 = Score(spec, input, model, data, rows, sample).second;
+      report.train_top1 = Score(spec, input, model, data, rows, sample, options.masked_loss).second;
       std::tie(report.validation_loss, report.validation_top1) =
-          Score(spec, input, model, data, rows, val_idx);
+          Score(spec, input, model, data, rows, val_idx, options.masked_loss);
       const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
       report.samples_per_second = elapsed > 0 ? static_cast<double>(samples_done) / elapsed : 0;
       report.eta_seconds = elapsed / epochs_done * (total_epochs - epochs_done);

@@ -71,6 +71,11 @@ struct TrainingOptions {
   InputEncoding input_encoding = InputEncoding::kStateOnly;
   int embedding_dim = 0;             // 0: no per-demonstrator embedding
   double unknown_person_rate = 0.2;  // with an embedding: see above
+  // The loss over the valid actions only (the masked softmax), as the predictor serves the
+  // model: the network then learns to rank the valid actions rather than also which actions
+  // are valid, which it would otherwise learn per training structure. The paper trains on all
+  // actions (false); its unmasked roll-outs need that.
+  bool masked_loss = false;
 };
 
 struct EpochReport {
@@ -79,9 +84,9 @@ struct EpochReport {
   int epochs = 0;
   int64_t examples = 0;
   double train_loss = 0;
-  double train_top1 = 0;  // on the minibatches as trained (dropout on)
+  double train_top1 = 0;  // as validation_top1, on up to 2,000 training examples
   double validation_loss = 0;
-  double validation_top1 = 0;
+  double validation_top1 = 0;  // the most probable valid action, as the predictor serves
   double samples_per_second = 0;
   double eta_seconds = 0;  // for the whole run, from the pace so far
 };

@@ -124,6 +124,27 @@ TEST(TrainingTest, FitsItsDataAndBeatsChanceOnUnseenStructures) {
   EXPECT_EQ(r->rollout_complete_masked, 20);  // masking guarantees complete builds
 }
 
+// Row-major order is a fixed preference among the valid actions, so a network trained on the
+// masked softmax has only that to learn, and it carries over to structures it never saw.
+TEST(TrainingTest, MaskedLossLearnsARankingThatCarriesOverToUnseenStructures) {
+  const auto examples = Examples(RowMajorDemos(80, 6));
+  const auto unseen = RowMajorDemos(20, 99);
+  double top1[2] = {};
+  for (bool masked : {false, true}) {
+    TrainingOptions o = Small();
+    o.epochs = 20;
+    o.masked_loss = masked;
+    auto out = Train(WorkspaceSpec::Default(), examples, {}, o, nullptr);
+    ASSERT_TRUE(out.ok()) << out.status().ToString();
+    auto r = Evaluate(NetworkPolicy(out->model), unseen);
+    ASSERT_TRUE(r.ok());
+    top1[masked] = r->top_k[0];
+  }
+  printf("unseen top-1: all-action loss %.3f, masked loss %.3f\n", top1[0], top1[1]);
+  EXPECT_GT(top1[1], 0.85);
+  EXPECT_GT(top1[1], top1[0] + 0.05);
+}
+
 TEST(TrainingTest, SameSeedGivesTheSameModel) {
   auto examples = Examples(RowMajorDemos(20, 7));
   TrainingOptions o = Small();
