@@ -344,9 +344,9 @@ Result Eval(const Client& client, const std::string& version, const std::string&
   printf("  unmasked                         -                %d of %d\n",
          metrics.rollout_complete_unmasked(), metrics.structures());
   printf("mean NLL (nats per state)          -                %.4f\n", metrics.nll());
-  const std::map<std::string, double> reference(metrics.reference().begin(),
-                                                metrics.reference().end());  // in name order
-  for (const auto& [name, value] : reference) {
+  const std::map<std::string, double> references(metrics.reference().begin(),
+                                                 metrics.reference().end());  // in name order
+  for (const auto& [name, value] : references) {
     printf("%-34s -                %5.1f%%\n", name.c_str(), 100 * value);
   }
   return std::nullopt;

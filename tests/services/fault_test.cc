@@ -230,7 +230,7 @@ class PredictorFaultTest : public FaultTest {
         GATEWAY_BINARY,
         std::vector<std::string>{"--store", store_->address(), "--predictor",
                                  predictor_->address(), "--data-dir", dir_.File("gateway"),
-                                 "--camera", "none", "--speed", "60", "--shutdown-grace", "3"},
+                                 "--camera", "none", "--speed", "30", "--shutdown-grace", "3"},
         dir_.File("gateway.log"));
     ASSERT_TRUE(gateway_->Start());
     gateway_stub_ = v1::RobotGateway::NewStub(OwnChannel(gateway_->address()));
@@ -365,7 +365,7 @@ TEST_F(FaultTest, SigtermDuringTrainingRequeuesTheJobAndARestartFinishesIt) {
   ServiceProcess trainer(TRAINER_BINARY, args, dir_.File("trainer.log"));
   ASSERT_TRUE(trainer.Start());
   auto stub = v1::Trainer::NewStub(OwnChannel(trainer.address()));
-  const std::string job = StartTraining(*stub, 40);
+  const std::string job = StartTraining(*stub, 150);
   const int status = trainer.Signal(SIGTERM);
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 0);
@@ -583,7 +583,16 @@ TEST(DisconnectTest, ClientsGoneMidStreamLeaveNoStreamNoJobAndNoHalfBatch) {
     auto reader = stub->StreamReplay(&ctx, request);
     v1::StreamReplayResponse message;
     ASSERT_TRUE(reader->Read(&message));
-    EXPECT_EQ(store_streams.open(), 1);
+    ctx.TryCancel();  // the store may have written it all by now: the slot comes back either way
+  }
+  // A production-model watch (open until a promotion) whose client goes away.
+  {
+    auto stub = v1::DemonstrationStore::NewStub(OwnChannel(store.address()));
+    grpc::ClientContext ctx;
+    v1::WatchProductionModelRequest request;
+    request.set_workspace("workspaces/default");
+    auto reader = stub->WatchProductionModel(&ctx, request);
+    ASSERT_TRUE(Eventually([&] { return store_streams.open() >= 1; }));
     ctx.TryCancel();
   }
   // A batch half sent, then cancelled: nothing of it is stored.
