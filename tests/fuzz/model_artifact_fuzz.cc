@@ -30,10 +30,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     FUZZ_CHECK(loaded.status().message().starts_with("artifact: "));
     return 0;
   }
-  FUZZ_CHECK(loaded->model.input_size() == loaded->spec.type_count() * loaded->spec.cell_count());
+  // The network takes the block types plus the input's extra (history) channels of every cell.
+  FUZZ_CHECK(loaded->model.input_size() ==
+             (loaded->spec.type_count() + loaded->input.extra_channels()) * loaded->spec.cell_count());
   FUZZ_CHECK(loaded->sha256 == Sha256Hex(bytes));
   StatusOr<std::string> again =
-      artifact::SerializeModelArtifact(loaded->model, loaded->spec, loaded->metadata);
+      artifact::SerializeModelArtifact(loaded->model, loaded->spec, loaded->metadata, loaded->input);
   FUZZ_CHECK(again.ok());
   StatusOr<artifact::LoadedModel> reloaded = artifact::ParseModelArtifact(*again);
   FUZZ_CHECK(reloaded.ok());
