@@ -106,6 +106,9 @@ void Navigator::Start(const Pose2& from, const Pose2& goal) {
   path_next_ = 0;
   waiting_ = false;
   wait_total_ = wait_clock_ = 0.0;
+  // The re-plan clock runs on wait_total_, which restarts here: a value left over from the last
+  // trip (up to 60 s) would hold off every look for a way around the other robot on this one.
+  last_replan_ = 0.0;
   best_distance_ = Distance(from.position(), goal.position());
   stall_ = 0;
   error_ = Status::Ok();
@@ -176,6 +179,21 @@ bool Navigator::SegmentFreeStatic(const Segment& s, const NavContext& ctx, doubl
 bool Navigator::SegmentFreeOfOthers(const Segment& s, const NavContext& ctx,
                                     double margin) const {
   if (ctx.others.empty()) return true;
+  // Docking runs are checked without padding, so a robot can end up closer to the other than the
+  // padding (a few mm). Padded, every move from there, away included, would hit the other and
+  // both robots would wait for each other until the time-out. Where the padded body already
+  // touches the other, check the exact swept body instead: still no contact, but it can leave.
+  if (margin > 0.0) {
+    const RobotBody at = BodyAt(s.start, ctx.carrying, margin);
+    for (int k = 0; k < at.count && margin > 0.0; ++k) {
+      for (const Obb& other : ctx.others) {
+        if (Intersects(at.parts[k], other)) {
+          margin = 0.0;
+          break;
+        }
+      }
+    }
+  }
   for (const Obb& o : SweptBody(s, ctx.carrying, margin)) {
     for (const Obb& other : ctx.others) {
       if (Intersects(o, other)) return false;

@@ -893,42 +893,124 @@ void TeamExecutor::TickRobot(int r) {
 Status TeamExecutor::Navigate(int r, const Pose2& goal) {
   RobotRun& run = rr_[static_cast<size_t>(r)];
   run.nav_goal = goal;
+  run.drive_goal = goal;
   run.navigating = true;
   return robots_[static_cast<size_t>(r)]->NavigateTo(goal);
 }
 
 // The traffic rule on top of navigation's reservations: when the robots hold each other up, one
-// of them parks at its home (clear of the lanes and slots) and resumes afterwards. Both waiting
-// (one for 3 s): mobile-2 yields, or mobile-1 when mobile-2 cannot (docking, already home). One
-// waiting 3 s for a healthy robot that stands still: that one moves home. A failed robot never
-// moves; the waiting one then finds a way around or fails with the navigator's reason. Each robot
-// yields at most 3 times per task, so this cannot cycle for ever.
+// of them drives out of the other's way and resumes afterwards. Both waiting (one for 3 s): first
+// the plain rule, mobile-2 (or mobile-1 when mobile-2 cannot: docking, already home, already
+// making way) parks at its home, clear of the lanes and slots. That resolves most encounters but
+// not all: the home may lie past the other robot, so after both have "yielded" both wait for each
+// other again and nobody moves until the 60 s time-out. Then (and only then, so the common case
+// keeps its behaviour) a parking pose is searched that the lattice shows helps: the yielder can
+// drive there around the other robot and get on from there to its own goal, and the other robot
+// can reach its goal past the parked one. Candidates: home, the yielder's own recent poses (free
+// of blocks, it was there), poses 25 and 40 cm away in 8 directions; mobile-2 is asked first.
+// One waiting 3 s for a healthy robot that stands still: that one moves out of the way the same
+// way. A failed robot never moves; the waiting one then finds a way around or fails with the
+// navigator's reason. Each robot makes way at most kMaxYields times per task, so this cannot
+// cycle for ever.
 void TeamExecutor::ResolveDeadlock() {
   for (int r = 0; r < kRobotCount; ++r) {
     RobotRun& run = rr_[static_cast<size_t>(r)];
     const MobileFeedback fb = robots_[static_cast<size_t>(r)]->Feedback();
     run.waited = fb.waiting ? run.waited + config_.step : 0.0;
+    // Where it has been: poses it occupied are free of walls and blocks (it was there), so they
+    // are the likeliest parking poses when the way forward is blocked.
+    if (run.trail.empty() || Distance(run.trail.back().position(), fb.pose.position()) > 0.05) {
+      run.trail.push_back(fb.pose);
+      if (run.trail.size() > 16) run.trail.pop_front();
+    }
   }
-  auto can_yield = [&](int r) {
+  // Whether robot r may be moved aside now. A robot already making way may move again (its
+  // first parking pose did not help); the budget bounds how often.
+  auto can_move = [&](int r) {
     const RobotRun& run = rr_[static_cast<size_t>(r)];
     const MobileFeedback fb = robots_[static_cast<size_t>(r)]->Feedback();
-    if (run.state == RobotState::kFault || run.yielding || run.yields >= 3) return false;
+    if (run.state == RobotState::kFault || run.yields >= kMaxYields) return false;
     // Only while driving somewhere (resumed afterwards), idle, or waiting for a slot: a robot
     // between the steps of a grip or a drop stays put.
     const bool driving = run.navigating && fb.activity == DriverActivity::kRunning;
-    if (!driving && run.task >= 0 && run.phase != kChooseSlot) return false;
-    return Distance(fb.pose.position(), RobotHome(r).position()) > 0.05;
+    return driving || run.task < 0 || run.phase == kChooseSlot;
   };
-  int yielder = -1;
+  auto can_go_home = [&](int r) {
+    if (!can_move(r) || rr_[static_cast<size_t>(r)].yielding) return false;
+    const Pose2 at = robots_[static_cast<size_t>(r)]->Feedback().pose;
+    return Distance(at.position(), RobotHome(r).position()) > 0.05;
+  };
   const bool w0 = rr_[0].waited > 0.5, w1 = rr_[1].waited > 0.5;
   const bool long_wait = rr_[0].waited > 3.0 || rr_[1].waited > 3.0;
   if (!long_wait) return;
+  std::vector<int> candidates;  // robots that might make way, in order of preference
   if (w0 && w1) {
-    yielder = can_yield(1) ? 1 : (can_yield(0) ? 0 : -1);
+    candidates = {1, 0};
   } else {
     const int other = rr_[0].waited > 3.0 ? 1 : 0;
     const MobileFeedback fb = robots_[static_cast<size_t>(other)]->Feedback();
-    if (fb.activity != DriverActivity::kRunning && can_yield(other)) yielder = other;
+    if (fb.activity != DriverActivity::kRunning) candidates = {other};
+  }
+  int yielder = -1;
+  Pose2 park;
+  // The plain rule first, home, by the first robot that can go there: it resolves most encounters.
+  for (int y : candidates) {
+    if (yielder < 0 && can_go_home(y)) yielder = y, park = RobotHome(y);
+  }
+  const Navigator planner(config_.timing.limits, config_.timing.nav);
+  for (int y : candidates) {
+    if (!can_move(y) || yielder >= 0) continue;
+    const int o = 1 - y;
+    const Pose2 ypose = world_->robot_pose[static_cast<size_t>(y)];
+    const Pose2 opose = world_->robot_pose[static_cast<size_t>(o)];
+    const bool ycarry = world_->robot_carrying[static_cast<size_t>(y)];
+    const bool ocarry = world_->robot_carrying[static_cast<size_t>(o)];
+    // Where the other robot is heading: its current drive (home, when it is making way itself).
+    // A robot standing still is not going anywhere: any pose the yielder can reach helps.
+    const RobotRun& orun = rr_[static_cast<size_t>(o)];
+    const bool o_driving = orun.navigating && robots_[static_cast<size_t>(o)]->Feedback().activity ==
+                                                  DriverActivity::kRunning;
+    std::vector<Pose2> spots;
+    if (Distance(ypose.position(), RobotHome(y).position()) > 0.05) spots.push_back(RobotHome(y));
+    const std::deque<Pose2>& trail = rr_[static_cast<size_t>(y)].trail;
+    for (auto it = trail.rbegin(); it != trail.rend(); ++it) {
+      if (Distance(it->position(), ypose.position()) > 0.10) spots.push_back(*it);
+    }
+    for (double dist : {0.25, 0.40}) {
+      for (int k = 0; k < 8; ++k) {
+        const double dir = ypose.theta + kPi * k / 4;
+        const Vec2 p = ypose.position() + dist * Heading(dir);
+        spots.push_back({p.x, p.y, ypose.theta});
+      }
+    }
+    NavContext yctx;
+    yctx.map = &world_->map;
+    yctx.carrying = ycarry;
+    const RobotBody ob = BodyAt(opose, ocarry);
+    yctx.others.assign(ob.parts, ob.parts + ob.count);
+    // It must also get on from there: where it resumes (its goal), or home.
+    const RobotRun& yrun = rr_[static_cast<size_t>(y)];
+    const bool y_driving = yrun.navigating && robots_[static_cast<size_t>(y)]->Feedback().activity ==
+                                                  DriverActivity::kRunning;
+    const Pose2 onward = y_driving ? yrun.nav_goal : RobotHome(y);
+    NavContext static_ctx;
+    static_ctx.map = &world_->map;
+    static_ctx.carrying = ycarry;
+    for (const Pose2& s : spots) {
+      if (!planner.LatticeReachable(ypose, s, yctx)) continue;
+      if (!planner.LatticeReachable(s, onward, static_ctx)) continue;
+      if (o_driving) {
+        NavContext octx;
+        octx.map = &world_->map;
+        octx.carrying = ocarry;
+        const RobotBody yb = BodyAt(s, ycarry);
+        octx.others.assign(yb.parts, yb.parts + yb.count);
+        if (!planner.LatticeReachable(opose, orun.drive_goal, octx)) continue;
+      }
+      yielder = y;
+      park = s;
+      break;
+    }
   }
   if (yielder < 0) return;
   RobotRun& run = rr_[static_cast<size_t>(yielder)];
@@ -938,7 +1020,7 @@ void TeamExecutor::ResolveDeadlock() {
   d.Stop();
   ++run.yields;
   run.yielding = was_navigating;
-  (void)Navigate(yielder, RobotHome(yielder));
+  (void)Navigate(yielder, park);
   if (was_navigating) run.nav_goal = resume;
   rr_[0].waited = rr_[1].waited = 0.0;
 }

@@ -372,6 +372,7 @@ class TeamExecutor {
   bool StartFetch(int r, size_t task);
   Status Navigate(int r, const Pose2& goal);
   void ResolveDeadlock();
+  static constexpr int kMaxYields = 6;  // times a robot makes way per task
   bool SlotUsable(int slot, int robot) const;
   int ChooseBlock(int robot, int type, int preferred) const;
   Status RunManual(const std::function<bool()>& done, const char* what);
@@ -415,8 +416,10 @@ class TeamExecutor {
     int slot = -1;
     std::deque<size_t> queue;  // FETCH task indices assigned, in step order
     Pose2 nav_goal;            // the goal of the last NavigateTo, to resume after yielding
+    Pose2 drive_goal;          // where it is driving now (the parking pose while yielding)
+    std::deque<Pose2> trail;   // its last poses, 5 cm apart, newest last (parking candidates)
     bool navigating = false;   // the current command is a NavigateTo
-    bool yielding = false;     // parked at home to let the other robot pass
+    bool yielding = false;     // parking out of the way to let the other robot pass
     double waited = 0.0;       // seconds held up by the other robot, in a row
     int yields = 0;            // times it made way during the current task
     double slot_wait = 0.0;    // seconds waiting for an unloading slot

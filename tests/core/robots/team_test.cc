@@ -302,5 +302,57 @@ TEST(RobotsTeamTest, ManualFetchRunsOutOfATypeClearly) {
   EXPECT_EQ(team->InjectFault(3, FaultTiming::kNow).code(), StatusCode::kInvalidArgument);
 }
 
+
+// Plan for `grid`: the cells in `first` (level, row, col) in that order, then the remaining
+// blocks bottom-up in row-major order.
+std::vector<Action> OrderedPlan(const std::string& grid, const std::vector<Cell>& first, Structure* out) {
+  const WorkspaceSpec& spec = WorkspaceSpec::Default();
+  StatusOr<Structure> s = Structure::ParseValid(spec, grid);
+  EXPECT_TRUE(s.ok()) << s.status().ToString();
+  *out = *s;
+  std::vector<Action> plan;
+  for (const Cell& c : first) plan.push_back(Action{c, *s->BlockAt(c)});
+  for (int l = 0; l < spec.levels(); ++l) {
+    for (int r = 0; r < spec.rows(); ++r) {
+      for (int c = 0; c < spec.cols(); ++c) {
+        const Cell cell{l, r, c};
+        if (!s->BlockAt(cell) || std::find(first.begin(), first.end(), cell) != first.end()) continue;
+        plan.push_back(Action{cell, *s->BlockAt(cell)});
+      }
+    }
+  }
+  return plan;
+}
+
+void ExpectBuilds(uint64_t seed, const std::vector<Action>& plan, const Structure& target) {
+  auto team = MakeTeam(seed);
+  ASSERT_TRUE(team->StartPlan(plan).ok());
+  const Status st = team->RunToEnd(3600);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EXPECT_EQ(team->construction(), target);
+  EXPECT_EQ(team->Snapshot().placed, static_cast<int>(plan.size()));
+  EXPECT_EQ(team->report().state, RunState::kSucceeded);
+}
+
+// Reproduction from the gateway (default seed 1): the 11th FETCH (mobile-2) used to fail at
+// t = 151 s "blocked by the other robot for 60 s".
+TEST(RobotsTeamTest, MutualBlockingAtUnloadingAreaIsResolved) {
+  Structure target;
+  const std::vector<Action> plan =
+      OrderedPlan("...../xxoxx/ooooo|...../.ooo./xx.xx|...../..x../.....",
+                  {{0, 2, 0}, {0, 2, 1}, {0, 2, 2}, {1, 2, 0}, {0, 1, 0}, {0, 1, 1}, {0, 1, 4},
+                   {1, 2, 1}, {1, 1, 1}, {0, 1, 2}, {1, 1, 2}},
+                  &target);
+  ExpectBuilds(1, plan, target);
+}
+
+// A fresh team (seed 1) given the bottom-up row-major order of this structure used to end with
+// both robots holding each other up until one failed after 60 s.
+TEST(RobotsTeamTest, MutualBlockingInBottomUpRowMajorOrderIsResolved) {
+  Structure target;
+  const std::vector<Action> plan = OrderedPlan("x..xo/.o.xx/xxo.x|x..o./...xx/oxo..|...../...o./x.o..", {}, &target);
+  ExpectBuilds(1, plan, target);
+}
+
 }  // namespace
 }  // namespace robotteam::robots
