@@ -12,27 +12,37 @@ void ArchitectureToProto(const nn::Architecture& arch, const training::ModelInpu
   proto->clear_dense_units();
   for (int d : arch.dense_units) proto->add_dense_units(d);
   proto->set_dropout(arch.dropout);
-  proto->set_input_encoding(input.uses_history() ? v1::STATE_AND_HISTORY : v1::STATE_ONLY);
+  proto->set_input_encoding(InputEncodingToProto(input.encoding));
   proto->set_demonstrator_embedding_dim(input.embedding_dim);
   proto->clear_demonstrators();
   for (const std::string& d : input.demonstrators) proto->add_demonstrators(d);
 }
 
+StatusOr<training::InputEncoding> InputEncodingFromProto(int value, const std::string& field) {
+  switch (value) {
+    case v1::INPUT_ENCODING_UNSPECIFIED:
+    case v1::STATE_ONLY:
+      return training::InputEncoding::kStateOnly;
+    case v1::STATE_AND_HISTORY:
+      return training::InputEncoding::kStateAndHistory;
+    default:
+      return Status::InvalidArgument(field + ": " + std::to_string(value) +
+                                     " is not a known encoding");
+  }
+}
+
+v1::InputEncoding InputEncodingToProto(training::InputEncoding encoding) {
+  return encoding == training::InputEncoding::kStateAndHistory ? v1::STATE_AND_HISTORY
+                                                                : v1::STATE_ONLY;
+}
+
 StatusOr<Network> ArchitectureFromProto(const v1::ModelArchitecture& proto,
                                         const WorkspaceSpec& spec) {
   training::ModelInput input;
-  switch (proto.input_encoding()) {
-    case v1::INPUT_ENCODING_UNSPECIFIED:
-    case v1::STATE_ONLY:
-      break;
-    case v1::STATE_AND_HISTORY:
-      input.encoding = training::InputEncoding::kStateAndHistory;
-      break;
-    default:
-      return Status::InvalidArgument("architecture.input_encoding: " +
-                                     std::to_string(proto.input_encoding()) +
-                                     " is not a known encoding");
-  }
+  StatusOr<training::InputEncoding> encoding =
+      InputEncodingFromProto(proto.input_encoding(), "architecture.input_encoding");
+  if (!encoding.ok()) return encoding.status();
+  input.encoding = *encoding;
   if (proto.demonstrator_embedding_dim() < 0) {
     return Status::InvalidArgument("architecture.demonstrator_embedding_dim: " +
                                    std::to_string(proto.demonstrator_embedding_dim()) +

@@ -55,6 +55,12 @@ StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes);
 // channels, sizes and outputs come from the workspace and the input encoding).
 void ArchitectureToProto(const nn::Architecture& arch, const training::ModelInput& input,
                          v1::ModelArchitecture* proto);
+// The wire form of an input encoding and training's, both ways (one place for the mapping).
+// UNSPECIFIED reads as STATE_ONLY; an unknown value is INVALID_ARGUMENT
+// "<field>: 7 is not a known encoding".
+StatusOr<training::InputEncoding> InputEncodingFromProto(int value, const std::string& field);
+v1::InputEncoding InputEncodingToProto(training::InputEncoding encoding);
+
 struct Network {
   nn::Architecture arch;
   training::ModelInput input;

@@ -5,6 +5,8 @@
 #include <string>
 #include <thread>
 
+#include "services/common/model_artifact.h"
+
 namespace robotteam::trainer {
 namespace {
 
@@ -48,18 +50,10 @@ v1::TrainingConfig Overlay(v1::TrainingConfig base, const v1::TrainingConfig& ov
 StatusOr<training::TrainingOptions> Parse(const v1::TrainingConfig& c, const std::string& at) {
   training::TrainingOptions o;
   const v1::ModelArchitecture& a = c.architecture();
-  switch (a.input_encoding()) {
-    case v1::INPUT_ENCODING_UNSPECIFIED:
-    case v1::STATE_ONLY:
-      break;
-    case v1::STATE_AND_HISTORY:
-      o.input_encoding = training::InputEncoding::kStateAndHistory;
-      break;
-    default:
-      return Status::InvalidArgument(at + ".architecture.input_encoding: " +
-                                     std::to_string(a.input_encoding()) +
-                                     " is not a known encoding");
-  }
+  StatusOr<training::InputEncoding> encoding =
+      artifact::InputEncodingFromProto(a.input_encoding(), at + ".architecture.input_encoding");
+  if (!encoding.ok()) return encoding.status();
+  o.input_encoding = *encoding;
   if (a.demonstrator_embedding_dim() < 0 || a.demonstrator_embedding_dim() > 256) {
     return Status::InvalidArgument(at + ".architecture.demonstrator_embedding_dim: " +
                                    std::to_string(a.demonstrator_embedding_dim()) +
@@ -154,9 +148,7 @@ v1::TrainingConfig ConfigFromOptions(const training::TrainingOptions& o) {
   for (int ch : o.conv_channels) a->add_conv_channels(ch);
   for (int u : o.dense_units) a->add_dense_units(u);
   a->set_dropout(o.dropout);
-  a->set_input_encoding(o.input_encoding == training::InputEncoding::kStateAndHistory
-                            ? v1::STATE_AND_HISTORY
-                            : v1::STATE_ONLY);
+  a->set_input_encoding(artifact::InputEncodingToProto(o.input_encoding));
   a->set_demonstrator_embedding_dim(o.embedding_dim);
   c.set_epochs(o.epochs);
   c.set_batch_size(o.batch_size);

@@ -52,7 +52,7 @@ robotteam_fuzz_target(demostore_request SOURCES demostore_request_fuzz.cc LIBS r
 # The trainer's config translation, compiled here alone: the rest of rt_trainer needs gRPC.
 robotteam_fuzz_target(trainer_config
   SOURCES trainer_config_fuzz.cc ${PROJECT_SOURCE_DIR}/services/trainer/training_config.cc
-  LIBS rt_training rt_proto_messages)
+  LIBS rt_model_artifact)
 robotteam_fuzz_target(predictor_request SOURCES predictor_request_fuzz.cc LIBS rt_convert rt_planning)
 robotteam_fuzz_target(gateway_plan SOURCES gateway_plan_fuzz.cc LIBS rt_convert)
 

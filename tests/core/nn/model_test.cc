@@ -126,6 +126,32 @@ TEST(NnModelTest, HeInitializationHasTheRightSpread) {
   }
 }
 
+// The largest relative difference between the analytic gradient of the mean loss and central
+// differences, over every weight.
+double WorstGradientError(BasicModel<double>& m, const std::vector<double>& x,
+                          const std::vector<int>& targets, const uint8_t* masks,
+                          const int* persons) {
+  const int n = static_cast<int>(targets.size());
+  std::mt19937_64 rng(1);
+  m.ComputeGradients(x.data(), targets.data(), n, rng, masks, persons);
+  const std::vector<double> analytic(m.flat_gradients().begin(), m.flat_gradients().end());
+  std::span<double> w = m.mutable_flat_parameters();
+  const double h = 1e-6;
+  double worst = 0;
+  for (size_t i = 0; i < w.size(); ++i) {
+    const double saved = w[i];
+    w[i] = saved + h;
+    const double plus = m.Loss(x.data(), targets.data(), n, masks, persons);
+    w[i] = saved - h;
+    const double minus = m.Loss(x.data(), targets.data(), n, masks, persons);
+    w[i] = saved;
+    const double numeric = (plus - minus) / (2 * h);
+    const double denom = std::max({std::abs(numeric), std::abs(analytic[i]), 1e-4});
+    worst = std::max(worst, std::abs(numeric - analytic[i]) / denom);
+  }
+  return worst;
+}
+
 // The whole network in double: conv 2->3->4 over 3x3x5, dense 5, 90 logits, every weight
 // checked against central differences of the mean loss.
 TEST(NnModelTest, WholeNetGradientMatchesFiniteDifferences) {
@@ -146,24 +172,8 @@ TEST(NnModelTest, WholeNetGradientMatchesFiniteDifferences) {
   const Data d = RandomPairs(WorkspaceSpec::Default(), 3, 11);
   const std::vector<double> x = ToScalar<double>(d.inputs);
   for (const uint8_t* masks : {static_cast<const uint8_t*>(nullptr), d.masks.data()}) {
-    std::mt19937_64 rng(1);
-    m->ComputeGradients(x.data(), d.targets.data(), 3, rng, masks);
-    const std::vector<double> analytic(m->flat_gradients().begin(), m->flat_gradients().end());
-    std::span<double> w = m->mutable_flat_parameters();
-    const double h = 1e-6;
-    double worst = 0;
-    for (size_t i = 0; i < w.size(); ++i) {
-      const double saved = w[i];
-      w[i] = saved + h;
-      const double plus = m->Loss(x.data(), d.targets.data(), 3, masks);
-      w[i] = saved - h;
-      const double minus = m->Loss(x.data(), d.targets.data(), 3, masks);
-      w[i] = saved;
-      const double numeric = (plus - minus) / (2 * h);
-      const double denom = std::max({std::abs(numeric), std::abs(analytic[i]), 1e-4});
-      worst = std::max(worst, std::abs(numeric - analytic[i]) / denom);
-    }
-    EXPECT_LT(worst, 1e-4) << (masks ? "masked" : "unmasked");
+    EXPECT_LT(WorstGradientError(*m, x, d.targets, masks, nullptr), 1e-4)
+        << (masks ? "masked" : "unmasked");
   }
 }
 
@@ -190,24 +200,8 @@ TEST(NnModelTest, EmbeddingGradientMatchesFiniteDifferences) {
     const Data d = RandomPairs(WorkspaceSpec::Default(), 4, 12);
     const std::vector<double> x = ToScalar<double>(d.inputs);
     const int persons[] = {2, 0, 2, 1};
-    std::mt19937_64 rng(1);
-    m->ComputeGradients(x.data(), d.targets.data(), 4, rng, nullptr, persons);
-    const std::vector<double> analytic(m->flat_gradients().begin(), m->flat_gradients().end());
-    std::span<double> w = m->mutable_flat_parameters();
-    const double h = 1e-6;
-    double worst = 0;
-    for (size_t i = 0; i < w.size(); ++i) {
-      const double saved = w[i];
-      w[i] = saved + h;
-      const double plus = m->Loss(x.data(), d.targets.data(), 4, nullptr, persons);
-      w[i] = saved - h;
-      const double minus = m->Loss(x.data(), d.targets.data(), 4, nullptr, persons);
-      w[i] = saved;
-      const double numeric = (plus - minus) / (2 * h);
-      const double denom = std::max({std::abs(numeric), std::abs(analytic[i]), 1e-4});
-      worst = std::max(worst, std::abs(numeric - analytic[i]) / denom);
-    }
-    EXPECT_LT(worst, 1e-4) << (with_convs ? "with convolutions" : "dense only");
+    EXPECT_LT(WorstGradientError(*m, x, d.targets, nullptr, persons), 1e-4)
+        << (with_convs ? "with convolutions" : "dense only");
   }
 }
 
