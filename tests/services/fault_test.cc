@@ -107,6 +107,13 @@ class FaultTest : public ::testing::Test {
   ServiceProcess Store(const std::string& db, std::vector<std::string> extra = {}) {
     return ServiceProcess(DEMOSTORE_BINARY, StoreArgs(db, extra), dir_.File("store.log"));
   }
+  // A trainer on `store` that retries an unreachable store for `store_retry_seconds`.
+  ServiceProcess Trainer(const std::string& store, int store_retry_seconds) {
+    return ServiceProcess(TRAINER_BINARY,
+                          {"--store", store, "--data-dir", dir_.File("trainer"), "--store-retry",
+                           std::to_string(store_retry_seconds)},
+                          dir_.File("trainer.log"));
+  }
   static std::vector<std::string> StoreArgs(const std::string& db,
                                             const std::vector<std::string>& extra = {}) {
     std::vector<std::string> args = {"--db", db, "--shutdown-grace", "5"};
@@ -156,10 +163,7 @@ TEST_F(FaultTest, StoreRestartedDuringTrainingTheJobRetriesAndPublishesOnce) {
   ServiceProcess store = Store(db);
   ASSERT_TRUE(store.Start());
   SubmitData(store.address(), 10);
-  ServiceProcess trainer(TRAINER_BINARY,
-                         {"--store", store.address(), "--data-dir", dir_.File("trainer"),
-                          "--store-retry", "30"},
-                         dir_.File("trainer.log"));
+  ServiceProcess trainer = Trainer(store.address(), 30);
   ASSERT_TRUE(trainer.Start());
   auto stub = v1::Trainer::NewStub(OwnChannel(trainer.address()));
   const std::string job = StartTraining(*stub, 150);
@@ -184,10 +188,7 @@ TEST_F(FaultTest, StoreGoneForGoodFailsTheJobNamingTheStoreAndStoresNothing) {
   ServiceProcess store = Store(db);
   ASSERT_TRUE(store.Start());
   SubmitData(store.address(), 10);
-  ServiceProcess trainer(TRAINER_BINARY,
-                         {"--store", store.address(), "--data-dir", dir_.File("trainer"),
-                          "--store-retry", "2"},
-                         dir_.File("trainer.log"));
+  ServiceProcess trainer = Trainer(store.address(), 2);
   ASSERT_TRUE(trainer.Start());
   auto stub = v1::Trainer::NewStub(OwnChannel(trainer.address()));
   const std::string job = StartTraining(*stub, 60);
