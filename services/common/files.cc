@@ -54,4 +54,41 @@ StatusOr<std::string> ReadFile(const fs::path& path) {
   return bytes;
 }
 
+void AppendRecord(const google::protobuf::MessageLite& message, std::string* out) {
+  uint64_t size = message.ByteSizeLong();
+  do {
+    const auto low = static_cast<char>(size & 0x7f);
+    size >>= 7;
+    out->push_back(size ? static_cast<char>(low | 0x80) : low);
+  } while (size);
+  message.AppendToString(out);
+}
+
+Status ParseRecord(std::string_view bytes, size_t* offset, google::protobuf::MessageLite* message) {
+  const size_t start = *offset;
+  uint64_t size = 0;
+  size_t at = start;
+  for (int shift = 0;; shift += 7) {
+    if (at >= bytes.size() || shift > 63) {
+      return Status::DataLoss("the record at byte " + std::to_string(start) +
+                              " has a truncated size");
+    }
+    const auto byte = static_cast<uint8_t>(bytes[at++]);
+    size |= static_cast<uint64_t>(byte & 0x7f) << shift;
+    if (!(byte & 0x80)) break;
+  }
+  if (size > bytes.size() - at) {
+    return Status::DataLoss("the record at byte " + std::to_string(start) +
+                            " is truncated: it declares " +
+                            std::to_string(size) + " bytes but " +
+                            std::to_string(bytes.size() - at) + " remain");
+  }
+  if (!message->ParseFromArray(bytes.data() + at, static_cast<int>(size))) {
+    return Status::DataLoss("the record at byte " + std::to_string(start) + " is not a " +
+                            message->GetTypeName());
+  }
+  *offset = at + size;
+  return Status::Ok();
+}
+
 }  // namespace robotteam::server

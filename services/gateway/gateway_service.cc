@@ -125,15 +125,16 @@ grpc::Status GatewayService::StreamJobEvents(grpc::ServerContext* ctx,
   std::vector<v1::JobEvent> events;
   while (true) {
     // Wake at least every 200 ms to notice a client that went away.
-    const bool more = team_.WaitForEvents(
+    StatusOr<bool> more = team_.WaitForEvents(
         request->name(), after, &events,
         std::chrono::steady_clock::now() + std::chrono::milliseconds(200));
+    if (!more.ok()) return ToGrpc(more.status());
     for (const v1::JobEvent& e : events) {
       after = e.sequence();
       if (e.has_robot_pose() && !request->include_poses()) continue;
       if (!writer->Write(e)) return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
     }
-    if (!more) return grpc::Status::OK;
+    if (!*more) return grpc::Status::OK;
     if (ctx->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
   }
 }

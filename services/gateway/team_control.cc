@@ -153,6 +153,11 @@ Status TeamControl::Start() {
     sessions_[*id] = session;
     next_session_ = std::max(next_session_, *id + 1);
   }
+  // The job logs of an earlier run: their ids are about to be reused.
+  const fs::path jobs_dir = fs::path(options_.data_dir) / "jobs";
+  fs::remove_all(jobs_dir, ec);
+  fs::create_directories(jobs_dir, ec);
+  if (ec) return Status::InvalidArgument("data dir " + jobs_dir.string() + ": " + ec.message());
   map_->Update(team_->Snapshot(), &map_state_);
   pacer_ = std::thread([this] { PacingLoop(); });
   return Status::Ok();
@@ -326,6 +331,8 @@ StatusOr<v1::Job> TeamControl::StartJob(v1::Job::Kind kind, const std::string& g
   jobs_[id] = std::move(record);
   while (static_cast<int>(jobs_.size()) > options_.max_jobs_kept &&
          jobs_.begin()->second.get() != active_) {
+    std::error_code ignored;  // a log never written (or already gone) is not an error
+    fs::remove(EventLogPath(jobs_.begin()->second->job.name()), ignored);
     jobs_.erase(jobs_.begin());
   }
   changed_.notify_all();
@@ -412,6 +419,7 @@ void TeamControl::OnEvent(const robots::TeamEvent& e) {
       job.set_construction_grid(team_->construction().ToText());
       event.set_job_state(state);
       Append(record, std::move(event));
+      ArchiveEvents(record);
       spdlog::info("{} {}: {} (makespan {:.1f} s simulated, lower bound {:.1f} s)", job.name(),
                    v1::Job::State_Name(state), r.message, r.makespan, r.estimate.lower_bound);
       active_ = nullptr;
@@ -429,6 +437,21 @@ TeamControl::JobRecord* TeamControl::FindJob(const std::string& name) {
 }
 const TeamControl::JobRecord* TeamControl::FindJob(const std::string& name) const {
   return const_cast<TeamControl*>(this)->FindJob(name);
+}
+
+fs::path TeamControl::EventLogPath(const std::string& job) const {
+  return fs::path(options_.data_dir) / "jobs" /
+         (std::to_string(convert::ParseName(job, kJobs).value()) + ".events");
+}
+
+void TeamControl::ArchiveEvents(JobRecord& record) {
+  if (Status s = server::WriteRecordsAtomically(EventLogPath(record.job.name()), record.events);
+      !s.ok()) {
+    spdlog::error("{}: its event log stays in memory: {}", record.job.name(), s.ToString());
+    return;
+  }
+  std::vector<v1::JobEvent>().swap(record.events);
+  record.events_in_file = true;
 }
 
 void TeamControl::RefreshJob(JobRecord& record) const {
@@ -462,14 +485,26 @@ std::vector<v1::Job> TeamControl::ListJobs(int64_t after, int limit, int64_t* ne
   return out;
 }
 
-bool TeamControl::WaitForEvents(const std::string& name, int64_t after,
-                                std::vector<v1::JobEvent>* events,
-                                std::chrono::steady_clock::time_point deadline) const {
+StatusOr<bool> TeamControl::WaitForEvents(const std::string& name, int64_t after,
+                                          std::vector<v1::JobEvent>* events,
+                                          std::chrono::steady_clock::time_point deadline) const {
   std::unique_lock lock(mu_);
   events->clear();
   while (true) {
     const JobRecord* record = FindJob(name);
     if (!record) return false;
+    if (record->events_in_file) {
+      // An ended job: its log no longer changes, so it is read without the lock.
+      const fs::path path = EventLogPath(name);
+      lock.unlock();
+      StatusOr<std::vector<v1::JobEvent>> log = server::ReadRecords<v1::JobEvent>(path);
+      if (log.status().code() == StatusCode::kNotFound) return false;  // dropped meanwhile
+      if (!log.ok()) return log.status();
+      for (v1::JobEvent& e : *log) {
+        if (e.sequence() > after) events->push_back(std::move(e));
+      }
+      return false;
+    }
     const auto& log = record->events;
     if (static_cast<int64_t>(log.size()) > after) {
       events->assign(log.begin() + std::max<int64_t>(after, 0), log.end());

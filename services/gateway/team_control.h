@@ -18,11 +18,17 @@
 // demonstration. Sessions are written to data_dir/sessions on every change, so a draft survives a
 // restart; an ended unfinished session stays a DRAFT and is never submitted.
 //
+// A running job's event log is in memory; when the job ends it moves to
+// data_dir/jobs/{id}.events, so the memory a job keeps after its end is its record alone
+// (a build's log is mostly robot poses: some 0.4 MB in memory). Job ids start again at 1 with
+// each run of the gateway, so Start clears the logs an earlier run left.
+//
 // Thread-safe: every method may be called from any thread (one mutex serialises the executor).
 #pragma once
 
 #include <condition_variable>
 #include <cstdint>
+#include <filesystem>
 #include <functional>
 #include <map>
 #include <memory>
@@ -70,9 +76,9 @@ struct TeamControlOptions {
   // Simulated seconds per wall-clock second.
   double speed = 10;
   std::chrono::milliseconds tick{20};
-  // Job records, sessions: sessions persist here.
+  // Manual sessions persist here (sessions/), ended jobs' event logs are kept here (jobs/).
   std::string data_dir = "gateway-data";
-  // Ended jobs kept in memory (oldest dropped first).
+  // Ended jobs kept (oldest dropped first, with their event logs).
   int max_jobs_kept = 200;
   uint64_t layout_seed = 1;
   // A job's whole-run time budget in simulated seconds.
@@ -96,9 +102,11 @@ class TeamControl {
   // Newest first; `after` is a job id (0: from the newest).
   std::vector<v1::Job> ListJobs(int64_t after, int limit, int64_t* next) const;
   // Events of `name` with sequence > after, waiting until there is one, the job has ended,
-  // `deadline` passes or shutdown. Returns false when nothing more will come.
-  bool WaitForEvents(const std::string& name, int64_t after, std::vector<v1::JobEvent>* events,
-                     std::chrono::steady_clock::time_point deadline) const;
+  // `deadline` passes or shutdown. Returns false when nothing more will come; DATA_LOSS naming
+  // the file when an ended job's log cannot be read back.
+  [[nodiscard]] StatusOr<bool> WaitForEvents(const std::string& name, int64_t after,
+                                             std::vector<v1::JobEvent>* events,
+                                             std::chrono::steady_clock::time_point deadline) const;
   [[nodiscard]] StatusOr<v1::Job> Cancel(const std::string& name);
   [[nodiscard]] StatusOr<v1::Job> Pause(const std::string& name);
   [[nodiscard]] StatusOr<v1::Job> Resume(const std::string& name);
@@ -120,7 +128,8 @@ class TeamControl {
  private:
   struct JobRecord {
     v1::Job job;
-    std::vector<v1::JobEvent> events;
+    std::vector<v1::JobEvent> events;  // emptied when the log has moved to its file
+    bool events_in_file = false;
     double start_time = 0;  // executor time at the job's start
   };
 
@@ -131,6 +140,9 @@ class TeamControl {
   void OnEvent(const robots::TeamEvent& e);                   // under mu_ (the executor's sink)
   void Append(JobRecord& record, v1::JobEvent event);         // under mu_
   void RefreshJob(JobRecord& record) const;                   // under mu_
+  // Moves an ended job's log to its file (kept in memory if the file cannot be written).
+  void ArchiveEvents(JobRecord& record);                      // under mu_
+  std::filesystem::path EventLogPath(const std::string& job) const;
   void FillStatus(v1::TeamStatus* out) const;                 // under mu_
   JobRecord* FindJob(const std::string& name);
   const JobRecord* FindJob(const std::string& name) const;

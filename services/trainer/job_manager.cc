@@ -91,7 +91,11 @@ Status JobManager::Start() {
       spdlog::warn("{}: {}", entry->job.name(), entry->job.error());
       Persist(*entry);
     }
-    if (entry->job.has_progress()) entry->progress.push_back(entry->job.progress());
+    if (Ended(entry->job.state()) && fs::exists(ProgressPath(entry->job.name()), ec)) {
+      entry->progress_in_file = true;
+    } else if (entry->job.has_progress()) {
+      entry->progress.push_back(entry->job.progress());
+    }
     if (!entry->job.client_request_id().empty()) {
       by_request_id_[entry->job.client_request_id()] = entry->job.name();
     }
@@ -135,6 +139,22 @@ void JobManager::Persist(const Entry& entry) const {
     // The job goes on in memory; the log says its record on disk is behind.
     spdlog::error("{}: cannot persist the job record: {}", entry.job.name(), s.ToString());
   }
+}
+
+fs::path JobManager::ProgressPath(const std::string& name) const {
+  return fs::path(options_.data_dir) / "jobs" /
+         (std::to_string(convert::ParseName(name, kCollection).value()) + ".progress");
+}
+
+void JobManager::ArchiveProgress(Entry& entry) const {
+  if (entry.progress_in_file) return;
+  if (Status s = server::WriteRecordsAtomically(ProgressPath(entry.job.name()), entry.progress);
+      !s.ok()) {
+    spdlog::error("{}: its progress records stay in memory: {}", entry.job.name(), s.ToString());
+    return;
+  }
+  std::vector<v1::TrainingProgress>().swap(entry.progress);
+  entry.progress_in_file = true;
 }
 
 StatusOr<v1::TrainingJob> JobManager::Create(const v1::TrainingJob& request) {
@@ -238,14 +258,27 @@ StatusOr<v1::TrainingJob> JobManager::Cancel(const std::string& name) {
   return entry->job;
 }
 
-bool JobManager::WaitForProgress(const std::string& name, size_t from,
-                                 std::vector<v1::TrainingProgress>* records,
-                                 std::chrono::steady_clock::time_point deadline) const {
+StatusOr<bool> JobManager::WaitForProgress(const std::string& name, size_t from,
+                                           std::vector<v1::TrainingProgress>* records,
+                                           std::chrono::steady_clock::time_point deadline) const {
   std::unique_lock lock(mu_);
   records->clear();
   while (true) {
     const Entry* entry = Find(name);
     if (!entry) return false;
+    if (entry->progress_in_file) {
+      // An ended job: its records no longer change, so they are read without the lock.
+      const fs::path path = ProgressPath(name);
+      lock.unlock();
+      StatusOr<std::vector<v1::TrainingProgress>> all =
+          server::ReadRecords<v1::TrainingProgress>(path);
+      if (!all.ok()) return all.status();
+      if (all->size() > from) {
+        records->assign(std::make_move_iterator(all->begin() + static_cast<std::ptrdiff_t>(from)),
+                        std::make_move_iterator(all->end()));
+      }
+      return false;
+    }
     if (entry->progress.size() > from) {
       records->assign(entry->progress.begin() + static_cast<std::ptrdiff_t>(from),
                       entry->progress.end());
@@ -305,7 +338,10 @@ void JobManager::RunJob(const std::string& name) {
 
   std::lock_guard lock(mu_);
   Entry* entry = Find(name);
-  if (entry->cancel_requested) return;  // already marked CANCELLED by Cancel
+  if (entry->cancel_requested) {  // already marked CANCELLED by Cancel
+    ArchiveProgress(*entry);
+    return;
+  }
   if (shutdown_ && status.code() == StatusCode::kCancelled) {
     // A graceful shutdown: back to the queue, to start over after the restart.
     const auto& p = entry->job.progress();
@@ -320,15 +356,15 @@ void JobManager::RunJob(const std::string& name) {
     return;
   }
   if (status.ok()) {
-    spdlog::info("{} succeeded: {}", name, entry->job.model());
-    return;  // Execute recorded the result
+    spdlog::info("{} succeeded: {}", name, entry->job.model());  // Execute recorded the result
   } else {
     entry->job.set_state(v1::TrainingJob::FAILED);
     entry->job.set_error(status.ToString());
     spdlog::error("{} failed: {}", name, status.ToString());
+    Stamp(entry->job.mutable_end_time());
+    Persist(*entry);
   }
-  Stamp(entry->job.mutable_end_time());
-  Persist(*entry);
+  ArchiveProgress(*entry);
   changed_.notify_all();
 }
 

@@ -15,6 +15,9 @@
 // queued ones run; one found RUNNING was interrupted by a crash and is marked FAILED with the
 // round and epoch it reached (re-running it could crash again); one running at a graceful
 // Shutdown is put back in the queue and starts over (the same seed gives the same model).
+// A running job's progress records are in memory; when it ends they move to
+// data_dir/jobs/{id}.progress, so an ended job costs memory for its record alone and its
+// learning curve survives a restart (a job interrupted by a crash keeps its last record only).
 // A store that cannot be reached while a job loads its data or publishes its model is retried
 // for store_retry_seconds, then the job fails naming the store; an upload retried after a lost
 // answer is stored once (the store recognises the job's artifact).
@@ -25,6 +28,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -74,15 +78,17 @@ class JobManager {
 
   // Progress records of `name` from index `from` on, waiting until there is one, the job has
   // ended, `deadline` passes or Shutdown. Returns false when nothing more will come (the job
-  // has ended and everything was returned, or shutdown).
-  bool WaitForProgress(const std::string& name, size_t from,
-                       std::vector<v1::TrainingProgress>* records,
-                       std::chrono::steady_clock::time_point deadline) const;
+  // has ended and everything was returned, or shutdown); DATA_LOSS naming the file when an
+  // ended job's records cannot be read back.
+  [[nodiscard]] StatusOr<bool> WaitForProgress(
+      const std::string& name, size_t from, std::vector<v1::TrainingProgress>* records,
+      std::chrono::steady_clock::time_point deadline) const;
 
  private:
   struct Entry {
     v1::TrainingJob job;
-    std::vector<v1::TrainingProgress> progress;
+    std::vector<v1::TrainingProgress> progress;  // emptied when they have moved to their file
+    bool progress_in_file = false;
     bool cancel_requested = false;
   };
 
@@ -97,8 +103,11 @@ class JobManager {
       -> decltype(call());
   // Under mu_.
   void Persist(const Entry& entry) const;
+  // Moves an ended job's progress records to their file (kept in memory if it cannot be
+  // written).
+  void ArchiveProgress(Entry& entry) const;
+  std::filesystem::path ProgressPath(const std::string& name) const;
   void AddProgress(const std::string& name, v1::TrainingProgress progress);
-  void Finish(const std::string& name, const Status& status, const v1::TrainingJob* result);
   bool StopRequested(const std::string& name) const;
   Entry* Find(const std::string& name);
   const Entry* Find(const std::string& name) const;

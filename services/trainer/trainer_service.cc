@@ -65,20 +65,25 @@ grpc::Status TrainerService::StreamTrainingProgress(
   // The latest record at once (if any), then every later one.
   std::vector<v1::TrainingProgress> records;
   size_t next = 0;
-  jobs_.WaitForProgress(request->name(), 0, &records, std::chrono::steady_clock::now());
+  if (StatusOr<bool> any =
+          jobs_.WaitForProgress(request->name(), 0, &records, std::chrono::steady_clock::now());
+      !any.ok()) {
+    return ToGrpc(any.status());
+  }
   if (!records.empty()) {
     next = records.size() - 1;
   }
   while (true) {
     // Wake at least every 200 ms to notice a client that went away.
-    const bool more = jobs_.WaitForProgress(
+    StatusOr<bool> more = jobs_.WaitForProgress(
         request->name(), next, &records,
         std::chrono::steady_clock::now() + std::chrono::milliseconds(200));
+    if (!more.ok()) return ToGrpc(more.status());
     for (const auto& r : records) {
       if (!writer->Write(r)) return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
     }
     next += records.size();
-    if (!more) break;
+    if (!*more) break;
     if (ctx->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
   }
   return grpc::Status::OK;

@@ -4,6 +4,8 @@
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 #include "clients/tablet/tablet_client.h"
 #include "core/robots/geometry.h"
 #include "robotteam/v1/gateway.grpc.pb.h"
@@ -170,6 +172,14 @@ TEST_F(GatewayTest, BuildOfAnUnseenStructureCompletesWithAnOrderedCompleteEventS
   }
   EXPECT_EQ(placed, job.plan().steps_size());
   EXPECT_GT(poses, 0);
+
+  // The ended job's log, now read back from its file, is the same stream.
+  EXPECT_TRUE(std::filesystem::exists(dir_.File("jobs/1.events")));
+  std::vector<v1::JobEvent> replayed = gateway.Follow(job.name());
+  ASSERT_EQ(replayed.size(), events.size());
+  for (size_t i = 0; i < events.size(); ++i) {
+    ASSERT_EQ(replayed[i].SerializeAsString(), events[i].SerializeAsString()) << i;
+  }
 
   v1::Job done = gateway.Get(job.name());
   EXPECT_EQ(done.state(), v1::Job::SUCCEEDED) << done.error();
@@ -361,6 +371,59 @@ TEST_F(GatewayTest, ManualSessionRecordsPlacementsAndSubmitsTheCompleteBuild) {
   EXPECT_EQ(stored.demonstrator(), "p07");
   EXPECT_EQ(stored.actions_size(), 3);
   EXPECT_EQ(stored.actions(1).level(), 1);
+}
+
+TEST_F(GatewayTest, AnEndedJobsLogIsResumableFromItsFileAndAnUnreadableOneIsDataLoss) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+  v1::Job job;
+  ASSERT_TRUE(gateway.Build(unseen_, &job).ok());
+  const std::vector<v1::JobEvent> all = gateway.Follow(job.name());
+  ASSERT_GT(all.size(), 3u);
+  ASSERT_EQ(gateway.Get(job.name()).state(), v1::Job::SUCCEEDED);
+
+  auto stream = [&](int64_t after, std::vector<v1::JobEvent>* events) {
+    grpc::ClientContext ctx;
+    v1::StreamJobEventsRequest request;
+    request.set_name(job.name());
+    request.set_after_sequence(after);
+    auto reader = gateway.stub().StreamJobEvents(&ctx, request);
+    v1::JobEvent e;
+    while (reader->Read(&e)) events->push_back(e);
+    return reader->Finish();
+  };
+  // Resuming after the third event (poses left out) gives the rest of the non-pose events.
+  std::vector<v1::JobEvent> rest;
+  ASSERT_TRUE(stream(3, &rest).ok());
+  std::vector<int64_t> want;
+  for (const auto& e : all) {
+    if (e.sequence() > 3 && !e.has_robot_pose()) want.push_back(e.sequence());
+  }
+  std::vector<int64_t> got;
+  for (const auto& e : rest) got.push_back(e.sequence());
+  EXPECT_EQ(got, want);
+
+  // A damaged file: the stream fails naming it, and nothing is made up.
+  const std::string log = dir_.File("jobs/1.events");
+  std::filesystem::resize_file(log, std::filesystem::file_size(log) - 5);
+  std::vector<v1::JobEvent> none;
+  grpc::Status s = stream(0, &none);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DATA_LOSS);
+  EXPECT_THAT(s.error_message(), HasSubstr(log));
+  EXPECT_THAT(s.error_message(), HasSubstr("truncated"));
+  EXPECT_TRUE(none.empty());
+}
+
+TEST_F(GatewayTest, ARestartClearsTheJobLogsOfTheEarlierRun) {
+  {
+    GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+    v1::Job job;
+    ASSERT_TRUE(gateway.Build(unseen_, &job).ok());
+    gateway.Follow(job.name());
+    ASSERT_TRUE(std::filesystem::exists(dir_.File("jobs/1.events")));
+  }
+  // The restarted gateway numbers its jobs from 1 again: jobs/1 must not be the old log.
+  GatewayServer restarted(store_.address(), predictor_.address(), dir_.path());
+  EXPECT_FALSE(std::filesystem::exists(dir_.File("jobs/1.events")));
 }
 
 TEST_F(GatewayTest, AnUnfinishedSessionBecomesADraftThatSurvivesARestartAndIsNeverSubmitted) {

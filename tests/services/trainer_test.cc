@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include "robotteam/v1/trainer.grpc.pb.h"
+#include "services/common/files.h"
 #include "services/common/model_artifact.h"
 #include "services/common/store_client.h"
 #include "services/trainer/job_manager.h"
@@ -59,6 +60,13 @@ TEST_F(TrainerTest, JobTrainsPublishesAndPromotesWithProgressToTheEnd) {
 
   v1::TrainingJob done = trainer.Get(created.name());
   ASSERT_EQ(done.state(), v1::TrainingJob::SUCCEEDED) << done.error();
+  // The ended job's records have moved to their file, every one of them.
+  auto kept = server::ReadRecords<v1::TrainingProgress>(dir_.File("jobs/1.progress"));
+  ASSERT_TRUE(kept.ok()) << kept.status().ToString();
+  ASSERT_EQ(kept->size(), records.size());
+  for (size_t i = 0; i < records.size(); ++i) {
+    EXPECT_EQ((*kept)[i].SerializeAsString(), records[i].SerializeAsString()) << i;
+  }
   EXPECT_EQ(done.test_structures_size(), 3);  // a quarter of 12
   EXPECT_EQ(done.metrics().top_k_accuracy_size(), 5);
   EXPECT_GT(done.metrics().states(), 0);
@@ -290,6 +298,37 @@ TEST_F(TrainerTest, GracefulShutdownRequeuesTheRunningJobAndARestartFinishesIt) 
   v1::TrainingJob done = restarted.Get(name);
   EXPECT_EQ(done.state(), v1::TrainingJob::SUCCEEDED) << done.error();
   EXPECT_FALSE(done.model().empty());
+}
+
+TEST_F(TrainerTest, AnEndedJobsProgressIsServedFromItsFileAcrossARestart) {
+  std::string name;
+  {
+    TrainerServer trainer(store_.address(), dir_.path());
+    v1::TrainingJob job, created;
+    *job.mutable_config() = TinyConfig(2);
+    ASSERT_TRUE(trainer.Create(job, &created).ok());
+    name = created.name();
+    trainer.Follow(name);
+    ASSERT_EQ(trainer.Get(name).state(), v1::TrainingJob::SUCCEEDED);
+  }
+  TrainerServer restarted(store_.address(), dir_.path());
+  // A stream of an ended job starts at its latest record: DONE, read back from the file.
+  std::vector<v1::TrainingProgress> records = restarted.Follow(name);
+  ASSERT_EQ(records.size(), 1u);
+  EXPECT_EQ(records[0].phase(), v1::TrainingProgress::DONE);
+
+  // A damaged file: the stream fails naming it.
+  const std::string file = dir_.File("jobs/1.progress");
+  std::filesystem::resize_file(file, std::filesystem::file_size(file) - 3);
+  grpc::ClientContext ctx;
+  v1::StreamTrainingProgressRequest request;
+  request.set_name(name);
+  auto reader = restarted.stub().StreamTrainingProgress(&ctx, request);
+  v1::TrainingProgress p;
+  EXPECT_FALSE(reader->Read(&p));
+  grpc::Status s = reader->Finish();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DATA_LOSS);
+  EXPECT_THAT(s.error_message(), HasSubstr(file));
 }
 
 TEST_F(TrainerTest, AJobFoundRunningAfterACrashIsFailedWithTheReason) {
