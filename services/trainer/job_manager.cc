@@ -557,6 +557,7 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   *entry->job.mutable_progress() = done;
   Stamp(entry->job.mutable_end_time());
   Persist(*entry);
+  ArchiveProgress(*entry);  // nothing more is added: the job has ended
   changed_.notify_all();
   return Status::Ok();
 }

@@ -15,7 +15,8 @@
 // queued ones run; one found RUNNING was interrupted by a crash and is marked FAILED with the
 // round and epoch it reached (re-running it could crash again); one running at a graceful
 // Shutdown is put back in the queue and starts over (the same seed gives the same model).
-// A running job's progress records are in memory; when it ends they move to
+// A running job's progress records are in memory; when it ends (a cancelled one: when its
+// worker has stopped) they move to
 // data_dir/jobs/{id}.progress, so an ended job costs memory for its record alone and its
 // learning curve survives a restart (a job interrupted by a crash keeps its last record only).
 // A store that cannot be reached while a job loads its data or publishes its model is retried
