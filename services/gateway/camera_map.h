@@ -12,7 +12,7 @@
 // keeps its last pose and is marked stale; a frame with fewer than 3 reference markers is
 // rejected (counted, its reason kept and logged) and the map stays as it was.
 //
-// Not thread-safe; TeamControl calls it under its lock.
+// Not thread-safe; TeamControl calls it from one thread at a time.
 #pragma once
 
 #include <map>

@@ -158,7 +158,7 @@ Status TeamControl::Start() {
   fs::remove_all(jobs_dir, ec);
   fs::create_directories(jobs_dir, ec);
   if (ec) return Status::InvalidArgument("data dir " + jobs_dir.string() + ": " + ec.message());
-  map_->Update(team_->Snapshot(), &map_state_);
+  UpdateMapNow();
   pacer_ = std::thread([this] { PacingLoop(); });
   return Status::Ok();
 }
@@ -194,11 +194,29 @@ void TeamControl::PacingLoop() {
       }
     }
     if (now - last_map >= kMapPeriod && team_->time() != mapped_time) {
-      map_->Update(team_->Snapshot(), &map_state_);
+      const robots::TeamStatus truth = team_->Snapshot();
+      v1::WorkspaceMap map = map_state_;
+      const uint64_t version = map_version_;
       mapped_time = team_->time();
-      last_map = now;
+      lock.unlock();  // a camera frame takes a while (MapSource)
+      {
+        std::lock_guard camera(map_mu_);
+        map_->Update(truth, &map);
+      }
+      lock.lock();
+      if (map_version_ == version) {  // not replaced meanwhile (ResetWorkspace)
+        map_state_ = std::move(map);
+        ++map_version_;
+      }
+      last_map = std::chrono::steady_clock::now();
     }
   }
+}
+
+void TeamControl::UpdateMapNow() {
+  std::lock_guard camera(map_mu_);
+  map_->Update(team_->Snapshot(), &map_state_);
+  ++map_version_;
 }
 
 // ---- Jobs.
@@ -598,8 +616,13 @@ v1::TeamStatus TeamControl::GetStatus() const {
 }
 
 StatusOr<v1::CameraFrame> TeamControl::CameraFrame(bool annotate) const {
-  std::lock_guard lock(mu_);
-  return map_->Frame(team_->Snapshot(), annotate);
+  robots::TeamStatus truth;
+  {
+    std::lock_guard lock(mu_);
+    truth = team_->Snapshot();
+  }
+  std::lock_guard camera(map_mu_);
+  return map_->Frame(truth, annotate);
 }
 
 v1::TeamStatus TeamControl::EmergencyStop(const std::string& reason) {
@@ -652,7 +675,7 @@ StatusOr<v1::TeamStatus> TeamControl::ResetWorkspace(const v1::ResetWorkspaceReq
   } else {
     RT_RETURN_IF_ERROR(team_->Reset(seed));
   }
-  map_->Update(team_->Snapshot(), &map_state_);
+  UpdateMapNow();
   v1::TeamStatus out;
   FillStatus(&out);
   return out;

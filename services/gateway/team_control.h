@@ -23,7 +23,8 @@
 // (a build's log is mostly robot poses: some 0.4 MB in memory). Job ids start again at 1 with
 // each run of the gateway, so Start clears the logs an earlier run left.
 //
-// Thread-safe: every method may be called from any thread (one mutex serialises the executor).
+// Thread-safe: every method may be called from any thread (one mutex serialises the executor;
+// the camera has its own, so a frame being localised holds up no other call).
 #pragma once
 
 #include <condition_variable>
@@ -65,8 +66,10 @@ class DemonstrationSink {
 class MapSource {
  public:
   virtual ~MapSource() = default;
-  // Called under TeamControl's lock with the simulation's state; fills the map (and may keep
-  // the last one when a frame is rejected).
+  // Called with a snapshot of the simulation's state; fills the map (and may keep the last one
+  // when a frame is rejected). TeamControl calls Update and Frame one at a time, but not under
+  // its state lock: a camera frame takes long to render and localise, and status calls, job
+  // events and commands go on meanwhile.
   virtual void Update(const robots::TeamStatus& truth, v1::WorkspaceMap* map) = 0;
   // The latest frame as PNG, annotated on request; UNIMPLEMENTED without a camera.
   virtual StatusOr<v1::CameraFrame> Frame(const robots::TeamStatus& truth, bool annotate) = 0;
@@ -144,6 +147,7 @@ class TeamControl {
   void ArchiveEvents(JobRecord& record);                      // under mu_
   std::filesystem::path EventLogPath(const std::string& job) const;
   void FillStatus(v1::TeamStatus* out) const;                 // under mu_
+  void UpdateMapNow();                                        // under mu_
   JobRecord* FindJob(const std::string& name);
   const JobRecord* FindJob(const std::string& name) const;
   v1::ManualSession* FindSession(const std::string& name);
@@ -168,7 +172,10 @@ class TeamControl {
   std::map<int64_t, v1::ManualSession> sessions_;
   int64_t next_session_ = 1;
   std::string active_session_;  // the ACTIVE manual session commanding the team, if any
-  mutable v1::WorkspaceMap map_state_;
+  // Serialises the calls to map_; taken alone or after mu_, never before it.
+  mutable std::mutex map_mu_;
+  v1::WorkspaceMap map_state_;
+  uint64_t map_version_ = 0;  // counts writes of map_state_, so a slow update cannot undo one
   bool shutdown_ = false;
   std::thread pacer_;
 };
