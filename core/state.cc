@@ -7,15 +7,24 @@
 
 namespace robotteam {
 
+namespace {
+
+// The placement rule at one cell (interchange.md): the cell is empty, and on level 0 or on a
+// block. `filled(cell)` says whether a block stands on a cell, however the state is kept.
+template <typename Filled>
+bool Ready(const WorkspaceSpec& ws, int cell, const Filled& filled) {
+  const int per_level = ws.cells_per_level();
+  return !filled(cell) && (cell < per_level || filled(cell - per_level));
+}
+
+}  // namespace
+
 State::State(Structure target) : target_(std::move(target)), built_(target_.spec()) {}
 
 bool State::CellReady(int cell_index) const {
   const auto cells = built_.cells();
-  const auto i = static_cast<size_t>(cell_index);
-  if (cells[i] != Structure::kEmpty) return false;
-  const int per_level = spec().cells_per_level();
-  return cell_index < per_level ||
-         cells[static_cast<size_t>(cell_index - per_level)] != Structure::kEmpty;
+  return Ready(spec(), cell_index,
+               [&](int c) { return cells[static_cast<size_t>(c)] != Structure::kEmpty; });
 }
 
 Status State::Check(const Action& a) const {
@@ -71,15 +80,25 @@ void State::FillValidActionMask(uint8_t* out) const {
   const WorkspaceSpec& ws = spec();
   std::memset(out, 0, static_cast<size_t>(ws.action_count()));
   const auto target = target_.cells();
-  const auto built = built_.cells();
   const int cc = ws.cell_count();
-  const int per_level = ws.cells_per_level();
   for (int ci = 0; ci < cc; ++ci) {
     const int8_t t = target[static_cast<size_t>(ci)];
-    if (t == Structure::kEmpty || built[static_cast<size_t>(ci)] != Structure::kEmpty) continue;
-    if (ci >= per_level && built[static_cast<size_t>(ci - per_level)] == Structure::kEmpty)
-      continue;
+    if (t == Structure::kEmpty || !CellReady(ci)) continue;
     out[static_cast<size_t>(t) * static_cast<size_t>(cc) + static_cast<size_t>(ci)] = 1;
+  }
+}
+
+void FillValidActionMask(const WorkspaceSpec& spec, std::span<const int8_t> encoding,
+                         uint8_t* out) {
+  const int cc = spec.cell_count();
+  auto filled = [&](int cell) {
+    for (int t = 0; t < spec.type_count(); ++t) {
+      if (encoding[static_cast<size_t>(t * cc + cell)] == -1) return true;
+    }
+    return false;
+  };
+  for (int a = 0; a < spec.action_count(); ++a) {
+    out[a] = encoding[static_cast<size_t>(a)] == 1 && Ready(spec, a % cc, filled) ? 1 : 0;
   }
 }
 

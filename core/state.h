@@ -14,6 +14,7 @@
 #pragma once
 
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "core/status.h"
@@ -86,5 +87,10 @@ class State {
   Structure built_;
   int placed_ = 0;
 };
+
+// State::FillValidActionMask of the state whose Encode() is `encoding` (spec.action_count()
+// values), by the same rule: for training data, which keeps encodings only.
+void FillValidActionMask(const WorkspaceSpec& spec, std::span<const int8_t> encoding,
+                         uint8_t* out);
 
 }  // namespace robotteam

@@ -61,24 +61,6 @@ struct Batch {
   std::vector<uint8_t> masks;
 };
 
-// The valid actions of an encoded state (State::Encoding: +1 still to build, -1 built): the
-// target needs the block there, and the cell is on level 0 or stands on a built block.
-void FillValidMask(const WorkspaceSpec& spec, std::span<const int8_t> state, uint8_t* mask) {
-  const int cells = spec.cell_count();
-  const int per_level = spec.cells_per_level();
-  for (int a = 0; a < spec.action_count(); ++a) {
-    const int cell = a % cells;
-    bool valid = state[a] == 1;
-    if (valid && cell >= per_level) {
-      valid = false;
-      for (int t = 0; t < spec.type_count(); ++t) {
-        if (state[t * cells + cell - per_level] == -1) valid = true;
-      }
-    }
-    mask[a] = valid ? 1 : 0;
-  }
-}
-
 void FillBatch(const WorkspaceSpec& spec, const ModelInput& input,
                const std::vector<TrainingExample>& data, const std::vector<int>& rows,
                std::span<const size_t> indices, Batch& b) {
@@ -93,7 +75,7 @@ void FillBatch(const WorkspaceSpec& spec, const ModelInput& input,
     input.Encode(spec, e.state, e.history, b.inputs.data() + i * in);
     b.targets[i] = e.action;
     b.persons[i] = rows[indices[i]];
-    FillValidMask(spec, e.state, b.masks.data() + i * actions);
+    FillValidActionMask(spec, e.state, b.masks.data() + i * actions);
   }
 }
 

@@ -165,7 +165,8 @@ TEST(StateTest, PaperThreeTypeLayoutHas135MaskEntries) {
 
 // Property, over random structures and random build orders on both specs: at every step the mask
 // is exactly what Check accepts, it never allows a block without support, of the wrong type, on
-// a filled cell or outside the target, and the encoding matches its definition.
+// a filled cell or outside the target, the encoding matches its definition, and the mask read
+// off the encoding (what training uses) is the same mask.
 TEST(StatePropertyTest, MaskMatchesCheckAndEncodingMatchesDefinition) {
   for (const WorkspaceSpec* spec : {&WorkspaceSpec::Default(), &WorkspaceSpec::PaperThreeTypes()}) {
     std::mt19937_64 rng(7);
@@ -211,6 +212,9 @@ TEST(StatePropertyTest, MaskMatchesCheckAndEncodingMatchesDefinition) {
         }
         ASSERT_EQ(plus, st.remaining_count());
         ASSERT_EQ(minus, st.placed_count());
+        std::vector<uint8_t> from_encoding(static_cast<size_t>(n));
+        FillValidActionMask(*spec, enc, from_encoding.data());
+        ASSERT_EQ(from_encoding, mask) << target.ToText() << " step " << step;
         if (step < order.size()) {
           ASSERT_TRUE(st.Apply(order[step]).ok());
         }
