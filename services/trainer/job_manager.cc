@@ -105,6 +105,7 @@ Status JobManager::Start() {
   for (const auto& [id, entry] : jobs_) {
     if (entry->job.state() == v1::TrainingJob::QUEUED) queue_.push_back(entry->job.name());
   }
+  DropOldEndedJobs();  // a lowered --max-ended-jobs applies at once
   spdlog::info("training jobs: {} found in {}, {} queued", jobs_.size(), dir.string(),
                queue_.size());
   worker_ = std::thread([this] { WorkerLoop(); });
@@ -255,7 +256,9 @@ StatusOr<v1::TrainingJob> JobManager::Cancel(const std::string& name) {
   Persist(*entry);
   spdlog::info("{} cancelled", name);
   changed_.notify_all();
-  return entry->job;
+  v1::TrainingJob out = entry->job;
+  DropOldEndedJobs();
+  return out;
 }
 
 StatusOr<bool> JobManager::WaitForProgress(const std::string& name, size_t from,
@@ -319,11 +322,36 @@ void JobManager::WorkerLoop() {
       Entry* entry = Find(name);
       if (!entry || entry->job.state() != v1::TrainingJob::QUEUED) continue;
       entry->job.set_state(v1::TrainingJob::RUNNING);
+      entry->running = true;
       Stamp(entry->job.mutable_start_time());
       Persist(*entry);
       changed_.notify_all();
     }
     RunJob(name);
+    std::lock_guard lock(mu_);
+    Find(name)->running = false;
+    DropOldEndedJobs();
+  }
+}
+
+void JobManager::DropOldEndedJobs() {
+  int ended = 0;
+  for (const auto& [id, entry] : jobs_) ended += Ended(entry->job.state()) && !entry->running;
+  for (auto it = jobs_.begin(); ended > options_.max_ended_jobs && it != jobs_.end();) {
+    const Entry& entry = *it->second;
+    if (!Ended(entry.job.state()) || entry.running) {
+      ++it;
+      continue;
+    }
+    std::error_code ignored;  // a file already gone is not an error
+    fs::remove(fs::path(options_.data_dir) / "jobs" / (std::to_string(it->first) + ".binpb"),
+               ignored);
+    fs::remove(ProgressPath(entry.job.name()), ignored);
+    by_request_id_.erase(entry.job.client_request_id());
+    spdlog::info("{} dropped: more than {} ended jobs are kept", entry.job.name(),
+                 options_.max_ended_jobs);
+    it = jobs_.erase(it);
+    --ended;
   }
 }
 

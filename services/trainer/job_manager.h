@@ -47,6 +47,9 @@ struct JobManagerOptions {
   std::string data_dir;
   // Queued (not yet running) jobs at most; Create beyond it is RESOURCE_EXHAUSTED.
   int max_queued_jobs = 16;
+  // Ended jobs kept (records and progress files); beyond it the oldest are removed, from
+  // memory and from data_dir, as each job ends. Their models stay in the store's registry.
+  int max_ended_jobs = 1000;
   // Self-training structures per job at most.
   int max_self_training_grids = 10000;
   // How long a job keeps retrying a store it cannot reach (reading its data, publishing its
@@ -91,6 +94,7 @@ class JobManager {
     std::vector<v1::TrainingProgress> progress;  // emptied when they have moved to their file
     bool progress_in_file = false;
     bool cancel_requested = false;
+    bool running = false;  // the worker runs it (a cancelled one too, until it stops)
   };
 
   void WorkerLoop();
@@ -109,6 +113,8 @@ class JobManager {
   void ArchiveProgress(Entry& entry) const;
   std::filesystem::path ProgressPath(const std::string& name) const;
   void AddProgress(const std::string& name, v1::TrainingProgress progress);
+  // Removes the oldest ended jobs beyond options_.max_ended_jobs (never one the worker runs).
+  void DropOldEndedJobs();
   bool StopRequested(const std::string& name) const;
   Entry* Find(const std::string& name);
   const Entry* Find(const std::string& name) const;

@@ -21,11 +21,7 @@ int main(int argc, char** argv) {
   server::AddServerFlags(app, "TRAINER", &options);
   server::ChannelOptions store_options{.address = "127.0.0.1:50051", .max_message_bytes = 64 << 20};
   trainer::JobManagerOptions job_options{.data_dir = "trainer-data"};
-  app.add_option("--store", store_options.address, "Demonstration store address")
-      ->envname(server::EnvName("TRAINER", "store"))
-      ->capture_default_str();
-  app.add_option("--store-token", store_options.token, "Bearer token for the store (an admin's)")
-      ->envname(server::EnvName("TRAINER", "store_token"));
+  server::AddPeerFlags(app, "TRAINER", "store", "Demonstration store", &store_options);
   app.add_option("--store-tls-ca", store_options.tls_ca_file, "CA bundle to verify the store (TLS)")
       ->envname(server::EnvName("TRAINER", "store_tls_ca"));
   app.add_option("--data-dir", job_options.data_dir, "Job records (created if missing)")
@@ -34,6 +30,11 @@ int main(int argc, char** argv) {
   app.add_option("--max-queued-jobs", job_options.max_queued_jobs, "Queued jobs at most")
       ->envname(server::EnvName("TRAINER", "max_queued_jobs"))
       ->check(CLI::Range(1, 10000))
+      ->capture_default_str();
+  app.add_option("--max-ended-jobs", job_options.max_ended_jobs,
+                 "Ended jobs kept; the oldest beyond it are removed")
+      ->envname(server::EnvName("TRAINER", "max_ended_jobs"))
+      ->check(CLI::Range(1, 10000000))
       ->capture_default_str();
   app.add_option("--store-retry", job_options.store_retry_seconds,
                  "Seconds a job retries an unreachable store before it fails")

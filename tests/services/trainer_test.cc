@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 #include "robotteam/v1/trainer.grpc.pb.h"
 #include "services/common/files.h"
@@ -329,6 +330,56 @@ TEST_F(TrainerTest, AnEndedJobsProgressIsServedFromItsFileAcrossARestart) {
   grpc::Status s = reader->Finish();
   EXPECT_EQ(s.error_code(), grpc::StatusCode::DATA_LOSS);
   EXPECT_THAT(s.error_message(), HasSubstr(file));
+}
+
+TEST_F(TrainerTest, OnlyTheNewestEndedJobsAreKeptAndTheirFilesGoWithThem) {
+  server::StoreClient store({.address = store_.address(), .max_message_bytes = 64 << 20});
+  trainer::JobManager jobs({.data_dir = dir_.path(), .max_ended_jobs = 2}, store);
+  ASSERT_TRUE(jobs.Start().ok());
+  auto run = [&](const std::string& key) {
+    v1::TrainingJob request;
+    *request.mutable_config() = TinyConfig(1);
+    request.set_client_request_id(key);
+    StatusOr<v1::TrainingJob> created = jobs.Create(request);
+    EXPECT_TRUE(created.ok()) << created.status().ToString();
+    std::vector<v1::TrainingProgress> records;
+    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    for (size_t seen = 0; std::chrono::steady_clock::now() < give_up;) {
+      StatusOr<bool> more = jobs.WaitForProgress(created->name(), seen, &records, give_up);
+      EXPECT_TRUE(more.ok()) << more.status().ToString();
+      seen += records.size();
+      if (!more.ok() || !*more) break;
+    }
+    return created->name();
+  };
+  const std::string first = run("a"), second = run("b");
+  EXPECT_TRUE(std::filesystem::exists(dir_.File("jobs/1.binpb")));
+  const std::string third = run("c");
+  // The worker drops jobs/1 when it has finished the third job; wait for that.
+  for (int i = 0; i < 500 && jobs.Get(first).ok(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(jobs.Get(first).status().code(), StatusCode::kNotFound);
+  EXPECT_FALSE(std::filesystem::exists(dir_.File("jobs/1.binpb")));
+  EXPECT_FALSE(std::filesystem::exists(dir_.File("jobs/1.progress")));
+  EXPECT_TRUE(jobs.Get(second).ok());
+  EXPECT_EQ(jobs.Get(third)->state(), v1::TrainingJob::SUCCEEDED);
+  int64_t next = 0;
+  EXPECT_EQ(jobs.List(0, 10, &next).size(), 2u);
+  // Its request id is free again: a new job, not the dropped one.
+  v1::TrainingJob again;
+  *again.mutable_config() = TinyConfig(1);
+  again.set_client_request_id("a");
+  StatusOr<v1::TrainingJob> created = jobs.Create(again);
+  ASSERT_TRUE(created.ok());
+  EXPECT_EQ(created->name(), "trainingJobs/4");
+  jobs.Shutdown();
+
+  // A restart with a lower limit applies it at once.
+  trainer::JobManager fewer({.data_dir = dir_.path(), .max_ended_jobs = 1}, store);
+  ASSERT_TRUE(fewer.Start().ok());
+  EXPECT_EQ(fewer.Get(second).status().code(), StatusCode::kNotFound);
+  EXPECT_TRUE(fewer.Get(third).ok());
 }
 
 TEST_F(TrainerTest, AJobFoundRunningAfterACrashIsFailedWithTheReason) {
