@@ -476,12 +476,19 @@ void TeamControl::RefreshJob(JobRecord& record) const {
   if (&record == active_) record.job.set_construction_grid(team_->construction().ToText());
 }
 
-StatusOr<v1::Job> TeamControl::GetJob(const std::string& name) const {
+StatusOr<TeamControl::JobRecord*> TeamControl::LookUpJob(const std::string& name) const {
   RT_RETURN_IF_ERROR(convert::ParseName(name, kJobs).status().WithContext("name"));
-  std::lock_guard lock(mu_);
-  const JobRecord* record = FindJob(name);
+  JobRecord* record = const_cast<TeamControl*>(this)->FindJob(name);
   if (!record) return Status::NotFound(name + " does not exist");
-  RefreshJob(const_cast<JobRecord&>(*record));
+  return record;
+}
+
+StatusOr<v1::Job> TeamControl::GetJob(const std::string& name) const {
+  std::lock_guard lock(mu_);
+  StatusOr<JobRecord*> found = LookUpJob(name);
+  if (!found.ok()) return found.status();
+  JobRecord* record = *found;
+  RefreshJob(*record);
   return record->job;
 }
 
@@ -534,39 +541,35 @@ StatusOr<bool> TeamControl::WaitForEvents(const std::string& name, int64_t after
 }
 
 StatusOr<v1::Job> TeamControl::Cancel(const std::string& name) {
-  RT_RETURN_IF_ERROR(convert::ParseName(name, kJobs).status().WithContext("name"));
   std::lock_guard lock(mu_);
-  JobRecord* record = FindJob(name);
-  if (!record) return Status::NotFound(name + " does not exist");
+  StatusOr<JobRecord*> found = LookUpJob(name);
+  if (!found.ok()) return found.status();
+  JobRecord* record = *found;
   if (record == active_) team_->Cancel();  // synchronous: the job has ended when it returns
   RefreshJob(*record);
   return record->job;
 }
 
-StatusOr<v1::Job> TeamControl::Pause(const std::string& name) {
-  RT_RETURN_IF_ERROR(convert::ParseName(name, kJobs).status().WithContext("name"));
+StatusOr<v1::Job> TeamControl::CommandActiveJob(const std::string& name, const char* must_be,
+                                                void (robots::TeamExecutor::*command)()) {
   std::lock_guard lock(mu_);
-  JobRecord* record = FindJob(name);
-  if (!record) return Status::NotFound(name + " does not exist");
+  StatusOr<JobRecord*> found = LookUpJob(name);
+  if (!found.ok()) return found.status();
+  JobRecord* record = *found;
   if (record != active_) {
     return Status::FailedPrecondition(name + " is " + v1::Job::State_Name(record->job.state()) +
-                                      ", not running");
+                                      ", not " + must_be);
   }
-  team_->Pause();
+  (team_.get()->*command)();  // synchronous: its event has updated the job
   return record->job;
 }
 
+StatusOr<v1::Job> TeamControl::Pause(const std::string& name) {
+  return CommandActiveJob(name, "running", &robots::TeamExecutor::Pause);
+}
+
 StatusOr<v1::Job> TeamControl::Resume(const std::string& name) {
-  RT_RETURN_IF_ERROR(convert::ParseName(name, kJobs).status().WithContext("name"));
-  std::lock_guard lock(mu_);
-  JobRecord* record = FindJob(name);
-  if (!record) return Status::NotFound(name + " does not exist");
-  if (record != active_) {
-    return Status::FailedPrecondition(name + " is " + v1::Job::State_Name(record->job.state()) +
-                                      ", not paused");
-  }
-  team_->Resume();
-  return record->job;
+  return CommandActiveJob(name, "paused", &robots::TeamExecutor::Resume);
 }
 
 // ---- The team.

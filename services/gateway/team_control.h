@@ -150,6 +150,12 @@ class TeamControl {
   void UpdateMapNow();                                        // under mu_
   JobRecord* FindJob(const std::string& name);
   const JobRecord* FindJob(const std::string& name) const;
+  // FindJob for a caller's name: INVALID_ARGUMENT "name: ..." or NOT_FOUND.
+  StatusOr<JobRecord*> LookUpJob(const std::string& name) const;  // under mu_
+  // Runs `command` on the executor when `name` is the active job; FAILED_PRECONDITION
+  // "... is STATE, not <must_be>" otherwise.
+  StatusOr<v1::Job> CommandActiveJob(const std::string& name, const char* must_be,
+                                     void (robots::TeamExecutor::*command)());
   v1::ManualSession* FindSession(const std::string& name);
   void PersistSession(const v1::ManualSession& session) const;  // under mu_
   // Submits a complete session as an AR_TABLET demonstration; returns its name.
