@@ -116,6 +116,15 @@ void AddServerFlags(CLI::App& app, std::string_view prefix, ServerOptions* o) {
       ->capture_default_str();
 }
 
+void AddPeerFlags(CLI::App& app, std::string_view prefix, const std::string& peer,
+                  const std::string& what, ChannelOptions* o) {
+  app.add_option("--" + peer, o->address, what + " address")
+      ->envname(EnvName(prefix, peer))
+      ->capture_default_str();
+  app.add_option("--" + peer + "-token", o->token, "Bearer token for the " + peer)
+      ->envname(EnvName(prefix, peer + "-token"));
+}
+
 Status InitLogging(std::string_view service_name, std::string_view format,
                    std::string_view level) {
   spdlog::level::level_enum lvl = spdlog::level::from_str(std::string(level));

@@ -34,6 +34,7 @@
 
 #include "core/status.h"
 #include "services/common/auth.h"
+#include "services/common/client.h"
 #include "services/common/limits.h"
 
 namespace CLI {
@@ -70,6 +71,12 @@ std::string EnvName(std::string_view service_prefix, std::string_view flag);
 // --log-format, --log-level, --shutdown-grace and --max-streams-per-client, each overridable by
 // EnvName(prefix, flag).
 void AddServerFlags(CLI::App& app, std::string_view service_prefix, ServerOptions* options);
+
+// Registers --PEER (the address of a service this one calls, default `peer_options->address`)
+// and --PEER-token (the bearer token sent to it), each overridable by EnvName(prefix, flag):
+//   AddPeerFlags(app, "GATEWAY", "predictor", "Predictor", &predictor_options);
+void AddPeerFlags(CLI::App& app, std::string_view service_prefix, const std::string& peer,
+                  const std::string& what, ChannelOptions* peer_options);
 
 // Configures the default spdlog logger (stderr; text or JSON lines). INVALID_ARGUMENT for an
 // unknown format or level.

@@ -26,14 +26,8 @@ int main(int argc, char** argv) {
   std::vector<std::string> faults;
   std::string camera = "sim";
   gateway::CameraMapOptions camera_options;
-  app.add_option("--store", store_options.address, "Demonstration store address")
-      ->envname(server::EnvName("GATEWAY", "store"))->capture_default_str();
-  app.add_option("--store-token", store_options.token, "Bearer token for the store")
-      ->envname(server::EnvName("GATEWAY", "store_token"));
-  app.add_option("--predictor", predictor_options.address, "Predictor address")
-      ->envname(server::EnvName("GATEWAY", "predictor"))->capture_default_str();
-  app.add_option("--predictor-token", predictor_options.token, "Bearer token for the predictor")
-      ->envname(server::EnvName("GATEWAY", "predictor_token"));
+  server::AddPeerFlags(app, "GATEWAY", "store", "Demonstration store", &store_options);
+  server::AddPeerFlags(app, "GATEWAY", "predictor", "Predictor", &predictor_options);
   app.add_option("--tls-ca-out", store_options.tls_ca_file,
                  "CA bundle to verify the store and predictor (TLS)")
       ->envname(server::EnvName("GATEWAY", "tls_ca_out"));

@@ -21,11 +21,7 @@ int main(int argc, char** argv) {
   server::AddServerFlags(app, "PREDICTOR", &options);
   server::ChannelOptions store_options{.address = "127.0.0.1:50051", .max_message_bytes = 64 << 20};
   predictor::ModelSourceOptions model_options;
-  app.add_option("--store", store_options.address, "Demonstration store address")
-      ->envname(server::EnvName("PREDICTOR", "store"))
-      ->capture_default_str();
-  app.add_option("--store-token", store_options.token, "Bearer token for the store")
-      ->envname(server::EnvName("PREDICTOR", "store_token"));
+  server::AddPeerFlags(app, "PREDICTOR", "store", "Demonstration store", &store_options);
   app.add_option("--store-tls-ca", store_options.tls_ca_file, "CA bundle to verify the store (TLS)")
       ->envname(server::EnvName("PREDICTOR", "store_tls_ca"));
   app.add_option("--model", model_options.pinned,
