@@ -40,6 +40,12 @@ std::string ToJson(const google::protobuf::Message& message) {
   return out;
 }
 
+bool PrintedAsJson(const Client& client, const google::protobuf::Message& message) {
+  if (!client.globals().json) return false;
+  printf("%s\n", ToJson(message).c_str());
+  return true;
+}
+
 std::string ModelName(const std::string& version) {
   return version.rfind("models/", 0) == 0 ? version : "models/" + version;
 }

@@ -84,9 +84,7 @@ Result FollowJob(const Client& client, const std::string& name, v1::Job* final_j
 // equals the structure).
 Result Started(const Client& client, const v1::Job& job, bool wait) {
   if (!wait) {
-    if (client.globals().json) {
-      printf("%s\n", ToJson(job).c_str());
-    } else {
+    if (!PrintedAsJson(client, job)) {
       printf("%s started (follow it with: rtctl build --watch %s)\n", job.name().c_str(),
              job.name().c_str());
     }
@@ -94,11 +92,7 @@ Result Started(const Client& client, const v1::Job& job, bool wait) {
   }
   v1::Job done;
   if (Result r = FollowJob(client, job.name(), &done)) return r;
-  if (client.globals().json) {
-    printf("%s\n", ToJson(done).c_str());
-  } else {
-    PrintJob(done);
-  }
+  if (!PrintedAsJson(client, done)) PrintJob(done);
   if (done.state() != v1::Job::SUCCEEDED || done.construction_grid() != done.grid()) {
     return Failure{kFailed, done.name() + " " + v1::Job::State_Name(done.state()) +
                                 (done.error().empty() ? "" : ": " + done.error())};
@@ -195,11 +189,7 @@ Result JobCommand(const Client& client, const std::string& id, JobVerb verb) {
     }
   }
   if (!s.ok()) return Fail(s, name);
-  if (client.globals().json) {
-    printf("%s\n", ToJson(job).c_str());
-  } else {
-    PrintJob(job);
-  }
+  if (!PrintedAsJson(client, job)) PrintJob(job);
   return std::nullopt;
 }
 
@@ -231,11 +221,7 @@ Result StatusCommand(const Client& client, bool robots_only) {
   v1::TeamStatus st;
   grpc::Status s = client.Gateway()->GetStatus(&ctx, {}, &st);
   if (!s.ok()) return Fail(s, "status");
-  if (client.globals().json) {
-    printf("%s\n", ToJson(st).c_str());
-  } else {
-    PrintStatus(st, robots_only);
-  }
+  if (!PrintedAsJson(client, st)) PrintStatus(st, robots_only);
   return std::nullopt;
 }
 
@@ -252,9 +238,7 @@ Result Estop(const Client& client, const std::string& reason, bool clear) {
     s = client.Gateway()->EmergencyStop(&ctx, request, &st);
   }
   if (!s.ok()) return Fail(s, clear ? "clear emergency stop" : "emergency stop");
-  if (client.globals().json) {
-    printf("%s\n", ToJson(st).c_str());
-  } else {
+  if (!PrintedAsJson(client, st)) {
     printf(st.emergency_stopped() ? "emergency stop latched\n" : "emergency stop cleared\n");
   }
   return std::nullopt;
@@ -270,11 +254,7 @@ Result Reset(const Client& client, uint64_t seed, int cubes, int cylinders) {
   v1::TeamStatus st;
   grpc::Status s = client.Gateway()->ResetWorkspace(&ctx, request, &st);
   if (!s.ok()) return Fail(s, "reset");
-  if (client.globals().json) {
-    printf("%s\n", ToJson(st).c_str());
-  } else {
-    PrintStatus(st, false);
-  }
+  if (!PrintedAsJson(client, st)) PrintStatus(st, false);
   return std::nullopt;
 }
 

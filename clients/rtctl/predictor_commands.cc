@@ -162,10 +162,7 @@ Result PlanCommand(const Client& client, const PlanFlags& f) {
     if (Status w = pictures::WritePlanPng(*target, actions, f.png); !w.ok()) return Fail(w, "--png");
     fprintf(stderr, "plan picture written to %s\n", f.png.c_str());
   }
-  if (client.globals().json) {
-    printf("%s\n", ToJson(plan).c_str());
-    return std::nullopt;
-  }
+  if (PrintedAsJson(client, plan)) return std::nullopt;
   printf("plan of %s by %s: %d steps, log-likelihood %.3f\n\n", plan.grid().c_str(),
          plan.model().c_str(), plan.steps_size(), plan.log_likelihood());
   if (target.ok()) {
@@ -193,10 +190,7 @@ Result Predict(const Client& client, const PredictFlags& f) {
   v1::PredictNextResponse response;
   grpc::Status s = client.Predictor()->PredictNext(&ctx, request, &response);
   if (!s.ok()) return Fail(s, "predict");
-  if (client.globals().json) {
-    printf("%s\n", ToJson(response).c_str());
-    return std::nullopt;
-  }
+  if (PrintedAsJson(client, response)) return std::nullopt;
   printf("next actions by %s:\n", response.model().c_str());
   for (const auto& a : response.actions()) {
     printf("  %5.1f%%  %s at (level %d, row %d, col %d)%s\n", 100 * a.probability(),
@@ -212,9 +206,7 @@ Result Serving(const Client& client) {
   v1::ServingModel model;
   grpc::Status s = client.Predictor()->GetServingModel(&ctx, {}, &model);
   if (!s.ok()) return Fail(s, "serving model");
-  if (client.globals().json) {
-    printf("%s\n", ToJson(model).c_str());
-  } else {
+  if (!PrintedAsJson(client, model)) {
     printf("%s%s\n", model.model().empty() ? "(no model loaded yet)" : model.model().c_str(),
            model.pinned() ? " (pinned)" : "");
   }

@@ -85,6 +85,10 @@ class Client {
   const Globals& g_;
 };
 
+// Under --json, prints `message` as one line of JSON (ToJson) and returns true; otherwise returns
+// false, for the caller to print it for people.
+bool PrintedAsJson(const Client& client, const google::protobuf::Message& message);
+
 // Progress on stderr: a bar or counter rewritten in place on a terminal, plain lines otherwise.
 class Progress {
  public:

@@ -104,9 +104,7 @@ Result Import(const Client& client, const std::string& path,
   grpc::Status s = writer->Finish();
   progress.Done();
   if (!s.ok()) return Fail(s, path + " (nothing stored)");
-  if (client.globals().json) {
-    printf("%s\n", ToJson(response).c_str());
-  } else {
+  if (!PrintedAsJson(client, response)) {
     printf("stored %lld demonstrations from %s (%lld already there)\n",
            static_cast<long long>(response.stored()), path.c_str(),
            static_cast<long long>(response.duplicates()));
@@ -166,10 +164,7 @@ Result Stats(const Client& client, const v1::DemonstrationFilter& filter,
   v1::Statistics stats;
   grpc::Status s = client.Store()->GetStatistics(&ctx, request, &stats);
   if (!s.ok()) return Fail(s, "statistics");
-  if (client.globals().json) {
-    printf("%s\n", ToJson(stats).c_str());
-    return std::nullopt;
-  }
+  if (PrintedAsJson(client, stats)) return std::nullopt;
   printf("demonstrations      %lld\n", static_cast<long long>(stats.demonstrations()));
   printf("structures          %lld\n", static_cast<long long>(stats.structures()));
   printf("demonstrators       %lld\n", static_cast<long long>(stats.demonstrators()));
@@ -211,10 +206,7 @@ Result ListStructures(const Client& client, const std::string& workspace,
   v1::ListStructuresResponse response;
   grpc::Status s = client.Store()->ListStructures(&ctx, request, &response);
   if (!s.ok()) return Fail(s, "list structures");
-  if (client.globals().json) {
-    printf("%s\n", ToJson(response).c_str());
-    return std::nullopt;
-  }
+  if (PrintedAsJson(client, response)) return std::nullopt;
   printf("%-16s %-8s %-6s %-6s %s\n", "name", "label", "blocks", "demos", "grid");
   for (const auto& st : response.structures()) {
     printf("%-16s %-8s %-6d %-6lld %s\n", st.name().c_str(), st.label().c_str(), st.block_count(),
@@ -234,10 +226,7 @@ Result ListDemos(const Client& client, const v1::DemonstrationFilter& filter,
   v1::ListDemonstrationsResponse response;
   grpc::Status s = client.Store()->ListDemonstrations(&ctx, request, &response);
   if (!s.ok()) return Fail(s, "list demonstrations");
-  if (client.globals().json) {
-    printf("%s\n", ToJson(response).c_str());
-    return std::nullopt;
-  }
+  if (PrintedAsJson(client, response)) return std::nullopt;
   printf("%-20s %-16s %-10s %-10s %s\n", "name", "structure", "person", "source", "actions");
   for (const auto& d : response.demonstrations()) {
     printf("%-20s %-16s %-10s %-10s %d\n", d.name().c_str(), d.structure().c_str(),
@@ -362,10 +351,7 @@ Result ListModels(const Client& client) {
   v1::ListModelsResponse response;
   grpc::Status s = client.Store()->ListModels(&ctx, request, &response);
   if (!s.ok()) return Fail(s, "list models");
-  if (client.globals().json) {
-    printf("%s\n", ToJson(response).c_str());
-    return std::nullopt;
-  }
+  if (PrintedAsJson(client, response)) return std::nullopt;
   printf("%-12s %-10s %-12s %-18s %-8s %s\n", "name", "size", "production", "training job",
          "top-1", "sha256");
   for (const auto& m : response.models()) {
@@ -385,11 +371,7 @@ Result PromoteModel(const Client& client, const std::string& version) {
   v1::Model model;
   grpc::Status s = client.Store()->PromoteModel(&ctx, request, &model);
   if (!s.ok()) return Fail(s, "promote " + request.name());
-  if (client.globals().json) {
-    printf("%s\n", ToJson(model).c_str());
-  } else {
-    printf("%s is production\n", model.name().c_str());
-  }
+  if (!PrintedAsJson(client, model)) printf("%s is production\n", model.name().c_str());
   return std::nullopt;
 }
 

@@ -141,9 +141,7 @@ Result Train(const Client& client, const TrainFlags& f) {
   grpc::Status s = client.Trainer()->CreateTrainingJob(&ctx, request, &created);
   if (!s.ok()) return Fail(s, "create training job");
   if (!f.wait) {
-    if (client.globals().json) {
-      printf("%s\n", ToJson(created).c_str());
-    } else {
+    if (!PrintedAsJson(client, created)) {
       printf("%s queued (follow it with: rtctl jobs watch %s)\n", created.name().c_str(),
              created.name().c_str());
     }
@@ -174,11 +172,7 @@ Result Train(const Client& client, const TrainFlags& f) {
     }
     fprintf(stderr, "training curve written to %s\n", f.curve.c_str());
   }
-  if (client.globals().json) {
-    printf("%s\n", ToJson(done).c_str());
-  } else {
-    PrintJob(done);
-  }
+  if (!PrintedAsJson(client, done)) PrintJob(done);
   if (done.state() != v1::TrainingJob::SUCCEEDED) {
     return Failure{kFailed, done.name() + " " + v1::TrainingJob::State_Name(done.state()) +
                                 (done.error().empty() ? "" : ": " + done.error())};
@@ -194,10 +188,7 @@ Result ListJobs(const Client& client) {
   v1::ListTrainingJobsResponse response;
   grpc::Status s = client.Trainer()->ListTrainingJobs(&ctx, request, &response);
   if (!s.ok()) return Fail(s, "list training jobs");
-  if (client.globals().json) {
-    printf("%s\n", ToJson(response).c_str());
-    return std::nullopt;
-  }
+  if (PrintedAsJson(client, response)) return std::nullopt;
   for (const auto& job : response.jobs()) PrintJob(job);
   return std::nullopt;
 }
@@ -217,11 +208,7 @@ Result GetJob(const Client& client, const std::string& name, bool cancel) {
     s = client.Trainer()->GetTrainingJob(&ctx, request, &job);
   }
   if (!s.ok()) return Fail(s, name);
-  if (client.globals().json) {
-    printf("%s\n", ToJson(job).c_str());
-  } else {
-    PrintJob(job);
-  }
+  if (!PrintedAsJson(client, job)) PrintJob(job);
   return std::nullopt;
 }
 
