@@ -14,7 +14,6 @@
 #include <set>
 #include <thread>
 
-#include "core/generate.h"
 #include "core/synth/dataset.h"
 #include "robotteam/v1/gateway.grpc.pb.h"
 #include "robotteam/v1/trainer.grpc.pb.h"
@@ -23,6 +22,7 @@
 #include "tests/services/service_fixtures.h"
 #include "tests/services/trainer_fixture.h"
 #include "tests/util/service_process.h"
+#include "tests/util/store_util.h"
 
 namespace robotteam {
 namespace {
@@ -30,6 +30,7 @@ namespace {
 using ::testing::AnyOf;
 using ::testing::HasSubstr;
 namespace v1 = robotteam::v1;
+using testing::OwnChannel;
 using testing::ServiceProcess;
 using Clock = std::chrono::steady_clock;
 
@@ -43,26 +44,12 @@ bool Eventually(F condition, std::chrono::milliseconds timeout = std::chrono::se
   return condition();
 }
 
-std::shared_ptr<grpc::Channel> OwnChannel(const std::string& address) {
-  grpc::ChannelArguments args;
-  args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
-}
-
 void Deadline(grpc::ClientContext* ctx, std::chrono::milliseconds d = std::chrono::seconds(10)) {
   ctx->set_deadline(std::chrono::system_clock::now() + d);
 }
 
 v1::SubmitDemonstrationRequest RandomSubmit(std::mt19937_64& rng, const std::string& request_id) {
-  Demonstration demo;
-  demo.structure = RandomValidStructure(WorkspaceSpec::Default(), rng, 0.5);
-  demo.actions = RandomValidOrder(demo.structure, rng);
-  demo.demonstrator = "fault";
-  demo.source = DemoSource::kSynthetic;
-  v1::SubmitDemonstrationRequest request;
-  convert::DemonstrationToProto(demo, request.mutable_demonstration());
-  request.set_client_request_id(request_id);
-  return request;
+  return testing::RandomSubmission(rng, 0.5, "fault", request_id);
 }
 
 // Submits a small synthetic data set to the store at `address`.
@@ -427,29 +414,12 @@ struct Writers {
 
 // Every acknowledged demonstration is there once (by name and by idempotency key).
 void ExpectAllPresentOnce(const std::string& address, const std::map<std::string, std::string>& acked) {
-  auto stub = v1::DemonstrationStore::NewStub(OwnChannel(address));
-  std::map<std::string, int> by_key;
-  std::set<std::string> names;
-  std::string token;
-  do {
-    grpc::ClientContext ctx;
-    Deadline(&ctx);
-    v1::ListDemonstrationsRequest request;
-    request.mutable_filter()->set_workspace("workspaces/default");
-    request.set_page_size(1000);
-    request.set_page_token(token);
-    v1::ListDemonstrationsResponse out;
-    ASSERT_TRUE(stub->ListDemonstrations(&ctx, request, &out).ok());
-    for (const auto& d : out.demonstrations()) {
-      names.insert(d.name());
-      if (!d.client_request_id().empty()) ++by_key[d.client_request_id()];
-    }
-    token = out.next_page_token();
-  } while (!token.empty());
-  for (const auto& [name, key] : acked) {
-    EXPECT_TRUE(names.count(name)) << name << " lost";
-    EXPECT_EQ(by_key[key], 1) << key;
-  }
+  testing::StoreCensus census;
+  grpc::Status s = testing::TakeCensus(address, &census);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  const testing::CensusVerdict verdict = census.Check(acked);
+  EXPECT_EQ(verdict.missing, 0) << verdict.first_problem;
+  EXPECT_EQ(verdict.not_once, 0) << verdict.first_problem;
 }
 
 TEST_F(FaultTest, SigtermDuringWritesDrainsThemAndEveryAcknowledgedWriteIsThere) {

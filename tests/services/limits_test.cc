@@ -6,38 +6,26 @@
 
 #include <thread>
 
-#include "core/generate.h"
 #include "robotteam/v1/gateway.grpc.pb.h"
 #include "services/common/limits.h"
 #include "services/gateway/gateway_service.h"
 #include "services/gateway/team_control.h"
 #include "tests/services/service_fixtures.h"
 #include "tests/services/trainer_fixture.h"
+#include "tests/util/store_util.h"
 
 namespace robotteam {
 namespace {
 
 using ::testing::HasSubstr;
+using testing::OwnChannel;
 namespace v1 = robotteam::v1;
 
 // A channel with its own connection: gRPC shares one connection between channels to the same
 // address by default, and the stream limit counts per connection.
-std::shared_ptr<grpc::Channel> OwnChannel(const std::string& address) {
-  grpc::ChannelArguments args;
-  args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
-}
-
 v1::SubmitDemonstrationRequest ValidSubmit(uint64_t seed) {
   std::mt19937_64 rng(seed);
-  Demonstration demo;
-  demo.structure = RandomValidStructure(WorkspaceSpec::Default(), rng, 0.4);
-  demo.actions = RandomValidOrder(demo.structure, rng);
-  demo.demonstrator = "p01";
-  demo.source = DemoSource::kSynthetic;
-  v1::SubmitDemonstrationRequest request;
-  convert::DemonstrationToProto(demo, request.mutable_demonstration());
-  return request;
+  return testing::RandomSubmission(rng, 0.4, "p01");
 }
 
 grpc::Status Submit(v1::DemonstrationStore::Stub& stub, const v1::SubmitDemonstrationRequest& r) {

@@ -39,7 +39,6 @@
 #include <thread>
 #include <vector>
 
-#include "core/generate.h"
 #include "core/synth/dataset.h"
 #include "robotteam/v1/demostore.grpc.pb.h"
 #include "robotteam/v1/gateway.grpc.pb.h"
@@ -47,6 +46,7 @@
 #include "robotteam/v1/trainer.grpc.pb.h"
 #include "services/common/convert.h"
 #include "tests/util/service_process.h"
+#include "tests/util/store_util.h"
 #include "tests/util/temp_dir.h"
 
 namespace robotteam {
@@ -54,6 +54,7 @@ namespace {
 
 namespace v1 = robotteam::v1;
 using Clock = std::chrono::steady_clock;
+using testing::OwnChannel;
 using testing::ServiceProcess;
 
 [[noreturn]] void Fail(const std::string& what) {
@@ -62,13 +63,6 @@ using testing::ServiceProcess;
 }
 
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
-
-std::shared_ptr<grpc::Channel> OwnChannel(const std::string& address) {
-  grpc::ChannelArguments args;
-  args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);  // its own connection, as a device has
-  args.SetMaxReceiveMessageSize(64 << 20);
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
-}
 
 void Deadline(grpc::ClientContext* ctx, std::chrono::milliseconds d = std::chrono::seconds(30)) {
   ctx->set_deadline(std::chrono::system_clock::now() + d);
@@ -333,14 +327,9 @@ int Run(int argc, char** argv) {
         const auto due = first + std::chrono::duration_cast<Clock::duration>(period * i);
         if (due >= end) break;
         std::this_thread::sleep_until(due);
-        Demonstration demo;
-        demo.structure = RandomValidStructure(spec, rng, 0.4);
-        demo.actions = RandomValidOrder(demo.structure, rng);
-        demo.demonstrator = "tablet" + std::to_string(t);
-        demo.source = DemoSource::kArTablet;
-        v1::SubmitDemonstrationRequest submit;
-        convert::DemonstrationToProto(demo, submit.mutable_demonstration());
-        submit.set_client_request_id("soak-" + std::to_string(t) + "-" + std::to_string(i));
+        const v1::SubmitDemonstrationRequest submit = testing::RandomSubmission(
+            rng, 0.4, "tablet" + std::to_string(t),
+            "soak-" + std::to_string(t) + "-" + std::to_string(i), DemoSource::kArTablet);
         const int sends = rng() % 20 == 0 ? 2 : 1;
         std::string first_name;
         for (int k = 0; k < sends; ++k) {
@@ -494,34 +483,12 @@ int Run(int argc, char** argv) {
   const std::string load_after = LoadAverage();
 
   // Every acknowledged demonstration, exactly once, by name and by idempotency key.
-  std::map<std::string, int> names, keys;
-  int64_t listed = 0;
-  {
-    auto stub = v1::DemonstrationStore::NewStub(OwnChannel(store.address()));
-    std::string token;
-    do {
-      grpc::ClientContext ctx;
-      Deadline(&ctx);
-      v1::ListDemonstrationsRequest request;
-      request.mutable_filter()->set_workspace("workspaces/default");
-      request.set_page_size(1000);
-      request.set_page_token(token);
-      v1::ListDemonstrationsResponse out;
-      grpc::Status s = stub->ListDemonstrations(&ctx, request, &out);
-      if (!s.ok()) Fail("listing the store: " + s.error_message());
-      for (const auto& d : out.demonstrations()) {
-        ++listed;
-        ++names[d.name()];
-        if (!d.client_request_id().empty()) ++keys[d.client_request_id()];
-      }
-      token = out.next_page_token();
-    } while (!token.empty());
+  testing::StoreCensus census;
+  if (grpc::Status s = testing::TakeCensus(store.address(), &census); !s.ok()) {
+    Fail("listing the store: " + s.error_message());
   }
-  int64_t missing = 0, twice = 0;
-  for (const auto& [name, key] : acknowledged) {
-    if (names[name] == 0) ++missing;
-    if (keys[key] != 1) ++twice;
-  }
+  const testing::CensusVerdict verdict = census.Check(acknowledged);
+  const int64_t listed = census.listed, missing = verdict.missing, twice = verdict.not_once;
 
   std::ostringstream r;
   r << "Machine: " << Machine() << "; load average " << load_before << " before, " << load_after
