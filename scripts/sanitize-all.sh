@@ -2,8 +2,9 @@
 # The sanitizer runs that do not fit CI's 30 minutes (docs/reliability.md, "Sanitizers"):
 #   asan: the whole tree (services, clients and their tests included) built with
 #         AddressSanitizer + UndefinedBehaviorSanitizer in build-asan-full/, every CTest test;
-#   tsan: the whole tree built with ThreadSanitizer in build-tsan/, the services' tests (the
-#         multi-threaded part: gRPC handlers, job queues, the pacing and camera threads).
+#   tsan: built with ThreadSanitizer in build-tsan/: the services' tests (the multi-threaded
+#         part: gRPC handlers, job queues, the pacing and camera threads), the storage tests
+#         (concurrent readers and writers on SQLite) and core's multi-threaded training tests.
 # gcc, as the main build. Usage: scripts/sanitize-all.sh [asan|tsan|all] (default all); extra
 # CTest arguments through CTEST_ARGS (e.g. CTEST_ARGS='-R Trainer'), gtest ones for the TSan
 # binaries through GTEST_ARGS. Exit status: non-zero if
@@ -26,13 +27,19 @@ if [ "$mode" = tsan ] || [ "$mode" = all ]; then
   echo "== the services' tests under ThreadSanitizer (build-tsan)"
   cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DROBOTTEAM_TSAN=ON >/dev/null
   cmake --build build-tsan -j2 --target trainer_tests predictor_tests gateway_tests \
-    demostore_tests auth_matrix_tests
+    demostore_tests auth_matrix_tests storage_tests core_tests
   # Only third-party reports are suppressed (tests/tsan.supp says why); a report makes its
   # test binary exit non-zero. Each binary runs whole (gtest), one after the other.
-  for t in trainer_tests predictor_tests gateway_tests demostore_tests auth_matrix_tests; do
-    echo "-- $t"
+  tsan() {
+    echo "-- $*"
+    # shellcheck disable=SC2086
     TSAN_OPTIONS="exitcode=66 second_deadlock_stack=1 suppressions=$(pwd)/tests/tsan.supp" \
-      "build-tsan/tests/services/$t" ${GTEST_ARGS:-} || status=1
+      "$@" ${GTEST_ARGS:-} || status=1
+  }
+  for t in trainer_tests predictor_tests gateway_tests demostore_tests auth_matrix_tests; do
+    tsan "build-tsan/tests/services/$t"
   done
+  tsan build-tsan/tests/storage/storage_tests
+  tsan build-tsan/tests/core/core_tests --gtest_filter='NnModelTest.*:NnOptimizerTest.*'
 fi
 exit $status
