@@ -375,7 +375,7 @@ Status TeamExecutor::Init(uint64_t seed) {
     rr_[static_cast<size_t>(r)] = RobotRun{};
   }
   sim_arm_ = std::make_unique<SimArm>(&arm_, world_.get());
-  time_ = carry_ = 0.0;
+  time_ = carry_ = next_parking_search_ = 0.0;
   ticks_ = 0;
   pose_every_ = std::max<int64_t>(1, std::llround(config_.pose_period / config_.step));
   paused_ = false;
@@ -907,11 +907,13 @@ Status TeamExecutor::Navigate(int r, const Pose2& goal) {
 // keeps its behaviour) a parking pose is searched that the lattice shows helps: the yielder can
 // drive there around the other robot and get on from there to its own goal, and the other robot
 // can reach its goal past the parked one. Candidates: home, the yielder's own recent poses (free
-// of blocks, it was there), poses 25 and 40 cm away in 8 directions; mobile-2 is asked first.
+// of blocks, it was there), poses 25 and 40 cm away in 8 directions with its heading, then the
+// same along the lattice's 8 headings facing along the way; mobile-2 is asked first.
 // One waiting 3 s for a healthy robot that stands still: that one moves out of the way the same
 // way. A failed robot never moves; the waiting one then finds a way around or fails with the
 // navigator's reason. Each robot makes way at most kMaxYields times per task, so this cannot
-// cycle for ever.
+// cycle for ever. A search that finds no parking pose is not repeated for kParkingSearchPeriod:
+// done every tick of a 60 s standoff it made a build take minutes of CPU (the soak found it).
 void TeamExecutor::ResolveDeadlock() {
   for (int r = 0; r < kRobotCount; ++r) {
     RobotRun& run = rr_[static_cast<size_t>(r)];
@@ -957,6 +959,7 @@ void TeamExecutor::ResolveDeadlock() {
   for (int y : candidates) {
     if (yielder < 0 && can_go_home(y)) yielder = y, park = RobotHome(y);
   }
+  if (yielder < 0 && time_ < next_parking_search_) return;
   const Navigator planner(config_.timing.limits, config_.timing.nav);
   for (int y : candidates) {
     if (!can_move(y) || yielder >= 0) continue;
@@ -983,6 +986,24 @@ void TeamExecutor::ResolveDeadlock() {
         spots.push_back({p.x, p.y, ypose.theta});
       }
     }
+    // Last, poses 25 and 40 cm away along the lattice's 8 headings, facing along the way there
+    // (as after driving straight, forward or backward). The poses above keep the yielder's
+    // heading, and a robot that arrived at an angle in a tight corner may not keep it anywhere
+    // else: a carrying mobile-2 stopped near its home facing -150 deg, in the slot-2 docking run,
+    // can only back out into the strip between the keep-out and the table edge, facing 180 deg.
+    // (When it already faces a lattice heading, the ones facing that way are listed above.)
+    const double q = kPi / 4;
+    const bool on_lattice = std::abs(ypose.theta - std::round(ypose.theta / q) * q) < 1e-6;
+    for (double dist : {0.25, 0.40}) {
+      for (int k = 0; k < 8; ++k) {
+        const double dir = q * k;
+        const Vec2 p = ypose.position() + dist * Heading(dir);
+        for (double facing : {dir, dir + kPi}) {
+          if (on_lattice && std::abs(WrapAngle(facing - ypose.theta)) < 1e-6) continue;
+          spots.push_back({p.x, p.y, WrapAngle(facing)});
+        }
+      }
+    }
     NavContext yctx;
     yctx.map = &world_->map;
     yctx.carrying = ycarry;
@@ -996,8 +1017,21 @@ void TeamExecutor::ResolveDeadlock() {
     NavContext static_ctx;
     static_ctx.map = &world_->map;
     static_ctx.carrying = ycarry;
+    // A spot where the robot itself would overlap the table edge, the keep-out, a block or the
+    // other robot is unreachable: skip it before a lattice search floods the whole reachable
+    // region to find that out (the answer is the same, only cheaper).
+    auto fits = [&](const Pose2& s) {
+      const RobotBody b = BodyAt(s, ycarry);
+      for (int k = 0; k < b.count; ++k) {
+        if (!world_->map.Free(b.parts[k], -1, /*blocks=*/k == 0)) return false;  // lifted block
+        for (const Obb& other : yctx.others) {
+          if (Intersects(b.parts[k], other)) return false;
+        }
+      }
+      return true;
+    };
     for (const Pose2& s : spots) {
-      if (!planner.LatticeReachable(ypose, s, yctx)) continue;
+      if (!fits(s) || !planner.LatticeReachable(ypose, s, yctx)) continue;
       if (!planner.LatticeReachable(s, onward, static_ctx)) continue;
       if (o_driving) {
         NavContext octx;
@@ -1012,7 +1046,10 @@ void TeamExecutor::ResolveDeadlock() {
       break;
     }
   }
-  if (yielder < 0) return;
+  if (yielder < 0) {
+    next_parking_search_ = time_ + kParkingSearchPeriod;
+    return;
+  }
   RobotRun& run = rr_[static_cast<size_t>(yielder)];
   MobileRobotDriver& d = *robots_[static_cast<size_t>(yielder)];
   const Pose2 resume = run.nav_goal;

@@ -373,6 +373,9 @@ class TeamExecutor {
   Status Navigate(int r, const Pose2& goal);
   void ResolveDeadlock();
   static constexpr int kMaxYields = 6;  // times a robot makes way per task
+  // A parking search that found nothing is not repeated for this long (simulated s): while
+  // both robots stand still it would find nothing again, and each costs many lattice searches.
+  static constexpr double kParkingSearchPeriod = 1.0;
   bool SlotUsable(int slot, int robot) const;
   int ChooseBlock(int robot, int type, int preferred) const;
   Status RunManual(const std::function<bool()>& done, const char* what);
@@ -387,6 +390,7 @@ class TeamExecutor {
   double time_ = 0.0;         // ticks_ * step: no drift from adding steps
   int64_t ticks_ = 0;
   double carry_ = 0.0;        // simulated time not yet stepped
+  double next_parking_search_ = 0.0;  // ResolveDeadlock searches again from this time on
   int64_t pose_every_ = 4;    // ticks between pose events
   bool paused_ = false;
   bool estop_ = false;

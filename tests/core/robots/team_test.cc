@@ -354,5 +354,24 @@ TEST(RobotsTeamTest, MutualBlockingInBottomUpRowMajorOrderIsResolved) {
   ExpectBuilds(1, plan, target);
 }
 
+// A fresh team (seed 1) given this structure in any of the 30 orders (of 90) that place the
+// cube first used to fail FETCH step 4 "blocked by the other robot for 60 s": mobile-2, carrying
+// and going home to wait for a slot, stopped facing -150 deg in mobile-1's docking run into slot 2
+// and could only get out of the way backward into the strip between the keep-out and the table
+// edge, facing 180 deg, which no parking candidate offered. All 30 fail the same way (the same
+// fetches); two of them here, as each order takes about 3 s of lattice searches in a Release
+// build, all 90 about two minutes (docs/robots.md, "Collision avoidance between the two robots").
+TEST(RobotsTeamTest, MutualBlockingAtHomeNextToTheSlot2DockingRunIsResolved) {
+  const std::string grid = "...../..oxo/.....|...../..ooo/.....";
+  for (const std::vector<Cell>& first :
+       {std::vector<Cell>{{0, 1, 3}},  // the cube, then bottom-up row-major
+        std::vector<Cell>{{0, 1, 3}, {0, 1, 4}, {1, 1, 4}, {0, 1, 2}, {1, 1, 2}}}) {
+    Structure target;
+    const std::vector<Action> plan = OrderedPlan(grid, first, &target);
+    ASSERT_EQ(plan.size(), 6u);
+    ExpectBuilds(1, plan, target);
+  }
+}
+
 }  // namespace
 }  // namespace robotteam::robots
