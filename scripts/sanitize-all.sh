@@ -27,19 +27,26 @@ if [ "$mode" = tsan ] || [ "$mode" = all ]; then
   echo "== the services' tests under ThreadSanitizer (build-tsan)"
   cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DROBOTTEAM_TSAN=ON >/dev/null
   cmake --build build-tsan -j2 --target trainer_tests predictor_tests gateway_tests \
-    demostore_tests auth_matrix_tests storage_tests core_tests
-  # Only third-party reports are suppressed (tests/tsan.supp says why); a report makes its
-  # test binary exit non-zero. Each binary runs whole (gtest), one after the other.
+    demostore_tests auth_matrix_tests storage_tests nn_tests
+  # Only third-party reports are suppressed (tests/tsan.supp says why). Each binary runs whole
+  # (gtest), one after the other, its output in build-tsan/NAME.log; a failed test fails the run,
+  # and so does a TSan report outside the two classes that follow from gRPC not being
+  # instrumented (scripts/tsan_triage.py says which they are).
   tsan() {
     echo "-- $*"
+    log="build-tsan/$(basename "$1").log"
+    rc=0
     # shellcheck disable=SC2086
     TSAN_OPTIONS="exitcode=66 second_deadlock_stack=1 suppressions=$(pwd)/tests/tsan.supp" \
-      "$@" ${GTEST_ARGS:-} || status=1
+      "$@" ${GTEST_ARGS:-} >"$log" 2>&1 || rc=$?
+    grep -E '^\[  (PASSED|FAILED) ' "$log" || true
+    if [ "$rc" -ne 0 ] && [ "$rc" -ne 66 ]; then status=1; fi
+    python3 scripts/tsan_triage.py "$log" || status=1
   }
   for t in trainer_tests predictor_tests gateway_tests demostore_tests auth_matrix_tests; do
     tsan "build-tsan/tests/services/$t"
   done
   tsan build-tsan/tests/storage/storage_tests
-  tsan build-tsan/tests/core/core_tests --gtest_filter='NnModelTest.*:NnOptimizerTest.*'
+  tsan build-tsan/tests/core/nn/nn_tests --gtest_filter='NnModelTest.*:NnOptimizerTest.*'
 fi
 exit $status

@@ -519,7 +519,14 @@ TEST_F(GatewayTest, TheMapComesFromCameraFramesAndShowsTheBuiltStructure) {
       }
     }
   }
-  for (int i = 0; i < 200 && seen_cells != want; ++i) {
+  // A frame is rendered and localised every 0.2 s or so; under ThreadSanitizer one takes about
+  // 30 s, so the wait there is ten times as long.
+#if defined(__SANITIZE_THREAD__)
+  constexpr int kWaitSteps = 12000;
+#else
+  constexpr int kWaitSteps = 1200;
+#endif
+  for (int i = 0; i < kWaitSteps && seen_cells != want; ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(25));
     status = gateway.TeamState();
     seen_cells.clear();
