@@ -1,14 +1,16 @@
 #!/bin/sh
 # The sanitizer runs that do not fit CI's 30 minutes (docs/reliability.md, "Sanitizers"):
 #   asan: the whole tree (services, clients and their tests included) built with
-#         AddressSanitizer + UndefinedBehaviorSanitizer in build-asan-full/, every CTest test;
+#         AddressSanitizer + UndefinedBehaviorSanitizer in build-asan-full/, every CTest test
+#         (with clang when it is installed, as CI's sanitizer stage: it compiles the Eigen-heavy
+#         code under ASan far faster than gcc);
 #   tsan: built with ThreadSanitizer in build-tsan/: the services' tests (the multi-threaded
 #         part: gRPC handlers, job queues, the pacing and camera threads), the storage tests
 #         (concurrent readers and writers on SQLite) and core's multi-threaded training tests.
-# gcc, as the main build. Usage: scripts/sanitize-all.sh [asan|tsan|all] (default all); extra
-# CTest arguments through CTEST_ARGS (e.g. CTEST_ARGS='-R Trainer'), gtest ones for the TSan
-# binaries through GTEST_ARGS. Exit status: non-zero if
-# any run had a failure. Takes about an hour on 2 cores.
+# TSan builds with gcc, as the main build.
+# Usage: scripts/sanitize-all.sh [asan|tsan|all] (default all); extra CTest arguments through
+# CTEST_ARGS (e.g. CTEST_ARGS='-R Trainer'), gtest ones for the TSan binaries through GTEST_ARGS.
+# Exit status: non-zero if any run had a failure. Takes about an hour on 2 cores.
 set -eu
 cd "$(dirname "$0")/.."
 mode=${1:-all}
@@ -16,7 +18,15 @@ status=0
 
 if [ "$mode" = asan ] || [ "$mode" = all ]; then
   echo "== the whole tree under AddressSanitizer + UndefinedBehaviorSanitizer (build-asan-full)"
-  cmake -S . -B build-asan-full -DCMAKE_BUILD_TYPE=RelWithDebInfo -DROBOTTEAM_SANITIZE=ON >/dev/null
+  compiler=g++
+  if command -v clang++ >/dev/null 2>&1; then compiler=clang++; fi
+  # CMake cannot switch the compiler of an existing build directory.
+  if [ -f build-asan-full/CMakeCache.txt ] &&
+     ! grep -q "^CMAKE_CXX_COMPILER:.*/$compiler\$" build-asan-full/CMakeCache.txt; then
+    rm -rf build-asan-full
+  fi
+  cmake -S . -B build-asan-full -DCMAKE_BUILD_TYPE=RelWithDebInfo -DROBOTTEAM_SANITIZE=ON \
+    -DCMAKE_CXX_COMPILER=$compiler >/dev/null
   cmake --build build-asan-full -j2
   # shellcheck disable=SC2086
   (cd build-asan-full && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
