@@ -301,7 +301,6 @@ int Run(int argc, char** argv) {
   }
   if (build_grids.empty()) Fail("no buildable structure among the held-out ones");
 
-  std::atomic<bool> stop{false};
   std::mutex mu;
   Recorder total;
   std::map<std::string, std::string> acknowledged;  // demonstration name -> client_request_id
