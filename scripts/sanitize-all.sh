@@ -29,7 +29,9 @@ if [ "$mode" = asan ] || [ "$mode" = all ]; then
     -DCMAKE_CXX_COMPILER=$compiler >/dev/null
   cmake --build build-asan-full -j2
   # shellcheck disable=SC2086
+  lsan_supp="$(pwd)/tests/lsan.supp"
   (cd build-asan-full && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
+    LSAN_OPTIONS="suppressions=$lsan_supp" \
     ctest --output-on-failure -j2 --timeout 1200 ${CTEST_ARGS:-}) || status=1
 fi
 
