@@ -926,16 +926,19 @@ void TeamExecutor::ResolveDeadlock() {
       if (run.trail.size() > 16) run.trail.pop_front();
     }
   }
+  // Whether robot r is on a NavigateTo drive now (which it resumes after making way).
+  auto driving = [&](int r) {
+    return rr_[static_cast<size_t>(r)].navigating &&
+           robots_[static_cast<size_t>(r)]->Feedback().activity == DriverActivity::kRunning;
+  };
   // Whether robot r may be moved aside now. A robot already making way may move again (its
   // first parking pose did not help); the budget bounds how often.
   auto can_move = [&](int r) {
     const RobotRun& run = rr_[static_cast<size_t>(r)];
-    const MobileFeedback fb = robots_[static_cast<size_t>(r)]->Feedback();
     if (run.state == RobotState::kFault || run.yields >= kMaxYields) return false;
     // Only while driving somewhere (resumed afterwards), idle, or waiting for a slot: a robot
     // between the steps of a grip or a drop stays put.
-    const bool driving = run.navigating && fb.activity == DriverActivity::kRunning;
-    return driving || run.task < 0 || run.phase == kChooseSlot;
+    return driving(r) || run.task < 0 || run.phase == kChooseSlot;
   };
   auto can_go_home = [&](int r) {
     if (!can_move(r) || rr_[static_cast<size_t>(r)].yielding) return false;
@@ -961,6 +964,17 @@ void TeamExecutor::ResolveDeadlock() {
   }
   if (yielder < 0 && time_ < next_parking_search_) return;
   const Navigator planner(config_.timing.limits, config_.timing.nav);
+  // The static map, a robot carrying or not, and the other robot's body at `other` if given.
+  auto context = [&](bool carrying, const Pose2* other, bool other_carrying) {
+    NavContext ctx;
+    ctx.map = &world_->map;
+    ctx.carrying = carrying;
+    if (other) {
+      const RobotBody b = BodyAt(*other, other_carrying);
+      ctx.others.assign(b.parts, b.parts + b.count);
+    }
+    return ctx;
+  };
   for (int y : candidates) {
     if (!can_move(y) || yielder >= 0) continue;
     const int o = 1 - y;
@@ -971,8 +985,7 @@ void TeamExecutor::ResolveDeadlock() {
     // Where the other robot is heading: its current drive (home, when it is making way itself).
     // A robot standing still is not going anywhere: any pose the yielder can reach helps.
     const RobotRun& orun = rr_[static_cast<size_t>(o)];
-    const bool o_driving = orun.navigating && robots_[static_cast<size_t>(o)]->Feedback().activity ==
-                                                  DriverActivity::kRunning;
+    const bool o_driving = driving(o);
     std::vector<Pose2> spots;
     if (Distance(ypose.position(), RobotHome(y).position()) > 0.05) spots.push_back(RobotHome(y));
     const std::deque<Pose2>& trail = rr_[static_cast<size_t>(y)].trail;
@@ -1004,19 +1017,10 @@ void TeamExecutor::ResolveDeadlock() {
         }
       }
     }
-    NavContext yctx;
-    yctx.map = &world_->map;
-    yctx.carrying = ycarry;
-    const RobotBody ob = BodyAt(opose, ocarry);
-    yctx.others.assign(ob.parts, ob.parts + ob.count);
+    const NavContext yctx = context(ycarry, &opose, ocarry);
     // It must also get on from there: where it resumes (its goal), or home.
-    const RobotRun& yrun = rr_[static_cast<size_t>(y)];
-    const bool y_driving = yrun.navigating && robots_[static_cast<size_t>(y)]->Feedback().activity ==
-                                                  DriverActivity::kRunning;
-    const Pose2 onward = y_driving ? yrun.nav_goal : RobotHome(y);
-    NavContext static_ctx;
-    static_ctx.map = &world_->map;
-    static_ctx.carrying = ycarry;
+    const Pose2 onward = driving(y) ? rr_[static_cast<size_t>(y)].nav_goal : RobotHome(y);
+    const NavContext static_ctx = context(ycarry, nullptr, false);
     // A spot where the robot itself would overlap the table edge, the keep-out, a block or the
     // other robot is unreachable: skip it before a lattice search floods the whole reachable
     // region to find that out (the answer is the same, only cheaper).
@@ -1033,13 +1037,9 @@ void TeamExecutor::ResolveDeadlock() {
     for (const Pose2& s : spots) {
       if (!fits(s) || !planner.LatticeReachable(ypose, s, yctx)) continue;
       if (!planner.LatticeReachable(s, onward, static_ctx)) continue;
-      if (o_driving) {
-        NavContext octx;
-        octx.map = &world_->map;
-        octx.carrying = ocarry;
-        const RobotBody yb = BodyAt(s, ycarry);
-        octx.others.assign(yb.parts, yb.parts + yb.count);
-        if (!planner.LatticeReachable(opose, orun.drive_goal, octx)) continue;
+      if (o_driving &&
+          !planner.LatticeReachable(opose, orun.drive_goal, context(ocarry, &s, ycarry))) {
+        continue;
       }
       yielder = y;
       park = s;
@@ -1053,7 +1053,7 @@ void TeamExecutor::ResolveDeadlock() {
   RobotRun& run = rr_[static_cast<size_t>(yielder)];
   MobileRobotDriver& d = *robots_[static_cast<size_t>(yielder)];
   const Pose2 resume = run.nav_goal;
-  const bool was_navigating = run.navigating && d.Feedback().activity == DriverActivity::kRunning;
+  const bool was_navigating = driving(yielder);
   d.Stop();
   ++run.yields;
   run.yielding = was_navigating;
