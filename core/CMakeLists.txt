@@ -2,6 +2,7 @@
 add_library(rt_core STATIC
   demonstration.cc
   generate.cc
+  json_text.cc
   jsonl.cc
   replay.cc
   state.cc
@@ -11,7 +12,7 @@ add_library(rt_core STATIC
 )
 target_include_directories(rt_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_features(rt_core PUBLIC cxx_std_20)
-# JSON stays an implementation detail of jsonl.cc; no header exposes it.
+# JSON stays an implementation detail: only the internal core/json_text.h names it.
 target_link_libraries(rt_core PRIVATE nlohmann_json::nlohmann_json)
 robotteam_warnings(rt_core)
 # SHA-256 (OpenSSL, private to sha256.cc) and the order-agreement measure; owned by storage work.

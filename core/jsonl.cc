@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "core/json_text.h"
 #include "core/replay.h"
 
 namespace robotteam {
@@ -179,19 +180,10 @@ bool IsBlank(const std::string& line) {
 
 StatusOr<Demonstration> ParseDemonstrationJson(std::string_view json_line,
                                                const WorkspaceSpec& spec) {
-  Json j;
-  try {
-    j = Json::parse(json_line.begin(), json_line.end());
-  } catch (const Json::parse_error& e) {
-    // Drop nlohmann's "[json.exception.parse_error.101] " tag; keep its position and reason.
-    std::string_view what = e.what();
-    if (const size_t tag_end = what.find("] "); tag_end != std::string_view::npos) {
-      what.remove_prefix(tag_end + 2);
-    }
-    return Status::InvalidArgument("not valid JSON: " + std::string(what));
-  }
+  StatusOr<Json> j = ParseJsonText(json_line);
+  if (!j.ok()) return j.status();
   Demonstration d;
-  RT_RETURN_IF_ERROR(ParseRecord(j, spec, &d));
+  RT_RETURN_IF_ERROR(ParseRecord(*j, spec, &d));
   return d;
 }
 

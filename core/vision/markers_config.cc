@@ -10,6 +10,7 @@
 #include <set>
 #include <sstream>
 
+#include "core/json_text.h"
 #include "core/vision/default_workspace.h"
 
 namespace robotteam::vision {
@@ -126,12 +127,9 @@ const ReferenceMarker* MarkersConfig::FindReference(int id) const {
 }
 
 StatusOr<MarkersConfig> ParseMarkersConfig(std::string_view text, std::string_view source) {
-  json doc;
-  try {
-    doc = json::parse(text.begin(), text.end());
-  } catch (const json::parse_error& e) {
-    return Bad(source, std::string("not valid JSON: ") + e.what());
-  }
+  StatusOr<json> parsed = ParseJsonText(text);
+  if (!parsed.ok()) return Bad(source, parsed.status().message());
+  const json& doc = *parsed;
   if (!doc.is_object()) return Bad(source, "must be a JSON object");
   static const std::set<std::string> kKnown = {"dictionary", "reference_markers", "marker_heights",
                                                "default_z", "comment"};

@@ -339,6 +339,16 @@ std::string Step2(const std::string& action) {
          R"(, {"level": 0, "row": 0, "col": 1, "block": "CUBE"}])";
 }
 
+TEST(JsonlTest, AnErrorQuotesAtMostAFewHundredCharactersOfAHugeToken) {
+  const std::string line = R"({"grid": )" + std::string(1 << 20, '7') + "E9}";
+  StatusOr<Demonstration> d = ParseDemonstrationJson(line, Spec());
+  ASSERT_FALSE(d.ok());
+  EXPECT_TRUE(d.status().message().starts_with("not valid JSON: number overflow parsing '777"))
+      << d.status().message().substr(0, 100);
+  EXPECT_LT(d.status().message().size(), 400u);
+  EXPECT_TRUE(d.status().message().ends_with("..."));
+}
+
 INSTANTIATE_TEST_SUITE_P(
     All, JsonlErrorTest,
     ::testing::Values(
@@ -346,6 +356,10 @@ INSTANTIATE_TEST_SUITE_P(
             R"({"grid": "xx)",
             "not valid JSON: parse error at line 1, column 13: syntax error while parsing value - "
             "invalid string: missing closing quote; last read: '\"xx'"},
+        // nlohmann reports a number beyond a double's range as out_of_range, not parse_error;
+        // found by fuzz_jsonl (tests/fuzz/regressions/jsonl/number_beyond_double).
+        ErrorCase{R"({"grid": 1E4444442})",
+                  "not valid JSON: number overflow parsing '1E4444442'"},
         ErrorCase{"[1, 2]", "expected a JSON object, got array"},
         ErrorCase{"42", "expected a JSON object, got 42"},
         ErrorCase{With("grid", ""), "missing field \"grid\""},

@@ -95,6 +95,7 @@ TEST(VisionMarkersConfig, BadFilesNameTheFieldAndTheProblem) {
       R"({"id":2,"x":1,"y":1,"size":0.08}])";
   const BadCase cases[] = {
       {"{nope", "f.json: not valid JSON"},
+      {R"({"default_z": 1e999})", "f.json: not valid JSON: number overflow parsing '1e999'"},
       {"[1, 2]", "f.json: must be a JSON object"},
       {R"({"reference_markers": []})", "f.json: dictionary is missing"},
       {R"({"dictionary": 7, "reference_markers": []})", "f.json: dictionary must be a string"},
