@@ -18,6 +18,7 @@ constexpr std::string_view kJobs = "jobs";
 constexpr std::string_view kSessions = "manualSessions";
 constexpr double kRadToDeg = 180.0 / M_PI;
 constexpr auto kMapPeriod = std::chrono::milliseconds(200);
+constexpr double kMaxTicksPerStep = 4;
 
 int64_t NowMillis() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(
@@ -133,7 +134,7 @@ Status TeamControl::Start() {
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec) return Status::InvalidArgument("data dir " + dir.string() + ": " + ec.message());
-  std::lock_guard lock(mu_);
+  std::unique_lock lock(mu_);
   for (const auto& entry : fs::directory_iterator(dir, ec)) {
     if (entry.path().extension() != ".binpb") continue;
     StatusOr<std::string> bytes = server::ReadFile(entry.path());
@@ -158,7 +159,7 @@ Status TeamControl::Start() {
   fs::remove_all(jobs_dir, ec);
   fs::create_directories(jobs_dir, ec);
   if (ec) return Status::InvalidArgument("data dir " + jobs_dir.string() + ": " + ec.message());
-  UpdateMapNow();
+  RefreshMap(lock, /*supersede=*/true);
   pacer_ = std::thread([this] { PacingLoop(); });
   return Status::Ok();
 }
@@ -183,7 +184,9 @@ void TeamControl::PacingLoop() {
     changed_.wait_for(lock, options_.tick);
     if (shutdown_) break;
     const auto now = std::chrono::steady_clock::now();
-    const double wall = std::chrono::duration<double>(now - last).count();
+    const double wall =
+        std::min(std::chrono::duration<double>(now - last).count(),
+                 kMaxTicksPerStep * std::chrono::duration<double>(options_.tick).count());
     last = now;
     if (active_ && team_->run_state() == robots::RunState::kRunning) {
       team_->Step(options_.speed * wall);
@@ -194,29 +197,27 @@ void TeamControl::PacingLoop() {
       }
     }
     if (now - last_map >= kMapPeriod && team_->time() != mapped_time) {
-      const robots::TeamStatus truth = team_->Snapshot();
-      v1::WorkspaceMap map = map_state_;
-      const uint64_t version = map_version_;
       mapped_time = team_->time();
-      lock.unlock();  // a camera frame takes a while (MapSource)
-      {
-        std::lock_guard camera(map_mu_);
-        map_->Update(truth, &map);
-      }
-      lock.lock();
-      if (map_version_ == version) {  // not replaced meanwhile (ResetWorkspace)
-        map_state_ = std::move(map);
-        ++map_version_;
-      }
+      RefreshMap(lock, /*supersede=*/false);
       last_map = std::chrono::steady_clock::now();
     }
   }
 }
 
-void TeamControl::UpdateMapNow() {
-  std::lock_guard camera(map_mu_);
-  map_->Update(team_->Snapshot(), &map_state_);
-  ++map_version_;
+void TeamControl::RefreshMap(std::unique_lock<std::mutex>& lock, bool supersede) {
+  const robots::TeamStatus truth = team_->Snapshot();
+  v1::WorkspaceMap map = map_state_;
+  const uint64_t version = supersede ? ++map_version_ : map_version_;
+  lock.unlock();  // a camera frame takes a while (MapSource)
+  {
+    std::lock_guard camera(map_mu_);
+    map_->Update(truth, &map);
+  }
+  lock.lock();
+  if (map_version_ == version) {
+    map_state_ = std::move(map);
+    ++map_version_;
+  }
 }
 
 // ---- Jobs.
@@ -647,7 +648,7 @@ v1::TeamStatus TeamControl::ClearEmergencyStop() {
 }
 
 StatusOr<v1::TeamStatus> TeamControl::ResetWorkspace(const v1::ResetWorkspaceRequest& request) {
-  std::lock_guard lock(mu_);
+  std::unique_lock lock(mu_);
   if (active_) {
     return Status::FailedPrecondition("ResetWorkspace: " + active_->job.name() +
                                       " is running (cancel it first)");
@@ -678,7 +679,7 @@ StatusOr<v1::TeamStatus> TeamControl::ResetWorkspace(const v1::ResetWorkspaceReq
   } else {
     RT_RETURN_IF_ERROR(team_->Reset(seed));
   }
-  UpdateMapNow();
+  RefreshMap(lock, /*supersede=*/true);
   v1::TeamStatus out;
   FillStatus(&out);
   return out;

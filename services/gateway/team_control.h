@@ -11,7 +11,9 @@
 // is running or paused, while the emergency stop is latched, or while the construction area
 // holds blocks (ResetWorkspace first), and every check (structure, plan, material, predictor)
 // happens before anything moves. Simulated time advances on the pacing thread at
-// options.speed times the wall clock.
+// options.speed times the wall clock, as far as the machine keeps up: one tick advances at most
+// four ticks' worth, so on a starved machine the simulation slows down rather than holding the
+// state lock through one long step.
 //
 // Manual sessions (the AR tablet) command the same team when no job runs; each placement is
 // recorded and a session whose structure is complete is submitted to the store as an AR_TABLET
@@ -147,7 +149,10 @@ class TeamControl {
   void ArchiveEvents(JobRecord& record);                      // under mu_
   std::filesystem::path EventLogPath(const std::string& job) const;
   void FillStatus(v1::TeamStatus* out) const;                 // under mu_
-  void UpdateMapNow();                                        // under mu_
+  // Renders a camera frame of the team's present state outside mu_ (`lock`, held on entry and
+  // on return) and installs it unless another map was installed meanwhile. With `supersede`,
+  // an update already in flight is discarded (the team was just replaced or reset).
+  void RefreshMap(std::unique_lock<std::mutex>& lock, bool supersede);
   JobRecord* FindJob(const std::string& name);
   const JobRecord* FindJob(const std::string& name) const;
   // FindJob for a caller's name: INVALID_ARGUMENT "name: ..." or NOT_FOUND.
@@ -181,7 +186,8 @@ class TeamControl {
   // Serialises the calls to map_; taken alone or after mu_, never before it.
   mutable std::mutex map_mu_;
   v1::WorkspaceMap map_state_;
-  uint64_t map_version_ = 0;  // counts writes of map_state_, so a slow update cannot undo one
+  // Counts writes of map_state_ and supersessions, so a slow update cannot undo a newer one.
+  uint64_t map_version_ = 0;
   bool shutdown_ = false;
   std::thread pacer_;
 };
