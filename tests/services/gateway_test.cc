@@ -4,7 +4,10 @@
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
+#include <condition_variable>
 #include <filesystem>
+#include <future>
+#include <mutex>
 
 #include "clients/tablet/tablet_client.h"
 #include "core/robots/geometry.h"
@@ -549,6 +552,70 @@ TEST_F(GatewayTest, TheMapComesFromCameraFramesAndShowsTheBuiltStructure) {
   ASSERT_TRUE(gateway.stub().GetCameraFrame(&ctx, request, &frame).ok());
   EXPECT_EQ(frame.width(), 1280);
   EXPECT_EQ(frame.png().substr(1, 3), "PNG");
+}
+
+// A MapSource whose Update, once closed, waits until it is opened again: a camera frame that
+// takes as long as the test wants.
+class GatedMap final : public gateway::MapSource {
+ public:
+  void Close() {
+    std::lock_guard lock(mu_);
+    closed_ = true;
+  }
+  void Open() {
+    {
+      std::lock_guard lock(mu_);
+      closed_ = false;
+    }
+    changed_.notify_all();
+  }
+  bool WaitUntilOneIsHeld(std::chrono::seconds limit) {
+    std::unique_lock lock(mu_);
+    return changed_.wait_for(lock, limit, [this] { return held_ > 0; });
+  }
+  void Update(const robots::TeamStatus&, v1::WorkspaceMap* map) override {
+    std::unique_lock lock(mu_);
+    ++held_;
+    changed_.notify_all();
+    changed_.wait(lock, [this] { return !closed_; });
+    --held_;
+    map->set_frames(map->frames() + 1);
+  }
+  StatusOr<v1::CameraFrame> Frame(const robots::TeamStatus&, bool) override {
+    return Status::Unimplemented("no frames");
+  }
+
+ private:
+  std::mutex mu_;
+  std::condition_variable changed_;
+  bool closed_ = false;
+  int held_ = 0;
+};
+
+TEST(TeamControlTest, ResetWorkspaceTakesItsCameraFrameOutsideTheStateLock) {
+  testing::TempDir dir;
+  auto executor = robots::TeamExecutor::Create(robots::TeamConfig{.seed = 3});
+  ASSERT_TRUE(executor.ok()) << executor.status().ToString();
+  GatedMap map;
+  gateway::TeamControl team({.data_dir = dir.path()}, std::move(*executor), nullptr, nullptr,
+                            &map);
+  ASSERT_TRUE(team.Start().ok());
+  const int64_t frames_before = team.GetStatus().map().frames();
+
+  map.Close();
+  std::future<StatusOr<v1::TeamStatus>> reset =
+      std::async(std::launch::async, [&] { return team.ResetWorkspace({}); });
+  ASSERT_TRUE(map.WaitUntilOneIsHeld(std::chrono::seconds(30)));
+  // With the frame held, status calls are answered (before, this waited for the frame).
+  std::future<v1::TeamStatus> status =
+      std::async(std::launch::async, [&] { return team.GetStatus(); });
+  const bool answered = status.wait_for(std::chrono::seconds(30)) == std::future_status::ready;
+  map.Open();
+  EXPECT_TRUE(answered) << "GetStatus waited for ResetWorkspace's camera frame";
+  StatusOr<v1::TeamStatus> after = reset.get();
+  ASSERT_TRUE(after.ok()) << after.status().ToString();
+  EXPECT_GT(after->map().frames(), frames_before);  // a frame rendered after the reset
+  status.get();
 }
 
 }  // namespace
