@@ -3,15 +3,19 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/security/server_credentials.h>
+#include <malloc.h>
 #include <signal.h>
 #include <spdlog/pattern_formatter.h>
 #include <spdlog/sinks/stdout_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include "grpc/health/v1/health.pb.h"
 #include "robotteam/v1/common.pb.h"
@@ -350,6 +354,13 @@ void BlockTerminationSignals() {
   sigaddset(&set, SIGINT);
   sigaddset(&set, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &set, nullptr);
+}
+
+int LimitMallocArenas() {
+  if (std::getenv("MALLOC_ARENA_MAX") != nullptr) return 0;  // glibc has applied the user's
+  const int arenas = std::max(2, static_cast<int>(std::thread::hardware_concurrency()));
+  mallopt(M_ARENA_MAX, arenas);
+  return arenas;
 }
 
 int WaitForTerminationSignal(ServiceHost& host) {

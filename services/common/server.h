@@ -185,6 +185,13 @@ class ServiceHost {
 // Blocks SIGINT and SIGTERM in this thread and every thread started after it, so that only
 // WaitForTerminationSignal receives them. Call first thing in main.
 void BlockTerminationSignals();
+// Caps glibc's malloc at one arena per core (at least two) unless MALLOC_ARENA_MAX is set, and
+// returns the cap in force (0: left to MALLOC_ARENA_MAX). Without it, each of a service's many
+// gRPC threads may get an arena of its own (up to eight per core), and every arena keeps the free
+// memory of its own high-water mark: under steady load the heap in use stays flat while resident
+// memory creeps up (docs/reliability.md, "Load and soak"). Call first thing in main, before
+// threads start.
+int LimitMallocArenas();
 // Waits for SIGINT or SIGTERM, logs it, shuts the host down gracefully and returns the signal.
 int WaitForTerminationSignal(ServiceHost& host);
 

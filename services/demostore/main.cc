@@ -12,6 +12,7 @@
 int main(int argc, char** argv) {
   using namespace robotteam;
   server::BlockTerminationSignals();
+  server::LimitMallocArenas();
 
   CLI::App app{"demostore: demonstrations, structures and the model registry, on SQLite"};
   server::ServerOptions options;

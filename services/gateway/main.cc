@@ -15,6 +15,7 @@
 int main(int argc, char** argv) {
   using namespace robotteam;
   server::BlockTerminationSignals();
+  server::LimitMallocArenas();
 
   CLI::App app{"gateway: the robot team (simulated), its jobs, manual mode and the workspace map"};
   server::ServerOptions options;

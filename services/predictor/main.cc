@@ -14,6 +14,7 @@
 int main(int argc, char** argv) {
   using namespace robotteam;
   server::BlockTerminationSignals();
+  server::LimitMallocArenas();
 
   CLI::App app{"predictor: next actions and whole human-like plans from the trained model"};
   server::ServerOptions options;

@@ -14,6 +14,7 @@
 int main(int argc, char** argv) {
   using namespace robotteam;
   server::BlockTerminationSignals();
+  server::LimitMallocArenas();
 
   CLI::App app{"trainer: training jobs (Algorithm 2) on the demonstration store's data"};
   server::ServerOptions options;

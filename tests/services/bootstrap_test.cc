@@ -4,7 +4,13 @@
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
+#include <malloc.h>
+
 #include <atomic>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
 #include <thread>
 
 #include "grpc/health/v1/health.grpc.pb.h"
@@ -368,4 +374,44 @@ TEST(EnvNameTest, PrefixesAndUppercases) {
 }
 
 }  // namespace
+// The arenas glibc's malloc has made so far: malloc_info's XML has one <heap nr="..."> each.
+int MallocArenas() {
+  char* text = nullptr;
+  size_t size = 0;
+  FILE* out = open_memstream(&text, &size);
+  malloc_info(0, out);
+  fclose(out);
+  int heaps = 0;
+  for (const char* p = text; (p = std::strstr(p, "<heap nr=")) != nullptr; ++p) ++heaps;
+  free(text);
+  return heaps;
+}
+
+TEST(LimitMallocArenasTest, ManyThreadsAllocatingAtOnceShareTheCappedArenas) {
+  ASSERT_EQ(std::getenv("MALLOC_ARENA_MAX"), nullptr) << "the test needs glibc's default";
+  const int before = MallocArenas();
+  const int cap = server::LimitMallocArenas();
+  ASSERT_GE(cap, 2);
+  // Sixteen threads, each allocating while all the others are too: glibc's default (eight
+  // arenas per core) would give most of them an arena of their own.
+  constexpr int kThreads = 16;
+  std::atomic<int> ready{0};
+  std::atomic<bool> go{false};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t) {
+    threads.emplace_back([&] {
+      ++ready;
+      while (!go) std::this_thread::yield();
+      std::vector<std::unique_ptr<char[]>> blocks;
+      for (int i = 0; i < 2000; ++i) blocks.emplace_back(new char[64 + i % 512]);
+      ++ready;
+      while (ready < 2 * kThreads) std::this_thread::yield();  // every thread holds its blocks
+    });
+  }
+  while (ready < kThreads) std::this_thread::yield();
+  go = true;
+  for (std::thread& t : threads) t.join();
+  EXPECT_LE(MallocArenas(), std::max(before, cap));
+}
+
 }  // namespace robotteam
