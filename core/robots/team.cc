@@ -638,6 +638,7 @@ bool TeamExecutor::StartFetch(int r, size_t task) {
   run.slot = -1;
   run.yields = 0;
   run.slot_wait = 0.0;
+  run.home_wait.reset();
   run.state = RobotState::kBusy;
   BlockState* b = world_->Find(block);
   run.heading = GripHeadingFor(b->pose.position(), robots_[static_cast<size_t>(r)]->Feedback().pose.position());
@@ -665,9 +666,12 @@ void TeamExecutor::TickRobot(int r) {
     const DriverActivity a = d.Feedback().activity;
     if (a == DriverActivity::kRunning) return;
     run.yielding = false;
-    // Parked out of the way for a moment; now carry on where it left off. A robot that could not
-    // even get out of the way fails its task below, with the navigator's reason.
-    if (a != DriverActivity::kFailed) {
+    // Parked out of the way for a moment; now carry on where it left off. A parking pose found
+    // unreachable (NOT_FOUND: typically its home, which the lattice connects only from some
+    // anchors) moved it nowhere useful but lost nothing: it carries on too, and ResolveDeadlock
+    // may send it elsewhere (within kMaxYields). A robot that could not even get out of the way
+    // for another reason (blocked 60 s) fails its task below, with the navigator's reason.
+    if (a != DriverActivity::kFailed || d.Feedback().error.code() == StatusCode::kNotFound) {
       (void)Navigate(r, run.nav_goal);
       return;
     }
@@ -676,6 +680,10 @@ void TeamExecutor::TickRobot(int r) {
     if (run.phase == kGoingHome) {
       const MobileFeedback fb = d.Feedback();
       if (fb.activity == DriverActivity::kRunning) return;
+      // Home found unreachable: park near it instead (else it would retry, and fail, every tick).
+      if (fb.activity == DriverActivity::kFailed && fb.error.code() == StatusCode::kNotFound) {
+        run.home_wait = run.home_wait ? fb.pose : HomeFallback(r);
+      }
       run.phase = 0;
     }
     while (!run.queue.empty() && run_ == RunState::kRunning) {
@@ -686,7 +694,7 @@ void TeamExecutor::TickRobot(int r) {
       return;
     }
     // Nothing to do: park at home so the unloading area stays clear.
-    const Pose2 home = RobotHome(r);
+    const Pose2 home = HomeFor(r);
     const Pose2 at = d.Feedback().pose;
     if (run_ == RunState::kRunning && Distance(at.position(), home.position()) > 0.02) {
       run.phase = kGoingHome;
@@ -725,8 +733,15 @@ void TeamExecutor::TickRobot(int r) {
                                   "): " + why);
   };
   if (fb.activity == DriverActivity::kFailed) {
-    fail_task(fb.error.message());
-    return;
+    if (run.phase != kChooseSlot || fb.error.code() != StatusCode::kNotFound) {
+      fail_task(fb.error.message());
+      return;
+    }
+    // Carrying, waiting for a slot, and the drive home (or aside) found no path: that is no
+    // reason to fail the build. Wait near home instead (HomeFallback), or, when that fails too,
+    // where it stands; the slot wait's 120 s limit still applies.
+    const bool to_home = Distance(run.drive_goal.position(), RobotHome(r).position()) < 1e-6;
+    run.home_wait = to_home && !run.home_wait ? HomeFallback(r) : fb.pose;
   }
   BlockState* b = world_->Find(run.block);
   auto start = [&](Status s) {
@@ -803,12 +818,13 @@ void TeamExecutor::TickRobot(int r) {
           break;
         }
         // Wait for the arm to clear one, parked at home where nobody needs to pass.
-        const Pose2 home = RobotHome(r);
+        const Pose2 home = HomeFor(r);
         if (Distance(fb.pose.position(), home.position()) > 0.02) start(Navigate(r, home));
         break;
       }
       run.slot = slot;
       run.slot_wait = 0.0;
+      run.home_wait.reset();
       t.slot = slot;
       if (!manual_) tasks_[static_cast<size_t>(t.index) + 0].slot = slot;
       run.phase = kToPreDrop;
@@ -888,6 +904,32 @@ void TeamExecutor::TickRobot(int r) {
     }
     default: break;
   }
+}
+
+Pose2 TeamExecutor::HomeFor(int r) const {
+  const RobotRun& run = rr_[static_cast<size_t>(r)];
+  return run.home_wait ? *run.home_wait : RobotHome(r);
+}
+
+Pose2 TeamExecutor::HomeFallback(int r) const {
+  const Pose2 at = world_->robot_pose[static_cast<size_t>(r)];
+  const bool carrying = world_->robot_carrying[static_cast<size_t>(r)];
+  NavContext ctx;
+  ctx.map = &world_->map;
+  ctx.carrying = carrying;
+  const Navigator planner(config_.timing.limits, config_.timing.nav);
+  const Pose2 home = RobotHome(r);
+  for (double d : {0.02, 0.04, 0.06, 0.08, 0.10, 0.15, 0.20}) {
+    const Vec2 p = home.position() - d * Heading(home.theta);
+    const Pose2 spot{p.x, p.y, home.theta};
+    const RobotBody body = BodyAt(spot, carrying);
+    bool fits = true;
+    for (int k = 0; k < body.count; ++k) {
+      fits = fits && world_->map.Free(body.parts[k], -1, /*blocks=*/k == 0);  // lifted block
+    }
+    if (fits && planner.LatticeReachable(at, spot, ctx)) return spot;
+  }
+  return at;
 }
 
 Status TeamExecutor::Navigate(int r, const Pose2& goal) {

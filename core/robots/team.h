@@ -372,6 +372,14 @@ class TeamExecutor {
   bool StartFetch(int r, size_t task);
   Status Navigate(int r, const Pose2& goal);
   void ResolveDeadlock();
+  // Where robot r waits for a slot or parks with nothing to do: its home, or the pose
+  // HomeFallback chose after a trip home was found unreachable.
+  Pose2 HomeFor(int r) const;
+  // A trip home ended NOT_FOUND (home is a tight pose: it cannot turn there past about 20 deg
+  // for the keep-out corner, so the lattice connects it only from some anchors): the nearest pose
+  // 2..20 cm short of home along its heading that the lattice reaches from where the robot stands
+  // (the other robot ignored, as the navigator does), else where it stands.
+  Pose2 HomeFallback(int r) const;
   static constexpr int kMaxYields = 6;  // times a robot makes way per task
   // A parking search that found nothing is not repeated for this long (simulated s): while
   // both robots stand still it would find nothing again, and each costs many lattice searches.
@@ -427,6 +435,7 @@ class TeamExecutor {
     double waited = 0.0;       // seconds held up by the other robot, in a row
     int yields = 0;            // times it made way during the current task
     double slot_wait = 0.0;    // seconds waiting for an unloading slot
+    std::optional<Pose2> home_wait;  // HomeFallback's pose, used instead of home (until next task)
   };
   std::array<RobotRun, kRobotCount> rr_;
   // The arm.

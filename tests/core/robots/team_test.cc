@@ -373,5 +373,24 @@ TEST(RobotsTeamTest, MutualBlockingAtHomeNextToTheSlot2DockingRunIsResolved) {
   }
 }
 
+// robots_benchmark's random builds (fill 0.3, layout and build seed alike) 113, 200 and 238 used
+// to fail "FETCH step ...: goal (1.400, 1.014, 0.0 deg) unreachable from (0.731, 0.381, 67.5 deg):
+// no collision-free path on the 2 cm x 45 degree lattice" (seed 200; 113 and 238 alike). A robot
+// carrying a block in a material lane was sent home (to wait for a slot, or by ResolveDeadlock's
+// plain rule to make way). Home is a tight pose (the keep-out corner lets it turn only about 20
+// deg there), so the lattice, anchored at the robot's position, connects it only from some
+// anchors, and that trip's NOT_FOUND failed the build. Now a failed trip home while waiting for a
+// slot makes it wait a few cm short of home instead, and a parking trip found unreachable resumes
+// the drive it interrupted.
+TEST(RobotsTeamTest, UnreachableHomeWhileCarryingDoesNotFailTheBuild) {
+  for (uint64_t seed : {113u, 200u, 238u}) {
+    SCOPED_TRACE(seed);
+    std::mt19937_64 rng(seed);  // exactly as robots_benchmark's builds
+    const Structure target = RandomValidStructure(WorkspaceSpec::Default(), rng, 0.3);
+    const std::vector<Action> plan = RandomValidOrder(target, rng);
+    ExpectBuilds(seed, plan, target);
+  }
+}
+
 }  // namespace
 }  // namespace robotteam::robots
