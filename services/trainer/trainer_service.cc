@@ -65,13 +65,17 @@ grpc::Status TrainerService::StreamTrainingProgress(
   // The latest record at once (if any), then every later one.
   std::vector<v1::TrainingProgress> records;
   size_t next = 0;
-  if (StatusOr<bool> any =
-          jobs_.WaitForProgress(request->name(), 0, &records, std::chrono::steady_clock::now());
-      !any.ok()) {
-    return ToGrpc(any.status());
-  }
+  const StatusOr<bool> any =
+      jobs_.WaitForProgress(request->name(), 0, &records, std::chrono::steady_clock::now());
+  if (!any.ok()) return ToGrpc(any.status());
   if (!records.empty()) {
     next = records.size() - 1;
+  }
+  if (!*any) {  // an ended job: the latest record is all there is to send
+    if (!records.empty() && !writer->Write(records.back())) {
+      return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
+    }
+    return grpc::Status::OK;
   }
   while (true) {
     // Wake at least every 200 ms to notice a client that went away.
