@@ -190,7 +190,7 @@ void BlockTerminationSignals();
 // gRPC threads may get an arena of its own (up to eight per core), and every arena keeps the free
 // memory of its own high-water mark: under steady load the heap in use stays flat while resident
 // memory creeps up (docs/reliability.md, "Load and soak"). Call first thing in main, before
-// threads start.
+// threads start: glibc fixes the limit when it makes its second arena.
 int LimitMallocArenas();
 // Waits for SIGINT or SIGTERM, logs it, shuts the host down gracefully and returns the signal.
 int WaitForTerminationSignal(ServiceHost& host);

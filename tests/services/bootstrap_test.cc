@@ -373,7 +373,6 @@ TEST(EnvNameTest, PrefixesAndUppercases) {
   EXPECT_EQ(server::EnvName("DEMOSTORE", "token-file"), "ROBOTTEAM_DEMOSTORE_TOKEN_FILE");
 }
 
-}  // namespace
 // The arenas glibc's malloc has made so far: malloc_info's XML has one <heap nr="..."> each.
 int MallocArenas() {
   char* text = nullptr;
@@ -389,7 +388,9 @@ int MallocArenas() {
 
 TEST(LimitMallocArenasTest, ManyThreadsAllocatingAtOnceShareTheCappedArenas) {
   ASSERT_EQ(std::getenv("MALLOC_ARENA_MAX"), nullptr) << "the test needs glibc's default";
-  const int before = MallocArenas();
+  // glibc fixes its arena limit when it makes its second arena, as a service's main does not
+  // before LimitMallocArenas; run with other tests in one process, this one comes too late.
+  if (MallocArenas() > 1) GTEST_SKIP() << "arenas were made before this test (run it alone)";
   const int cap = server::LimitMallocArenas();
   ASSERT_GE(cap, 2);
   // Sixteen threads, each allocating while all the others are too: glibc's default (eight
@@ -411,7 +412,8 @@ TEST(LimitMallocArenasTest, ManyThreadsAllocatingAtOnceShareTheCappedArenas) {
   while (ready < kThreads) std::this_thread::yield();
   go = true;
   for (std::thread& t : threads) t.join();
-  EXPECT_LE(MallocArenas(), std::max(before, cap));
+  EXPECT_LE(MallocArenas(), cap);
 }
 
+}  // namespace
 }  // namespace robotteam
