@@ -2,8 +2,9 @@
 # The whole test suite: installs what is missing, builds, runs every test through CTest, then
 # builds the unit tests (core/, storage/) and the fuzz targets (tests/fuzz/) under
 # AddressSanitizer and UndefinedBehaviorSanitizer in build-asan/ and runs them too (each fuzz
-# target for a fixed number of executions, the same on every machine: tests/fuzz/CMakeLists.txt). The whole tree under the sanitizers, and ThreadSanitizer, do not fit
-# CI's time: scripts/sanitize-all.sh runs them.
+# target for a fixed number of executions, the same on every machine: tests/fuzz/CMakeLists.txt).
+# The whole tree under the sanitizers, and ThreadSanitizer, do not fit CI's time:
+# scripts/sanitize-all.sh runs them.
 set -eu
 cd "$(dirname "$0")/.."
 ./scripts/build.sh

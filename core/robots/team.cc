@@ -913,23 +913,37 @@ Pose2 TeamExecutor::HomeFor(int r) const {
 
 Pose2 TeamExecutor::HomeFallback(int r) const {
   const Pose2 at = world_->robot_pose[static_cast<size_t>(r)];
-  const bool carrying = world_->robot_carrying[static_cast<size_t>(r)];
-  NavContext ctx;
-  ctx.map = &world_->map;
-  ctx.carrying = carrying;
+  const NavContext ctx = ContextFor(world_->robot_carrying[static_cast<size_t>(r)], nullptr, false);
   const Navigator planner(config_.timing.limits, config_.timing.nav);
   const Pose2 home = RobotHome(r);
   for (double d : {0.02, 0.04, 0.06, 0.08, 0.10, 0.15, 0.20}) {
     const Vec2 p = home.position() - d * Heading(home.theta);
     const Pose2 spot{p.x, p.y, home.theta};
-    const RobotBody body = BodyAt(spot, carrying);
-    bool fits = true;
-    for (int k = 0; k < body.count; ++k) {
-      fits = fits && world_->map.Free(body.parts[k], -1, /*blocks=*/k == 0);  // lifted block
-    }
-    if (fits && planner.LatticeReachable(at, spot, ctx)) return spot;
+    if (Fits(spot, ctx) && planner.LatticeReachable(at, spot, ctx)) return spot;
   }
   return at;
+}
+
+NavContext TeamExecutor::ContextFor(bool carrying, const Pose2* other, bool other_carrying) const {
+  NavContext ctx;
+  ctx.map = &world_->map;
+  ctx.carrying = carrying;
+  if (other) {
+    const RobotBody b = BodyAt(*other, other_carrying);
+    ctx.others.assign(b.parts, b.parts + b.count);
+  }
+  return ctx;
+}
+
+bool TeamExecutor::Fits(const Pose2& pose, const NavContext& ctx) const {
+  const RobotBody b = BodyAt(pose, ctx.carrying);
+  for (int k = 0; k < b.count; ++k) {
+    if (!world_->map.Free(b.parts[k], -1, /*blocks=*/k == 0)) return false;  // lifted block
+    for (const Obb& other : ctx.others) {
+      if (Intersects(b.parts[k], other)) return false;
+    }
+  }
+  return true;
 }
 
 Status TeamExecutor::Navigate(int r, const Pose2& goal) {
@@ -1006,17 +1020,6 @@ void TeamExecutor::ResolveDeadlock() {
   }
   if (yielder < 0 && time_ < next_parking_search_) return;
   const Navigator planner(config_.timing.limits, config_.timing.nav);
-  // The static map, a robot carrying or not, and the other robot's body at `other` if given.
-  auto context = [&](bool carrying, const Pose2* other, bool other_carrying) {
-    NavContext ctx;
-    ctx.map = &world_->map;
-    ctx.carrying = carrying;
-    if (other) {
-      const RobotBody b = BodyAt(*other, other_carrying);
-      ctx.others.assign(b.parts, b.parts + b.count);
-    }
-    return ctx;
-  };
   for (int y : candidates) {
     if (!can_move(y) || yielder >= 0) continue;
     const int o = 1 - y;
@@ -1059,28 +1062,18 @@ void TeamExecutor::ResolveDeadlock() {
         }
       }
     }
-    const NavContext yctx = context(ycarry, &opose, ocarry);
+    const NavContext yctx = ContextFor(ycarry, &opose, ocarry);
     // It must also get on from there: where it resumes (its goal), or home.
     const Pose2 onward = driving(y) ? rr_[static_cast<size_t>(y)].nav_goal : RobotHome(y);
-    const NavContext static_ctx = context(ycarry, nullptr, false);
+    const NavContext static_ctx = ContextFor(ycarry, nullptr, false);
     // A spot where the robot itself would overlap the table edge, the keep-out, a block or the
-    // other robot is unreachable: skip it before a lattice search floods the whole reachable
-    // region to find that out (the answer is the same, only cheaper).
-    auto fits = [&](const Pose2& s) {
-      const RobotBody b = BodyAt(s, ycarry);
-      for (int k = 0; k < b.count; ++k) {
-        if (!world_->map.Free(b.parts[k], -1, /*blocks=*/k == 0)) return false;  // lifted block
-        for (const Obb& other : yctx.others) {
-          if (Intersects(b.parts[k], other)) return false;
-        }
-      }
-      return true;
-    };
+    // other robot is unreachable: skip it (Fits) before a lattice search floods the whole
+    // reachable region to find that out (the answer is the same, only cheaper).
     for (const Pose2& s : spots) {
-      if (!fits(s) || !planner.LatticeReachable(ypose, s, yctx)) continue;
+      if (!Fits(s, yctx) || !planner.LatticeReachable(ypose, s, yctx)) continue;
       if (!planner.LatticeReachable(s, onward, static_ctx)) continue;
       if (o_driving &&
-          !planner.LatticeReachable(opose, orun.drive_goal, context(ocarry, &s, ycarry))) {
+          !planner.LatticeReachable(opose, orun.drive_goal, ContextFor(ocarry, &s, ycarry))) {
         continue;
       }
       yielder = y;

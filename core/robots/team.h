@@ -380,6 +380,10 @@ class TeamExecutor {
   // 2..20 cm short of home along its heading that the lattice reaches from where the robot stands
   // (the other robot ignored, as the navigator does), else where it stands.
   Pose2 HomeFallback(int r) const;
+  // The static map for a robot carrying or not, with the other robot's body at `other` if given.
+  NavContext ContextFor(bool carrying, const Pose2* other, bool other_carrying) const;
+  // Whether a robot (ctx.carrying) at `pose` overlaps none of the map and ctx.others.
+  bool Fits(const Pose2& pose, const NavContext& ctx) const;
   static constexpr int kMaxYields = 6;  // times a robot makes way per task
   // A parking search that found nothing is not repeated for this long (simulated s): while
   // both robots stand still it would find nothing again, and each costs many lattice searches.
