@@ -240,7 +240,7 @@ Result ListDemos(const Client& client, const v1::DemonstrationFilter& filter,
 // ---- synth
 
 // Human-like synthetic demonstrations (core/synth): patterned and patternless structures, people
-// with personal strategies and deviation rates. Writes the training structures' demonstrations
+// of one of two populations (classic or crowd). Writes the training structures' demonstrations
 // to `out_path` and, when `test_path` is set, the unseen test structures' to it.
 Result Synth(const std::string& out_path, const std::string& test_path,
                              const synth::SynthConfig& config) {
@@ -250,14 +250,16 @@ Result Synth(const std::string& out_path, const std::string& test_path,
     if (Status w = synth::WriteJsonl(data.test, test_path); !w.ok()) return Fail(w, test_path);
   }
   fprintf(stderr,
-          "wrote %zu demonstrations of %d structures by %d people to %s%s (seed %llu)\n",
+          "wrote %zu demonstrations of %d structures by %d people to %s%s (seed %llu, "
+          "population %s)\n",
           data.train.size(), config.structures, config.demonstrators, out_path.c_str(),
           test_path.empty() ? ""
                             : (", and " + std::to_string(data.test.size()) + " of " +
                                std::to_string(config.test_structures) +
                                " unseen structures to " + test_path)
                                   .c_str(),
-          static_cast<unsigned long long>(config.seed));
+          static_cast<unsigned long long>(config.seed),
+          std::string(synth::PopulationName(config.population)).c_str());
   return std::nullopt;
 }
 
@@ -304,7 +306,8 @@ Result Eval(const Client& client, const std::string& version, const std::string&
     const synth::SynthDataset data = synth::GenerateDataset(loaded->spec, *ceilings);
     std::vector<synth::GeneratedStructure> structures = data.train_structures;
     structures.insert(structures.end(), data.test_structures.begin(), data.test_structures.end());
-    StatusOr<synth::Ceilings> c = synth::ComputeCeilings(structures, data.people, demos);
+    StatusOr<synth::Ceilings> c = synth::ComputeCeilings(
+        structures, data.persons(), demos, synth::CeilingOptionsFor(ceilings->population));
     if (!c.ok()) return Fail(c.status().WithContext("--ceilings-synth-seed"), path);
     (*metrics.mutable_reference())["ceiling_state_top1"] = c->state_only.expected;
     (*metrics.mutable_reference())["ceiling_history_top1"] = c->state_and_history.expected;
@@ -463,7 +466,16 @@ void AddStoreCommands(CLI::App& app, Runner& run) {
                     "Fraction of patternless structures")
       ->check(CLI::Range(0.0, 1.0))->capture_default_str();
   synth->add_option("--seed", synth_config.seed)->capture_default_str();
-  run.Bind(synth, [&] { return Synth(synth_out, synth_test, synth_config); });
+  static std::string synth_population = "classic";
+  synth->add_option("--population", synth_population,
+                    "Which synthetic people: classic (one fixed order each, uniform slips) or "
+                    "crowd (soft strategies that may switch mid-build, local slips in bursts)")
+      ->check(CLI::IsMember({"classic", "crowd"}))
+      ->capture_default_str();
+  run.Bind(synth, [&] {
+    synth_config.population = *synth::ParsePopulation(synth_population);
+    return Synth(synth_out, synth_test, synth_config);
+  });
 
   auto* models = app.add_subcommand("models", "The model registry");
   models->require_subcommand(1);
@@ -484,11 +496,18 @@ void AddStoreCommands(CLI::App& app, Runner& run) {
       "--ceilings-synth-seed", ceilings_seed,
       "The file came from `rtctl synth --seed N` (default sizes): also the ceilings of what any "
       "predictor can reach on it (state only, with the history, knowing the person)");
+  static std::string ceilings_population = "classic";
+  eval->add_option("--ceilings-synth-population", ceilings_population,
+                   "With --ceilings-synth-seed: the file came from `rtctl synth --population P`")
+      ->check(CLI::IsMember({"classic", "crowd"}))
+      ->needs(ceilings)
+      ->capture_default_str();
   run.Bind(eval, [&, ceilings] {
     std::optional<synth::SynthConfig> config;
     if (ceilings->count() > 0) {
       config.emplace();
       config->seed = ceilings_seed;
+      config->population = *synth::ParsePopulation(ceilings_population);
     }
     return Eval(run.client, eval_model, eval_file, eval_reference, config);
   });

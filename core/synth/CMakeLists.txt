@@ -2,8 +2,10 @@
 # with strategies and deviation rates, data sets in the interchange format) and the reference
 # predictors and Bayes ceilings that models on such data are judged against.
 add_library(rt_synth STATIC
+  crowd.cc
   dataset.cc
   demonstrator.cc
+  person_policy.cc
   reference.cc
   structures.cc
 )

@@ -13,15 +13,15 @@ namespace robotteam::synth {
 namespace {
 
 void Demonstrate(const std::vector<GeneratedStructure>& structures, int first_index,
-                 const std::vector<Demonstrator>& people, int per_structure,
+                 const std::vector<const PersonPolicy*>& people, int per_structure,
                  std::mt19937_64& rng, std::vector<Demonstration>* out) {
   if (people.empty()) return;
   for (size_t i = 0; i < structures.size(); ++i) {
     const GeneratedStructure& g = structures[i];
     const std::string id = StructureId(first_index + static_cast<int>(i));
     for (int k = 0; k < per_structure; ++k) {
-      const Demonstrator& person =
-          people[static_cast<size_t>(UniformInt(rng, static_cast<int>(people.size())))];
+      const PersonPolicy& person =
+          *people[static_cast<size_t>(UniformInt(rng, static_cast<int>(people.size())))];
       Demonstration d;
       d.structure_id = id;
       d.structure = g.structure;
@@ -34,6 +34,23 @@ void Demonstrate(const std::vector<GeneratedStructure>& structures, int first_in
 }
 
 }  // namespace
+
+std::string_view PopulationName(Population p) {
+  return p == Population::kCrowd ? "crowd" : "classic";
+}
+
+std::optional<Population> ParsePopulation(std::string_view name) {
+  if (name == "classic") return Population::kClassic;
+  if (name == "crowd") return Population::kCrowd;
+  return std::nullopt;
+}
+
+std::vector<const PersonPolicy*> SynthDataset::persons() const {
+  std::vector<const PersonPolicy*> out;
+  for (const Demonstrator& p : people) out.push_back(&p);
+  for (const CrowdPerson& p : crowd) out.push_back(&p);
+  return out;
+}
 
 std::string StructureId(int index) {
   char buf[32];
@@ -48,7 +65,12 @@ SynthDataset GenerateDataset(const WorkspaceSpec& spec, const SynthConfig& confi
   std::mt19937_64 rng(config.seed);
 
   SynthDataset data;
-  data.people = MakePopulation(std::max(0, config.demonstrators), rng);
+  if (config.population == Population::kCrowd) {
+    data.crowd = MakeCrowd(std::max(0, config.demonstrators), rng);
+  } else {
+    data.people = MakePopulation(std::max(0, config.demonstrators), rng);
+  }
+  const std::vector<const PersonPolicy*> persons = data.persons();
   std::vector<GeneratedStructure> all =
       GenerateStructures(spec, n_train + n_test, config.patternless_fraction, rng);
   const size_t split = std::min(all.size(), static_cast<size_t>(n_train));
@@ -56,8 +78,8 @@ SynthDataset GenerateDataset(const WorkspaceSpec& spec, const SynthConfig& confi
                                std::make_move_iterator(all.begin() + static_cast<long>(split)));
   data.test_structures.assign(std::make_move_iterator(all.begin() + static_cast<long>(split)),
                               std::make_move_iterator(all.end()));
-  Demonstrate(data.train_structures, 0, data.people, per_structure, rng, &data.train);
-  Demonstrate(data.test_structures, static_cast<int>(data.train_structures.size()), data.people,
+  Demonstrate(data.train_structures, 0, persons, per_structure, rng, &data.train);
+  Demonstrate(data.test_structures, static_cast<int>(data.train_structures.size()), persons,
               per_structure, rng, &data.test);
   return data;
 }

@@ -155,6 +155,26 @@ void Demonstrator::NextActionDistribution(const State& state, std::span<const in
   probs[PreferredAmong(state.target(), valid, history.empty() ? -1 : history.back())] += 1.0 - e;
 }
 
+void Demonstrator::LatentActionProbs(const Structure& target, std::span<const int> valid,
+                                     int last_action_id, bool patterned, int /*z*/,
+                                     double* out) const {
+  if (valid.empty()) return;
+  const double e = EffectiveDeviation(patterned);
+  const double each = e / static_cast<double>(valid.size());
+  const int pref = PreferredAmong(target, valid, last_action_id);
+  for (size_t j = 0; j < valid.size(); ++j) out[j] = each + (valid[j] == pref ? 1.0 - e : 0.0);
+}
+
+int Demonstrator::SampleAmong(const Structure& target, std::span<const int> valid,
+                              int last_action_id, bool patterned, int /*z*/,
+                              std::mt19937_64& rng) const {
+  const int pref = PreferredAmong(target, valid, last_action_id);
+  if (UniformDouble(rng) < EffectiveDeviation(patterned)) {
+    return UniformInt(rng, static_cast<int>(valid.size()));
+  }
+  return static_cast<int>(std::find(valid.begin(), valid.end(), pref) - valid.begin());
+}
+
 int Demonstrator::SampleNext(const State& state, std::span<const int> history, bool patterned,
                              std::mt19937_64& rng) const {
   const std::vector<int> valid = state.ValidActionIds();

@@ -24,6 +24,9 @@
 // ceiling computed from (state, history, person) is exact, and callers that enumerate states
 // may pass just the last action as the history (see PreferredAmong).
 //
+// As a PersonPolicy (person_policy.h) a Demonstrator has one latent value: its policy is the
+// plain one above, and the generic ceiling code gives exactly the figures of this policy.
+//
 // Randomness: UniformInt/UniformDouble of core/generate.h, so a seed gives the same data with any
 // standard library. A Demonstrator is an immutable value; const methods are safe from any thread
 // (with one rng per thread).
@@ -37,6 +40,7 @@
 #include <vector>
 
 #include "core/state.h"
+#include "core/synth/person_policy.h"
 #include "core/structure.h"
 #include "core/workspace.h"
 
@@ -75,7 +79,7 @@ std::optional<Strategy> ParseStrategy(std::string_view name);
 // Every strategy, in enum order.
 std::span<const Strategy> AllStrategies();
 
-class Demonstrator {
+class Demonstrator : public PersonPolicy {
  public:
   // What a person's deviation rate rises by on patternless structures (capped at 1).
   static constexpr double kPatternlessExtraDeviation = 0.5;
@@ -83,12 +87,22 @@ class Demonstrator {
   // `deviation_rate` is clamped to [0, 1] (NaN becomes 0).
   Demonstrator(std::string name, Strategy strategy, double deviation_rate);
 
-  const std::string& name() const { return name_; }
+  const std::string& name() const override { return name_; }
   double deviation_rate() const { return deviation_rate_; }
   Strategy strategy() const { return strategy_; }
   std::string_view StrategyName() const { return synth::StrategyName(strategy_); }
   // Whether the policy depends on the history (only kNearestNext, and only on its last action).
-  bool UsesHistory() const { return strategy_ == Strategy::kNearestNext; }
+  bool UsesHistory() const override { return strategy_ == Strategy::kNearestNext; }
+
+  // PersonPolicy: one latent value; LatentActionProbs is the policy above, SampleAmong draws as
+  // SampleNext does (the same randomness).
+  int latent_count() const override { return 1; }
+  double InitialLatent(int /*z*/) const override { return 1.0; }
+  double LatentTransition(int /*from*/, int /*to*/) const override { return 1.0; }
+  void LatentActionProbs(const Structure& target, std::span<const int> valid, int last_action_id,
+                         bool patterned, int z, double* out) const override;
+  int SampleAmong(const Structure& target, std::span<const int> valid, int last_action_id,
+                  bool patterned, int z, std::mt19937_64& rng) const override;
 
   // The effective rate e of the policy: deviation_rate() when patterned, else
   // min(1, deviation_rate() + kPatternlessExtraDeviation).
@@ -119,7 +133,7 @@ class Demonstrator {
   // state. For a valid structure it always replays validly (ValidateDemonstration) and places
   // every block; for an invalid one it stops when no action is valid.
   std::vector<Action> Demonstrate(const Structure& structure, bool patterned,
-                                  std::mt19937_64& rng) const;
+                                  std::mt19937_64& rng) const override;
 
  private:
   std::string name_;

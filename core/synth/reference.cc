@@ -63,14 +63,16 @@ std::string Label(size_t index, const Demonstration& d) {
 }
 
 StatusOr<std::vector<Resolved>> Resolve(std::span<const GeneratedStructure> structures,
-                                        std::span<const Demonstrator> people,
+                                        std::span<const PersonPolicy* const> people,
                                         std::span<const Demonstration> demos) {
   std::unordered_multimap<std::string, int> by_text;
   for (size_t i = 0; i < structures.size(); ++i) {
     by_text.emplace(structures[i].structure.ToText(), static_cast<int>(i));
   }
   std::unordered_map<std::string, int> by_name;
-  for (size_t i = 0; i < people.size(); ++i) by_name.emplace(people[i].name(), static_cast<int>(i));
+  for (size_t i = 0; i < people.size(); ++i) {
+    by_name.emplace(people[i]->name(), static_cast<int>(i));
+  }
 
   std::vector<Resolved> out;
   out.reserve(demos.size());
@@ -104,9 +106,7 @@ StatusOr<std::vector<Resolved>> Resolve(std::span<const GeneratedStructure> stru
   return out;
 }
 
-StatusOr<std::vector<double>> NormalisedPrior(std::span<const Demonstrator> people,
-                                              const std::vector<double>& given) {
-  const size_t n = people.size();
+StatusOr<std::vector<double>> NormalisedPrior(size_t n, const std::vector<double>& given) {
   if (given.empty()) return std::vector<double>(n, n == 0 ? 0.0 : 1.0 / static_cast<double>(n));
   if (given.size() != n) {
     return Status::InvalidArgument("person_prior has " + std::to_string(given.size()) +
@@ -173,14 +173,26 @@ void ValidOf(const Columns& m, const std::vector<int>& h, std::vector<int>* vali
   }
 }
 
-// Adds scale * P(. | valid, last, person) to row[action ids].
-void AddPolicy(const Demonstrator& person, const Structure& target, bool patterned,
-               const std::vector<int>& valid, int last, double scale, double* row) {
+// Adds scale * P(. | valid, last, latent z, person) to row[action ids]; `buffer` is scratch.
+void AddPolicy(const PersonPolicy& person, const Structure& target, bool patterned,
+               const std::vector<int>& valid, int last, int z, double scale, double* row,
+               std::vector<double>* buffer) {
   if (valid.empty()) return;
-  const double e = person.EffectiveDeviation(patterned);
-  const double each = e / static_cast<double>(valid.size());
-  for (int id : valid) row[id] += scale * each;
-  row[person.PreferredAmong(target, valid, last)] += scale * (1.0 - e);
+  buffer->resize(valid.size());
+  person.LatentActionProbs(target, valid, last, patterned, z, buffer->data());
+  for (size_t j = 0; j < valid.size(); ++j) row[valid[j]] += scale * (*buffer)[j];
+}
+
+// Each person's latent transition matrix, [from * n + to].
+std::vector<double> TransitionsOf(const PersonPolicy& person) {
+  const int n = person.latent_count();
+  std::vector<double> t(static_cast<size_t>(n * n));
+  for (int from = 0; from < n; ++from) {
+    for (int to = 0; to < n; ++to) {
+      t[static_cast<size_t>(from * n + to)] = person.LatentTransition(from, to);
+    }
+  }
+  return t;
 }
 
 // (a) for one structure: fills `best` (one tie set per data state) from the posterior over
@@ -193,7 +205,7 @@ struct StateOnlyGroup {
 };
 
 StateOnlyGroup StateOnlyForStructure(const GeneratedStructure& g,
-                                     std::span<const Demonstrator> people,
+                                     std::span<const PersonPolicy* const> people,
                                      const std::vector<double>& prior,
                                      const std::vector<const Resolved*>& demos,
                                      const CeilingOptions& options, uint64_t stream) {
@@ -224,13 +236,19 @@ StateOnlyGroup StateOnlyForStructure(const GeneratedStructure& g,
   const size_t n_states = state_heights.size();
   std::vector<double> acc(n_states * static_cast<size_t>(A), 0.0);
 
-  // Partial builds: the mixed-radix numbers with digit i in 0..height[i].
+  // Partial builds: the mixed-radix numbers with digit i in 0..height[i]. The recursion keeps a
+  // mass per partial build and latent value, so the limit counts both.
+  int latents = 1;
+  for (size_t p = 0; p < people.size(); ++p) {
+    if (prior[p] > 0.0) latents = std::max(latents, people[p]->latent_count());
+  }
+  const int64_t limit = options.exact_state_limit / latents;
   int64_t ideals = 1;
   std::vector<int64_t> stride(K);
   out.exact = true;
   for (size_t i = 0; i < K; ++i) {
     stride[i] = ideals;
-    if (ideals > options.exact_state_limit / (m.height[i] + 1)) {
+    if (ideals > limit / (m.height[i] + 1)) {
       out.exact = false;
       break;
     }
@@ -245,50 +263,50 @@ StateOnlyGroup StateOnlyForStructure(const GeneratedStructure& g,
       for (size_t i = 0; i < K; ++i) idx += state_heights[s][i] * stride[i];
       state_of[static_cast<size_t>(idx)] = static_cast<int>(s);
     }
-    // People of one strategy share its preferred action per (partial build, last action): the
-    // cache holds it (-1: not computed yet) while the people of a strategy are processed.
-    std::vector<size_t> order(people.size());
-    for (size_t p = 0; p < order.size(); ++p) order[p] = p;
-    std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
-      return people[a].strategy() < people[b].strategy();
-    });
-    std::vector<double> mass;
-    std::vector<int> pref_cache;
-    std::optional<Strategy> cached;
-    for (size_t p : order) {
+    // Per person, the probability of each (partial build, last action's column, latent value),
+    // pushed forward in index order (placing a block only raises the index).
+    std::vector<double> mass, probs;
+    for (size_t p = 0; p < people.size(); ++p) {
       if (prior[p] <= 0.0) continue;
-      const Demonstrator& person = people[p];
-      const double e = person.EffectiveDeviation(g.patterned);
+      const PersonPolicy& person = *people[p];
+      const size_t Z = static_cast<size_t>(person.latent_count());
+      const std::vector<double> transition = TransitionsOf(person);
       const size_t slots = person.UsesHistory() ? K + 1 : 1;  // slot 0: no last action
-      if (cached != person.strategy()) {
-        pref_cache.assign(static_cast<size_t>(ideals) * slots, -1);
-        cached = person.strategy();
-      }
-      mass.assign(static_cast<size_t>(ideals) * slots, 0.0);
-      mass[0] = 1.0;
+      mass.assign(static_cast<size_t>(ideals) * slots * Z, 0.0);
+      for (size_t z = 0; z < Z; ++z) mass[z] = person.InitialLatent(static_cast<int>(z));
       std::vector<int> h(K, 0);
       for (int64_t idx = 0; idx < ideals; ++idx) {
         ValidOf(m, h, &valid, &column);
+        probs.resize(valid.size());
         const int s_index = state_of[static_cast<size_t>(idx)];
         for (size_t slot = 0; slot < slots && !valid.empty(); ++slot) {
-          const double w = mass[static_cast<size_t>(idx) * slots + slot];
-          if (w == 0.0) continue;
-          int& pref = pref_cache[static_cast<size_t>(idx) * slots + slot];
-          if (pref < 0) {
-            const int last =
-                slot == 0 ? -1 : m.action[slot - 1][static_cast<size_t>(h[slot - 1] - 1)];
-            pref = person.PreferredAmong(target, valid, last);
-          }
-          const double each = e / static_cast<double>(valid.size());
-          for (size_t j = 0; j < valid.size(); ++j) {
-            const double prob = each + (valid[j] == pref ? 1.0 - e : 0.0);
-            if (s_index >= 0) {
-              acc[static_cast<size_t>(s_index) * static_cast<size_t>(A) +
-                  static_cast<size_t>(valid[j])] += prior[p] * w * prob;
+          const int built = slot == 0 ? 0 : h[slot - 1];  // the last action's column's height
+          const int last =
+              built == 0 ? -1 : m.action[slot - 1][static_cast<size_t>(built - 1)];
+          for (size_t z = 0; z < Z; ++z) {
+            const double w = mass[(static_cast<size_t>(idx) * slots + slot) * Z + z];
+            if (w == 0.0) continue;
+            person.LatentActionProbs(target, valid, last, g.patterned, static_cast<int>(z),
+                                     probs.data());
+            for (size_t j = 0; j < valid.size(); ++j) {
+              const double prob = probs[j];
+              if (s_index >= 0) {
+                acc[static_cast<size_t>(s_index) * static_cast<size_t>(A) +
+                    static_cast<size_t>(valid[j])] += prior[p] * w * prob;
+              }
+              const size_t next =
+                  static_cast<size_t>(idx + stride[static_cast<size_t>(column[j])]);
+              const size_t next_slot = slots > 1 ? static_cast<size_t>(column[j]) + 1 : 0;
+              double* to = &mass[(next * slots + next_slot) * Z];
+              if (Z == 1) {
+                to[0] += w * prob;
+              } else {
+                for (size_t z2 = 0; z2 < Z; ++z2) {
+                  const double t = transition[z * Z + z2];
+                  if (t != 0.0) to[z2] += w * prob * t;
+                }
+              }
             }
-            const size_t next = static_cast<size_t>(idx + stride[static_cast<size_t>(column[j])]);
-            const size_t next_slot = slots > 1 ? static_cast<size_t>(column[j]) + 1 : 0;
-            mass[next * slots + next_slot] += w * prob;
           }
         }
         for (size_t i = 0; i < K; ++i) {  // the next partial build in index order
@@ -303,41 +321,41 @@ StateOnlyGroup StateOnlyForStructure(const GeneratedStructure& g,
     for (double w : prior) active += w > 0.0 ? 1 : 0;
     const int samples = std::max(0, options.samples_per_structure);
     const int per_person = active == 0 ? 0 : std::max(1, (samples + active - 1) / active);
-    std::vector<double> probs(static_cast<size_t>(A));
+    std::vector<double> buffer;
     for (size_t p = 0; p < people.size() && per_person > 0; ++p) {
       if (prior[p] <= 0.0) continue;
-      const Demonstrator& person = people[p];
-      const double e = person.EffectiveDeviation(g.patterned);
+      const PersonPolicy& person = *people[p];
       const double weight = prior[p] / per_person;
       for (int sample = 0; sample < per_person; ++sample) {
         std::vector<int> h(K, 0);
         std::string key(K, '\0');
         int last = -1;
+        // The latent is drawn along the sample; adding its exact policy at each data state keeps
+        // the estimate of P(next action, state) unbiased.
+        int z = person.SampleInitialLatent(rng);
         for (int placed = 0; placed <= max_depth; ++placed) {
           ValidOf(m, h, &valid, &column);
-          const int pref = person.PreferredAmong(target, valid, last);
           const auto it = state_index.find(key);
           if (it != state_index.end()) {
-            AddPolicy(person, target, g.patterned, valid, last, weight,
-                      &acc[static_cast<size_t>(it->second) * static_cast<size_t>(A)]);
+            AddPolicy(person, target, g.patterned, valid, last, z, weight,
+                      &acc[static_cast<size_t>(it->second) * static_cast<size_t>(A)], &buffer);
           }
-          size_t j = 0;
-          if (UniformDouble(rng) < e) {
-            j = static_cast<size_t>(UniformInt(rng, static_cast<int>(valid.size())));
-          } else {
-            j = static_cast<size_t>(std::find(valid.begin(), valid.end(), pref) - valid.begin());
-          }
+          const size_t j =
+              static_cast<size_t>(person.SampleAmong(target, valid, last, g.patterned, z, rng));
           const size_t i = static_cast<size_t>(column[j]);
           ++h[i];
           ++key[i];
           last = valid[j];
+          z = person.SampleTransition(z, rng);
         }
       }
     }
   }
 
-  // Fallback for data states nothing reached: the prior mixture, averaging the last action.
+  // Fallback for data states nothing reached: the prior mixture (over people and their initial
+  // latent values), averaging the last action.
   std::vector<bool> fallback(n_states, false);
+  std::vector<double> buffer;
   for (size_t s = 0; s < n_states; ++s) {
     double* row = &acc[s * static_cast<size_t>(A)];
     double sum = 0;
@@ -352,12 +370,17 @@ StateOnlyGroup StateOnlyForStructure(const GeneratedStructure& g,
     }
     for (size_t p = 0; p < people.size(); ++p) {
       if (prior[p] <= 0.0) continue;
-      if (!people[p].UsesHistory() || tops.empty()) {
-        AddPolicy(people[p], target, g.patterned, valid, -1, prior[p], row);
-      } else {
-        for (int last : tops) {
-          AddPolicy(people[p], target, g.patterned, valid, last,
-                    prior[p] / static_cast<double>(tops.size()), row);
+      const PersonPolicy& person = *people[p];
+      for (int z = 0; z < person.latent_count(); ++z) {
+        const double pz = prior[p] * person.InitialLatent(z);
+        if (pz <= 0.0) continue;
+        if (!person.UsesHistory() || tops.empty()) {
+          AddPolicy(person, target, g.patterned, valid, -1, z, pz, row, &buffer);
+        } else {
+          for (int last : tops) {
+            AddPolicy(person, target, g.patterned, valid, last, z,
+                      pz / static_cast<double>(tops.size()), row, &buffer);
+          }
         }
       }
     }
@@ -420,7 +443,17 @@ StatusOr<Ceilings> ComputeCeilings(std::span<const GeneratedStructure> structure
                                    std::span<const Demonstrator> people,
                                    std::span<const Demonstration> demos,
                                    const CeilingOptions& options) {
-  StatusOr<std::vector<double>> prior_or = NormalisedPrior(people, options.person_prior);
+  std::vector<const PersonPolicy*> persons;
+  persons.reserve(people.size());
+  for (const Demonstrator& p : people) persons.push_back(&p);
+  return ComputeCeilings(structures, persons, demos, options);
+}
+
+StatusOr<Ceilings> ComputeCeilings(std::span<const GeneratedStructure> structures,
+                                   std::span<const PersonPolicy* const> people,
+                                   std::span<const Demonstration> demos,
+                                   const CeilingOptions& options) {
+  StatusOr<std::vector<double>> prior_or = NormalisedPrior(people.size(), options.person_prior);
   if (!prior_or.ok()) return prior_or.status();
   const std::vector<double>& prior = *prior_or;
   StatusOr<std::vector<Resolved>> resolved_or = Resolve(structures, people, demos);
@@ -456,7 +489,8 @@ StatusOr<Ceilings> ComputeCeilings(std::span<const GeneratedStructure> structure
   // (b) and (c), and the scoring of all three, demonstration by demonstration.
   const size_t P = people.size();
   std::vector<double> dist, mix, posterior;
-  std::vector<int> best;
+  std::vector<int> best, valid;
+  std::vector<LatentFilter> filters;
   double a_exp = 0, a_real = 0, b_exp = 0, b_real = 0, c_exp = 0, c_real = 0;
   int64_t states = 0;
   for (size_t k = 0; k < resolved.size(); ++k) {
@@ -466,13 +500,21 @@ StatusOr<Ceilings> ComputeCeilings(std::span<const GeneratedStructure> structure
     dist.assign(P * A, 0.0);
     mix.assign(A, 0.0);
     posterior = prior;
+    filters.clear();
+    for (size_t p = 0; p < P; ++p) filters.emplace_back(*people[p]);
     State state(d.structure);
     for (size_t t = 0; t < r.ids.size(); ++t) {
-      const std::span<const int> history(r.ids.data(), t);
+      const int last = t == 0 ? -1 : r.ids[t - 1];
       const int actual = r.ids[t];
+      valid.clear();
+      state.AppendValidActionIds(&valid);
+      // Each person's P(next | history, person): their latent filtered over the history.
       for (size_t p = 0; p < P; ++p) {
-        people[p].NextActionDistribution(state, history, r.patterned, &dist[p * A]);
+        filters[p].Predict(d.structure, valid, last, r.patterned, &dist[p * A]);
       }
+      const int actual_index =
+          static_cast<int>(std::lower_bound(valid.begin(), valid.end(), actual) - valid.begin());
+      for (size_t p = 0; p < P; ++p) filters[p].Observe(actual_index);
       const double* truth = &dist[static_cast<size_t>(r.person) * A];
 
       BestActions(truth, static_cast<int>(A), &best);  // (c)
@@ -516,11 +558,26 @@ StatusOr<Ceilings> ComputeCeilings(std::span<const GeneratedStructure> structure
   return out;
 }
 
+CeilingOptions CeilingOptionsFor(Population population) {
+  CeilingOptions options;
+  if (population == Population::kCrowd) options.exact_state_limit = kCrowdExactStateLimit;
+  return options;
+}
+
 std::vector<double> PriorFromDemonstrations(std::span<const Demonstrator> people,
                                             std::span<const Demonstration> demos,
                                             double pseudo_count) {
+  std::vector<const PersonPolicy*> persons;
+  for (const Demonstrator& p : people) persons.push_back(&p);
+  return PriorFromDemonstrations(std::span<const PersonPolicy* const>(persons), demos,
+                                 pseudo_count);
+}
+
+std::vector<double> PriorFromDemonstrations(std::span<const PersonPolicy* const> people,
+                                            std::span<const Demonstration> demos,
+                                            double pseudo_count) {
   std::unordered_map<std::string, size_t> by_name;
-  for (size_t i = 0; i < people.size(); ++i) by_name.emplace(people[i].name(), i);
+  for (size_t i = 0; i < people.size(); ++i) by_name.emplace(people[i]->name(), i);
   std::vector<double> prior(people.size(), std::max(0.0, pseudo_count));
   for (const Demonstration& d : demos) {
     const auto it = by_name.find(d.demonstrator);

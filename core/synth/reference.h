@@ -16,27 +16,33 @@
 // are broken uniformly at random and counted in expectation (a state whose demonstrated action is
 // one of k tied best actions scores 1/k). Scores within 1e-9 (relative) of the best count as tied.
 //
-// The ceilings. The demonstrations are assumed to come from the known population (`people`,
-// synth/demonstrator.h): a person drawn from a prior (uniform by default, as GenerateDataset
-// draws them) builds the structure with their policy. For each state of the data, each ceiling
-// predictor predicts the most probable next action given what it may know:
-//   (c) known_person: the person and the history. Its prediction is the person's preferred
-//       action; its score at a state is the policy's largest probability.
+// The ceilings. The demonstrations are assumed to come from the known population (`people`, any
+// PersonPolicy: synth/demonstrator.h's or synth/crowd.h's): a person drawn from a prior (uniform
+// by default, as GenerateDataset draws them) builds the structure with their policy. A person
+// may have a latent state that changes mid-build (person_policy.h); no ceiling knows it. For
+// each state of the data, each ceiling predictor predicts the most probable next action given
+// what it may know:
+//   (c) known_person: the person and the history, not the person's latent. Its prediction is
+//       the argmax of P(next | history, person), the latent filtered forward over the history
+//       (for a person without a latent, the preferred action); its score at a state is that
+//       distribution's largest probability.
 //   (b) state_and_history: the history (hence the state) but not the person. Bayes-optimal:
 //       the posterior over people given the actions so far (prior times the product of their
-//       policies' probabilities of each action), mixing their policies; exact.
+//       filtered probabilities of each action), mixing their filtered policies; exact.
 //   (a) state_only: the state (and the structure) alone. Bayes-optimal: the posterior over
 //       people and histories that lead to the state. Computed per structure exactly, by a
-//       forward recursion over every partial build (the policies depend on the history only
-//       through its last action), when the structure has at most exact_state_limit partial
-//       builds (the product over its (row, col) columns of height + 1); otherwise estimated by
+//       forward recursion over every partial build and latent value (the policies depend on the
+//       history only through its last action and the latent), when the structure's partial
+//       builds (the product over its (row, col) columns of height + 1) times the largest
+//       latent_count of the people is at most exact_state_limit; otherwise estimated by
 //       Monte Carlo: samples_per_structure demonstrations of the structure (split evenly over
-//       the people, each weighted by its person's prior share), accumulating at every data state
-//       a sample passes through the exact policy distribution there (a Rao-Blackwellised
-//       estimate of P(next action, state)); the prediction is its argmax. A data state no sample
-//       reached (counted in unvisited_states) falls back to the prior mixture of the people's
-//       policies, with the last action for history-dependent people averaged over the built
-//       blocks that have nothing above them. Monte Carlo noise can only make a prediction worse
+//       the people, each weighted by its person's prior share, the latent drawn along), adding at
+//       every data state a sample passes through the exact policy distribution there given the
+//       sample's latent (a Rao-Blackwellised estimate of P(next action, state)); the prediction
+//       is its argmax. A data state no sample reached (counted in unvisited_states) falls back
+//       to the prior mixture of the people's policies at their initial latent, with the last
+//       action for history-dependent people averaged over the built blocks that have nothing
+//       above them. Monte Carlo noise can only make a prediction worse
 //       in expectation, so the estimate errs low (on the default data set, 20000 samples per
 //       structure for all 50 test structures come out 0.3-0.5 points under the exact value and
 //       two seeds agree within 0.1 points); it is deterministic for options.seed.
@@ -47,10 +53,12 @@
 // state; (a) <= (b) holds in expectation over the data, so on data of a few hundred states or
 // more it holds with a wide margin.
 //
-// Cost: (b) and (c) take people x states x actions. (a)'s recursion takes about people x partial
-// builds x columns steps and partial builds x (columns + 1) x 12 bytes (under 40 MB at the
-// default limit); its Monte Carlo about samples x blocks steps per structure. On the default
-// data set's 50 test structures (49 exact, 1 sampled) the whole call takes a few seconds.
+// Cost: (b) and (c) take people x latents x states x actions. (a)'s recursion takes about people x
+// partial builds x latents x columns steps and partial builds x latents x (columns + 1) x 12
+// bytes (under 40 MB at the default limit); its Monte Carlo about samples x blocks steps per
+// structure. On the default classic data set's 50 test structures (49 exact, 1 sampled) the
+// whole call takes a few seconds; the crowd's policies cost more per step, hence a lower limit
+// (CeilingOptionsFor).
 //
 // Stateless functions; safe from any thread.
 #pragma once
@@ -63,7 +71,9 @@
 #include "core/demonstration.h"
 #include "core/state.h"
 #include "core/status.h"
+#include "core/synth/dataset.h"
 #include "core/synth/demonstrator.h"
+#include "core/synth/person_policy.h"
 #include "core/synth/structures.h"
 
 namespace robotteam::synth {
@@ -96,7 +106,8 @@ struct CeilingOptions {
   // One weight per person of `people` (non-negative, not all zero; normalised here). Empty:
   // uniform over the population.
   std::vector<double> person_prior;
-  // (a) is exact for structures with at most this many partial builds; 0 forces Monte Carlo.
+  // (a) is exact for structures with at most this many partial builds times the people's largest
+  // latent_count; 0 forces Monte Carlo.
   int64_t exact_state_limit = 200000;
   // (a) Monte Carlo demonstrations per structure otherwise (split evenly over the people).
   int samples_per_structure = 20000;
@@ -125,14 +136,28 @@ struct Ceilings {
 // (possible only with deviation rates of 0), (b)'s posterior restarts from the prior at that
 // step.
 StatusOr<Ceilings> ComputeCeilings(std::span<const GeneratedStructure> structures,
+                                   std::span<const PersonPolicy* const> people,
+                                   std::span<const Demonstration> demos,
+                                   const CeilingOptions& options = {});
+// The same for a classic population (the same figures as its PersonPolicy pointers give).
+StatusOr<Ceilings> ComputeCeilings(std::span<const GeneratedStructure> structures,
                                    std::span<const Demonstrator> people,
                                    std::span<const Demonstration> demos,
                                    const CeilingOptions& options = {});
+
+// The default options for data of `population`: CeilingOptions{} for classic; for crowd an
+// exact_state_limit of kCrowdExactStateLimit (its policies take a softmax per step, so the exact
+// recursion is kept to small structures and the rest is sampled).
+inline constexpr int64_t kCrowdExactStateLimit = 20000;
+CeilingOptions CeilingOptionsFor(Population population);
 
 // Prior weights proportional to how many of `demos` each person demonstrated, plus
 // `pseudo_count` each (people absent from `demos` get only the pseudo count). The alternative to
 // the uniform prior; pass it as CeilingOptions::person_prior. All zero when nothing is counted.
 std::vector<double> PriorFromDemonstrations(std::span<const Demonstrator> people,
+                                            std::span<const Demonstration> demos,
+                                            double pseudo_count = 0.0);
+std::vector<double> PriorFromDemonstrations(std::span<const PersonPolicy* const> people,
                                             std::span<const Demonstration> demos,
                                             double pseudo_count = 0.0);
 

@@ -4,8 +4,10 @@
 //
 //   synth_ceilings                       # the default SynthConfig (seed 1), its 50 test structures
 //   synth_ceilings --seed 2 --samples 40000 --mc-seed 7 --exact-limit 0
+//   synth_ceilings --population crowd     # the second population (crowd.h)
 //   synth_ceilings --write-dir /tmp/data # also writes train.jsonl and test.jsonl there
 #include <chrono>
+#include <optional>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -26,13 +28,15 @@ void Usage() {
   std::printf(
       "usage: synth_ceilings [options]\n"
       "  --seed N                 data set seed (SynthConfig::seed, default 1)\n"
+      "  --population NAME        classic (default) or crowd\n"
       "  --structures N           training structures (300)\n"
       "  --test-structures N      held-out structures (50)\n"
       "  --demonstrators N        people (50)\n"
       "  --demos-per-structure N  (3)\n"
       "  --patternless F          patternless fraction (0.2)\n"
       "  --samples N              Monte Carlo demonstrations per structure for (a) (20000)\n"
-      "  --exact-limit N          (a) exact up to N partial builds (200000); 0: Monte Carlo\n"
+      "  --exact-limit N          (a) exact up to N partial builds x latent values (200000,\n"
+      "                           crowd 20000); 0: Monte Carlo\n"
       "  --mc-seed N              seed of the Monte Carlo draws (1)\n"
       "  --set test|train         which demonstrations to score (test)\n"
       "  --write-dir DIR          also write DIR/train.jsonl and DIR/test.jsonl\n");
@@ -58,6 +62,7 @@ void Print(const char* title, const Ceilings& c, double row_major, double unifor
 int main(int argc, char** argv) {
   SynthConfig config;
   CeilingOptions options;
+  std::optional<int64_t> exact_limit;
   std::string set = "test", write_dir;
   for (int i = 1; i < argc; ++i) {
     const std::string flag = argv[i];
@@ -77,7 +82,15 @@ int main(int argc, char** argv) {
     else if (flag == "--demos-per-structure") config.demos_per_structure = std::atoi(v);
     else if (flag == "--patternless") config.patternless_fraction = std::atof(v);
     else if (flag == "--samples") options.samples_per_structure = std::atoi(v);
-    else if (flag == "--exact-limit") options.exact_state_limit = std::atoll(v);
+    else if (flag == "--exact-limit") exact_limit = std::atoll(v);
+    else if (flag == "--population") {
+      const std::optional<Population> p = ParsePopulation(v);
+      if (!p) {
+        std::fprintf(stderr, "synth_ceilings: --population must be classic or crowd, not %s\n", v);
+        return 2;
+      }
+      config.population = *p;
+    }
     else if (flag == "--mc-seed") options.seed = std::strtoull(v, nullptr, 10);
     else if (flag == "--set") set = v;
     else if (flag == "--write-dir") write_dir = v;
@@ -91,6 +104,10 @@ int main(int argc, char** argv) {
     return 2;
   }
 
+  {
+    const CeilingOptions defaults = CeilingOptionsFor(config.population);
+    options.exact_state_limit = exact_limit.value_or(defaults.exact_state_limit);
+  }
   const auto start = std::chrono::steady_clock::now();
   const SynthDataset data = GenerateDataset(WorkspaceSpec::Default(), config);
   if (!write_dir.empty()) {
@@ -106,9 +123,13 @@ int main(int argc, char** argv) {
   const std::vector<Demonstration>& demos = set == "test" ? data.test : data.train;
   const std::vector<GeneratedStructure>& structures =
       set == "test" ? data.test_structures : data.train_structures;
-  std::printf("data set: seed %llu, %zu train / %zu test structures, %zu people; scoring %s\n",
-              static_cast<unsigned long long>(config.seed), data.train_structures.size(),
-              data.test_structures.size(), data.people.size(), set.c_str());
+  const std::vector<const PersonPolicy*> people = data.persons();
+  std::printf("data set: seed %llu, population %s, %zu train / %zu test structures, %zu people; "
+              "scoring %s\n",
+              static_cast<unsigned long long>(config.seed),
+              std::string(PopulationName(config.population)).c_str(),
+              data.train_structures.size(), data.test_structures.size(), people.size(),
+              set.c_str());
   std::printf("(a): exact limit %lld partial builds, otherwise %d Monte Carlo demonstrations per "
               "structure, mc-seed %llu\n",
               static_cast<long long>(options.exact_state_limit), options.samples_per_structure,
@@ -125,7 +146,7 @@ int main(int argc, char** argv) {
   const std::vector<std::pair<const char*, const std::vector<Demonstration>*>> subsets = {
       {"all", &demos}, {"patterned only", &patterned}};
   for (const auto& [title, subset] : subsets) {
-    const StatusOr<Ceilings> c = ComputeCeilings(structures, data.people, *subset, options);
+    const StatusOr<Ceilings> c = ComputeCeilings(structures, people, *subset, options);
     if (!c.ok()) {
       std::fprintf(stderr, "synth_ceilings: %s\n", c.status().ToString().c_str());
       return 1;
