@@ -75,6 +75,7 @@ std::string LocalizationToJson(const Localization& l, int indent) {
     doc["camera"] = {{"x", Round(c[0], 5)}, {"y", Round(c[1], 5)}, {"z", Round(c[2], 5)}};
   }
   if (!l.dropped.empty()) doc["dropped"] = l.dropped;
+  if (!l.warnings.empty()) doc["warnings"] = l.warnings;
   return doc.dump(indent);
 }
 

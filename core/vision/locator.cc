@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <opencv2/aruco.hpp>
 #include <opencv2/calib3d.hpp>
@@ -12,6 +13,7 @@
 #include <set>
 #include <sstream>
 
+#include "core/vision/internal/locate_stages.h"
 #include "core/vision/internal/planar_pose.h"
 #include "core/vision/opencv_interop.h"
 
@@ -184,17 +186,403 @@ bool internal::RefineCornersByEdges(const cv::Mat& g, std::vector<cv::Point2f>& 
   return true;
 }
 
+// ---- The stages (internal/locate_stages.h) ----
+
+namespace {
+
+cv::Point2d Apply(const cv::Matx33d& h, const cv::Point2d& p) {
+  const cv::Vec3d q = h * cv::Vec3d(p.x, p.y, 1);
+  return cv::Point2d(q[0] / q[2], q[1] / q[2]);
+}
+
+// A square's centre in a perspective image: where its diagonals meet.
+cv::Point2d DiagonalsMeet(const std::array<cv::Point2d, 4>& p) {
+  const cv::Point2d d1 = p[2] - p[0], d2 = p[3] - p[1], w = p[1] - p[0];
+  const double den = d1.x * d2.y - d1.y * d2.x;
+  if (std::abs(den) < 1e-18) return (p[0] + p[1] + p[2] + p[3]) * 0.25;
+  return p[0] + d1 * ((w.x * d2.y - w.y * d2.x) / den);
+}
+
+double AngleDiffDeg(double a, double b) {
+  double d = std::fmod(std::abs(a - b), 360.0);
+  return d > 180 ? 360 - d : d;
+}
+
+std::string Deg(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.1f", v);
+  return buf;
+}
+
+std::string IdsOf(const std::vector<internal::ReferenceObservation>& refs) {
+  std::vector<int> ids;
+  for (const internal::ReferenceObservation& r : refs) ids.push_back(r.id);
+  std::sort(ids.begin(), ids.end());
+  return IdList(ids);
+}
+
+}  // namespace
+
+internal::Detector internal::MakeDetector(int dictionary_id) {
+  Detector d;
+  d.dictionary = cv::aruco::getPredefinedDictionary(dictionary_id);
+  d.bits = d.dictionary->markerSize + 2;
+  cv::Ptr<cv::aruco::DetectorParameters> p = cv::aruco::DetectorParameters::create();
+  // Our own corner refinement follows (from the edges, see RefineCornersByEdges).
+  p->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
+  p->adaptiveThreshWinSizeMin = 5;
+  p->adaptiveThreshWinSizeMax = 21;
+  p->adaptiveThreshWinSizeStep = 8;
+  p->minMarkerPerimeterRate = 0.02;
+  // Small markers (block markers are ~3 px per cell): read the bits at 8 px per cell from each
+  // cell's middle.
+  p->perspectiveRemovePixelPerCell = 8;
+  p->perspectiveRemoveIgnoredMarginPerCell = 0.3;
+  // A second pass with a high adaptive-threshold offset separates the black border from mid-tone
+  // surroundings (a cylinder's marker nearly touches its cap's edge, and the coloured side wall
+  // beyond would otherwise merge with the border's contour).
+  cv::Ptr<cv::aruco::DetectorParameters> high = cv::aruco::DetectorParameters::create();
+  *high = *p;
+  high->adaptiveThreshConstant = 30;
+  d.passes = {p, high};
+  return d;
+}
+
+internal::Detections internal::DetectMarkers(const cv::Mat& gray, const Detector& detector) {
+  Detections out;
+  auto centre = [](const std::vector<cv::Point2f>& c) { return (c[0] + c[1] + c[2] + c[3]) * 0.25f; };
+  for (const cv::Ptr<cv::aruco::DetectorParameters>& params : detector.passes) {
+    std::vector<std::vector<cv::Point2f>> corners;
+    std::vector<int> ids;
+    cv::aruco::detectMarkers(gray, detector.dictionary, corners, ids, params);
+    const std::size_t first = out.ids.size();
+    for (std::size_t i = 0; i < ids.size(); ++i) {
+      bool known = false;
+      for (std::size_t j = 0; j < first && !known; ++j) {
+        known = out.ids[j] == ids[i] && cv::norm(centre(out.corners[j]) - centre(corners[i])) < 10;
+      }
+      if (!known) {
+        out.ids.push_back(ids[i]);
+        out.corners.push_back(corners[i]);
+      }
+    }
+  }
+  return out;
+}
+
+void internal::RefineCorners(const cv::Mat& gray, int bits, Detections* detections) {
+  for (std::vector<cv::Point2f>& c : detections->corners) {
+    if (RefineCornersByEdges(gray, c, bits)) continue;
+    double perimeter = 0;
+    for (int i = 0; i < 4; ++i) perimeter += cv::norm(c[i] - c[(i + 1) % 4]);
+    const double cell = perimeter / 4 / bits;
+    const int win = std::clamp(static_cast<int>(std::lround(cell * 0.5)), 2, 6);
+    cv::cornerSubPix(gray, c, cv::Size(win, win), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01));
+  }
+}
+
+StatusOr<std::vector<internal::ReferenceObservation>> internal::SelectReferences(
+    const Detections& detections, const MarkersConfig& config, std::vector<std::string>* dropped) {
+  std::map<int, int> count_by_id;
+  for (int id : detections.ids) ++count_by_id[id];
+  std::vector<ReferenceObservation> out;
+  for (std::size_t i = 0; i < detections.ids.size(); ++i) {
+    const ReferenceMarker* ref = config.FindReference(detections.ids[i]);
+    if (ref == nullptr || count_by_id[detections.ids[i]] > 1) continue;
+    ReferenceObservation o;
+    o.id = detections.ids[i];
+    o.detection = i;
+    o.config = ref;
+    for (int j = 0; j < 4; ++j) {
+      o.pixels[j] = cv::Point2d(detections.corners[i][j].x, detections.corners[i][j].y);
+    }
+    o.points = o.pixels;
+    out.push_back(o);
+  }
+  for (const auto& [id, n] : count_by_id) {
+    if (n > 1 && config.FindReference(id) != nullptr) {
+      dropped->push_back("reference id " + std::to_string(id) + ": seen " + std::to_string(n) +
+                         " times, not used");
+    }
+  }
+  if (out.size() < 3) {
+    return Status::FailedPrecondition(
+        "only " + std::to_string(out.size()) + " of " + std::to_string(config.references.size()) +
+        " reference markers seen" + (out.empty() ? std::string() : " (ids " + IdsOf(out) + ")") +
+        "; need at least 3");
+  }
+  return out;
+}
+
+std::vector<cv::Point3d> internal::ReferenceTableCorners(
+    const std::vector<ReferenceObservation>& refs, const std::vector<double>& heading_deg) {
+  std::vector<cv::Point3d> out;
+  for (std::size_t i = 0; i < refs.size(); ++i) {
+    const ReferenceMarker& r = *refs[i].config;
+    for (const cv::Point3d& p : MarkerTableCorners(r.x, r.y, r.side, heading_deg[i], 0)) {
+      out.push_back(p);
+    }
+  }
+  return out;
+}
+
+StatusOr<internal::ReferenceOrientation> internal::OrientReferences(
+    const std::vector<ReferenceObservation>& refs, double warn_deg) {
+  const std::size_t n = refs.size();
+  if (n < 3) {
+    return Status::FailedPrecondition("need at least 3 references to orient them, got " +
+                                      std::to_string(n));
+  }
+  std::vector<cv::Point2d> table_centres, image_centres;
+  for (const ReferenceObservation& r : refs) {
+    table_centres.push_back(cv::Point2d(r.config->x, r.config->y));
+    image_centres.push_back(DiagonalsMeet(r.points));
+  }
+  const Status no_fit = Status::FailedPrecondition(
+      "the reference markers' centres (ids " + IdsOf(refs) + ") give no mapping onto the table");
+  cv::Matx33d h;  // table -> working space
+  if (n >= 4) {
+    cv::Mat m = cv::findHomography(table_centres, image_centres, 0);
+    if (m.empty()) return no_fit;
+    h = cv::Matx33d(m);
+  } else {
+    cv::Point2f a[3], b[3];
+    for (int i = 0; i < 3; ++i) {
+      a[i] = cv::Point2f(static_cast<float>(table_centres[i].x), static_cast<float>(table_centres[i].y));
+      b[i] = cv::Point2f(static_cast<float>(image_centres[i].x), static_cast<float>(image_centres[i].y));
+    }
+    cv::Mat m = cv::getAffineTransform(a, b);
+    h = cv::Matx33d(m.at<double>(0, 0), m.at<double>(0, 1), m.at<double>(0, 2), m.at<double>(1, 0),
+                    m.at<double>(1, 1), m.at<double>(1, 2), 0, 0, 1);
+  }
+  if (!(std::abs(cv::determinant(h)) > 0) || !std::isfinite(cv::determinant(h))) return no_fit;
+
+  ReferenceOrientation out;
+  out.heading_deg.assign(n, 90.0);
+  for (int iter = 0; iter < 12; ++iter) {
+    const cv::Matx33d inv = h.inv();
+    std::size_t mirrored = 0;
+    double change = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      std::array<cv::Point2d, 4> q;
+      cv::Point2d mean(0, 0);
+      for (int j = 0; j < 4; ++j) {
+        q[j] = Apply(inv, refs[i].points[j]);
+        mean += q[j] * 0.25;
+      }
+      if (SignedArea(q) >= 0) ++mirrored;
+      // The rotation that best aligns the square printed at heading 90 with the mapped corners.
+      const double s = refs[i].config->side / 2;
+      const cv::Point2d u[4] = {{-s, s}, {s, s}, {s, -s}, {-s, -s}};
+      double cross = 0, dot = 0;
+      for (int j = 0; j < 4; ++j) {
+        const cv::Point2d d = q[j] - mean;
+        cross += u[j].x * d.y - u[j].y * d.x;
+        dot += u[j].x * d.x + u[j].y * d.y;
+      }
+      const double heading = NormalizeDeg(90.0 + std::atan2(cross, dot) * 180.0 / M_PI);
+      change = std::max(change, AngleDiffDeg(heading, out.heading_deg[i]));
+      out.heading_deg[i] = heading;
+    }
+    if (2 * mirrored > n) {
+      return Status::FailedPrecondition(
+          "flip guard: the reference markers map the image onto the table mirrored; the "
+          "configured reference positions may be mirrored relative to the image");
+    }
+    out.iterations = iter + 1;
+    if (iter > 0 && change < 1e-4) break;
+    const std::vector<cv::Point3d> tc = ReferenceTableCorners(refs, out.heading_deg);
+    std::vector<cv::Point2d> t2, p2;
+    for (std::size_t i = 0; i < tc.size(); ++i) {
+      t2.push_back(cv::Point2d(tc[i].x, tc[i].y));
+      p2.push_back(refs[i / 4].points[i % 4]);
+    }
+    cv::Mat m = cv::findHomography(t2, p2, 0);
+    if (m.empty()) return no_fit;
+    h = cv::Matx33d(m);
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::optional<double>& given = refs[i].config->heading_deg;
+    if (!given) continue;
+    const double file = NormalizeDeg(*given);
+    if (AngleDiffDeg(file, out.heading_deg[i]) > warn_deg) {
+      out.warnings.push_back("reference id " + std::to_string(refs[i].id) +
+                             ": the markers file gives heading_deg " + Deg(file) +
+                             " but the image shows " + Deg(out.heading_deg[i]) +
+                             "; the image's is used");
+    }
+  }
+  return out;
+}
+
+std::optional<internal::HeldOut> internal::FindInconsistentReference(
+    const std::vector<ReferenceObservation>& refs, const std::vector<double>& heading_deg,
+    bool calibrated, double px_per_unit) {
+  if (refs.size() < 4) return std::nullopt;
+  const std::vector<cv::Point3d> obj = ReferenceTableCorners(refs, heading_deg);
+  std::vector<cv::Point2d> seen;
+  for (const ReferenceObservation& r : refs) {
+    for (const cv::Point2d& p : r.points) seen.push_back(p);
+  }
+  double worst_err = 0, worst_fit = 1e300;
+  std::size_t worst = 0;
+  for (std::size_t g = 0; g < refs.size(); ++g) {
+    std::vector<cv::Point3d> o;
+    std::vector<cv::Point2d> p;
+    for (std::size_t i = 0; i < obj.size(); ++i) {
+      if (i / 4 != g) {
+        o.push_back(obj[i]);
+        p.push_back(seen[i]);
+      }
+    }
+    std::vector<cv::Point2d> pred;
+    if (calibrated) {
+      cv::Mat rv, tv;
+      if (!cv::solvePnP(o, p, cv::Mat::eye(3, 3, CV_64F), cv::Mat(), rv, tv, false,
+                        cv::SOLVEPNP_IPPE)) {
+        continue;
+      }
+      cv::projectPoints(obj, rv, tv, cv::Mat::eye(3, 3, CV_64F), cv::Mat(), pred);
+    } else {
+      std::vector<cv::Point2d> t2;
+      for (const cv::Point3d& q : o) t2.push_back(cv::Point2d(q.x, q.y));
+      cv::Mat hm = cv::findHomography(t2, p, 0);
+      if (hm.empty()) continue;
+      const cv::Matx33d h(hm);
+      for (const cv::Point3d& q : obj) pred.push_back(Apply(h, cv::Point2d(q.x, q.y)));
+    }
+    double held = 0, fit = 0;
+    for (std::size_t i = 0; i < obj.size(); ++i) {
+      const double e = cv::norm(pred[i] - seen[i]) * px_per_unit;
+      (i / 4 == g ? held : fit) += e * e;
+    }
+    held = std::sqrt(held / 4);
+    fit = std::sqrt(fit / static_cast<double>(obj.size() - 4));
+    // The reference whose absence leaves the best-fitting rest is the suspect.
+    if (fit < worst_fit) {
+      worst_err = held;
+      worst_fit = fit;
+      worst = g;
+    }
+  }
+  if (worst_err <= std::max(1.0, 4 * worst_fit)) return std::nullopt;
+  return HeldOut{worst, worst_err, worst_fit};
+}
+
+StatusOr<internal::PlaneMapping> internal::FitPlaneMapping(
+    const std::vector<ReferenceObservation>& refs, const std::vector<cv::Point3d>& obj,
+    const cv::Mat& k, const cv::Mat& d, cv::Point2d image_centre, double max_marker_z) {
+  PlaneMapping pm;
+  std::vector<cv::Point2d> img, pts;
+  for (const ReferenceObservation& r : refs) {
+    for (int j = 0; j < 4; ++j) {
+      img.push_back(r.pixels[j]);
+      pts.push_back(r.points[j]);
+    }
+  }
+  if (!k.empty()) {
+    pm.calibrated = true;
+    std::vector<cv::Mat> rvecs, tvecs;
+    cv::Mat eye = cv::Mat::eye(3, 3, CV_64F);
+    cv::Mat errs;
+    cv::solvePnPGeneric(obj, pts, eye, cv::Mat(), rvecs, tvecs, false, cv::SOLVEPNP_IPPE,
+                        cv::noArray(), cv::noArray(), errs);
+    std::vector<double> errors_px;
+    errs.convertTo(errs, CV_64F);
+    for (int i = 0; i < static_cast<int>(errs.total()); ++i) {
+      errors_px.push_back(errs.at<double>(i) * k.at<double>(0, 0));  // normalized -> px
+    }
+    PoseChoice choice = ChoosePlanarPose(rvecs, tvecs, errors_px, obj, 0.0);
+    if (choice.index < 0) {
+      return Status::FailedPrecondition(
+          "flip guard: no camera pose above the table fits the reference markers (" +
+          choice.rejected_reasons +
+          "); the configured reference positions may be mirrored relative to the image");
+    }
+    cv::Mat rv = rvecs[choice.index].clone(), tv = tvecs[choice.index].clone();
+    cv::solvePnPRefineLM(obj, pts, eye, cv::Mat(), rv, tv);
+    // Re-check after refinement (LM cannot cross the table plane, but be sure).
+    {
+      std::vector<cv::Mat> rr = {rv}, tt = {tv};
+      if (ChoosePlanarPose(rr, tt, {}, obj, 0.0).index != 0) {
+        return Status::FailedPrecondition("flip guard: the refined camera pose is below the table");
+      }
+    }
+    std::vector<cv::Point2d> proj;
+    cv::projectPoints(obj, rv, tv, k, d, proj);
+    double sum = 0;
+    for (std::size_t i = 0; i < img.size(); ++i) {
+      const double e = cv::norm(proj[i] - img[i]);
+      sum += e * e;
+    }
+    pm.reference_rms_px = std::sqrt(sum / img.size());
+    cv::Matx33d r;
+    cv::Rodrigues(rv, r);
+    const cv::Vec3d t(tv.at<double>(0), tv.at<double>(1), tv.at<double>(2));
+    pm.r_tc = r.t();
+    pm.camera = -(pm.r_tc * t);
+    pm.rvec = cv::Vec3d(rv.at<double>(0), rv.at<double>(1), rv.at<double>(2));
+    pm.tvec = t;
+    if (pm.camera[2] <= max_marker_z) {
+      return Status::FailedPrecondition("the camera (z = " + std::to_string(pm.camera[2]) +
+                                        " m) is not above the highest marker plane (" +
+                                        std::to_string(max_marker_z) + " m)");
+    }
+    return pm;
+  }
+  std::vector<cv::Point2d> table_pts;
+  for (const cv::Point3d& p : obj) table_pts.push_back(cv::Point2d(p.x, p.y));
+  cv::Mat h = cv::findHomography(img, table_pts, 0);
+  if (h.empty()) return Status::FailedPrecondition("the reference corners give no homography");
+  pm.h_it = cv::Matx33d(h);
+  pm.h_ti = pm.h_it.inv();
+  pm.h_ti *= 1.0 / pm.h_ti(2, 2);
+  // Flip guard: seen from above, the image (y down) and the table (y up) have opposite
+  // handedness, so the mapping's Jacobian must reverse orientation.
+  const cv::Point2d o = Apply(pm.h_it, image_centre),
+                    ex = Apply(pm.h_it, image_centre + cv::Point2d(1, 0)),
+                    ey = Apply(pm.h_it, image_centre + cv::Point2d(0, 1));
+  const double det = (ex.x - o.x) * (ey.y - o.y) - (ex.y - o.y) * (ey.x - o.x);
+  if (det >= 0) {
+    return Status::FailedPrecondition(
+        "flip guard: the reference markers map the image onto the table mirrored; the "
+        "configured reference positions may be mirrored relative to the image");
+  }
+  double sum = 0;
+  for (std::size_t i = 0; i < img.size(); ++i) {
+    const double e = cv::norm(Apply(pm.h_ti, table_pts[i]) - img[i]);
+    sum += e * e;
+  }
+  pm.reference_rms_px = std::sqrt(sum / img.size());
+  return pm;
+}
+
+std::optional<std::array<cv::Point2d, 4>> internal::MapToPlane(
+    const PlaneMapping& mapping, const std::array<cv::Point2d, 4>& points, double z) {
+  std::array<cv::Point2d, 4> tp;
+  for (int j = 0; j < 4; ++j) {
+    if (!mapping.calibrated) {
+      tp[j] = Apply(mapping.h_it, points[j]);
+      continue;
+    }
+    const cv::Vec3d d = mapping.r_tc * cv::Vec3d(points[j].x, points[j].y, 1.0);
+    const double s = (z - mapping.camera[2]) / d[2];
+    if (!(s > 0) || !std::isfinite(s)) return std::nullopt;
+    const cv::Vec3d p = mapping.camera + s * d;
+    tp[j] = cv::Point2d(p[0], p[1]);
+  }
+  return tp;
+}
+
+// ---- Locator ----
+
 struct Locator::Impl {
   MarkersConfig config;
   std::optional<CameraIntrinsics> intrinsics;
   LocatorOptions options;
-  cv::Ptr<cv::aruco::Dictionary> dictionary;
-  // Two detection passes: the usual adaptive-threshold offset, and a high one that separates the
-  // black border from mid-tone surroundings (a cylinder's marker nearly touches its cap's edge,
-  // and the coloured side wall beyond would otherwise merge with the border's contour).
-  cv::Ptr<cv::aruco::DetectorParameters> params;
-  cv::Ptr<cv::aruco::DetectorParameters> params_high;
-  cv::Mat k;  // 3x3
+  internal::Detector detector;
+  cv::Mat k;  // 3x3, empty without intrinsics
   cv::Mat d;  // 1xN or empty
 };
 
@@ -229,21 +617,7 @@ StatusOr<Locator> Locator::Create(MarkersConfig config, std::optional<CameraIntr
   impl->config = std::move(config);
   impl->intrinsics = std::move(intrinsics);
   impl->options = options;
-  impl->dictionary = cv::aruco::getPredefinedDictionary(*dict);
-  impl->params = cv::aruco::DetectorParameters::create();
-  // Our own corner refinement follows (from the edges, see RefineCornersByEdges).
-  impl->params->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
-  impl->params->adaptiveThreshWinSizeMin = 5;
-  impl->params->adaptiveThreshWinSizeMax = 21;
-  impl->params->adaptiveThreshWinSizeStep = 8;
-  impl->params->minMarkerPerimeterRate = 0.02;
-  // Small markers (block markers are ~3 px per cell): read the bits at 8 px per cell from each
-  // cell's middle.
-  impl->params->perspectiveRemovePixelPerCell = 8;
-  impl->params->perspectiveRemoveIgnoredMarginPerCell = 0.3;
-  impl->params_high = cv::aruco::DetectorParameters::create();
-  *impl->params_high = *impl->params;
-  impl->params_high->adaptiveThreshConstant = 30;
+  impl->detector = internal::MakeDetector(*dict);
   return Locator(std::move(impl));
 }
 
@@ -260,8 +634,7 @@ std::optional<Point2> Localization::ProjectToImage(double x, double y, double z)
     cv::Rodrigues(cv::Vec3d(rvec[0], rvec[1], rvec[2]), r);
     const cv::Vec3d pc = r * cv::Vec3d(x, y, z) + cv::Vec3d(tvec[0], tvec[1], tvec[2]);
     if (pc[2] <= 1e-9) return std::nullopt;
-    CameraIntrinsics k = *intrinsics;
-    // ProjectPoint works from a CameraPose; project directly here instead.
+    const CameraIntrinsics& k = *intrinsics;
     std::vector<cv::Point3d> obj = {cv::Point3d(x, y, z)};
     std::vector<cv::Point2d> img;
     cv::Mat km = (cv::Mat_<double>(3, 3) << k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1);
@@ -286,253 +659,78 @@ StatusOr<Localization> Locator::Locate(const Image& image, const LocateOptions& 
         " but the calibration is for " + std::to_string(im.intrinsics->width) + "x" +
         std::to_string(im.intrinsics->height));
   }
+  const bool calibrated = im.intrinsics.has_value();
   cv::Mat gray;
   cv::cvtColor(AsMat(image), gray, cv::COLOR_BGR2GRAY);
 
-  std::vector<std::vector<cv::Point2f>> corners, rejected;
-  std::vector<int> ids;
-  cv::aruco::detectMarkers(gray, im.dictionary, corners, ids, im.params, rejected);
-  {
-    std::vector<std::vector<cv::Point2f>> more;
-    std::vector<int> more_ids;
-    cv::aruco::detectMarkers(gray, im.dictionary, more, more_ids, im.params_high);
-    auto centre = [](const std::vector<cv::Point2f>& c) {
-      return (c[0] + c[1] + c[2] + c[3]) * 0.25f;
-    };
-    const std::size_t first = ids.size();
-    for (std::size_t i = 0; i < more_ids.size(); ++i) {
-      bool known = false;
-      for (std::size_t j = 0; j < first && !known; ++j) {
-        known = ids[j] == more_ids[i] && cv::norm(centre(corners[j]) - centre(more[i])) < 10;
-      }
-      if (!known) {
-        ids.push_back(more_ids[i]);
-        corners.push_back(more[i]);
-      }
-    }
+  // Detection and corner refinement.
+  internal::Detections det = internal::DetectMarkers(gray, im.detector);
+  if (im.options.subpixel_refinement) internal::RefineCorners(gray, im.detector.bits, &det);
+  // Every corner in the working space (one undistortion call).
+  std::vector<cv::Point2d> all_px, all_pts;
+  for (const std::vector<cv::Point2f>& c : det.corners) {
+    for (const cv::Point2f& p : c) all_px.push_back(cv::Point2d(p.x, p.y));
+  }
+  if (calibrated && !all_px.empty()) {
+    cv::undistortPoints(all_px, all_pts, im.k, im.d);
+  } else {
+    all_pts = all_px;
   }
 
   Localization out;
   out.image_width = image.width();
   out.image_height = image.height();
 
-  // Sub-pixel refinement from the marker's edges; where that fails (a weak or broken edge),
-  // cornerSubPix with a window matched to the marker's cell size.
-  const int bits = im.dictionary->markerSize + 2;
-  for (std::vector<cv::Point2f>& c : corners) {
-    if (!im.options.subpixel_refinement) break;
-    if (internal::RefineCornersByEdges(gray, c, bits)) continue;
-    double perimeter = 0;
-    for (int i = 0; i < 4; ++i) perimeter += cv::norm(c[i] - c[(i + 1) % 4]);
-    const double cell = perimeter / 4 / bits;
-    const int win = std::clamp(static_cast<int>(std::lround(cell * 0.5)), 2, 6);
-    cv::cornerSubPix(gray, c, cv::Size(win, win), cv::Size(-1, -1),
-                     cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01));
+  // Reference selection, orientation and the outlier check: a reference left out (bumped, partly
+  // occluded) may have skewed the others' orientation, so the rest is oriented again.
+  StatusOr<std::vector<internal::ReferenceObservation>> refs =
+      internal::SelectReferences(det, im.config, &out.dropped);
+  if (!refs.ok()) return refs.status();
+  for (internal::ReferenceObservation& r : *refs) {
+    for (int j = 0; j < 4; ++j) r.points[j] = all_pts[r.detection * 4 + j];
   }
-
-  // References: distinct ids only (an id seen twice is ambiguous and not used).
-  std::map<int, int> count_by_id;
-  for (int id : ids) ++count_by_id[id];
-  std::vector<int> ref_seen;
-  std::vector<cv::Point3d> obj;
-  std::vector<cv::Point2d> img;
-  for (std::size_t i = 0; i < ids.size(); ++i) {
-    const ReferenceMarker* ref = im.config.FindReference(ids[i]);
-    if (ref == nullptr) continue;
-    if (count_by_id[ids[i]] > 1) continue;
-    ref_seen.push_back(ids[i]);
-    std::array<cv::Point3d, 4> tc =
-        internal::MarkerTableCorners(ref->x, ref->y, ref->side, ref->heading_deg, 0);
-    for (int j = 0; j < 4; ++j) {
-      obj.push_back(tc[j]);
-      img.push_back(cv::Point2d(corners[i][j].x, corners[i][j].y));
+  out.references_seen = static_cast<int>(refs->size());
+  std::map<int, double> heading_by_id;  // as the image shows each reference
+  internal::ReferenceOrientation orientation;
+  while (true) {
+    StatusOr<internal::ReferenceOrientation> o = internal::OrientReferences(*refs);
+    if (!o.ok()) return o.status();
+    orientation = std::move(*o);
+    for (std::size_t i = 0; i < refs->size(); ++i) {
+      heading_by_id[(*refs)[i].id] = orientation.heading_deg[i];
     }
-  }
-  for (const auto& [id, n] : count_by_id) {
-    if (n > 1 && im.config.FindReference(id) != nullptr) {
-      out.dropped.push_back("reference id " + std::to_string(id) + ": seen " + std::to_string(n) +
-                            " times, not used");
-    }
-  }
-  std::vector<int> ref_order = ref_seen;  // the order of the groups of 4 in obj/img
-  std::sort(ref_seen.begin(), ref_seen.end());
-  out.references_seen = static_cast<int>(ref_seen.size());
-  if (ref_seen.size() < 3) {
-    return Status::FailedPrecondition(
-        "only " + std::to_string(ref_seen.size()) + " of " +
-        std::to_string(im.config.references.size()) + " reference markers seen" +
-        (ref_seen.empty() ? std::string() : " (ids " + IdList(ref_seen) + ")") +
-        "; need at least 3");
-  }
-
-  // An occluded or misread reference (a tall stack leaning into its quiet zone, a bumped marker)
-  // must not spoil the camera: with 4 or more, each reference is held out in turn and the others
-  // fitted (a pose when calibrated, else a homography); the one whose absence leaves the best fit
-  // is dropped if that fit predicts it far off (over 1 px and 4x the fit's own error).
-  while (ref_order.size() >= 4) {
-    std::vector<cv::Point2d> seen;  // normalized (calibrated) or pixels
-    double scale = 1;
-    if (im.intrinsics) {
-      cv::undistortPoints(img, seen, im.k, im.d);
-      scale = im.intrinsics->fx;
-    } else {
-      seen = img;
-    }
-    double worst_err = 0, worst_fit = 1e300;
-    std::size_t worst = 0;
-    for (std::size_t g = 0; g < ref_order.size(); ++g) {
-      std::vector<cv::Point3d> o;
-      std::vector<cv::Point2d> p;
-      for (std::size_t i = 0; i < obj.size(); ++i) {
-        if (i / 4 != g) {
-          o.push_back(obj[i]);
-          p.push_back(seen[i]);
-        }
-      }
-      std::vector<cv::Point3d> all3 = obj;
-      std::vector<cv::Point2d> pred;
-      if (im.intrinsics) {
-        cv::Mat rv, tv;
-        if (!cv::solvePnP(o, p, cv::Mat::eye(3, 3, CV_64F), cv::Mat(), rv, tv, false,
-                          cv::SOLVEPNP_IPPE)) {
-          continue;
-        }
-        cv::projectPoints(all3, rv, tv, cv::Mat::eye(3, 3, CV_64F), cv::Mat(), pred);
-      } else {
-        std::vector<cv::Point2d> t2;
-        for (const cv::Point3d& q : o) t2.push_back(cv::Point2d(q.x, q.y));
-        cv::Mat hm = cv::findHomography(t2, p, 0);
-        if (hm.empty()) continue;
-        const cv::Matx33d h(hm);
-        for (const cv::Point3d& q : all3) {
-          const cv::Vec3d r = h * cv::Vec3d(q.x, q.y, 1);
-          pred.push_back(cv::Point2d(r[0] / r[2], r[1] / r[2]));
-        }
-      }
-      double held = 0, fit = 0;
-      for (std::size_t i = 0; i < obj.size(); ++i) {
-        const double e = cv::norm(pred[i] - seen[i]) * scale;
-        (i / 4 == g ? held : fit) += e * e;
-      }
-      held = std::sqrt(held / 4);
-      fit = std::sqrt(fit / (obj.size() - 4));
-      // The reference whose absence leaves the best-fitting rest is the suspect.
-      if (fit < worst_fit) {
-        worst_err = held;
-        worst_fit = fit;
-        worst = g;
-      }
-    }
-    if (worst_err <= std::max(1.0, 4 * worst_fit)) break;
-    out.dropped.push_back("reference id " + std::to_string(ref_order[worst]) +
-                          ": fits the other references badly (" + std::to_string(worst_err) +
+    std::optional<internal::HeldOut> bad = internal::FindInconsistentReference(
+        *refs, orientation.heading_deg, calibrated, calibrated ? im.intrinsics->fx : 1.0);
+    if (!bad) break;
+    out.dropped.push_back("reference id " + std::to_string((*refs)[bad->index].id) +
+                          ": fits the other references badly (" + std::to_string(bad->error_px) +
                           " px off), not used (moved or occluded?)");
-    const long w = static_cast<long>(worst);
-    obj.erase(obj.begin() + w * 4, obj.begin() + w * 4 + 4);
-    img.erase(img.begin() + w * 4, img.begin() + w * 4 + 4);
-    ref_order.erase(ref_order.begin() + w);
+    refs->erase(refs->begin() + static_cast<long>(bad->index));
   }
-  out.references_used = ref_order;
+  out.warnings = orientation.warnings;
+  for (const internal::ReferenceObservation& r : *refs) out.references_used.push_back(r.id);
   std::sort(out.references_used.begin(), out.references_used.end());
 
-  // The mapping from a marker's detected corners to table points on the plane z.
-  std::vector<cv::Point2d> all_img;  // every detected corner, for one undistortion call
-  for (const auto& c : corners) {
-    for (const cv::Point2f& p : c) all_img.push_back(cv::Point2d(p.x, p.y));
-  }
-  std::vector<cv::Point2d> all_norm;  // normalized camera coordinates (pnp)
-  cv::Matx33d r_tc;                    // camera -> table rotation (pnp)
-  cv::Vec3d cam;                       // camera centre, table frame (pnp)
-  cv::Matx33d h_it;                    // image -> table homography (homography mode)
-
-  if (im.intrinsics) {
+  // The plane mapping.
+  double max_z = 0;
+  for (const HeightRule& h : im.config.heights) max_z = std::max(max_z, h.z);
+  StatusOr<internal::PlaneMapping> mapping = internal::FitPlaneMapping(
+      *refs, internal::ReferenceTableCorners(*refs, orientation.heading_deg), im.k, im.d,
+      cv::Point2d(image.width() / 2.0, image.height() / 2.0), max_z);
+  if (!mapping.ok()) return mapping.status();
+  out.reference_rms_px = mapping->reference_rms_px;
+  if (calibrated) {
     out.method = "pnp";
     out.intrinsics = im.intrinsics;
-    std::vector<cv::Point2d> ref_norm;
-    cv::undistortPoints(img, ref_norm, im.k, im.d);
-    cv::undistortPoints(all_img, all_norm, im.k, im.d);
-    std::vector<cv::Mat> rvecs, tvecs;
-    cv::Mat eye = cv::Mat::eye(3, 3, CV_64F);
-    cv::Mat errs;
-    cv::solvePnPGeneric(obj, ref_norm, eye, cv::Mat(), rvecs, tvecs, false, cv::SOLVEPNP_IPPE,
-                        cv::noArray(), cv::noArray(), errs);
-    std::vector<double> errors_px;
-    errs.convertTo(errs, CV_64F);
-    for (int i = 0; i < static_cast<int>(errs.total()); ++i) {
-      errors_px.push_back(errs.at<double>(i) * im.intrinsics->fx);  // normalized -> px
-    }
-    double max_z = 0;
-    for (const HeightRule& h : im.config.heights) max_z = std::max(max_z, h.z);
-    internal::PoseChoice choice = internal::ChoosePlanarPose(rvecs, tvecs, errors_px, obj, 0.0);
-    if (choice.index < 0) {
-      return Status::FailedPrecondition(
-          "flip guard: no camera pose above the table fits the reference markers (" +
-          choice.rejected_reasons +
-          "); the configured reference positions may be mirrored relative to the image");
-    }
-    cv::Mat rv = rvecs[choice.index].clone(), tv = tvecs[choice.index].clone();
-    cv::solvePnPRefineLM(obj, ref_norm, eye, cv::Mat(), rv, tv);
-    // Re-check after refinement (LM cannot cross the table plane, but be sure).
-    {
-      std::vector<cv::Mat> rr = {rv}, tt = {tv};
-      if (internal::ChoosePlanarPose(rr, tt, {}, obj, 0.0).index != 0) {
-        return Status::FailedPrecondition("flip guard: the refined camera pose is below the table");
-      }
-    }
-    std::vector<cv::Point2d> proj;
-    cv::projectPoints(obj, rv, tv, im.k, im.d, proj);
-    double sum = 0;
-    for (std::size_t i = 0; i < img.size(); ++i) {
-      const double e = cv::norm(proj[i] - img[i]);
-      sum += e * e;
-    }
-    out.reference_rms_px = std::sqrt(sum / img.size());
-    cv::Matx33d r;
-    cv::Rodrigues(rv, r);
-    const cv::Vec3d t(tv.at<double>(0), tv.at<double>(1), tv.at<double>(2));
-    r_tc = r.t();
-    cam = -(r_tc * t);
-    out.camera_position = std::array<double, 3>{cam[0], cam[1], cam[2]};
+    out.camera_position = std::array<double, 3>{mapping->camera[0], mapping->camera[1],
+                                                mapping->camera[2]};
     for (int i = 0; i < 3; ++i) {
-      out.rvec[i] = rv.at<double>(i);
-      out.tvec[i] = tv.at<double>(i);
-    }
-    if (cam[2] <= max_z) {
-      return Status::FailedPrecondition("the camera (z = " + std::to_string(cam[2]) +
-                                        " m) is not above the highest marker plane (" +
-                                        std::to_string(max_z) + " m)");
+      out.rvec[i] = mapping->rvec[i];
+      out.tvec[i] = mapping->tvec[i];
     }
   } else {
     out.method = "homography";
-    std::vector<cv::Point2d> table_pts;
-    for (const cv::Point3d& p : obj) table_pts.push_back(cv::Point2d(p.x, p.y));
-    cv::Mat h = cv::findHomography(img, table_pts, 0);
-    if (h.empty()) return Status::FailedPrecondition("the reference corners give no homography");
-    h_it = cv::Matx33d(h);
-    cv::Matx33d h_ti = h_it.inv();
-    for (int i = 0; i < 9; ++i) out.homography[i] = h_ti.val[i] / h_ti.val[8];
-    // Flip guard: seen from above, the image (y down) and the table (y up) have opposite
-    // handedness, so the mapping's Jacobian must reverse orientation.
-    const cv::Point2d centre(image.width() / 2.0, image.height() / 2.0);
-    auto map = [&](cv::Point2d p) {
-      const cv::Vec3d q = h_it * cv::Vec3d(p.x, p.y, 1);
-      return cv::Point2d(q[0] / q[2], q[1] / q[2]);
-    };
-    const cv::Point2d o = map(centre), ex = map(centre + cv::Point2d(1, 0)),
-                      ey = map(centre + cv::Point2d(0, 1));
-    const double det = (ex.x - o.x) * (ey.y - o.y) - (ex.y - o.y) * (ey.x - o.x);
-    if (det >= 0) {
-      return Status::FailedPrecondition(
-          "flip guard: the reference markers map the image onto the table mirrored; the "
-          "configured reference positions may be mirrored relative to the image");
-    }
-    double sum = 0;
-    for (std::size_t i = 0; i < img.size(); ++i) {
-      auto p = out.ProjectToImage(obj[i].x, obj[i].y);
-      const double e = p ? std::hypot(p->x - img[i].x, p->y - img[i].y) : 1e9;
-      sum += e * e;
-    }
-    out.reference_rms_px = std::sqrt(sum / img.size());
+    for (int i = 0; i < 9; ++i) out.homography[i] = mapping->h_ti.val[i];
   }
   if (out.reference_rms_px > im.options.max_reference_rms_px) {
     return Status::FailedPrecondition(
@@ -541,8 +739,9 @@ StatusOr<Localization> Locator::Locate(const Image& image, const LocateOptions& 
         std::to_string(im.options.max_reference_rms_px) + " px (ids " + IdList(out.references_used) + ")");
   }
 
-  for (std::size_t i = 0; i < ids.size(); ++i) {
-    const int id = ids[i];
+  // Every detected marker onto its plane.
+  for (std::size_t i = 0; i < det.ids.size(); ++i) {
+    const int id = det.ids[i];
     const ReferenceMarker* ref = im.config.FindReference(id);
     LocatedMarker m;
     m.id = id;
@@ -550,31 +749,19 @@ StatusOr<Localization> Locator::Locate(const Image& image, const LocateOptions& 
     auto over = options.height_by_id.find(id);
     m.z = m.reference ? 0.0 : (over != options.height_by_id.end() ? over->second
                                                                   : im.config.HeightFor(id));
-    std::array<cv::Point2d, 4> tp;
-    bool ok = true;
+    std::array<cv::Point2d, 4> points;
     for (int j = 0; j < 4; ++j) {
-      m.image_corners[j] = Point2{corners[i][j].x, corners[i][j].y};
-      if (out.method == "pnp") {
-        const cv::Point2d n = all_norm[i * 4 + j];
-        const cv::Vec3d d = r_tc * cv::Vec3d(n.x, n.y, 1.0);
-        const double s = (m.z - cam[2]) / d[2];
-        if (!(s > 0) || !std::isfinite(s)) {
-          ok = false;
-          break;
-        }
-        const cv::Vec3d p = cam + s * d;
-        tp[j] = cv::Point2d(p[0], p[1]);
-      } else {
-        const cv::Vec3d q = h_it * cv::Vec3d(corners[i][j].x, corners[i][j].y, 1);
-        tp[j] = cv::Point2d(q[0] / q[2], q[1] / q[2]);
-      }
+      m.image_corners[j] = Point2{det.corners[i][j].x, det.corners[i][j].y};
+      points[j] = all_pts[i * 4 + j];
     }
-    if (!ok) {
+    const std::optional<std::array<cv::Point2d, 4>> table = internal::MapToPlane(*mapping, points, m.z);
+    if (!table) {
       out.dropped.push_back("id " + std::to_string(id) + ": its rays miss the plane z = " +
                             std::to_string(m.z));
       continue;
     }
-    if (out.method == "homography") m.z = 0;
+    const std::array<cv::Point2d, 4>& tp = *table;
+    if (!calibrated) m.z = 0;
     // Flip guard per marker: a marker lying face up, seen from above, has its corners 0..3
     // clockwise in the table frame.
     if (SignedArea(tp) >= 0) {
@@ -592,13 +779,14 @@ StatusOr<Localization> Locator::Locate(const Image& image, const LocateOptions& 
     m.side_m = (cv::norm(tp[1] - tp[0]) + cv::norm(tp[2] - tp[1]) + cv::norm(tp[3] - tp[2]) +
                 cv::norm(tp[0] - tp[3])) / 4;
     if (auto pc = out.ProjectToImage(c.x, c.y, m.z)) m.image_centre = *pc;
-    if (m.reference && count_by_id[id] == 1) {
+    auto heading = heading_by_id.find(id);
+    if (m.reference && heading != heading_by_id.end()) {
       std::array<cv::Point3d, 4> tc =
-          internal::MarkerTableCorners(ref->x, ref->y, ref->side, ref->heading_deg, 0);
+          internal::MarkerTableCorners(ref->x, ref->y, ref->side, heading->second, 0);
       double sum = 0;
       for (int j = 0; j < 4; ++j) {
         auto p = out.ProjectToImage(tc[j].x, tc[j].y, 0);
-        const double e = p ? std::hypot(p->x - corners[i][j].x, p->y - corners[i][j].y) : 1e9;
+        const double e = p ? std::hypot(p->x - det.corners[i][j].x, p->y - det.corners[i][j].y) : 1e9;
         sum += e * e;
       }
       m.reprojection_error_px = std::sqrt(sum / 4);

@@ -8,8 +8,12 @@
 // Method (docs/vision.md):
 // - Detection: cv::aruco::detectMarkers in two passes (adaptive-threshold offsets 7 and 30), then
 //   sub-pixel corners from lines fitted to each side's edge (internal::RefineCornersByEdges).
-// - References: at least 3 distinct ones; with 4 or more, one that the others predict more than
-//   1 px off (bumped, partly occluded) is left out and listed in `dropped`.
+// - References: at least 3 distinct ones. Each one's printed rotation is read from the image (a
+//   first mapping from the references' centres, then alternately each marker's heading from its
+//   corners and a homography from all the corners); the markers file's `heading_deg`, when given,
+//   is only checked (more than 10 degrees off: a warning in `warnings`). With 4 or more, one
+//   that the others predict more than 1 px off (bumped, partly occluded) is left out and listed
+//   in `dropped`, and the rest is oriented again.
 // - With intrinsics ("pnp"): the corners are undistorted; the camera pose comes from the
 //   reference markers' corners (all of them together, SOLVEPNP_IPPE's two candidates, then
 //   Levenberg-Marquardt refinement), and each marker's four corner rays are intersected with the
@@ -25,7 +29,9 @@
 //   homography is rejected the same way.
 // - A frame with fewer than 3 distinct reference markers is rejected (FAILED_PRECONDITION "only 2
 //   of 4 reference markers seen (ids 0, 2); need at least 3"); so is a frame whose reference
-//   corners do not fit one camera (reprojection RMS above max_reference_rms_px).
+//   corners do not fit one camera (reprojection RMS above max_reference_rms_px) or map the image
+//   onto the table mirrored ("flip guard: ...").
+// The stages are internal/locate_stages.h.
 //
 // A Locator is immutable once made; Locate is safe to call from several threads at once.
 #pragma once
@@ -79,6 +85,9 @@ struct Localization {
   int image_height = 0;
   // Markers detected but dropped, with the reason ("id 7: face turned away from the camera").
   std::vector<std::string> dropped;
+  // What the image contradicts in the markers file, e.g. "reference id 2: the markers file gives
+  // heading_deg 90.0 but the image shows 181.3; the image's is used".
+  std::vector<std::string> warnings;
 
   // Where a table-frame point appears in the image (pixels, distorted), using the fitted camera
   // ("pnp") or the homography (z ignored). nullopt behind the camera.

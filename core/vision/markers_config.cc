@@ -178,7 +178,11 @@ StatusOr<MarkersConfig> ParseMarkersConfig(std::string_view text, std::string_vi
       return Status::InvalidArgument(where + "size must be positive (m), got " +
                                      std::to_string(m.side));
     }
-    RT_RETURN_IF_ERROR(Number(r, "heading_deg", where, false, &m.heading_deg));
+    if (r.contains("heading_deg")) {
+      double heading = 0;
+      RT_RETURN_IF_ERROR(Number(r, "heading_deg", where, true, &heading));
+      m.heading_deg = heading;
+    }
     if (!ids.insert(m.id).second) {
       return Status::InvalidArgument(where + "id " + std::to_string(m.id) + " appears twice");
     }
@@ -254,8 +258,9 @@ std::string MarkersConfigToJson(const MarkersConfig& c) {
   doc["dictionary"] = c.dictionary;
   doc["reference_markers"] = json::array();
   for (const ReferenceMarker& r : c.references) {
-    doc["reference_markers"].push_back(
-        {{"id", r.id}, {"x", r.x}, {"y", r.y}, {"size", r.side}, {"heading_deg", r.heading_deg}});
+    json one = {{"id", r.id}, {"x", r.x}, {"y", r.y}, {"size", r.side}};
+    if (r.heading_deg) one["heading_deg"] = *r.heading_deg;
+    doc["reference_markers"].push_back(one);
   }
   doc["marker_heights"] = json::array();
   for (const HeightRule& h : c.heights) {

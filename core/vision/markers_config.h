@@ -15,8 +15,10 @@
 //
 // "dictionary" is OpenCV's name of a predefined ArUco dictionary; "size" (alias "side") is the
 // outer side of the marker's black square in metres. A reference marker's heading is not needed:
-// its four corners' table positions follow from its centre, side and an optional "heading_deg"
-// (default 90: top edge toward +y). "marker_heights" gives the height above the table top of a
+// the locator reads each reference's printed rotation from the image (a marker is taped down
+// however it lands). An optional "heading_deg" is a check: when the image shows the marker more
+// than 10 degrees from it, the localization carries a warning (and uses the image's).
+// "marker_heights" gives the height above the table top of a
 // marker's plane per id, per id list or per inclusive id range; later entries override earlier
 // ones; ids not covered use "default_z". Reference markers are always at z = 0.
 //
@@ -39,7 +41,8 @@ struct ReferenceMarker {
   double x = 0;     // m, centre
   double y = 0;
   double side = 0;  // m
-  double heading_deg = 90;
+  // Degrees, as the file gives it (a check only, see above); nullopt when the file does not.
+  std::optional<double> heading_deg;
 };
 
 struct HeightRule {

@@ -465,6 +465,17 @@ Scene RandomScene(std::uint64_t seed, const RandomSceneOptions& o) {
   std::mt19937_64 rng(seed);
   auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
   Scene s = Scene::DefaultWorkspace();
+  if (!o.dictionary.empty()) s.dictionary = o.dictionary;
+  {
+    // A stream of its own, so that the layout of a seed does not depend on these options.
+    std::mt19937_64 ref_rng(seed ^ 0x7f4a7c159e3779b9ULL);
+    for (SceneMarker& m : s.reference_markers) {
+      if (o.reference_side > 0) m.side = o.reference_side;
+      if (o.random_reference_headings) {
+        m.heading_deg = std::uniform_real_distribution<double>(0, 360)(ref_rng);
+      }
+    }
+  }
   s.areas = {{"material", 0.20, 0.20, 0.60, 1.00, {205, 225, 205}},
              {"unloading", 0.80, 0.20, 1.20, 0.45, {225, 215, 180}},
              {"construction", 1.35, 0.35, 1.80, 0.95, {200, 210, 230}}};
@@ -472,7 +483,7 @@ Scene RandomScene(std::uint64_t seed, const RandomSceneOptions& o) {
     double x, y, r;
   };
   std::vector<Disc> used;
-  for (const SceneMarker& m : s.reference_markers) used.push_back({m.x, m.y, 0.08});
+  for (const SceneMarker& m : s.reference_markers) used.push_back({m.x, m.y, std::max(0.08, m.side)});
   auto free_at = [&](double x, double y, double r) {
     for (const Disc& d : used) {
       if (std::hypot(d.x - x, d.y - y) < d.r + r) return false;
@@ -493,6 +504,7 @@ Scene RandomScene(std::uint64_t seed, const RandomSceneOptions& o) {
       rb.y = y;
       rb.heading_deg = uni(0, 360);
       rb.color = robot == 0 ? Color{70, 100, 210} : Color{200, 80, 70};
+      rb.marker_side *= o.marker_scale;
       s.robots.push_back(rb);
       break;
     }
@@ -517,6 +529,13 @@ Scene RandomScene(std::uint64_t seed, const RandomSceneOptions& o) {
         b.level = level;
         b.heading_deg = std::fmod(heading + uni(-3, 3) + 360.0, 360.0);
         b.color = palette[rng() % 6];
+        if (o.marker_scale != 1) {
+          const double side = b.shape == BlockShape::kCube ? world::kCubeMarkerSide
+                                                          : world::kCylinderMarkerSide;
+          // A cylinder's square must fit inside its round cap (the default nearly fills it).
+          const double most = b.shape == BlockShape::kCube ? 0.96 * b.size : 0.70 * b.size;
+          b.marker_side = std::min(side * o.marker_scale, most);
+        }
         s.blocks.push_back(b);
       }
       placed = true;
@@ -542,7 +561,8 @@ CameraPose RandomCameraPose(std::uint64_t seed, const RandomPoseOptions& o,
     pose.roll_deg = uni(-o.tilt_deg, o.tilt_deg);
     bool inside = true;
     for (const world::ReferenceMarkerSpec& m : world::kReferenceMarkers) {
-      const double q = m.side / 2 + m.side / 6;  // with the quiet zone
+      const double side = o.reference_side > 0 ? o.reference_side : m.side;
+      const double q = (side / 2 + side / 6) * (o.rotated_references ? M_SQRT2 : 1.0);  // quiet zone
       for (double dx : {-q, q}) {
         for (double dy : {-q, q}) {
           auto p = ProjectPoint(k, pose, m.x + dx, m.y + dy, 0);

@@ -143,11 +143,21 @@ class Renderer {
 
 // Random layouts for tests and the benchmark: `blocks` blocks (ids from 10, cubes and cylinders,
 // levels 0..2, random headings) and `robots` robots (ids 4, 5) placed without overlapping each
-// other or the reference markers, plus three areas. Seeded; the same seed gives the same scene.
+// other or the reference markers, plus three areas. Seeded; the same seed gives the same scene,
+// and the options below left at their defaults give the scene they always gave.
 struct RandomSceneOptions {
   int blocks = 12;
   int robots = 2;
   int max_level = 2;
+  // Each reference marker taped down at its own uniformly random heading (0..360), as a real
+  // table's are; false = all at the default workspace's 90.
+  bool random_reference_headings = false;
+  // The reference markers' side (m); 0 = the default workspace's 8 cm.
+  double reference_side = 0;
+  // Robot and block markers scaled by this (a cube's marker is clamped to its top face).
+  double marker_scale = 1;
+  // Another predefined dictionary ("" = the default workspace's); ids it lacks are not drawn.
+  std::string dictionary;
 };
 Scene RandomScene(std::uint64_t seed, const RandomSceneOptions& options = {});
 // A random camera pose near the default: position within +-`shift` m, yaw within +-`yaw_deg`
@@ -160,6 +170,10 @@ struct RandomPoseOptions {
   double tilt_deg = 2;
   double yaw_deg = 2;
   bool allow_reverse = true;
+  // The references' side for the check above (0 = the default workspace's), and whether they
+  // may lie at any heading (the check then takes the whole circle around the quiet zone).
+  double reference_side = 0;
+  bool rotated_references = false;
 };
 CameraPose RandomCameraPose(std::uint64_t seed, const RandomPoseOptions& options = {},
                             const CameraIntrinsics& intrinsics = CameraIntrinsics{});

@@ -55,8 +55,10 @@ TEST(VisionMarkersConfig, ParsesReferencesAndHeightRules) {
   EXPECT_EQ(c->dictionary, "DICT_5X5_250");
   ASSERT_EQ(c->references.size(), 3u);
   EXPECT_DOUBLE_EQ(c->references[1].side, 0.1);
-  EXPECT_DOUBLE_EQ(c->references[1].heading_deg, 0.0);
-  EXPECT_DOUBLE_EQ(c->references[0].heading_deg, 90.0);
+  ASSERT_TRUE(c->references[1].heading_deg.has_value());
+  EXPECT_DOUBLE_EQ(*c->references[1].heading_deg, 0.0);
+  // Not given: read from the image.
+  EXPECT_FALSE(c->references[0].heading_deg.has_value());
   EXPECT_DOUBLE_EQ(c->HeightFor(42), 0.15);  // the later rule wins
   EXPECT_DOUBLE_EQ(c->HeightFor(41), 0.05);
   EXPECT_DOUBLE_EQ(c->HeightFor(5), 0.09);
@@ -68,6 +70,8 @@ TEST(VisionMarkersConfig, ParsesReferencesAndHeightRules) {
   EXPECT_DOUBLE_EQ(again->HeightFor(42), 0.15);
   EXPECT_DOUBLE_EQ(again->HeightFor(4), 0.09);
   EXPECT_EQ(again->references.size(), 3u);
+  EXPECT_EQ(again->references[1].heading_deg, std::optional<double>(0.0));
+  EXPECT_FALSE(again->references[0].heading_deg.has_value());
 }
 
 TEST(VisionMarkersConfig, UnknownDictionaryListsTheValidNames) {
@@ -104,6 +108,11 @@ TEST(VisionMarkersConfig, BadFilesNameTheFieldAndTheProblem) {
        "f.json: reference_markers[0]: size (the marker's side in m) is missing"},
       {R"({"dictionary": "DICT_4X4_50", "reference_markers": [{"id": 0, "x": 0, "y": 0, "size": -1}]})",
        "f.json: reference_markers[0]: size must be positive"},
+      {R"({"dictionary": "DICT_4X4_50", "reference_markers": [{"id": 0, "x": 0, "y": 0, "size": 0}]})",
+       "f.json: reference_markers[0]: size must be positive (m), got 0"},
+      {R"({"dictionary": "DICT_4X4_50", "reference_markers": [{"id": 0, "x": 0, "y": 0, "size": 1,)"
+       R"( "heading_deg": "up"}]})",
+       "f.json: reference_markers[0]: heading_deg must be a number"},
       {R"({"dictionary": "DICT_4X4_50", "reference_markers": [{"id": 50, "x": 0, "y": 0, "size": 1}]})",
        "f.json: reference_markers[0]: id 50 is outside the dictionary's ids 0..49"},
       {R"({"dictionary": "DICT_4X4_50", "reference_markers": [{"id": 1, "x": "a", "y": 0, "size": 1}]})",

@@ -102,6 +102,53 @@ TEST(VisionLocateTool, UsesTheMarkersFile) {
   EXPECT_THAT(d.status().message(), HasSubstr("five.png': only 0 of 4 reference markers seen"));
 }
 
+TEST(VisionLocateTool, ReadsTheReferenceHeadingsFromTheImage) {
+  robotteam::testing::TempDir dir;
+  Scene scene = SmallScene();
+  const double headings[] = {0, 135, 270, 33};
+  for (std::size_t i = 0; i < 4; ++i) scene.reference_markers[i].heading_deg = headings[i];
+  const std::string png = dir.File("taped.png");
+  ASSERT_TRUE(SaveImage(Renderer().Render(scene, RenderOptions{.noise_sigma = 2}), png).ok());
+  // What the design's markers file gives: ids, centres, sizes; one check heading that is wrong.
+  std::ofstream(dir.File("m.json")) << R"({
+    "dictionary": "DICT_4X4_100",
+    "reference_markers": [
+      {"id": 0, "x": 0.06, "y": 0.06, "size": 0.08},
+      {"id": 1, "x": 1.94, "y": 0.06, "size": 0.08, "heading_deg": 90},
+      {"id": 2, "x": 1.94, "y": 1.14, "size": 0.08},
+      {"id": 3, "x": 0.06, "y": 1.14, "size": 0.08, "heading_deg": 30}
+    ],
+    "marker_heights": [{"id": 4, "z": 0.09}, {"from": 10, "to": 99, "z": 0.05}]
+  })";
+  for (const std::string& cal : {std::string(), dir.File("cam.yaml")}) {
+    SCOPED_TRACE(cal.empty() ? "homography" : "pnp");
+    ASSERT_TRUE(SaveCalibration(DefaultIntrinsics(), dir.File("cam.yaml")).ok());
+    auto r = LocateImageFile(png, dir.File("m.json"), cal);
+    ASSERT_TRUE(r.ok()) << r.status().ToString();
+    const nlohmann::json doc = nlohmann::json::parse(LocalizationToJson(r->localization));
+    ASSERT_EQ(doc["markers"].size(), 6u);
+    for (std::size_t i = 0; i < 4; ++i) {
+      const double h = doc["markers"][i]["heading_deg"].get<double>();
+      EXPECT_LT(std::abs(std::remainder(h - headings[i], 360.0)), 0.3) << i;
+    }
+    EXPECT_NEAR(doc["markers"][5]["x"].get<double>(), 1.30, cal.empty() ? 0.03 : 0.002);
+    ASSERT_TRUE(doc.contains("warnings"));
+    ASSERT_EQ(doc["warnings"].size(), 1u);  // id 3: 3 degrees off is no warning
+    EXPECT_THAT(doc["warnings"][0].get<std::string>(),
+                HasSubstr("reference id 1: the markers file gives heading_deg 90.0 but the image "
+                          "shows 135."));
+  }
+  // Two references covered: FAILED_PRECONDITION naming the ids found.
+  scene.reference_markers.erase(scene.reference_markers.begin() + 1,
+                                scene.reference_markers.begin() + 3);
+  ASSERT_TRUE(SaveImage(Renderer().Render(scene, RenderOptions{}), png).ok());
+  auto two = LocateImageFile(png, dir.File("m.json"));
+  ASSERT_FALSE(two.ok());
+  EXPECT_EQ(two.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_THAT(two.status().message(),
+              HasSubstr("taped.png': only 2 of 4 reference markers seen (ids 0, 3); need at least 3"));
+}
+
 TEST(VisionLocateTool, NamesUnreadableFiles) {
   robotteam::testing::TempDir dir;
   auto missing = LocateImageFile(dir.File("nope.png"));

@@ -142,6 +142,97 @@ TEST(VisionLocate, RandomLayoutsAndCameraPoses) {
   RecordProperty("worst_heading_deg", std::to_string(worst_head));
 }
 
+MarkersConfig WithoutHeadings() {
+  MarkersConfig c = MarkersConfig::Default();
+  for (ReferenceMarker& r : c.references) r.heading_deg.reset();
+  return c;
+}
+
+// A real table's reference markers are taped down however they land, and a markers file gives
+// only their ids, centres and sizes: each one's rotation is read from the image.
+TEST(VisionLocate, ReferencesTapedAtAnyHeadingNeedNoHeadingInTheFile) {
+  Renderer renderer;
+  auto pnp = Locator::Create(WithoutHeadings(), DefaultIntrinsics());
+  auto homography = Locator::Create(WithoutHeadings());
+  ASSERT_TRUE(pnp.ok() && homography.ok());
+  RandomSceneOptions so;
+  so.random_reference_headings = true;
+  for (std::uint64_t seed = 21; seed <= 28; ++seed) {
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    so.reference_side = seed % 2 == 0 ? 0.10 : 0.0;
+    so.marker_scale = seed % 3 == 0 ? 0.8 : 1.0;
+    Scene scene = RandomScene(seed, so);
+    RenderOptions opt;
+    opt.pose = RandomCameraPose(seed, {.reference_side = so.reference_side,
+                                       .rotated_references = true});
+    opt.noise_sigma = 2;
+    opt.blur_sigma = 0.6;
+    opt.seed = seed;
+    // The four headings really differ.
+    EXPECT_GT(AngleDiff(scene.reference_markers[0].heading_deg,
+                        scene.reference_markers[1].heading_deg) +
+                  AngleDiff(scene.reference_markers[2].heading_deg,
+                            scene.reference_markers[3].heading_deg),
+              5.0);
+    MarkersConfig config = WithoutHeadings();
+    for (ReferenceMarker& r : config.references) r.side = scene.reference_markers[r.id].side;
+    auto calibrated = Locator::Create(config, DefaultIntrinsics());
+    auto uncalibrated = Locator::Create(config);
+    ASSERT_TRUE(calibrated.ok() && uncalibrated.ok());
+    Image frame = renderer.Render(scene, opt);
+    auto loc = calibrated->Locate(frame, TrueHeights(scene));
+    ASSERT_TRUE(loc.ok()) << loc.status().ToString();
+    EXPECT_EQ(loc->references_used.size(), 4u);
+    EXPECT_TRUE(loc->warnings.empty());
+    std::string report;
+    Errors e = Compare(scene, *loc, &report);
+    EXPECT_EQ(e.missing, 0) << report;
+    EXPECT_LT(e.max_pos_mm, 3.0) << report;
+    EXPECT_LT(e.max_heading_deg, 1.5) << report;
+    EXPECT_EQ(loc->markers.size(), SceneMarkers(scene).size());  // nothing invented
+    auto h = uncalibrated->Locate(frame);
+    ASSERT_TRUE(h.ok()) << h.status().ToString();
+    for (const SceneMarker& r : scene.reference_markers) {
+      const LocatedMarker* m = h->Find(r.id);
+      ASSERT_NE(m, nullptr) << r.id;
+      EXPECT_LT(std::hypot(m->x - r.x, m->y - r.y), 0.001) << r.id;
+      EXPECT_LT(AngleDiff(m->heading_deg, r.heading_deg), 0.5) << r.id;
+    }
+    // One reference hidden: three at their own headings still localise the frame.
+    scene.reference_markers.erase(scene.reference_markers.begin() + static_cast<long>(seed % 4));
+    auto three = calibrated->Locate(renderer.Render(scene, opt), TrueHeights(scene));
+    ASSERT_TRUE(three.ok()) << three.status().ToString();
+    EXPECT_EQ(three->references_used.size(), 3u);
+    report.clear();
+    e = Compare(scene, *three, &report);
+    EXPECT_EQ(e.missing, 0) << report;
+    EXPECT_LT(e.max_pos_mm, 3.0) << report;
+  }
+}
+
+TEST(VisionLocate, AFileHeadingTheImageContradictsIsAWarning) {
+  Renderer renderer;
+  Scene scene = FixedScene();
+  scene.reference_markers[2].heading_deg = 200;  // the file says 90
+  scene.reference_markers[0].heading_deg = 96;   // within 10 degrees: no warning
+  Image frame = renderer.Render(scene, RenderOptions{.noise_sigma = 2, .seed = 4});
+  auto locator = Locator::Create(MarkersConfig::Default(), DefaultIntrinsics());
+  ASSERT_TRUE(locator.ok());
+  auto loc = locator->Locate(frame, TrueHeights(scene));
+  ASSERT_TRUE(loc.ok()) << loc.status().ToString();
+  ASSERT_EQ(loc->warnings.size(), 1u);
+  EXPECT_THAT(loc->warnings[0],
+              ::testing::MatchesRegex("reference id 2: the markers file gives heading_deg 90\\.0 "
+                                      "but the image shows (199\\.[89]|200\\.[012]); the "
+                                      "image's is used"));
+  // The image's heading is the one used: every marker is where it is.
+  std::string report;
+  Errors e = Compare(scene, *loc, &report);
+  EXPECT_EQ(e.missing, 0) << report;
+  EXPECT_LT(e.max_pos_mm, 2.0) << report;
+  EXPECT_LT(AngleDiff(loc->Find(2)->heading_deg, 200), 0.3);
+}
+
 TEST(VisionLocate, DistortedLensWithCalibrationYamlWrittenHere) {
   robotteam::testing::TempDir dir;
   const std::string path = dir.File("camera.yaml");
@@ -338,10 +429,7 @@ TEST(VisionLocate, FlipGuardRejectsAMirroredReferenceLayout) {
   Renderer renderer;
   Image frame = renderer.Render(FixedScene(), RenderOptions{});
   MarkersConfig mirrored = MarkersConfig::Default();
-  for (ReferenceMarker& r : mirrored.references) {
-    r.y = world::kTableWidth - r.y;
-    r.heading_deg = -90;  // keep each marker's own corner order consistent with the mirror
-  }
+  for (ReferenceMarker& r : mirrored.references) r.y = world::kTableWidth - r.y;
   auto pnp = Locator::Create(mirrored, DefaultIntrinsics());
   ASSERT_TRUE(pnp.ok());
   auto a = pnp->Locate(frame);

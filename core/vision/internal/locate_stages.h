@@ -1,0 +1,126 @@
+// Internal to core/vision (and its tests): the stages of Locator::Locate, each callable alone.
+//
+//   DetectMarkers -> RefineCorners -> SelectReferences -> OrientReferences <-> the outlier check
+//   (FindInconsistentReference; a reference left out means orienting the rest again) ->
+//   FitPlaneMapping -> MapMarker for every detection.
+//
+// "Working space" below: the 2-D coordinates the reference geometry is solved in, pixels without
+// intrinsics, normalized undistorted camera coordinates (x/z, y/z) with them.
+#pragma once
+
+#include <array>
+#include <opencv2/aruco.hpp>
+#include <opencv2/core.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/status.h"
+#include "core/vision/markers_config.h"
+
+namespace robotteam::vision::internal {
+
+// ---- Detection ----
+
+struct Detections {
+  std::vector<int> ids;
+  std::vector<std::vector<cv::Point2f>> corners;  // 4 per marker, OpenCV's order, pixels
+};
+
+struct Detector {
+  cv::Ptr<cv::aruco::Dictionary> dictionary;
+  // The passes, merged in order (a later pass adds only markers the earlier ones missed).
+  std::vector<cv::Ptr<cv::aruco::DetectorParameters>> passes;
+  int bits = 6;  // cells across a marker, border included
+};
+// The locator's passes for a predefined dictionary (locator.h describes them).
+Detector MakeDetector(int dictionary_id);
+Detections DetectMarkers(const cv::Mat& gray, const Detector& detector);
+
+// ---- Corner refinement ----
+
+// RefineCornersByEdges on every marker, cornerSubPix (window matched to the cell) where the edges
+// are too weak.
+void RefineCorners(const cv::Mat& gray, int bits, Detections* detections);
+
+// ---- Reference selection ----
+
+struct ReferenceObservation {
+  int id = 0;
+  std::size_t detection = 0;  // index into Detections
+  const ReferenceMarker* config = nullptr;
+  std::array<cv::Point2d, 4> pixels;  // the detected corners
+  std::array<cv::Point2d, 4> points;  // the same in the working space (filled by the caller)
+};
+// The configured references among the detections, in detection order; an id detected twice is
+// left out (listed in *dropped). FAILED_PRECONDITION when fewer than 3 distinct ones remain:
+// "only 2 of 4 reference markers seen (ids 0, 2); need at least 3".
+StatusOr<std::vector<ReferenceObservation>> SelectReferences(const Detections& detections,
+                                                             const MarkersConfig& config,
+                                                             std::vector<std::string>* dropped);
+
+// ---- Reference orientation ----
+
+struct ReferenceOrientation {
+  std::vector<double> heading_deg;  // per observation, in [0, 360), as the image shows it
+  std::vector<std::string> warnings;  // file headings the image contradicts
+  int iterations = 0;
+};
+// Each reference's printed rotation from the image: a first table -> working-space mapping from
+// the references' centres alone (the diagonals' intersection of the detected corners; a
+// homography from 4 or more, an affine map from 3), then alternately each reference's heading
+// (the rotation that best aligns its square with its corners mapped onto the table) and a
+// homography from all the corners, until the headings settle. A heading given in the file is
+// checked: more than `warn_deg` away is a warning naming the reference and both angles.
+// FAILED_PRECONDITION "flip guard: ..." when the references map the image onto the table
+// mirrored, or when no consistent mapping exists.
+StatusOr<ReferenceOrientation> OrientReferences(const std::vector<ReferenceObservation>& refs,
+                                                double warn_deg = 10);
+
+// The table-frame corners of the references with the given headings, 4 per reference in order.
+std::vector<cv::Point3d> ReferenceTableCorners(const std::vector<ReferenceObservation>& refs,
+                                               const std::vector<double>& heading_deg);
+
+// ---- The outlier check ----
+
+struct HeldOut {
+  std::size_t index = 0;  // into refs
+  double error_px = 0;    // RMS of its corners as the others predict them
+  double rest_rms_px = 0; // RMS of the others' own fit
+};
+// With 4 or more references, each is held out in turn and the others fitted (a pose when
+// `calibrated`, working space normalized; else a homography in pixels); the one whose absence
+// leaves the best fit is returned if that fit predicts it more than max(1 px, 4x the fit's error)
+// off. `px_per_unit` converts working-space distances to pixels (fx, or 1).
+std::optional<HeldOut> FindInconsistentReference(const std::vector<ReferenceObservation>& refs,
+                                                 const std::vector<double>& heading_deg,
+                                                 bool calibrated, double px_per_unit);
+
+// ---- The plane mapping ----
+
+struct PlaneMapping {
+  bool calibrated = false;
+  // Calibrated: camera -> table rotation, camera centre (table frame), OpenCV rvec/tvec.
+  cv::Matx33d r_tc = cv::Matx33d::eye();
+  cv::Vec3d camera;
+  cv::Vec3d rvec, tvec;
+  // Uncalibrated: image -> table (z = 0) and table -> image (normalized so [8] = 1).
+  cv::Matx33d h_it = cv::Matx33d::eye();
+  cv::Matx33d h_ti = cv::Matx33d::eye();
+  double reference_rms_px = 0;
+};
+// The camera (k, d given: PnP on the reference corners with the flip guard) or the homography
+// (k empty: with the flip guard on the Jacobian's sign at `image_centre`). FAILED_PRECONDITION
+// "flip guard: ..." or "the camera (z = ...) is not above the highest marker plane".
+StatusOr<PlaneMapping> FitPlaneMapping(const std::vector<ReferenceObservation>& refs,
+                                       const std::vector<cv::Point3d>& table_corners,
+                                       const cv::Mat& k, const cv::Mat& d,
+                                       cv::Point2d image_centre, double max_marker_z);
+
+// One marker's table corners on the plane z from its corners in the working space (normalized
+// when calibrated, else pixels); nullopt when a ray misses the plane (in front of the camera).
+std::optional<std::array<cv::Point2d, 4>> MapToPlane(const PlaneMapping& mapping,
+                                                     const std::array<cv::Point2d, 4>& points,
+                                                     double z);
+
+}  // namespace robotteam::vision::internal
