@@ -142,3 +142,15 @@ class [[nodiscard]] StatusOr {
     ::robotteam::Status rt_status_ = (expr);      \
     if (!rt_status_.ok()) return rt_status_;      \
   } while (false)
+
+// Evaluates `expr` (a StatusOr<T>); returns its status from the enclosing function when it is
+// not OK, else moves its value into `lhs` (a declaration such as `auto x` or an lvalue):
+//   RT_ASSIGN_OR_RETURN(Structure s, Structure::Parse(spec, text));
+#define RT_ASSIGN_OR_RETURN(lhs, expr) \
+  RT_ASSIGN_OR_RETURN_IMPL_(RT_STATUS_CONCAT_(rt_statusor_, __LINE__), lhs, expr)
+#define RT_ASSIGN_OR_RETURN_IMPL_(var, lhs, expr) \
+  auto var = (expr);                              \
+  if (!var.ok()) return var.status();             \
+  lhs = std::move(var).value()
+#define RT_STATUS_CONCAT_(a, b) RT_STATUS_CONCAT_INNER_(a, b)
+#define RT_STATUS_CONCAT_INNER_(a, b) a##b

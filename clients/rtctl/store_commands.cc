@@ -292,15 +292,19 @@ Result Eval(const Client& client, const std::string& version, const std::string&
     demos.push_back(demo);
   }
   training::NetworkPolicy policy(loaded->model, loaded->input);
-  StatusOr<training::EvaluationResult> result = training::Evaluate(policy, demos);
-  if (!result.ok()) return Fail(result.status(), path);
   v1::EvaluationMetrics metrics;
-  artifact::MetricsToProto(*result, &metrics);
   if (reference) {
-    auto row_major = training::Evaluate(training::RowMajorPolicy(), demos);
-    auto uniform = training::Evaluate(training::UniformValidPolicy(), demos);
-    (*metrics.mutable_reference())["row_major_top1"] = row_major->top_k[0];
-    (*metrics.mutable_reference())["uniform_valid_top1"] = uniform->top_k[0];
+    // The rule the trainer fitted on the model's own training data, applied to this file.
+    StatusOr<std::optional<training::OrderingRule>> rule = artifact::FittedRuleOf(loaded->metadata);
+    if (!rule.ok()) return Fail(rule.status(), name);
+    StatusOr<training::EvaluationWithBaselines> result =
+        training::EvaluateWithBaselines(policy, demos, *rule);
+    if (!result.ok()) return Fail(result.status(), path);
+    artifact::EvaluationToProto(*result, &metrics);
+  } else {
+    StatusOr<training::EvaluationResult> result = training::Evaluate(policy, demos);
+    if (!result.ok()) return Fail(result.status(), path);
+    artifact::MetricsToProto(*result, &metrics);
   }
   if (ceilings) {
     const synth::SynthDataset data = synth::GenerateDataset(loaded->spec, *ceilings);
@@ -336,10 +340,19 @@ Result Eval(const Client& client, const std::string& version, const std::string&
   printf("  unmasked                         -                %d of %d\n",
          metrics.rollout_complete_unmasked(), metrics.structures());
   printf("mean NLL (nats per state)          -                %.4f\n", metrics.nll());
+  printf("demonstrations entirely right      -                %d of %d\n",
+         metrics.demonstrations_all_correct(), metrics.demonstrations());
+  if (!metrics.best_rule().empty()) {
+    printf("best fitted rule                   %s\n", metrics.best_rule().c_str());
+  }
   const std::map<std::string, double> references(metrics.reference().begin(),
                                                  metrics.reference().end());  // in name order
   for (const auto& [name, value] : references) {
-    printf("%-34s -                %5.1f%%\n", name.c_str(), 100 * value);
+    if (name.ends_with("_top1")) {
+      printf("%-34s -                %5.1f%%\n", name.c_str(), 100 * value);
+    } else {  // a count of demonstrations or structures
+      printf("%-34s -                %.0f\n", name.c_str(), value);
+    }
   }
   return std::nullopt;
 }

@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <fstream>
+#include <map>
 
 #include "clients/common/pictures.h"
 #include "clients/rtctl/rtctl.h"
@@ -23,6 +24,8 @@ struct TrainFlags {
   int patience = 0;
   double weight_decay = 0;
   bool masked_loss = false;
+  bool paper = false;
+  double budget = 0;
   std::string encoding = "state";  // or "history"
   int embedding_dim = 0;
   std::string unlabelled;
@@ -70,8 +73,19 @@ void PrintJob(const v1::TrainingJob& job) {
     printf("; %d all right, %d over 75%%; roll-outs complete %d masked, %d unmasked\n",
            m.structures_all_correct(), m.structures_over_75(), m.rollout_complete_masked(),
            m.rollout_complete_unmasked());
-    for (const auto& [name, value] : m.reference()) printf("  %s %.1f%%\n", name.c_str(), 100 * value);
+    printf("  demonstrations entirely right: %d of %d\n", m.demonstrations_all_correct(),
+           m.demonstrations());
+    if (!m.best_rule().empty()) printf("  best fitted rule: %s\n", m.best_rule().c_str());
+    const std::map<std::string, double> references(m.reference().begin(), m.reference().end());
+    for (const auto& [name, value] : references) {
+      if (name.ends_with("_top1")) {
+        printf("  %s %.1f%%\n", name.c_str(), 100 * value);
+      } else {
+        printf("  %s %.0f\n", name.c_str(), value);
+      }
+    }
   }
+  for (const std::string& note : job.notes()) printf("  note: %s\n", note.c_str());
 }
 
 // Follows a job's progress stream to its end, drawing it; returns the records seen.
@@ -126,6 +140,14 @@ Result Train(const Client& client, const TrainFlags& f) {
   config->mutable_architecture()->set_input_encoding(f.encoding == "history" ? v1::STATE_AND_HISTORY
                                                                              : v1::STATE_ONLY);
   config->mutable_architecture()->set_demonstrator_embedding_dim(f.embedding_dim);
+  config->set_search_budget_seconds(f.budget);
+  if (f.paper) {  // naming the network opts out of the default search
+    v1::ModelArchitecture* a = config->mutable_architecture();
+    a->set_head(v1::HEAD_DENSE);
+    a->add_conv_channels(32);
+    a->add_conv_channels(64);
+    a->add_dense_units(256);
+  }
   job->set_test_fraction(f.test_fraction);
   job->set_promote(f.promote);
   job->set_client_request_id(f.request_id);
@@ -221,8 +243,17 @@ std::string JobName(const std::string& id) {
 void AddTrainerCommands(CLI::App& app, Runner& run) {
   static TrainFlags f;
   auto* train = app.add_subcommand("train", "Train a model on what the store holds (Algorithm 2)");
-  train->add_option("--epochs", f.epochs, "Epochs per round (default 30)");
-  train->add_option("--batch", f.batch, "Minibatch size (default 64)");
+  train->add_option("--epochs", f.epochs,
+                    "Epochs per round, for every candidate (default: each candidate's own; 30 "
+                    "with --paper)");
+  train->add_option("--batch", f.batch, "Minibatch size, for every candidate (default 64)");
+  train->add_flag("--paper", f.paper,
+                  "The paper's network (conv 32-64, dense 256 over all actions) trained as the "
+                  "paper says, instead of searching the default candidates");
+  train->add_option("--budget", f.budget,
+                    "Seconds the default search may take; a candidate that would pass it is "
+                    "skipped (default 120)")
+      ->check(CLI::NonNegativeNumber);
   train->add_option("--seed", f.seed, "Seed of every random choice")->capture_default_str();
   train->add_option("--unlabelled", f.unlabelled,
                     "Structures for self-training: one grid per line, or JSONL with \"grid\"")
@@ -231,7 +262,8 @@ void AddTrainerCommands(CLI::App& app, Runner& run) {
   train->add_option("--test-fraction", f.test_fraction,
                     "Hold out this fraction of structures as unseen test structures")
       ->check(CLI::Range(0.0, 0.99));
-  train->add_option("--learning-rate", f.learning_rate, "Adam's step size (default 1e-3)");
+  train->add_option("--learning-rate", f.learning_rate,
+                    "Adam's step size (default: each candidate's own; 1e-3 with --paper)");
   train->add_option("--dropout", f.dropout, "Dropout after hidden dense layers")
       ->check(CLI::Range(0.0, 0.99));
   train->add_option("--patience", f.patience, "Stop after this many epochs without improvement");

@@ -65,7 +65,48 @@ std::string Join(const std::vector<int>& v) {
   return s.empty() ? "none" : s;
 }
 
+// Appends to each position of each sample the channel means over the sample's positions:
+// out[s][p] = (in[s][p][0..c), mean_p' in[s][p'][0..c)).
+template <typename T>
+void AppendContext(const T* in, int n, int positions, int c, T* out) {
+  for (int s = 0; s < n; ++s) {
+    const T* x = in + int64_t{s} * positions * c;
+    T* y = out + int64_t{s} * positions * 2 * c;
+    T* mean = y + c;  // computed into the first position's context slot, then copied
+    std::fill(mean, mean + c, T(0));
+    for (int p = 0; p < positions; ++p) {
+      for (int k = 0; k < c; ++k) mean[k] += x[p * c + k];
+    }
+    for (int k = 0; k < c; ++k) mean[k] /= static_cast<T>(positions);
+    for (int p = 0; p < positions; ++p) {
+      std::copy(x + p * c, x + (p + 1) * c, y + p * 2 * c);
+      if (p > 0) std::copy(mean, mean + c, y + p * 2 * c + c);
+    }
+  }
+}
+
+// The adjoint of AppendContext: grad_in[s][p][k] = grad_out[s][p][k] + (1 / positions) *
+// sum_p' grad_out[s][p'][c + k].
+template <typename T>
+void AppendContextBackward(const T* grad_out, int n, int positions, int c, T* grad_in) {
+  std::vector<T> mean(static_cast<size_t>(c));
+  for (int s = 0; s < n; ++s) {
+    const T* g = grad_out + int64_t{s} * positions * 2 * c;
+    T* d = grad_in + int64_t{s} * positions * c;
+    std::fill(mean.begin(), mean.end(), T(0));
+    for (int p = 0; p < positions; ++p) {
+      for (int k = 0; k < c; ++k) mean[k] += g[p * 2 * c + c + k];
+    }
+    for (int k = 0; k < c; ++k) mean[k] /= static_cast<T>(positions);
+    for (int p = 0; p < positions; ++p) {
+      for (int k = 0; k < c; ++k) d[p * c + k] = g[p * 2 * c + k] + mean[k];
+    }
+  }
+}
+
 }  // namespace
+
+const char* HeadName(Head head) { return head == Head::kPerCell ? "PER_CELL" : "DENSE"; }
 
 Architecture Architecture::ForWorkspace(const WorkspaceSpec& spec, int extra_input_channels) {
   Architecture a;
@@ -95,6 +136,13 @@ Status Architecture::Validate() const {
     RT_RETURN_IF_ERROR(
         CheckRange("dense_units[" + std::to_string(i) + "]", dense_units[i], 1, kMaxUnits));
   }
+  const int64_t positions = int64_t{levels} * rows * cols;
+  if (head == Head::kPerCell && outputs % positions != 0) {
+    return Status::InvalidArgument("outputs: " + std::to_string(outputs) +
+                                   " is not a multiple of the " + std::to_string(positions) +
+                                   " positions (a per-cell head scores each block type at each "
+                                   "cell)");
+  }
   if (!(dropout >= 0 && dropout < 1)) {  // also rejects NaN
     return Status::InvalidArgument("dropout: " + std::to_string(dropout) + " is not in [0, 1)");
   }
@@ -112,14 +160,15 @@ int64_t Architecture::ParameterCount() const {
   int64_t width = input_channels + embedding_dim;
   for (int c : conv_channels) {
     params += 27 * width * c + c;
-    width = c;
+    width = global_context ? 2 * c : c;
   }
-  width *= positions;
+  if (head == Head::kDense) width *= positions;
   for (int u : dense_units) {
     params += width * u + u;
     width = u;
   }
-  params += width * outputs + outputs;
+  const int64_t last = head == Head::kPerCell ? outputs / positions : outputs;
+  params += width * last + last;
   return params;
 }
 
@@ -129,7 +178,9 @@ std::string Architecture::ToString() const {
   if (d.back() == '.') d.pop_back();
   return "input " + std::to_string(input_channels) + "x" + std::to_string(levels) + "x" +
          std::to_string(rows) + "x" + std::to_string(cols) + ", conv " + Join(conv_channels) +
-         ", dense " + Join(dense_units) + ", dropout " + d + ", outputs " +
+         (global_context ? " + context" : "") +
+         (head == Head::kPerCell ? ", per-cell " : ", dense ") + Join(dense_units) +
+         ", dropout " + d + ", outputs " +
          std::to_string(outputs) +
          (embedding_dim > 0 ? ", embedding " + std::to_string(embedding_rows) + "x" +
                                   std::to_string(embedding_dim)
@@ -142,6 +193,8 @@ template <typename T>
 struct BasicModel<T>::Buffers {
   std::vector<T> x0;  // the input transposed to channels-last, embedding channels appended
   std::vector<std::vector<T>> conv_out;
+  std::vector<std::vector<T>> context_out;  // conv_out with the channel means appended
+  std::vector<T> cell_logits;               // a per-cell head's [sample][position][type]
   std::vector<std::vector<T>> dense_out;
   std::vector<T> logits;
   std::vector<T> probs;
@@ -182,6 +235,7 @@ void BasicModel<T>::Build(const Architecture& arch) {
   positions_ = arch.levels * arch.rows * arch.cols;
   input_size_ = arch.input_channels * positions_;
   x0_channels_ = arch.input_channels + arch.embedding_dim;
+  rows_per_sample_ = arch.head == Head::kPerCell ? positions_ : 1;
   int64_t offset = 0;
   auto add = [&](std::string name, std::vector<int64_t> shape, int fan_in) {
     TensorInfo t{std::move(name), std::move(shape), offset, 0, fan_in};
@@ -196,12 +250,12 @@ void BasicModel<T>::Build(const Architecture& arch) {
     const std::string n = "conv" + std::to_string(i);
     add(n + "/kernel", {3, 3, 3, width, out}, 27 * width);
     add(n + "/bias", {out}, 0);
-    width = out;
+    width = arch.global_context ? 2 * out : out;
   }
-  width *= positions_;
+  if (arch.head == Head::kDense) width *= positions_;
   for (size_t j = 0; j <= arch.dense_units.size(); ++j) {
     const bool last = j == arch.dense_units.size();
-    const int out = last ? arch.outputs : arch.dense_units[j];
+    const int out = last ? arch.outputs / rows_per_sample_ : arch.dense_units[j];
     denses_.emplace_back(width, out);
     const std::string n = last ? "logits" : "dense" + std::to_string(j);
     add(n + "/kernel", {width, out}, width);
@@ -219,6 +273,7 @@ BasicModel<T>::BasicModel(const BasicModel& o)
       positions_(o.positions_),
       input_size_(o.input_size_),
       x0_channels_(o.x0_channels_),
+      rows_per_sample_(o.rows_per_sample_),
       convs_(o.convs_),
       denses_(o.denses_),
       tensors_(o.tensors_),
@@ -268,21 +323,30 @@ void BasicModel<T>::ReserveBuffers(Buffers& buf, int batch, bool training) const
   const int64_t x0_size = int64_t{x0_channels_} * positions_;
   Grow(buf.x0, n * x0_size);
   if (buf.conv_out.size() < convs_.size()) buf.conv_out.resize(convs_.size());
+  if (arch_.global_context && buf.context_out.size() < convs_.size()) {
+    buf.context_out.resize(convs_.size());
+  }
   if (buf.dense_out.size() + 1 < denses_.size()) buf.dense_out.resize(denses_.size() - 1);
   int64_t widest = x0_size;
   int64_t scratch = 0;
   int64_t index_scratch = 0;
+  const int64_t rows = rows_per_sample_;
   for (size_t i = 0; i < convs_.size(); ++i) {
     Grow(buf.conv_out[i], n * convs_[i].output_size());
     widest = std::max(widest, convs_[i].output_size());
+    if (arch_.global_context) {
+      Grow(buf.context_out[i], 2 * n * convs_[i].output_size());
+      widest = std::max(widest, 2 * convs_[i].output_size());
+    }
     scratch = std::max(scratch, convs_[i].ScratchSize(batch));
     index_scratch = std::max(index_scratch, convs_[i].IndexScratchSize());
   }
   if (!training) Grow(buf.index_scratch, index_scratch);
   for (size_t j = 0; j + 1 < denses_.size(); ++j) {
-    Grow(buf.dense_out[j], n * denses_[j].out());
-    widest = std::max<int64_t>(widest, denses_[j].out());
+    Grow(buf.dense_out[j], n * rows * denses_[j].out());
+    widest = std::max<int64_t>(widest, rows * denses_[j].out());
   }
+  if (rows > 1) Grow(buf.cell_logits, n * arch_.outputs);
   Grow(buf.scratch, scratch);
   Grow(buf.logits, n * arch_.outputs);
   Grow(buf.probs, n * arch_.outputs);
@@ -301,10 +365,17 @@ int BasicModel<T>::PersonRow(const int* persons, int s) const {
 }
 
 template <typename T>
+const T* BasicModel<T>::HeadInput(const Buffers& buf) const {
+  if (convs_.empty()) return buf.x0.data();
+  return arch_.global_context ? buf.context_out.back().data() : buf.conv_out.back().data();
+}
+
+template <typename T>
 void BasicModel<T>::ForwardPass(const T* inputs, const int* persons, int n, Buffers& buf,
                                 bool training, const uint8_t* const* keep, T* logits) const {
   const bool sparse_conv = !training;
-  const bool sparse_dense = !training && n <= kSparseDenseMaxBatch;
+  const int rows = n * rows_per_sample_;  // the dense layers' batch
+  const bool sparse_dense = !training && rows <= kSparseDenseMaxBatch;
   // [channels][positions] -> [positions][channels], per sample, then the sample's embedding
   // row in the last channels of every position.
   const int ci = arch_.input_channels;
@@ -333,26 +404,42 @@ void BasicModel<T>::ForwardPass(const T* inputs, const int* persons, int n, Buff
     }
     ReluForward(y, n * convs_[i].output_size());
     a = y;
+    if (arch_.global_context) {
+      AppendContext(y, n, P, convs_[i].shape().out_channels, buf.context_out[i].data());
+      a = buf.context_out[i].data();
+    }
   }
   const int first_dense = static_cast<int>(convs_.size());
   for (size_t j = 0; j + 1 < denses_.size(); ++j) {
     T* y = buf.dense_out[j].data();
     const int layer = first_dense + static_cast<int>(j);
     if (sparse_dense) {
-      denses_[j].ForwardSparse(a, n, Kernel(layer), Bias(layer), y);
+      denses_[j].ForwardSparse(a, rows, Kernel(layer), Bias(layer), y);
     } else {
-      denses_[j].Forward(a, n, Kernel(layer), Bias(layer), y);
+      denses_[j].Forward(a, rows, Kernel(layer), Bias(layer), y);
     }
-    const int64_t count = int64_t{n} * denses_[j].out();
+    const int64_t count = int64_t{rows} * denses_[j].out();
     ReluForward(y, count);
     if (keep != nullptr && arch_.dropout > 0) DropoutApply(keep[j], arch_.dropout, y, count);
     a = y;
   }
   const int out_layer = first_dense + static_cast<int>(denses_.size()) - 1;
+  T* out = rows_per_sample_ > 1 ? buf.cell_logits.data() : logits;
   if (sparse_dense) {
-    denses_.back().ForwardSparse(a, n, Kernel(out_layer), Bias(out_layer), logits);
+    denses_.back().ForwardSparse(a, rows, Kernel(out_layer), Bias(out_layer), out);
   } else {
-    denses_.back().Forward(a, n, Kernel(out_layer), Bias(out_layer), logits);
+    denses_.back().Forward(a, rows, Kernel(out_layer), Bias(out_layer), out);
+  }
+  if (rows_per_sample_ > 1) {
+    // [sample][position][type] -> [sample][type][position]: action ids are type * cells + cell.
+    const int types = denses_.back().out();
+    for (int s = 0; s < n; ++s) {
+      const T* from = out + int64_t{s} * P * types;
+      T* to = logits + int64_t{s} * arch_.outputs;
+      for (int p = 0; p < P; ++p) {
+        for (int t = 0; t < types; ++t) to[t * P + p] = from[p * types + t];
+      }
+    }
   }
 }
 
@@ -430,6 +517,25 @@ T BasicModel<T>::ShardGradients(const T* inputs, const int* persons, const int* 
   T* g = buf.grad_a.data();      // dL/d(output of the layer being undone)
   T* other = buf.grad_b.data();  // receives dL/d(its input)
   SoftmaxCrossEntropyBackward(buf.probs.data(), n, o, targets, scale, g);
+  const int P = positions_;
+  const int rows = n * rows_per_sample_;
+  if (rows_per_sample_ > 1) {  // back to the head's [sample][position][type]
+    const int types = denses_.back().out();
+    for (int s = 0; s < n; ++s) {
+      const T* from = g + int64_t{s} * o;
+      T* to = other + int64_t{s} * P * types;
+      for (int p = 0; p < P; ++p) {
+        for (int t = 0; t < types; ++t) to[p * types + t] = from[t * P + p];
+      }
+    }
+    std::swap(g, other);
+  }
+  // dL/d(conv i's ReLU output) from dL/d(what the next layer read), in g.
+  auto undo_context = [&](int i) {
+    if (!arch_.global_context) return;
+    AppendContextBackward(g, n, P, convs_[i].shape().out_channels, other);
+    std::swap(g, other);
+  };
 
   auto grad_of = [&](int layer, int which) { return grads + tensors_[2 * layer + which].offset; };
   const int first_dense = static_cast<int>(convs_.size());
@@ -437,26 +543,28 @@ T BasicModel<T>::ShardGradients(const T* inputs, const int* persons, const int* 
   const bool embedding = arch_.embedding_dim > 0;
   for (int j = static_cast<int>(denses_.size()) - 1; j >= 0; --j) {
     const int layer = first_dense + j;
-    const T* in = j > 0 ? buf.dense_out[j - 1].data()
-                        : (convs_.empty() ? buf.x0.data() : buf.conv_out.back().data());
+    const T* in = j > 0 ? buf.dense_out[j - 1].data() : HeadInput(buf);
     const bool need_input_grad = j > 0 || !convs_.empty() || embedding;
-    denses_[j].Backward(in, g, n, Kernel(layer), grad_of(layer, 0), grad_of(layer, 1),
+    denses_[j].Backward(in, g, rows, Kernel(layer), grad_of(layer, 0), grad_of(layer, 1),
                         need_input_grad ? other : nullptr);
     if (!need_input_grad) break;
     std::swap(g, other);
     if (j == 0 && convs_.empty()) break;  // g is dL/dx0
     if (j > 0) {
-      const int64_t count = int64_t{n} * denses_[j - 1].out();
+      const int64_t count = int64_t{rows} * denses_[j - 1].out();
       if (keep != nullptr && arch_.dropout > 0) DropoutApply(keep[j - 1], arch_.dropout, g, count);
       // Where dropout zeroed the stored output the gradient is already 0, so the post-dropout
       // values give the ReLU's mask.
       ReluBackward(buf.dense_out[j - 1].data(), g, count);
     } else {
+      undo_context(static_cast<int>(convs_.size()) - 1);
       ReluBackward(buf.conv_out.back().data(), g, int64_t{n} * convs_.back().output_size());
     }
   }
   for (int i = static_cast<int>(convs_.size()) - 1; i >= 0; --i) {
-    const T* in = i > 0 ? buf.conv_out[i - 1].data() : buf.x0.data();
+    const T* in = i == 0 ? buf.x0.data()
+                         : (arch_.global_context ? buf.context_out[i - 1].data()
+                                                 : buf.conv_out[i - 1].data());
     convs_[i].Backward(in, g, n, Kernel(i), grad_of(i, 0), grad_of(i, 1),
                        i > 0 || embedding ? other : nullptr, buf.scratch.data());
     if (i == 0) {
@@ -464,6 +572,7 @@ T BasicModel<T>::ShardGradients(const T* inputs, const int* persons, const int* 
       break;
     }
     std::swap(g, other);
+    undo_context(i - 1);
     ReluBackward(buf.conv_out[i - 1].data(), g, int64_t{n} * convs_[i - 1].output_size());
   }
   if (embedding) {
@@ -493,7 +602,7 @@ double BasicModel<T>::ShardedGradients(const T* inputs, const int* targets, int 
   const bool dropout = arch_.dropout > 0;
   if (dropout) {
     for (size_t j = 0; j < rt.keep.size(); ++j) {
-      const int64_t count = int64_t{batch} * arch_.dense_units[j];
+      const int64_t count = int64_t{batch} * rows_per_sample_ * arch_.dense_units[j];
       Grow(rt.keep[j], count);
       DropoutMask(count, arch_.dropout, rng, rt.keep[j].data());
     }
@@ -517,7 +626,9 @@ double BasicModel<T>::ShardedGradients(const T* inputs, const int* targets, int 
     }
     std::vector<const uint8_t*>& keep = rt.shard_keep[static_cast<size_t>(s)];
     for (size_t j = 0; j < keep.size(); ++j) {
-      keep[j] = dropout ? rt.keep[j].data() + int64_t{begin} * arch_.dense_units[j] : nullptr;
+      keep[j] = dropout ? rt.keep[j].data() +
+                              int64_t{begin} * rows_per_sample_ * arch_.dense_units[j]
+                        : nullptr;
     }
     rt.shard_loss[static_cast<size_t>(s)] = static_cast<double>(ShardGradients(
         inputs + int64_t{begin} * input_size_, persons ? persons + begin : nullptr, targets + begin,
@@ -653,13 +764,14 @@ template <typename T>
 double BasicModel<T>::ForwardFlops() const {
   double f = 0;
   for (const Conv3d<T>& c : convs_) f += c.shape().Flops();
-  for (const Dense<T>& d : denses_) f += d.Flops();
+  for (const Dense<T>& d : denses_) f += d.Flops() * rows_per_sample_;
   return f;
 }
 
 template <typename T>
 double BasicModel<T>::TrainingFlops() const {
-  const double first = convs_.empty() ? denses_.front().Flops() : convs_.front().shape().Flops();
+  const double first = convs_.empty() ? denses_.front().Flops() * rows_per_sample_
+                                      : convs_.front().shape().Flops();
   return 3 * ForwardFlops() - first;
 }
 

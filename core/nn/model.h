@@ -1,6 +1,14 @@
-// The paper's network: a stack of 3x3x3 convolutions with ReLU, then dense layers with ReLU (and
-// optional dropout), then a dense layer with one logit per action, trained with softmax
-// cross-entropy.
+// The next-action network: a stack of 3x3x3 convolutions with ReLU, then a head that turns the
+// last volume into one logit per action, trained with softmax cross-entropy. Two heads:
+// - kDense, the paper's: dense layers with ReLU (and optional dropout) over the whole flattened
+//   volume, then a dense layer with one logit per action. It can learn any function of the
+//   state, and so it also learns the positions of its training structures.
+// - kPerCell: the same dense layers applied to each cell's feature vector alone (1x1x1
+//   convolutions, weights shared by every cell), ending in one logit per block type at that cell.
+//   A cell is scored from what the convolutions saw around it, so what it learns carries over
+//   to structures it has not seen; with `global_context` every convolution's output is followed
+//   by its mean over all cells (appended as as many channels again), so that each cell's score
+//   can also depend on the whole construction (how far along it is, which levels are done).
 //
 //   nn::Architecture arch = nn::Architecture::ForWorkspace(WorkspaceSpec::Default());
 //   StatusOr<nn::Model> model = nn::Model::Create(arch, /*seed=*/42);
@@ -59,10 +67,20 @@
 
 namespace robotteam::nn {
 
+enum class Head { kDense, kPerCell };
+
+// "DENSE", "PER_CELL".
+const char* HeadName(Head head);
+
 // The shape of the network; part of a training config and of a model artifact.
 struct Architecture {
   std::vector<int> conv_channels{32, 64};  // output channels of each 3x3x3 convolution
-  std::vector<int> dense_units{256};       // width of each hidden dense layer
+  // Width of each hidden dense layer: over the whole volume (kDense) or per cell (kPerCell).
+  std::vector<int> dense_units{256};
+  Head head = Head::kDense;
+  // After each convolution's ReLU, its channel means over all positions appended to every
+  // position (the next layer then reads twice the channels).
+  bool global_context = false;
   // Dropout rate after each hidden dense layer's ReLU, at training time only (not after the
   // convolutions, where neighbouring cells carry the same information). 0 disables it.
   float dropout = 0;
@@ -82,8 +100,9 @@ struct Architecture {
   static Architecture ForWorkspace(const WorkspaceSpec& spec, int extra_input_channels = 0);
 
   // OK, or INVALID_ARGUMENT naming the field: "conv_channels[1]: 0 is not in 1..4096",
-  // "dropout: 1 is not in [0, 1)", "levels: 0 is not in 1..64", ...; also when the network would
-  // exceed 2^28 parameters.
+  // "dropout: 1 is not in [0, 1)", "levels: 0 is not in 1..64", "outputs: 91 is not a multiple
+  // of the 45 positions" (a per-cell head), ...; also when the network would exceed 2^28
+  // parameters.
   Status Validate() const;
   // The number of parameters (weights, biases, the embedding table), computed from the shape
   // alone, so that a caller can check what it was given before building the network.
@@ -91,7 +110,8 @@ struct Architecture {
   int64_t ParameterCount() const;
 
   // "input 2x3x3x5, conv 32-64, dense 256, dropout 0, outputs 90" (", embedding 51x8" when
-  // there is one).
+  // there is one); a per-cell head: "input 9x3x3x5, conv 32-32-32 + context, per-cell 32,
+  // dropout 0, outputs 90".
   std::string ToString() const;
 
   friend bool operator==(const Architecture&, const Architecture&) = default;
@@ -163,7 +183,10 @@ class BasicModel {
   // layer, logits/kernel [in,outputs] and logits/bias [outputs], then embedding [rows,dim] when
   // there is one (initialised to 0: every person starts as the unknown one). A dense layer after
   // the convolutions reads the last volume flattened as [levels][rows][cols][channels]; the
-  // first layer's input channels are input_channels then embedding_dim.
+  // first layer's input channels are input_channels then embedding_dim. With global context a
+  // convolution after the first reads the previous one's channels then their means. A per-cell
+  // head's layers read one cell's channels, and its logits/kernel is [in, outputs / positions]
+  // (one column per block type), the logit of action (type t, cell p) being column t at cell p.
   std::vector<NamedTensor> Parameters() const;
   // Replaces every weight; the tensors may come in any order. INVALID_ARGUMENT, leaving the model
   // unchanged, when a tensor is missing, unexpected or given twice, has another shape
@@ -228,6 +251,9 @@ class BasicModel {
   int positions_ = 0;
   int input_size_ = 0;
   int x0_channels_ = 0;  // input_channels + embedding_dim
+  int rows_per_sample_ = 1;  // rows a dense layer sees per sample: positions for a per-cell head
+  // The volume the head reads: the last convolution's output, or its context-extended copy.
+  const T* HeadInput(const Buffers& buf) const;
   std::vector<Conv3d<T>> convs_;
   std::vector<Dense<T>> denses_;  // hidden layers, then the output layer
   std::vector<TensorInfo> tensors_;

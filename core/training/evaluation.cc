@@ -81,6 +81,7 @@ StatusOr<EvaluationResult> Evaluate(const NextActionPolicy& policy,
 
     std::vector<float> probs(demo.structure.spec().action_count());
     std::vector<int> history;
+    bool all_correct = true;
     Status replayed = ReplayDemonstration(demo, [&](const State& state, int action, int) {
       policy.Distribution(state, {.history = history, .person = demo.demonstrator},
                           /*masked=*/true, probs.data());
@@ -88,13 +89,17 @@ StatusOr<EvaluationResult> Evaluate(const NextActionPolicy& policy,
       for (int k = 0; k < 5; ++k) hits[k] += standing.InTopK(k + 1);
       nll_sum -= std::log(std::max(static_cast<double>(probs[action]), 1e-30));
       ++sr.states;
-      sr.states_correct += standing.above == 0 && standing.tied == 1 ? 1 : 0;
+      const bool correct = standing.above == 0 && standing.tied == 1;
+      sr.states_correct += correct ? 1 : 0;
+      all_correct = all_correct && correct;
       history.push_back(action);
     });
     if (!replayed.ok()) {
       return replayed.WithContext("demonstration " + std::to_string(d));
     }
     result.states += static_cast<int64_t>(demo.actions.size());
+    ++result.demonstrations;
+    result.demonstrations_all_correct += all_correct ? 1 : 0;
   }
 
   for (size_t s = 0; s < result.per_structure.size(); ++s) {
@@ -117,6 +122,23 @@ StatusOr<EvaluationResult> Evaluate(const NextActionPolicy& policy,
     result.nll = nll_sum / static_cast<double>(result.states);
   }
   return result;
+}
+
+StatusOr<EvaluationWithBaselines> EvaluateWithBaselines(
+    const NextActionPolicy& policy, const std::vector<Demonstration>& demonstrations,
+    const std::optional<OrderingRule>& fitted_rule) {
+  EvaluationWithBaselines out;
+  RT_ASSIGN_OR_RETURN(out.model, Evaluate(policy, demonstrations));
+  RT_ASSIGN_OR_RETURN(out.baselines.row_major,
+                      Evaluate(OrderingRulePolicy(OrderingRule::RowMajor()), demonstrations));
+  RT_ASSIGN_OR_RETURN(out.baselines.uniform_valid,
+                      Evaluate(UniformValidPolicy(), demonstrations));
+  if (fitted_rule) {
+    out.baselines.best_rule = fitted_rule;
+    RT_ASSIGN_OR_RETURN(out.baselines.best_rule_result,
+                        Evaluate(OrderingRulePolicy(*fitted_rule), demonstrations));
+  }
+  return out;
 }
 
 }  // namespace robotteam::training

@@ -20,16 +20,24 @@
 //   probable valid action each step (it always completes a valid structure); unmasked takes the
 //   most probable action of the raw distribution and stops at the first invalid one.
 // - nll: the mean over states of -log P(demonstrated action) under the masked distribution.
+// - Per demonstration: all-correct when every one of its states' demonstrated action was the
+//   policy's unique top-1 (a whole sequence right, counted per demonstration).
+//
+// EvaluateWithBaselines is what every caller that reports a model uses (the trainer, rtctl
+// eval, the experiments): the model and the simple rules on the same demonstrations, one error
+// policy for all.
 #pragma once
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include "core/demonstration.h"
 #include "core/status.h"
+#include "core/training/ordering_rules.h"
 #include "core/training/policy.h"
 
 namespace robotteam::training {
@@ -46,6 +54,8 @@ struct StructureResult {
 struct EvaluationResult {
   int64_t states = 0;
   std::array<double, 5> top_k{};  // fractions, top-1 .. top-5
+  int demonstrations = 0;
+  int demonstrations_all_correct = 0;
   int structures = 0;
   int structures_all_correct = 0;
   int structures_over_75 = 0;
@@ -59,6 +69,27 @@ struct EvaluationResult {
 // demonstration's index and step otherwise). An empty set gives an all-zero result.
 StatusOr<EvaluationResult> Evaluate(const NextActionPolicy& policy,
                                     const std::vector<Demonstration>& demonstrations);
+
+// The simple rules' figures on the demonstrations a model was evaluated on.
+struct Baselines {
+  EvaluationResult row_major;      // bottom-up, row by row
+  EvaluationResult uniform_valid;  // no preference at all
+  // The rule fitted on the model's training data (FitOrderingRule), when one was given.
+  std::optional<OrderingRule> best_rule;
+  EvaluationResult best_rule_result;
+};
+
+struct EvaluationWithBaselines {
+  EvaluationResult model;
+  Baselines baselines;
+};
+
+// Evaluate(policy) and the baselines on the same demonstrations, with `fitted_rule` as the best
+// rule (none: the best rule's figures are left out). Errors: those of Evaluate, whichever policy
+// meets them first (every policy replays the same demonstrations).
+StatusOr<EvaluationWithBaselines> EvaluateWithBaselines(
+    const NextActionPolicy& policy, const std::vector<Demonstration>& demonstrations,
+    const std::optional<OrderingRule>& fitted_rule);
 
 // A greedy roll-out from the empty state, for `person` (empty: unknown). Returns the action ids
 // taken; *complete tells whether they built the structure. Masked, it always completes a valid

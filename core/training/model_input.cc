@@ -35,6 +35,37 @@ void EncodeHistory(const WorkspaceSpec& spec, std::span<const int> history, floa
   }
 }
 
+// The cell-feature channels at `out`, from the state channels (the first action_count values
+// of the input: +1 where the target needs a block of that type, -1 where one is built).
+void EncodeCellFeatures(const WorkspaceSpec& spec, const float* state, float* out) {
+  const int cells = spec.cell_count();
+  const int types = spec.type_count();
+  const int per_level = spec.rows() * spec.cols();
+  auto scaled = [](int i, int n) { return n > 1 ? static_cast<float>(i) / (n - 1) : 0.0f; };
+  auto built = [&](int cell) {
+    for (int t = 0; t < types; ++t) {
+      if (state[t * cells + cell] < 0) return true;
+    }
+    return false;
+  };
+  float* level = out;
+  float* row = level + cells;
+  float* col = row + cells;
+  float* supported = col + cells;
+  float* open = supported + cells;
+  for (int cell = 0; cell < cells; ++cell) {
+    const int l = cell / per_level, r = cell % per_level / spec.cols(), c = cell % spec.cols();
+    level[cell] = scaled(l, spec.levels());
+    row[cell] = scaled(r, spec.rows());
+    col[cell] = scaled(c, spec.cols());
+    const bool stands = l == 0 || built(cell - per_level);
+    bool needed = false;
+    for (int t = 0; t < types; ++t) needed = needed || state[t * cells + cell] > 0;
+    supported[cell] = stands ? 1.0f : 0.0f;
+    open[cell] = stands && needed ? 1.0f : 0.0f;
+  }
+}
+
 }  // namespace
 
 void ModelInput::Encode(const WorkspaceSpec& spec, std::span<const int8_t> state,
@@ -43,20 +74,29 @@ void ModelInput::Encode(const WorkspaceSpec& spec, std::span<const int8_t> state
   std::fill(out, out + actions, 0.0f);
   std::copy(state.begin(), state.begin() + std::min(state.size(), actions), out);
   if (uses_history()) EncodeHistory(spec, history, out);
+  if (cell_features) {
+    EncodeCellFeatures(spec, out, out + actions + (uses_history() ? 2 * spec.cell_count() : 0));
+  }
 }
 
 void ModelInput::Encode(const State& state, std::span<const int> history, float* out) const {
+  const WorkspaceSpec& spec = state.spec();
   state.Encode(out);
-  if (uses_history()) EncodeHistory(state.spec(), history, out);
+  if (uses_history()) EncodeHistory(spec, history, out);
+  if (cell_features) {
+    EncodeCellFeatures(spec, out,
+                       out + spec.action_count() + (uses_history() ? 2 * spec.cell_count() : 0));
+  }
 }
 
 nn::Architecture ModelInput::ArchitectureFor(const WorkspaceSpec& spec,
-                                             std::vector<int> conv_channels,
-                                             std::vector<int> dense_units, float dropout) const {
+                                             const nn::Architecture& shape) const {
   nn::Architecture a = nn::Architecture::ForWorkspace(spec, extra_channels());
-  a.conv_channels = std::move(conv_channels);
-  a.dense_units = std::move(dense_units);
-  a.dropout = dropout;
+  a.conv_channels = shape.conv_channels;
+  a.dense_units = shape.dense_units;
+  a.head = shape.head;
+  a.global_context = shape.global_context;
+  a.dropout = shape.dropout;
   a.embedding_rows = embedding_rows();
   a.embedding_dim = embedding_dim;
   return a;
@@ -68,7 +108,8 @@ Status ModelInput::CheckArchitecture(const WorkspaceSpec& spec,
   if (arch.input_channels != channels) {
     return Status::InvalidArgument("the network takes " + std::to_string(arch.input_channels) +
                                    " input channels, the " +
-                                   std::string(InputEncodingName(encoding)) + " input has " +
+                                   std::string(InputEncodingName(encoding)) + " input" +
+                                   (cell_features ? " with cell features" : "") + " has " +
                                    std::to_string(channels));
   }
   if (arch.embedding_rows != embedding_rows() || arch.embedding_dim != embedding_dim) {

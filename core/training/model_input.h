@@ -14,6 +14,12 @@
 //   "last":  1 at the last placed block's cell.
 // Both are 0 everywhere before the first placement.
 //
+// Cell-feature channels (cell_features), after those, each over the cells: the cell's level,
+// row and column, each scaled to [0, 1]; "supported": 1 where a block could stand (level 0, or
+// the cell beneath is built); "open": 1 where a block can be placed now (the target needs one
+// there, the cell is empty and supported). A convolution cannot tell where in the workspace it
+// is, or what the rules allow, without them: a per-cell head needs them to rank cells.
+//
 // Embedding rows: row 0 is the unknown person (trained on everyone, see training.h); row i is
 // demonstrators[i - 1]. A name not in the list, or empty, is row 0.
 //
@@ -40,14 +46,18 @@ std::string_view InputEncodingName(InputEncoding encoding);
 
 struct ModelInput {
   static constexpr int kHistoryChannels = 2;
+  static constexpr int kCellFeatureChannels = 5;
 
   InputEncoding encoding = InputEncoding::kStateOnly;
   int embedding_dim = 0;                   // 0: the model does not know who is building
   std::vector<std::string> demonstrators;  // embedding rows 1..n (only with embedding_dim > 0)
+  bool cell_features = false;              // the cell-feature channels above
 
   bool uses_history() const { return encoding == InputEncoding::kStateAndHistory; }
   bool uses_person() const { return embedding_dim > 0; }
-  int extra_channels() const { return uses_history() ? kHistoryChannels : 0; }
+  int extra_channels() const {
+    return (uses_history() ? kHistoryChannels : 0) + (cell_features ? kCellFeatureChannels : 0);
+  }
   int embedding_rows() const {
     return uses_person() ? static_cast<int>(demonstrators.size()) + 1 : 0;
   }
@@ -65,9 +75,9 @@ struct ModelInput {
               std::span<const int> history, float* out) const;
   void Encode(const State& state, std::span<const int> history, float* out) const;
 
-  // The network shape for this input: input_channels and embedding rows and dim filled in.
-  nn::Architecture ArchitectureFor(const WorkspaceSpec& spec, std::vector<int> conv_channels,
-                                   std::vector<int> dense_units, float dropout) const;
+  // The network shape for this input: `shape`'s layers, head and dropout, with input_channels,
+  // the workspace's extents, outputs and the embedding filled in.
+  nn::Architecture ArchitectureFor(const WorkspaceSpec& spec, const nn::Architecture& shape) const;
   // OK when `arch` takes exactly this input in `spec`; INVALID_ARGUMENT saying what differs
   // ("the network takes 2 input channels, the STATE_AND_HISTORY input has 4").
   Status CheckArchitecture(const WorkspaceSpec& spec, const nn::Architecture& arch) const;

@@ -83,6 +83,20 @@ int Run(int argc, char** argv) {
       options.conv_channels = Ints(value);
     } else if (flag == "--dense") {
       options.dense_units = Ints(value);
+    } else if (flag == "--head") {
+      if (std::strcmp(value, "per-cell") != 0 && std::strcmp(value, "dense") != 0) {
+        fprintf(stderr, "--head: %s is not dense or per-cell\n", value);
+        return 2;
+      }
+      options.head = std::strcmp(value, "per-cell") == 0 ? nn::Head::kPerCell : nn::Head::kDense;
+    } else if (flag == "--context") {
+      options.global_context = std::atoi(value) != 0;
+    } else if (flag == "--cell-features") {
+      options.cell_features = std::atoi(value) != 0;
+    } else if (flag == "--learning-rate") {
+      options.learning_rate = std::atof(value);
+    } else if (flag == "--batch") {
+      options.batch_size = std::atoi(value);
     } else if (flag == "--masked-loss") {
       options.masked_loss = std::atoi(value) != 0;
     } else if (flag == "--embedding-dim") {
@@ -134,11 +148,17 @@ int Run(int argc, char** argv) {
          config.test_structures, config.demonstrators,
          static_cast<unsigned long long>(config.seed));
 
+  StatusOr<training::FittedRule> fitted = training::FitOrderingRule(data.train);
+  if (!fitted.ok()) {
+    fprintf(stderr, "%s\n", fitted.status().ToString().c_str());
+    return 1;
+  }
   struct Trained {
     std::string name;
     training::EvaluationResult train, test;
   };
   std::vector<Trained> results;
+  std::optional<training::Baselines> baselines;
   for (const Kind& kind : kinds) {
     training::TrainingOptions o = options;
     o.input_encoding = kind.encoding;
@@ -166,11 +186,21 @@ int Run(int argc, char** argv) {
            trained->history.size(), o.batch_size, o.threads, seconds,
            trained->best_validation_top1);
     training::NetworkPolicy net(trained->model, trained->input);
-    results.push_back({kind.name, *training::Evaluate(net, data.train),
-                       *training::Evaluate(net, data.test)});
+    StatusOr<training::EvaluationResult> on_train = training::Evaluate(net, data.train);
+    StatusOr<training::EvaluationWithBaselines> on_test =
+        training::EvaluateWithBaselines(net, data.test, fitted->rule);
+    if (!on_train.ok() || !on_test.ok()) {
+      fprintf(stderr, "evaluation: %s\n",
+              (on_train.ok() ? on_test.status() : on_train.status()).ToString().c_str());
+      return 1;
+    }
+    results.push_back({kind.name, *on_train, on_test->model});
+    baselines = on_test->baselines;
   }
-  auto row_major = *training::Evaluate(training::RowMajorPolicy(), data.test);
-  auto uniform = *training::Evaluate(training::UniformValidPolicy(), data.test);
+  if (!baselines) return 0;
+  const training::EvaluationResult& row_major = baselines->row_major;
+  const training::EvaluationResult& uniform = baselines->uniform_valid;
+  const training::EvaluationResult& best_rule = baselines->best_rule_result;
   auto ceilings = synth::ComputeCeilings(data.test_structures, data.people, data.test);
 
   printf("\n%-40s %7s %7s %7s %7s %7s\n", "top-k state accuracy (%)", "top-1", "top-2",
@@ -182,7 +212,10 @@ int Run(int argc, char** argv) {
     Row(t.name + " model, test (masked)", t.test);
   }
   Row("row-major rule, test", row_major);
+  Row("best fitted rule, test", best_rule);
   Row("uniform over valid, test", uniform);
+  printf("best fitted rule: %s (top-1 %.1f %% on the training demonstrations)\n",
+         fitted->rule.Name().c_str(), 100 * fitted->top1);
   if (ceilings.ok()) {
     printf("%-40s %7.1f\n", "ceiling (a) state only, test", 100 * ceilings->state_only.expected);
     printf("%-40s %7.1f\n", "ceiling (b) state + history, test",
@@ -194,15 +227,18 @@ int Run(int argc, char** argv) {
   }
   printf("\n%-36s %7s", "unseen structures", "paper");
   for (const Trained& t : results) printf(" %9s", t.name.c_str());
-  printf("\n");
+  printf(" %9s\n", "best rule");
   auto line = [&](const char* name, const char* paper, auto value) {
     printf("%-36s %7s", name, paper);
     for (const Trained& t : results) printf(" %9s", value(t.test).c_str());
-    printf("\n");
+    printf(" %9s\n", value(best_rule).c_str());
   };
   auto count = [](int n) { return std::to_string(n); };
   line("whole sequence right", "34", [&](const auto& r) { return count(r.structures_all_correct); });
   line("over 75 % of states right", "45", [&](const auto& r) { return count(r.structures_over_75); });
+  line("demonstrations whole sequence right", "-", [&](const auto& r) {
+    return count(r.demonstrations_all_correct) + "/" + count(r.demonstrations);
+  });
   line("greedy roll-out complete, masked", "-",
        [&](const auto& r) { return count(r.rollout_complete_masked); });
   line("greedy roll-out complete, unmasked", "-",

@@ -20,22 +20,6 @@ void NetworkPolicy::Distribution(const State& state, const PolicyContext& contex
   model_.Probabilities(x.data(), mask.data(), probs, person);
 }
 
-void RowMajorPolicy::Distribution(const State& state, const PolicyContext&, bool,
-                                  float* probs) const {
-  const WorkspaceSpec& spec = state.spec();
-  std::fill(probs, probs + spec.action_count(), 0.0f);
-  // Action ids are type-major, so walk cells in order and types within a cell.
-  for (int cell = 0; cell < spec.cell_count(); ++cell) {
-    for (int block = 0; block < spec.type_count(); ++block) {
-      const int id = block * spec.cell_count() + cell;
-      if (state.CanApply(id)) {
-        probs[id] = 1.0f;
-        return;
-      }
-    }
-  }
-}
-
 void UniformValidPolicy::Distribution(const State& state, const PolicyContext&, bool,
                                       float* probs) const {
   const int n = state.spec().action_count();

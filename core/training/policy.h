@@ -51,13 +51,7 @@ class NetworkPolicy final : public NextActionPolicy {
   const ModelInput input_;
 };
 
-// The first valid action in bottom-up, row-major cell order (then block type order): the
-// trivial "bottom-up row by row" rule of design.md. Probability 1 on that action.
-class RowMajorPolicy final : public NextActionPolicy {
- public:
-  void Distribution(const State& state, const PolicyContext& context, bool masked,
-                    float* probs) const override;
-};
+// The simple ordering rules, "bottom-up row by row" among them, are in ordering_rules.h.
 
 // Uniform over the valid actions (masked or not: it never proposes an invalid one).
 class UniformValidPolicy final : public NextActionPolicy {

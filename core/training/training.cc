@@ -155,6 +155,16 @@ std::vector<TrainingExample> SelfTrainingRollout(const nn::Model& model, const M
 
 }  // namespace
 
+nn::Architecture NetworkShape(const TrainingOptions& options) {
+  nn::Architecture shape;
+  shape.conv_channels = options.conv_channels;
+  shape.dense_units = options.dense_units;
+  shape.head = options.head;
+  shape.global_context = options.global_context;
+  shape.dropout = options.dropout;
+  return shape;
+}
+
 StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
                                 const std::vector<TrainingExample>& examples,
                                 const std::vector<Structure>& unlabelled,
@@ -187,7 +197,9 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
     if (!valid.ok()) return valid.WithContext("unlabelled structure " + std::to_string(i));
   }
 
-  ModelInput input{.encoding = options.input_encoding, .embedding_dim = options.embedding_dim};
+  ModelInput input{.encoding = options.input_encoding,
+                   .embedding_dim = options.embedding_dim,
+                   .cell_features = options.cell_features};
   if (input.uses_person()) {
     std::set<std::string> people;
     for (const auto& e : examples) {
@@ -195,8 +207,7 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
     }
     input.demonstrators.assign(people.begin(), people.end());
   }
-  const nn::Architecture arch = input.ArchitectureFor(spec, options.conv_channels,
-                                                      options.dense_units, options.dropout);
+  const nn::Architecture arch = input.ArchitectureFor(spec, NetworkShape(options));
   StatusOr<nn::Model> created = nn::Model::Create(arch, options.seed);
   if (!created.ok()) return created.status();
   TrainingOutcome outcome{.model = std::move(*created), .input = input};

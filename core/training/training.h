@@ -53,8 +53,12 @@ struct TrainingExample {
 enum class OptimizerKind { kAdam, kSgdMomentum };
 
 struct TrainingOptions {
+  // The network (nn/model.h); the defaults are the paper's.
   std::vector<int> conv_channels{32, 64};
   std::vector<int> dense_units{256};
+  nn::Head head = nn::Head::kDense;
+  bool global_context = false;
+  bool cell_features = false;  // the input's cell-feature channels (model_input.h)
   float dropout = 0;
   int epochs = 30;
   int batch_size = 64;
@@ -99,6 +103,10 @@ struct TrainingOutcome {
   std::vector<int64_t> validation_groups;
   ModelInput input;  // what the model is fed (its NetworkPolicy needs it)
 };
+
+// The network the options ask for: its layers, head, context and dropout (the input's sizes
+// are ModelInput::ArchitectureFor's to fill in).
+nn::Architecture NetworkShape(const TrainingOptions& options);
 
 // Returns false to cancel.
 using ProgressCallback = std::function<bool(const EpochReport&)>;

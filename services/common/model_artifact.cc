@@ -16,6 +16,23 @@ void ArchitectureToProto(const nn::Architecture& arch, const training::ModelInpu
   proto->set_demonstrator_embedding_dim(input.embedding_dim);
   proto->clear_demonstrators();
   for (const std::string& d : input.demonstrators) proto->add_demonstrators(d);
+  proto->set_head(arch.head == nn::Head::kPerCell ? v1::HEAD_PER_CELL : v1::HEAD_DENSE);
+  proto->set_global_context(arch.global_context);
+  proto->set_cell_features(input.cell_features);
+}
+
+StatusOr<nn::Head> HeadFromProto(int value, const std::string& field) {
+  switch (value) {
+    case v1::MODEL_HEAD_UNSPECIFIED:
+    case v1::HEAD_DENSE:
+      return nn::Head::kDense;
+    case v1::HEAD_PER_CELL:
+      return nn::Head::kPerCell;
+    default:
+      return Status::InvalidArgument(field + ": " + std::to_string(value) +
+                                     " is not a known kind of network head (this build knows "
+                                     "HEAD_DENSE and HEAD_PER_CELL)");
+  }
 }
 
 StatusOr<training::InputEncoding> InputEncodingFromProto(int value, const std::string& field) {
@@ -52,10 +69,16 @@ StatusOr<Network> ArchitectureFromProto(const v1::ModelArchitecture& proto,
   if (input.uses_person()) {
     input.demonstrators.assign(proto.demonstrators().begin(), proto.demonstrators().end());
   }
-  std::vector<int> conv(proto.conv_channels().begin(), proto.conv_channels().end());
-  std::vector<int> dense(proto.dense_units().begin(), proto.dense_units().end());
-  nn::Architecture arch = input.ArchitectureFor(spec, std::move(conv), std::move(dense),
-                                                proto.dropout());
+  input.cell_features = proto.cell_features();
+  nn::Architecture shape;
+  shape.conv_channels.assign(proto.conv_channels().begin(), proto.conv_channels().end());
+  shape.dense_units.assign(proto.dense_units().begin(), proto.dense_units().end());
+  StatusOr<nn::Head> head = HeadFromProto(proto.head(), "architecture.head");
+  if (!head.ok()) return head.status();
+  shape.head = *head;
+  shape.global_context = proto.global_context();
+  shape.dropout = proto.dropout();
+  nn::Architecture arch = input.ArchitectureFor(spec, shape);
   return Network{.arch = std::move(arch), .input = std::move(input)};
 }
 

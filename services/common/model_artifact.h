@@ -48,6 +48,7 @@ StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const Works
 //   FAILED_PRECONDITION "artifact: format version 9 is newer than this build reads (1)"
 //   INVALID_ARGUMENT "artifact: workspace: ...", "artifact: architecture: ...",
 //     "artifact: architecture.input_encoding: 7 is not a known encoding",
+//     "artifact: architecture.head: 7 is not a known kind of network head ...",
 //     "artifact: the architecture does not fit the workspace (...)", "artifact: tensor ...: ..."
 StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes);
 
@@ -60,12 +61,17 @@ void ArchitectureToProto(const nn::Architecture& arch, const training::ModelInpu
 // "<field>: 7 is not a known encoding".
 StatusOr<training::InputEncoding> InputEncodingFromProto(int value, const std::string& field);
 v1::InputEncoding InputEncodingToProto(training::InputEncoding encoding);
+// The same for the network's head: UNSPECIFIED reads as HEAD_DENSE (the paper's, and every model
+// trained before heads existed); an unknown value is INVALID_ARGUMENT "<field>: 7 is not a known
+// kind of network head ...", so an artifact from a newer build is refused by name.
+StatusOr<nn::Head> HeadFromProto(int value, const std::string& field);
 
 struct Network {
   nn::Architecture arch;
   training::ModelInput input;
 };
-// INVALID_ARGUMENT for an unknown input encoding or a negative embedding size, naming the field.
+// INVALID_ARGUMENT for an unknown input encoding or head, or a negative embedding size, naming
+// the field.
 StatusOr<Network> ArchitectureFromProto(const v1::ModelArchitecture& proto,
                                         const WorkspaceSpec& spec);
 

@@ -10,6 +10,7 @@
 
 #include "core/generate.h"
 #include "core/training/evaluation.h"
+#include "core/training/search.h"
 #include "core/training/training.h"
 #include "services/common/convert.h"
 #include "services/common/files.h"
@@ -169,7 +170,7 @@ StatusOr<v1::TrainingJob> JobManager::Create(const v1::TrainingJob& request) {
       return Find(it->second)->job;
     }
   }
-  StatusOr<std::vector<training::TrainingOptions>> candidates = Candidates(request.config());
+  StatusOr<CandidateSet> candidates = Candidates(request.config());
   if (!candidates.ok()) return candidates.status();
   if (request.test_fraction() < 0 || request.test_fraction() >= 1) {
     return Status::InvalidArgument("test_fraction: " + std::to_string(request.test_fraction()) +
@@ -440,14 +441,15 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
     return Status::FailedPrecondition("data_filter selects no demonstrations in the store");
   }
   const WorkspaceSpec& spec = replay->spec;
-  StatusOr<std::vector<training::TrainingOptions>> candidates = Candidates(job.config());
-  if (!candidates.ok()) return candidates.status();
+  StatusOr<CandidateSet> candidate_set = Candidates(job.config());
+  if (!candidate_set.ok()) return candidate_set.status();
+  const std::vector<training::TrainingOptions>& candidates = candidate_set->candidates;
 
   // Hold out whole structures as unseen test structures, drawn by the seed.
   std::set<std::string> structure_set;
   for (const auto& d : replay->demonstrations) structure_set.insert(d.structure);
   std::vector<std::string> structures(structure_set.begin(), structure_set.end());
-  std::mt19937_64 rng((*candidates)[0].seed ^ 0x7e57u);
+  std::mt19937_64 rng(candidates[0].seed ^ 0x7e57u);
   Shuffle(structures, rng);
   size_t test_count = static_cast<size_t>(job.test_fraction() * structures.size() + 0.5);
   if (job.test_fraction() > 0 && test_count == 0 && structures.size() >= 2) test_count = 1;
@@ -459,6 +461,7 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   std::set<std::string> test(structures.begin(), structures.begin() + static_cast<std::ptrdiff_t>(test_count));
   std::vector<training::TrainingExample> examples;
   std::vector<Demonstration> train_demos, test_demos;
+  std::vector<int64_t> train_groups;  // each training demonstration's structure group
   for (const auto& d : replay->demonstrations) {
     if (test.count(d.structure)) {
       test_demos.push_back(d.demonstration);
@@ -467,6 +470,7 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
     train_demos.push_back(d.demonstration);
     StatusOr<int64_t> group = convert::ParseName(d.structure, "structures");
     if (!group.ok()) return Status::DataLoss("StreamReplay: " + group.status().message());
+    train_groups.push_back(*group);
     for (size_t i = 0; i < d.actions.size(); ++i) {
       examples.push_back({.state = d.states[i], .action = d.actions[i], .group = *group,
                           .history = std::vector<int>(d.actions.begin(), d.actions.begin() + i),
@@ -483,78 +487,112 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   spdlog::info("{}: {} demonstrations of {} structures ({} held out for testing), {} pairs", name,
                replay->demonstrations.size(), structures.size(), test_count, examples.size());
 
-  // Train every candidate; keep the best by validation top-1.
-  std::optional<training::TrainingOutcome> best;
-  int best_index = 0;
+  // Train the candidates (within the budget); keep the best by validation top-1.
+  StatusOr<training::SearchOutcome> found = training::Search(
+      spec, examples, unlabelled, candidates, {.budget_seconds = candidate_set->budget_seconds},
+      [&](int c, const training::EpochReport& r) {
+        v1::TrainingProgress p;
+        p.set_phase(r.round == 0 ? v1::TrainingProgress::TRAINING
+                                 : v1::TrainingProgress::SELF_TRAINING);
+        p.set_round(r.round);
+        p.set_epoch(r.epoch);
+        p.set_epochs(r.epochs);
+        p.set_train_loss(r.train_loss);
+        p.set_train_top1(r.train_top1);
+        p.set_validation_loss(r.validation_loss);
+        p.set_validation_top1(r.validation_top1);
+        p.set_samples_per_second(r.samples_per_second);
+        // The remaining candidates take about as long as this one (the budget may skip some).
+        const auto& o = candidates[static_cast<size_t>(c)];
+        p.set_eta_seconds(r.eta_seconds +
+                          (candidates.size() - 1 - c) *
+                              (r.samples_per_second > 0
+                                   ? static_cast<double>(r.examples) * r.epochs *
+                                         (o.self_training_rounds + 1) / r.samples_per_second
+                                   : 0));
+        p.set_pairs(r.examples);
+        p.set_candidate(c);
+        AddProgress(name, p);
+        return !stop();
+      });
+  if (!found.ok()) return found.status();
+  if (stop()) return Status::Cancelled("training cancelled");
+  training::TrainingOutcome& best = found->best;
+  const int best_index = found->best_index;
+  std::vector<std::string> notes;
   std::vector<v1::SearchResult> search;
-  for (size_t c = 0; c < candidates->size(); ++c) {
-    const training::TrainingOptions& options = (*candidates)[c];
-    StatusOr<training::TrainingOutcome> outcome = training::Train(
-        spec, examples, unlabelled, options, [&](const training::EpochReport& r) {
-          v1::TrainingProgress p;
-          p.set_phase(r.round == 0 ? v1::TrainingProgress::TRAINING
-                                   : v1::TrainingProgress::SELF_TRAINING);
-          p.set_round(r.round);
-          p.set_epoch(r.epoch);
-          p.set_epochs(r.epochs);
-          p.set_train_loss(r.train_loss);
-          p.set_train_top1(r.train_top1);
-          p.set_validation_loss(r.validation_loss);
-          p.set_validation_top1(r.validation_top1);
-          p.set_samples_per_second(r.samples_per_second);
-          // The remaining candidates take about as long as this one.
-          p.set_eta_seconds(r.eta_seconds +
-                            (candidates->size() - 1 - c) *
-                                (r.samples_per_second > 0
-                                     ? static_cast<double>(r.examples) * r.epochs *
-                                           (options.self_training_rounds + 1) / r.samples_per_second
-                                     : 0));
-          p.set_pairs(r.examples);
-          p.set_candidate(static_cast<int>(c));
-          AddProgress(name, p);
-          return !stop();
-        });
-    if (!outcome.ok()) return outcome.status();
+  for (size_t c = 0; c < candidates.size(); ++c) {
+    const training::SearchRow& r = found->rows[c];
     v1::SearchResult row;
-    *row.mutable_config() = ConfigFromOptions(options);
-    row.set_validation_top1(outcome->best_validation_top1);
-    row.set_epochs_run(static_cast<int>(outcome->history.size()));
+    *row.mutable_config() = ConfigFromOptions(candidates[c]);
+    row.set_validation_top1(r.validation_top1);
+    row.set_epochs_run(r.epochs_run);
+    row.set_chosen(r.chosen);
     search.push_back(row);
-    if (!best || outcome->best_validation_top1 > best->best_validation_top1) {
-      best = std::move(*outcome);
-      best_index = static_cast<int>(c);
+    if (!r.trained) {
+      char text[200];
+      snprintf(text, sizeof text,
+               "candidate %zu (%s) was skipped: its estimated %.0f s would take the search past "
+               "its %.0f s budget",
+               c, training::NetworkShape(candidates[c]).ToString().c_str(), r.seconds,
+               candidate_set->budget_seconds);
+      notes.push_back(text);
     }
   }
-  search[best_index].set_chosen(true);
-  if (stop()) return Status::Cancelled("training cancelled");
+  if (best.validation_groups.empty()) {
+    notes.push_back("no structure was held out for validation (the data has too few "
+                    "structures): the last epoch was kept and no candidate could be compared");
+  }
+
+  // The simple rule to beat, fitted on the training structures outside validation and judged,
+  // like the model, on validation.
+  const std::set<int64_t> validation(best.validation_groups.begin(), best.validation_groups.end());
+  std::vector<Demonstration> fit_demos, validation_demos;
+  for (size_t i = 0; i < train_demos.size(); ++i) {
+    (validation.count(train_groups[i]) ? validation_demos : fit_demos).push_back(train_demos[i]);
+  }
+  StatusOr<training::FittedRule> rule = training::FitOrderingRule(fit_demos);
+  if (!rule.ok()) return rule.status().WithContext("fitting the ordering rules");
+  if (!validation_demos.empty()) {
+    StatusOr<training::EvaluationResult> rule_on_validation =
+        training::Evaluate(training::OrderingRulePolicy(rule->rule), validation_demos);
+    if (!rule_on_validation.ok()) return rule_on_validation.status().WithContext("validation");
+    if (best.best_validation_top1 <= rule_on_validation->top_k[0]) {
+      char text[300];
+      snprintf(text, sizeof text,
+               "the model does not beat the best fitted ordering rule on validation: top-1 "
+               "%.1f %% against %.1f %% for \"%s\"",
+               100 * best.best_validation_top1, 100 * rule_on_validation->top_k[0],
+               rule->rule.Name().c_str());
+      notes.push_back(text);
+    }
+  }
+  for (const std::string& n : notes) spdlog::warn("{}: {}", name, n);
 
   v1::TrainingProgress evaluating;
   evaluating.set_phase(v1::TrainingProgress::EVALUATING);
   AddProgress(name, evaluating);
   const std::vector<Demonstration>& eval_set = test_demos.empty() ? train_demos : test_demos;
-  training::NetworkPolicy policy(best->model, best->input);
-  StatusOr<training::EvaluationResult> result = training::Evaluate(policy, eval_set);
+  training::NetworkPolicy policy(best.model, best.input);
+  StatusOr<training::EvaluationWithBaselines> result =
+      training::EvaluateWithBaselines(policy, eval_set, rule->rule);
   if (!result.ok()) return result.status().WithContext("evaluation");
   v1::EvaluationMetrics metrics;
-  artifact::MetricsToProto(*result, &metrics);
-  auto row_major = training::Evaluate(training::RowMajorPolicy(), eval_set);
-  auto uniform = training::Evaluate(training::UniformValidPolicy(), eval_set);
-  if (row_major.ok()) (*metrics.mutable_reference())["row_major_top1"] = row_major->top_k[0];
-  if (uniform.ok()) (*metrics.mutable_reference())["uniform_valid_top1"] = uniform->top_k[0];
+  artifact::EvaluationToProto(*result, &metrics);
   if (stop()) return Status::Cancelled("training cancelled");
 
   v1::TrainingProgress publishing;
   publishing.set_phase(v1::TrainingProgress::PUBLISHING);
   AddProgress(name, publishing);
   v1::ModelPayload payload;
-  v1::TrainingConfig effective = ConfigFromOptions((*candidates)[best_index]);
+  v1::TrainingConfig effective = ConfigFromOptions(candidates[static_cast<size_t>(best_index)]);
   *payload.mutable_config() = effective;
   payload.set_training_job(name);
   Stamp(payload.mutable_create_time());
   *payload.mutable_metrics() = metrics;
   for (auto& row : search) *payload.add_search() = row;
   StatusOr<std::string> bytes =
-      artifact::SerializeModelArtifact(best->model, spec, payload, best->input);
+      artifact::SerializeModelArtifact(best.model, spec, payload, best.input);
   if (!bytes.ok()) return bytes.status();
   v1::Model meta;
   meta.set_workspace(WorkspaceOf(job.data_filter()));
@@ -562,7 +600,7 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   v1::EvaluationMetrics summary = metrics;
   summary.clear_per_structure();  // the registry keeps the summary; the artifact has it all
   *meta.mutable_metrics() = summary;
-  artifact::ArchitectureToProto(best->model.architecture(), best->input,
+  artifact::ArchitectureToProto(best.model.architecture(), best.input,
                                 meta.mutable_architecture());
   StatusOr<v1::Model> stored = RetryStore(
       name, "publishing", [&] { return store_.UploadModel(*bytes, meta, job.promote()); });
@@ -570,7 +608,7 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
 
   v1::TrainingProgress done;
   done.set_phase(v1::TrainingProgress::DONE);
-  done.set_pairs(static_cast<int64_t>(examples.size()) + best->self_training_pairs);
+  done.set_pairs(static_cast<int64_t>(examples.size()) + best.self_training_pairs);
   done.set_job(name);
   Stamp(done.mutable_time());
   // The result and the last record together, so a progress stream never sees the job ended
@@ -581,6 +619,7 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   entry->job.set_model(stored->name());
   *entry->job.mutable_metrics() = summary;
   *entry->job.mutable_test_structures() = job.test_structures();
+  for (const std::string& n : notes) entry->job.add_notes(n);
   entry->progress.push_back(done);
   *entry->job.mutable_progress() = done;
   Stamp(entry->job.mutable_end_time());

@@ -137,14 +137,13 @@ grpc::Status TrainerService::EvaluateModel(grpc::ServerContext* ctx,
     for (auto& d : replay.demonstrations) demos.push_back(std::move(d.demonstration));
   }
   training::NetworkPolicy policy(loaded.model, loaded.input);
-  RT_ASSIGN_OR_RETURN_GRPC(result, training::Evaluate(policy, demos));
-  artifact::MetricsToProto(result, out->mutable_metrics());
   if (request->include_reference()) {
-    auto& reference = *out->mutable_metrics()->mutable_reference();
-    RT_ASSIGN_OR_RETURN_GRPC(row_major, training::Evaluate(training::RowMajorPolicy(), demos));
-    RT_ASSIGN_OR_RETURN_GRPC(uniform, training::Evaluate(training::UniformValidPolicy(), demos));
-    reference["row_major_top1"] = row_major.top_k[0];
-    reference["uniform_valid_top1"] = uniform.top_k[0];
+    RT_ASSIGN_OR_RETURN_GRPC(rule, artifact::FittedRuleOf(loaded.metadata));
+    RT_ASSIGN_OR_RETURN_GRPC(result, training::EvaluateWithBaselines(policy, demos, rule));
+    artifact::EvaluationToProto(result, out->mutable_metrics());
+  } else {
+    RT_ASSIGN_OR_RETURN_GRPC(result, training::Evaluate(policy, demos));
+    artifact::MetricsToProto(result, out->mutable_metrics());
   }
   out->set_model(downloaded.model.name());
   return grpc::Status::OK;

@@ -5,6 +5,7 @@
 #include <string>
 #include <thread>
 
+#include "core/training/search.h"
 #include "services/common/model_artifact.h"
 
 namespace robotteam::trainer {
@@ -29,6 +30,9 @@ v1::TrainingConfig Overlay(v1::TrainingConfig base, const v1::TrainingConfig& ov
   if (a.demonstrator_embedding_dim() != 0) {
     out->set_demonstrator_embedding_dim(a.demonstrator_embedding_dim());
   }
+  if (a.head() != v1::MODEL_HEAD_UNSPECIFIED) out->set_head(a.head());
+  if (a.global_context()) out->set_global_context(true);
+  if (a.cell_features()) out->set_cell_features(true);
   if (over.epochs() != 0) base.set_epochs(over.epochs());
   if (over.batch_size() != 0) base.set_batch_size(over.batch_size());
   if (over.learning_rate() != 0) base.set_learning_rate(over.learning_rate());
@@ -86,6 +90,11 @@ StatusOr<training::TrainingOptions> Parse(const v1::TrainingConfig& c, const std
                                    " is not in [0, 1)");
   }
   o.dropout = a.dropout();
+  StatusOr<nn::Head> head = artifact::HeadFromProto(a.head(), at + ".architecture.head");
+  if (!head.ok()) return head.status();
+  o.head = *head;
+  o.global_context = a.global_context();
+  o.cell_features = a.cell_features();
   if (c.epochs() < 0) return Negative(at + ".epochs", c.epochs());
   if (c.epochs() > 10000) return Status::InvalidArgument(at + ".epochs: over 10000");
   if (c.epochs() > 0) o.epochs = c.epochs();
@@ -150,6 +159,9 @@ v1::TrainingConfig ConfigFromOptions(const training::TrainingOptions& o) {
   a->set_dropout(o.dropout);
   a->set_input_encoding(artifact::InputEncodingToProto(o.input_encoding));
   a->set_demonstrator_embedding_dim(o.embedding_dim);
+  a->set_head(o.head == nn::Head::kPerCell ? v1::HEAD_PER_CELL : v1::HEAD_DENSE);
+  a->set_global_context(o.global_context);
+  a->set_cell_features(o.cell_features);
   c.set_epochs(o.epochs);
   c.set_batch_size(o.batch_size);
   c.set_learning_rate(o.learning_rate);
@@ -166,12 +178,34 @@ v1::TrainingConfig ConfigFromOptions(const training::TrainingOptions& o) {
   return c;
 }
 
-StatusOr<std::vector<training::TrainingOptions>> Candidates(const v1::TrainingConfig& config) {
-  std::vector<training::TrainingOptions> out;
+StatusOr<CandidateSet> Candidates(const v1::TrainingConfig& config) {
+  CandidateSet out;
+  if (!(config.search_budget_seconds() >= 0)) {
+    return Negative("config.search_budget_seconds", config.search_budget_seconds());
+  }
+  out.budget_seconds = config.search_budget_seconds();
+  const v1::ModelArchitecture& a = config.architecture();
+  out.is_default = config.search_size() == 0 && a.conv_channels_size() == 0 &&
+                   a.dense_units_size() == 0 && a.head() == v1::MODEL_HEAD_UNSPECIFIED;
+  if (out.is_default) {
+    // Checked first, so that an error names the user's field rather than a candidate.
+    StatusOr<training::TrainingOptions> asked = Parse(config, "config");
+    if (!asked.ok()) return asked.status();
+    if (out.budget_seconds == 0) out.budget_seconds = kDefaultSearchBudgetSeconds;
+    for (const training::TrainingOptions& d :
+         training::DefaultCandidates(asked->input_encoding, asked->embedding_dim)) {
+      v1::TrainingConfig base = ConfigFromOptions(d);
+      base.set_threads(0);  // all cores unless the config says otherwise
+      StatusOr<training::TrainingOptions> o = Parse(Overlay(base, config), "config");
+      if (!o.ok()) return o.status();
+      out.candidates.push_back(*o);
+    }
+    return out;
+  }
   if (config.search_size() == 0) {
     StatusOr<training::TrainingOptions> o = Parse(config, "config");
     if (!o.ok()) return o.status();
-    out.push_back(*o);
+    out.candidates.push_back(*o);
     return out;
   }
   for (int i = 0; i < config.search_size(); ++i) {
@@ -182,7 +216,7 @@ StatusOr<std::vector<training::TrainingOptions>> Candidates(const v1::TrainingCo
     StatusOr<training::TrainingOptions> o =
         Parse(Overlay(config, config.search(i)), "config.search[" + std::to_string(i) + "]");
     if (!o.ok()) return o.status();
-    out.push_back(*o);
+    out.candidates.push_back(*o);
   }
   return out;
 }

@@ -17,18 +17,29 @@
 
 namespace robotteam::trainer {
 
-// INVALID_ARGUMENT naming the field ("config.epochs: -1 is negative"); UNIMPLEMENTED for inputs
-// this build's network cannot take (history channels, demonstrator embeddings).
+// INVALID_ARGUMENT naming the field ("config.epochs: -1 is negative",
+// "config.architecture.head: 7 is not a known kind of network head ...").
 [[nodiscard]] StatusOr<training::TrainingOptions> OptionsFromConfig(
     const v1::TrainingConfig& config);
 
 // The options as a complete config (every default written out), without a search.
 v1::TrainingConfig ConfigFromOptions(const training::TrainingOptions& options);
 
-// The configs to train: the config itself when it has no search, else one per search entry
-// (base fields under the entry's), each without a search of its own. Errors name the entry
-// ("config.search[2].dropout: 1.5 is not in [0, 1)").
-[[nodiscard]] StatusOr<std::vector<training::TrainingOptions>> Candidates(
-    const v1::TrainingConfig& config);
+struct CandidateSet {
+  std::vector<training::TrainingOptions> candidates;
+  double budget_seconds = 0;  // 0: none
+  bool is_default = false;    // the default search (the config named no network)
+};
+
+// What to train: the default candidates of the config's kind (training/search.h) with the
+// config's non-zero fields laid over each, when the config names no network and no search;
+// else the config itself when it has no search; else one per search entry (base fields under
+// the entry's), each without a search of its own. Errors name the entry
+// ("config.search[2].dropout: 1.5 is not in [0, 1)", "config.search_budget_seconds: -1 is
+// negative").
+[[nodiscard]] StatusOr<CandidateSet> Candidates(const v1::TrainingConfig& config);
+
+// The default search's budget when the config sets none.
+inline constexpr double kDefaultSearchBudgetSeconds = 120;
 
 }  // namespace robotteam::trainer

@@ -17,13 +17,15 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   v1::TrainingConfig config;
   if (!config.ParseFromArray(data, static_cast<int>(size))) return 0;
   StatusOr<training::TrainingOptions> options = trainer::OptionsFromConfig(config);
-  StatusOr<std::vector<training::TrainingOptions>> candidates = trainer::Candidates(config);
+  StatusOr<trainer::CandidateSet> candidates = trainer::Candidates(config);
   if (!candidates.ok()) {
     fuzz::CheckRefusal(candidates.status());
     FUZZ_CHECK(candidates.status().message().starts_with("config"));
   } else {
-    FUZZ_CHECK(!candidates->empty());
-    FUZZ_CHECK(candidates->size() == (config.search_size() == 0 ? 1u : size_t(config.search_size())));
+    const size_t n = candidates->candidates.size();
+    FUZZ_CHECK(n > 0);
+    FUZZ_CHECK(candidates->is_default || n == (config.search_size() == 0 ? 1u : size_t(config.search_size())));
+    FUZZ_CHECK(candidates->budget_seconds >= 0);
   }
   if (!options.ok()) {
     fuzz::CheckRefusal(options.status());

@@ -41,7 +41,7 @@ Demonstration RowMajor(const Structure& s) {
   d.demonstrator = "p01";
   d.source = DemoSource::kSynthetic;
   bool complete = false;
-  for (int id : training::GreedyRollout(training::RowMajorPolicy(), s, true, &complete)) {
+  for (int id : training::GreedyRollout(training::OrderingRulePolicy(training::OrderingRule::RowMajor()), s, true, &complete)) {
     d.actions.push_back(s.spec().ActionAt(id));
   }
   return d;

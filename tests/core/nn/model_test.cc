@@ -205,6 +205,117 @@ TEST(NnModelTest, EmbeddingGradientMatchesFiniteDifferences) {
   }
 }
 
+// The per-cell head and the global context, alone and together, with dropout off, in double:
+// every weight (the embedding's too) against central differences, masked and not.
+TEST(NnModelTest, PerCellHeadAndContextGradientsMatchFiniteDifferences) {
+  struct Case {
+    Head head;
+    bool context;
+    std::vector<int> dense;
+  };
+  for (const Case& c : {Case{Head::kPerCell, false, {}}, Case{Head::kPerCell, true, {4}},
+                        Case{Head::kDense, true, {5}}, Case{Head::kPerCell, true, {}}}) {
+    Architecture a = Architecture::ForWorkspace(WorkspaceSpec::Default(), /*extra=*/1);
+    a.conv_channels = {3, 2};
+    a.dense_units = c.dense;
+    a.head = c.head;
+    a.global_context = c.context;
+    a.embedding_rows = 2;
+    a.embedding_dim = 2;
+    StatusOr<BasicModel<double>> m = BasicModel<double>::Create(a, 8);
+    ASSERT_TRUE(m.ok()) << m.status().ToString();
+    std::vector<NamedTensor> p = m->Parameters();
+    std::mt19937_64 init(9);
+    for (NamedTensor& t : p) {
+      if (t.shape.size() != 1 && t.name != "embedding") continue;
+      for (float& v : t.values) v = static_cast<float>(UniformDouble(init) * 0.4 - 0.2);
+    }
+    ASSERT_TRUE(m->SetParameters(p).ok());
+    const Data d = RandomPairs(WorkspaceSpec::Default(), 3, 13, /*extra_channels=*/1);
+    const std::vector<double> x = ToScalar<double>(d.inputs);
+    const int persons[] = {1, 0, 1};
+    for (const uint8_t* masks : {static_cast<const uint8_t*>(nullptr), d.masks.data()}) {
+      EXPECT_LT(WorstGradientError(*m, x, d.targets, masks, persons), 1e-4)
+          << a.ToString() << (masks ? ", masked" : ", unmasked");
+    }
+  }
+}
+
+// A per-cell head shares its weights over cells: its size does not grow with the workspace,
+// its last layer has one column per block type, and an action's logit is its type's column at
+// its cell (so the same neighbourhood scores the same wherever it lies, up to the borders).
+TEST(NnModelTest, PerCellHeadScoresEachTypeAtEachCell) {
+  const WorkspaceSpec& spec = WorkspaceSpec::Default();
+  Architecture a = Architecture::ForWorkspace(spec);
+  a.conv_channels = {8, 8};
+  a.dense_units = {16};
+  a.head = Head::kPerCell;
+  a.global_context = true;
+  ASSERT_TRUE(a.Validate().ok());
+  EXPECT_EQ(a.ToString(), "input 2x3x3x5, conv 8-8 + context, per-cell 16, dropout 0, outputs 90");
+  StatusOr<Model> m = Model::Create(a, 1);
+  ASSERT_TRUE(m.ok());
+  EXPECT_EQ(m->parameter_count(), a.ParameterCount());
+  const std::vector<NamedTensor> p = m->Parameters();
+  EXPECT_EQ(p[2].shape, (std::vector<int64_t>{3, 3, 3, 16, 8}));  // reads 8 channels + 8 means
+  EXPECT_EQ(p[p.size() - 2].name, "logits/kernel");
+  EXPECT_EQ(p[p.size() - 2].shape, (std::vector<int64_t>{16, 2}));
+  // With all convolution weights 0, every cell sees the same (bias-only) features: the logits
+  // are then the logits layer's bias per type, the same at every cell.
+  std::vector<NamedTensor> q = p;
+  for (NamedTensor& t : q) {
+    if (t.name == "logits/bias") t.values = {0.5f, -1.5f};
+    else if (t.name.starts_with("conv")) std::fill(t.values.begin(), t.values.end(), 0.0f);
+  }
+  ASSERT_TRUE(m->SetParameters(q).ok());
+  std::vector<float> x(m->input_size(), 0.0f), logits(90);
+  State(*Structure::ParseValid(spec, "xox../...../.....")).Encode(x.data());
+  m->Forward(x.data(), 1, logits.data());
+  const int cells = spec.cell_count();
+  for (int cell = 0; cell < cells; ++cell) {
+    EXPECT_FLOAT_EQ(logits[cell] - logits[cells + cell], 2.0f) << "cell " << cell;
+    EXPECT_FLOAT_EQ(logits[cell], logits[0]) << "cell " << cell;
+  }
+}
+
+TEST(NnModelTest, PerCellHeadNeedsOutputsPerCell) {
+  Architecture a = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  a.head = Head::kPerCell;
+  a.outputs = 91;
+  EXPECT_THAT(a.Validate().message(),
+              HasSubstr("outputs: 91 is not a multiple of the 45 positions"));
+}
+
+// Dropout in a per-cell head draws one mask per cell and unit, and training with it on several
+// threads gives the same weights as on one (the masks do not depend on the split).
+TEST(NnModelTest, PerCellDropoutIsTheSameOnAnyThreadCount) {
+  Architecture a = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  a.conv_channels = {4};
+  a.dense_units = {6};
+  a.head = Head::kPerCell;
+  a.global_context = true;
+  a.dropout = 0.3f;
+  const Data d = RandomPairs(WorkspaceSpec::Default(), 16, 21);
+  std::vector<std::vector<float>> weights;
+  for (int threads : {1, 2}) {
+    StatusOr<Model> m = Model::Create(a, 5);
+    ASSERT_TRUE(m.ok());
+    m->set_threads(threads);
+    Adam adam({.learning_rate = 1e-2});
+    std::mt19937_64 rng(3);
+    for (int step = 0; step < 5; ++step) {
+      const double loss = m->TrainStep(d.inputs.data(), d.targets.data(), 16, adam, rng,
+                                       d.masks.data());
+      ASSERT_TRUE(std::isfinite(loss));
+    }
+    weights.emplace_back(m->flat_parameters().begin(), m->flat_parameters().end());
+  }
+  ASSERT_EQ(weights[0].size(), weights[1].size());
+  for (size_t i = 0; i < weights[0].size(); ++i) {
+    ASSERT_NEAR(weights[0][i], weights[1][i], 1e-4) << "weight " << i;
+  }
+}
+
 // The same state with different targets per person can only be fitted through the embedding.
 TEST(NnModelTest, EmbeddingLetsPeopleDifferOnTheSameState) {
   Architecture a = Architecture::ForWorkspace(WorkspaceSpec::Default());

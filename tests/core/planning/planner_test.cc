@@ -104,7 +104,7 @@ TEST(PlannerTest, DeadlineInThePastIsDeadlineExceeded) {
 }
 
 TEST(PlannerTest, ScorePlanRanksStepsAndNamesTheFirstBadOne) {
-  training::RowMajorPolicy row_major;
+  training::OrderingRulePolicy row_major(training::OrderingRule::RowMajor());
   auto s = Structure::ParseValid(WorkspaceSpec::Default(), "xx.../...../.....|x..../...../.....");
   const WorkspaceSpec& spec = s->spec();
   const int a00 = spec.ActionId({{0, 0, 0}, 0}), a01 = spec.ActionId({{0, 0, 1}, 0}),

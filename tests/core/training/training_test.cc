@@ -13,14 +13,14 @@ namespace {
 
 using ::testing::HasSubstr;
 
-// A demonstration placing blocks bottom-up in row-major order (what RowMajorPolicy predicts).
+// A demonstration placing blocks bottom-up in row-major order (what OrderingRule::RowMajor() predicts).
 Demonstration RowMajorDemo(const Structure& s) {
   Demonstration d;
   d.structure = s;
   d.demonstrator = "p01";
   d.source = DemoSource::kSynthetic;
   bool complete = false;
-  for (int id : GreedyRollout(RowMajorPolicy(), s, true, &complete)) {
+  for (int id : GreedyRollout(OrderingRulePolicy(OrderingRule::RowMajor()), s, true, &complete)) {
     d.actions.push_back(s.spec().ActionAt(id));
   }
   return d;
@@ -56,7 +56,7 @@ TrainingOptions Small() {
 
 TEST(EvaluationTest, RowMajorRuleIsPerfectOnRowMajorDemonstrations) {
   auto demos = RowMajorDemos(20, 1);
-  auto r = Evaluate(RowMajorPolicy(), demos);
+  auto r = Evaluate(OrderingRulePolicy(OrderingRule::RowMajor()), demos);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   EXPECT_DOUBLE_EQ(r->top_k[0], 1.0);
   EXPECT_EQ(r->structures, 20);
@@ -89,7 +89,7 @@ TEST(EvaluationTest, TopKIsMonotoneAndUniformRolloutsComplete) {
 TEST(EvaluationTest, SameStructureIsOneStructure) {
   auto demos = RowMajorDemos(3, 3);
   demos.push_back(demos[0]);
-  auto r = Evaluate(RowMajorPolicy(), demos);
+  auto r = Evaluate(OrderingRulePolicy(OrderingRule::RowMajor()), demos);
   ASSERT_TRUE(r.ok());
   EXPECT_EQ(r->structures, 3);
   EXPECT_EQ(r->per_structure[0].demonstrations, 2);
@@ -98,7 +98,7 @@ TEST(EvaluationTest, SameStructureIsOneStructure) {
 TEST(EvaluationTest, InvalidDemonstrationNamesItsIndexAndStep) {
   auto demos = RowMajorDemos(3, 4);
   std::swap(demos[2].actions[0], demos[2].actions.back());
-  auto r = Evaluate(RowMajorPolicy(), demos);
+  auto r = Evaluate(OrderingRulePolicy(OrderingRule::RowMajor()), demos);
   EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
   EXPECT_THAT(r.status().message(), HasSubstr("demonstration 2: step"));
 }
