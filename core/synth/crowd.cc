@@ -61,19 +61,19 @@ double Cost(CrowdStrategy s, const Structure& target, const Plan& plan, const Ce
   const double near = last == nullptr ? 0.0 : std::abs(r - last->row) + std::abs(c - last->col);
   switch (s) {
     case CrowdStrategy::kCentreOut:
-      return 4.0 * l + std::hypot(r - plan.centre_row, c - plan.centre_col);
+      return 4.0 * l + std::hypot(r - plan.centre_row, c - plan.centre_col) + 0.3 * r + 0.15 * c;
     case CrowdStrategy::kPerimeterFirst: {
       const bool interior = Filled(target, l, r - 1, c) && Filled(target, l, r + 1, c) &&
                             Filled(target, l, r, c - 1) && Filled(target, l, r, c + 1);
-      return 4.0 * l + (interior ? 3.0 : 0.0) + 0.5 * near;
+      return 4.0 * l + (interior ? 3.0 : 0.0) + 0.5 * near + 0.2 * c;
     }
     case CrowdStrategy::kMirrorPairs: {
       const bool mirror = last != nullptr && last->level == l && last->row == r &&
                           last->col == C - 1 - c && last->col != c;
-      return 4.0 * l + (mirror ? 0.0 : 2.0) + 0.5 * std::min(c, C - 1 - c) + 0.25 * r;
+      return 4.0 * l + (mirror ? 0.0 : 2.0) + 0.5 * std::min(c, C - 1 - c) + 0.25 * r + 0.1 * c;
     }
     case CrowdStrategy::kTypeThenNear:
-      return 4.0 * block + 2.0 * l + 0.5 * near;
+      return 4.0 * block + 2.0 * l + 0.5 * near + 0.2 * r + 0.1 * c;
   }
   return 0.0;
 }
@@ -203,9 +203,9 @@ std::vector<CrowdPerson> MakeCrowd(int count, std::mt19937_64& rng) {
       t.strategies.push_back(kAllCrowd[static_cast<size_t>(other)]);
       t.switch_rate = between(0.02, 0.08);
     }
-    t.temperature = between(0.3, 1.0);
-    t.slip_focused = between(0.01, 0.06);
-    t.slip_distracted = between(0.3, 0.6);
+    t.temperature = between(0.1, 0.35);
+    t.slip_focused = between(0.01, 0.05);
+    t.slip_distracted = between(0.25, 0.5);
     t.to_distracted = between(0.02, 0.08);
     t.to_focused = between(0.2, 0.5);
     t.slip_reach = between(0.7, 1.5);

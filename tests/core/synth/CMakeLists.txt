@@ -1,4 +1,5 @@
 add_executable(synth_tests
+  crowd_test.cc
   dataset_test.cc
   demonstrator_test.cc
   reference_test.cc
