@@ -1,9 +1,15 @@
-// Figures for docs/benchmarks.md: navigation success over random layouts, FK/IK error over
-// every arm target, and simulated builds (makespan against its lower bound, arm idle, wall time).
+// Figures for docs/benchmarks.md and docs/robots.md: navigation success over random layouts,
+// FK/IK error over every arm target, and simulated builds at fills 0.3, 0.45, 0.7 and 1.0 (makespan
+// against its lower bound, arm idle, wall time; the automatic supply's refills and the time
+// robots waited for material).
 //
-//   robots_benchmark [--layouts N] [--builds N] [--seed S]
+//   robots_benchmark [--layouts N] [--builds N] [--full-builds N] [--seed S]
+//
+// --full-builds (default: --builds) is the count for the fill 0.7 and 1.0 rows, whose builds
+// take some 10-20 s of wall time each.
 //
 // Prints markdown tables. Deterministic for a given seed (wall times aside).
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -111,21 +117,32 @@ void Kinematics() {
   std::printf("| %d / %d | %.2e m | %.2e m | %.2e m |\n\n", ok, n, max_err, ok ? sum / ok : 0.0, max_q);
 }
 
-void Builds(int n, uint64_t seed) {
-  std::printf("## Simulated builds (%d per row, seeds from %llu; default world: 12 cubes + 12 cylinders)\n\n", n,
-              static_cast<unsigned long long>(seed));
+void Builds(int small_n, int full_n, uint64_t seed) {
+  std::printf("## Simulated builds (%d per row at fills 0.3 and 0.45, %d at 0.7 and 1.0, seeds from %llu; default world: 12 cubes + 12 cylinders, automatic supply)\n\n",
+              small_n, full_n, static_cast<unsigned long long>(seed));
   std::printf("| structures | blocks (mean) | succeeded | rejected (type short) | failed | makespan s (mean) | lower bound s (mean) | makespan / bound | arm idle %% | A* fallbacks per build | sim s per wall s | wall ms per build |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
-  struct Row { const char* name; double fill; };
-  for (const Row& row : {Row{"random, fill 0.3", 0.3}, Row{"random, fill 0.45", 0.45}}) {
+  struct Row { const char* name; double fill; int n; };
+  struct Supply { const char* name; int builds = 0, supplied = 0, refills = 0, removals = 0; double wait = 0; };
+  std::vector<Supply> supply;
+  std::vector<std::string> failures;
+  for (const Row& row : {Row{"random, fill 0.3", 0.3, small_n}, Row{"random, fill 0.45", 0.45, small_n},
+                         Row{"random, fill 0.7", 0.7, full_n}, Row{"random, fill 1.0 (45 blocks)", 1.0, full_n}}) {
+    const int n = row.n;
     int ok = 0, rejected = 0, failed = 0, blocks = 0, astar = 0;
     double makespan = 0, bound = 0, ratio = 0, idle = 0, wall = 0, sim = 0;
+    Supply sup{row.name};
     for (int i = 0; i < n; ++i) {
       const uint64_t s = seed + static_cast<uint64_t>(i);
       std::mt19937_64 rng(s);
       const Structure st = RandomValidStructure(WorkspaceSpec::Default(), rng, row.fill);
       const std::vector<Action> plan = RandomValidOrder(st, rng);
       auto team = std::move(*TeamExecutor::Create(TeamConfig{.seed = s}));
+      int added = 0, removed = 0;
+      team->SetEventSink([&](const TeamEvent& e) {
+        if (e.kind != EventKind::kRestocked) return;
+        for (int c : e.counts) (c > 0 ? added : removed) += std::abs(c);
+      });
       blocks += st.block_count();
       const Status start = team->StartPlan(plan);
       if (start.code() == StatusCode::kFailedPrecondition) {
@@ -133,13 +150,19 @@ void Builds(int n, uint64_t seed) {
         continue;
       }
       const double t0 = Now();
-      const Status end = team->RunToEnd(3600);
+      const Status end = team->RunToEnd(4 * 3600);
       wall += Now() - t0;
       sim += team->time();
       const RunReport& r = team->report();
       astar += r.astar_fallbacks;
+      ++sup.builds;
+      sup.supplied += FindShortages(CountByType(st), DefaultBlockCounts()).empty() ? 0 : 1;
+      sup.refills += added;
+      sup.removals += removed;
+      sup.wait += r.material_wait;
       if (!end.ok()) {
         ++failed;
+        failures.push_back(std::string(row.name) + " seed " + std::to_string(s) + ": " + end.ToString());
         continue;
       }
       ++ok;
@@ -153,44 +176,38 @@ void Builds(int n, uint64_t seed) {
                 static_cast<double>(blocks) / n, ok, rejected, failed, ok ? makespan / ok : 0.0, ok ? bound / ok : 0.0,
                 ok ? ratio / ok : 0.0, ok ? 100 * idle / ok : 0.0, ran ? static_cast<double>(astar) / ran : 0.0,
                 wall > 0 ? sim / wall : 0.0, ran ? 1000 * wall / ran : 0.0);
+    supply.push_back(sup);
   }
-  // 45-block structures cannot be built by the default world (24 blocks); the allocation's
-  // estimate with a hypothetical 45 + 45 inventory (no pickability) shows the pipeline alone.
-  double est = 0, est_bound = 0, est_idle = 0;
-  const ArmKinematics arm;
-  for (int i = 0; i < n; ++i) {
-    std::mt19937_64 rng(seed + static_cast<uint64_t>(i));
-    const Structure st = RandomValidStructure(WorkspaceSpec::Default(), rng, 1.0);
-    const std::vector<Action> plan = RandomValidOrder(st, rng);
-    std::vector<BlockInfo> inv;
-    for (int k = 0; k < 90; ++k) {
-      inv.push_back({10 + k, k % 2, {0.2 + 0.75 * UniformDouble(rng), 0.08 + 1.04 * UniformDouble(rng), 0}});
-    }
-    const TaskPlan tp = *AllocateTasks(WorkspaceSpec::Default(), plan, inv, {RobotHome(0), RobotHome(1)}, arm);
-    est += tp.estimate.makespan;
-    est_bound += tp.estimate.lower_bound;
-    est_idle += tp.estimate.arm_idle / tp.estimate.makespan;
+  std::printf("\n### Material supply (the same builds)\n\n");
+  std::printf("| structures | builds needing more of a type than the area holds | blocks refilled (mean) | blocks taken away to make room (mean) | s waiting for material (mean) |\n");
+  std::printf("|---|---|---|---|---|\n");
+  for (const Supply& sup : supply) {
+    const double b = std::max(sup.builds, 1);
+    std::printf("| %s | %d of %d | %.1f | %.1f | %.1f |\n", sup.name, sup.supplied, sup.builds, sup.refills / b,
+                sup.removals / b, sup.wait / b);
   }
-  std::printf("| 45 blocks, allocation estimate only (hypothetical 45+45 inventory) | 45.0 | - | - | - | %.1f | %.1f | %.2f | %.1f | - | - | - |\n\n",
-              est / n, est_bound / n, est / est_bound, 100 * est_idle / n);
+  std::printf("\n");
+  for (const std::string& f : failures) std::printf("- failed: %s\n", f.c_str());
+  if (!failures.empty()) std::printf("\n");
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  int layouts = 200, builds = 20;
+  int layouts = 200, builds = 20, full_builds = -1;
   uint64_t seed = 1;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--layouts")) layouts = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--builds")) builds = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--full-builds")) full_builds = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--seed")) seed = std::strtoull(argv[i + 1], nullptr, 10);
     else {
-      std::fprintf(stderr, "usage: robots_benchmark [--layouts N] [--builds N] [--seed S]\n");
+      std::fprintf(stderr, "usage: robots_benchmark [--layouts N] [--builds N] [--full-builds N] [--seed S]\n");
       return 2;
     }
   }
   Navigation(layouts, seed);
   Kinematics();
-  Builds(builds, seed);
+  Builds(builds, full_builds >= 0 ? full_builds : builds, seed);
   return 0;
 }

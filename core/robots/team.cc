@@ -62,8 +62,15 @@ const char* EventKindName(EventKind k) {
     case EventKind::kResumed: return "RESUMED";
     case EventKind::kEmergencyStop: return "EMERGENCY_STOP";
     case EventKind::kRunFinished: return "RUN_FINISHED";
+    case EventKind::kMaterialWait: return "MATERIAL_WAIT";
+    case EventKind::kMaterialWaitOver: return "MATERIAL_WAIT_OVER";
+    case EventKind::kRestocked: return "RESTOCKED";
   }
   return "?";
+}
+
+const char* SupplyModeName(SupplyMode m) {
+  return m == SupplyMode::kAutomatic ? "automatic" : "operator";
 }
 
 const char* RunStateName(RunState s) {
@@ -358,18 +365,36 @@ StatusOr<std::unique_ptr<TeamExecutor>> TeamExecutor::Create(TeamConfig config) 
 }
 
 Status TeamExecutor::Init(uint64_t seed) {
-  StatusOr<std::vector<BlockInfo>> layout = GenerateMaterialLayout(config_.block_counts, seed);
+  // The area always has kMaterialCapacity places: fewer blocks are laid out as a full area with
+  // stand-ins (an extra type) whose places start free. The default 24 blocks need none, so their
+  // layout is exactly GenerateMaterialLayout's.
+  std::vector<int> counts = config_.block_counts;
+  int total = 0;
+  for (int c : counts) total += std::max(c, 0);
+  const int stand_in = static_cast<int>(counts.size());
+  if (total < kMaterialCapacity) counts.push_back(kMaterialCapacity - total);
+  StatusOr<std::vector<BlockInfo>> layout = GenerateMaterialLayout(counts, seed);
   if (!layout.ok()) return layout.status();
   config_.seed = seed;
   world_ = std::make_unique<SimWorld>();
+  places_.clear();
+  int next_id = kFirstBlockMarkerId;
   for (const BlockInfo& b : *layout) {
-    BlockState s;
-    s.id = b.id;
-    s.type = b.type;
-    s.pose = b.pose;
-    world_->blocks.push_back(s);
-    world_->map.SetBlock(b.id, BlockFootprint(b.pose));
+    Place place;
+    place.pose = b.pose;
+    if (b.type != stand_in) {
+      BlockState s;
+      s.id = next_id++;  // ids without gaps where stand-ins were
+      s.type = b.type;
+      s.pose = b.pose;
+      world_->blocks.push_back(s);
+      world_->map.SetBlock(s.id, BlockFootprint(b.pose));
+      place.block = s.id;
+    }
+    places_.push_back(place);
   }
+  supply_busy_until_ = 0.0;
+  homing_ = false;
   for (int r = 0; r < kRobotCount; ++r) {
     robots_[static_cast<size_t>(r)] = std::make_unique<SimMobileRobot>(r, world_.get(), config_.timing);
     rr_[static_cast<size_t>(r)] = RobotRun{};
@@ -399,6 +424,10 @@ Status TeamExecutor::Reset(uint64_t seed) {
   if (run_ == RunState::kRunning) {
     return Status::FailedPrecondition("a run is in progress; cancel it before a reset");
   }
+  if (estop_) {
+    return Status::FailedPrecondition(
+        "the emergency stop is latched; clear it first (nothing was reset)");
+  }
   return Init(seed);
 }
 
@@ -425,6 +454,25 @@ void TeamExecutor::EmitPoses() {
   Emit(a);
 }
 
+Status TeamExecutor::CheckMaterial(const Structure& s) const {
+  if (config_.supply.mode != SupplyMode::kOperator) return Status::Ok();  // the supply copes
+  std::vector<BlockInfo> material;
+  for (const BlockState& b : world_->blocks) {
+    if (b.area == BlockArea::kMaterial) material.push_back({b.id, b.type, b.pose});
+  }
+  const std::vector<int> needed = CountByType(s);
+  const std::vector<int> have = CountAvailable(material, config_.spec->type_count());
+  if (FindShortages(needed, have).empty()) return Status::Ok();
+  // An operator restocks into free places, and taking a block the plan uses frees one.
+  bool room = false;
+  for (const Place& p : places_) room = room || p.block < 0;
+  for (size_t t = 0; t < needed.size(); ++t) room = room || (needed[t] > 0 && have[t] > 0);
+  if (room) return Status::Ok();
+  return Status::FailedPrecondition(
+      CheckInventory(s, have).message() +
+      "; the material area has no free place to restock and no block the plan uses");
+}
+
 Status TeamExecutor::StartPlan(const std::vector<Action>& plan) {
   if (estop_) return Status::FailedPrecondition("the emergency stop is latched; clear it first");
   if (run_ == RunState::kRunning) return Status::FailedPrecondition("a run is already in progress");
@@ -436,6 +484,21 @@ Status TeamExecutor::StartPlan(const std::vector<Action>& plan) {
   std::vector<BlockInfo> material;
   for (const BlockState& b : world_->blocks) {
     if (b.area == BlockArea::kMaterial) material.push_back({b.id, b.type, b.pose});
+  }
+  StatusOr<Structure> wanted = PlanTarget(*config_.spec, plan);
+  if (!wanted.ok()) return wanted.status();
+  RT_RETURN_IF_ERROR(CheckMaterial(*wanted));
+  const std::vector<int> needed = CountByType(*wanted);
+  const std::vector<int> have = CountAvailable(material, config_.spec->type_count());
+  const std::vector<Shortage> shortages = FindShortages(needed, have);
+  if (!shortages.empty()) {
+    // The blocks still to come, for the allocation's estimate: where the supply puts them.
+    size_t k = 0;
+    for (const Shortage& sh : shortages) {
+      for (int i = 0; i < sh.missing() && !places_.empty(); ++i, ++k) {
+        material.push_back({-1, sh.type, places_[k % places_.size()].pose});
+      }
+    }
   }
   std::array<Pose2, kRobotCount> poses;
   for (int r = 0; r < kRobotCount; ++r) poses[static_cast<size_t>(r)] = robots_[static_cast<size_t>(r)]->Feedback().pose;
@@ -460,8 +523,12 @@ Status TeamExecutor::StartPlan(const std::vector<Action>& plan) {
     RobotRun& run = rr_[static_cast<size_t>(r)];
     run.queue.clear();
     run.task = -1;
+    run.material_wait = -1;
+    run.wait_message.clear();
+    run.home_trips = 0;
     if (run.state != RobotState::kFault) run.state = RobotState::kIdle;
   }
+  homing_ = false;
   const bool both_failed = rr_[0].state == RobotState::kFault && rr_[1].state == RobotState::kFault;
   if (both_failed) return Status::FailedPrecondition("both mobile robots have failed");
   for (const Task& t : tasks_) {
@@ -497,7 +564,7 @@ void TeamExecutor::Step(double dt) {
 void TeamExecutor::RunUntil(double t) {
   while (time_ < t - 1e-12 && !estop_ && !paused_) {
     Tick();
-    if (run_ != RunState::kRunning && !manual_) break;
+    if (run_ != RunState::kRunning && !manual_ && !homing_) break;
   }
 }
 
@@ -523,15 +590,35 @@ void TeamExecutor::Tick() {
     ResolveDeadlock();
     for (int r = 0; r < kRobotCount; ++r) TickRobot(r);
     TickArm();
+    TickSupply();
+  } else if (homing_) {
+    // The run is over: robots without a task park at home (a robot a failed run left mid-task
+    // stays where it is, as before).
+    ResolveDeadlock();
+    homing_ = false;
+    for (int r = 0; r < kRobotCount; ++r) {
+      RobotRun& run = rr_[static_cast<size_t>(r)];
+      if (run.task >= 0 || run.state == RobotState::kFault || run.state == RobotState::kStopped) continue;
+      TickRobot(r);
+      const bool driving = robots_[static_cast<size_t>(r)]->Feedback().activity == DriverActivity::kRunning;
+      homing_ = homing_ || driving || run.phase == kGoingHome || run.yielding;
+    }
   }
   if (ticks_ % pose_every_ == 0) EmitPoses();
 }
 
 void TeamExecutor::EndRun(RunState s, std::string message) {
   if (run_ != RunState::kRunning) return;
+  for (int r = 0; r < kRobotCount; ++r) SetMaterialWait(r, -1);
   run_ = s;
   report_.state = s;
   report_.message = message;
+  // Blocks in their cells (a run starts on an empty construction area); next_place_ counts a
+  // placement only once the arm has retreated from it.
+  report_.placed = built_.block_count();
+  report_.total = steps_;
+  homing_ = s == RunState::kSucceeded || s == RunState::kFailed;
+  for (RobotRun& run : rr_) run.home_trips = 0;
   report_.makespan = (s == RunState::kSucceeded ? last_place_end_ : time_) - run_start_;
   report_.arm_busy = arm_busy_;
   report_.arm_idle = report_.makespan - arm_busy_;
@@ -547,6 +634,21 @@ void TeamExecutor::EndRun(RunState s, std::string message) {
   Emit(e);
 }
 
+bool TeamExecutor::Obstructed(int robot, const BlockState& b) const {
+  const Vec2 p = b.pose.position();
+  const double h = GripHeadingFor(p, robots_[static_cast<size_t>(robot)]->Feedback().pose.position());
+  const std::array<Obb, 2> lane = ApproachLane(p, h, 0.19);  // room to turn at the pre-grip pose
+  for (int o = 0; o < kRobotCount; ++o) {
+    if (o == robot || rr_[static_cast<size_t>(o)].state != RobotState::kFault) continue;
+    const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(o)],
+                                  world_->robot_carrying[static_cast<size_t>(o)]);
+    for (int k = 0; k < body.count; ++k) {
+      if (Intersects(lane[0], body.parts[k])) return true;
+    }
+  }
+  return false;
+}
+
 int TeamExecutor::ChooseBlock(int robot, int type, int preferred) const {
   auto targeted = [&](int id) {
     for (int o = 0; o < kRobotCount; ++o) {
@@ -556,20 +658,7 @@ int TeamExecutor::ChooseBlock(int robot, int type, int preferred) const {
     return false;
   };
   // A block whose approach a failed robot blocks is skipped.
-  auto obstructed = [&](const BlockState& b) {
-    const Vec2 p = b.pose.position();
-    const double h = GripHeadingFor(p, robots_[static_cast<size_t>(robot)]->Feedback().pose.position());
-    const std::array<Obb, 2> lane = ApproachLane(p, h, 0.19);  // room to turn at the pre-grip pose
-    for (int o = 0; o < kRobotCount; ++o) {
-      if (o == robot || rr_[static_cast<size_t>(o)].state != RobotState::kFault) continue;
-      const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(o)],
-                                    world_->robot_carrying[static_cast<size_t>(o)]);
-      for (int k = 0; k < body.count; ++k) {
-        if (Intersects(lane[0], body.parts[k])) return true;
-      }
-    }
-    return false;
-  };
+  auto obstructed = [&](const BlockState& b) { return Obstructed(robot, b); };
   for (const BlockState& b : world_->blocks) {
     if (b.id == preferred && b.area == BlockArea::kMaterial && !targeted(b.id) && !obstructed(b)) {
       return b.id;
@@ -677,26 +766,39 @@ void TeamExecutor::TickRobot(int r) {
     }
   }
   if (run.task < 0) {
+    // The queue's next task, and whether the material area has a block for it now.
+    while (!run.queue.empty() && task_state_[run.queue.front()] != kQueued) run.queue.pop_front();
+    const bool can_fetch =
+        run_ == RunState::kRunning && !run.queue.empty() &&
+        (run.fault_pending || ChooseBlock(r, tasks_[run.queue.front()].action.block,
+                                          tasks_[run.queue.front()].block_id) >= 0);
     if (run.phase == kGoingHome) {
       const MobileFeedback fb = d.Feedback();
-      if (fb.activity == DriverActivity::kRunning) return;
+      // Material arrived while it drove home to wait: it goes for it at once.
+      if (fb.activity == DriverActivity::kRunning && !(run.material_wait >= 0 && can_fetch)) return;
       // Home found unreachable: park near it instead (else it would retry, and fail, every tick).
       if (fb.activity == DriverActivity::kFailed && fb.error.code() == StatusCode::kNotFound) {
         run.home_wait = run.home_wait ? fb.pose : HomeFallback(r);
       }
       run.phase = 0;
     }
-    while (!run.queue.empty() && run_ == RunState::kRunning) {
+    if (can_fetch) {
+      SetMaterialWait(r, -1);
       const size_t next = run.queue.front();
       run.queue.pop_front();
-      if (task_state_[next] != kQueued) continue;
       StartFetch(r, next);
       return;
     }
-    // Nothing to do: park at home so the unloading area stays clear.
+    // No block of the type in the material area: wait (at home) for the supply or a restock.
+    if (run_ == RunState::kRunning && !run.queue.empty()) {
+      SetMaterialWait(r, tasks_[run.queue.front()].action.block);
+    }
+    // Nothing to do: park at home so the unloading area stays clear; after a run, a few tries.
     const Pose2 home = HomeFor(r);
     const Pose2 at = d.Feedback().pose;
-    if (run_ == RunState::kRunning && Distance(at.position(), home.position()) > 0.02) {
+    const bool park = run_ == RunState::kRunning || (homing_ && run.home_trips < 3);
+    if (park && Distance(at.position(), home.position()) > 0.02) {
+      if (run_ != RunState::kRunning) ++run.home_trips;
       run.phase = kGoingHome;
       run.state = RobotState::kIdle;
       (void)Navigate(r, home);
@@ -758,6 +860,7 @@ void TeamExecutor::TickRobot(int r) {
       start(d.Grip(run.block));
       break;
     case kGripping: {
+      OnGripped(run.block);
       TeamEvent e;
       e.kind = EventKind::kBlockPicked;
       e.task = t.index;
@@ -1279,8 +1382,9 @@ void TeamExecutor::Reassign(int from) {
     if (!moved.empty() || !other.queue.empty() || next_place_ < steps_) {
       EndRun(RunState::kFailed,
              "both mobile robots failed (" + RobotName(0) + ": " + rr_[0].fault_reason + "; " +
-                 RobotName(1) + ": " + rr_[1].fault_reason + "); " + std::to_string(next_place_) +
-                 " of " + std::to_string(steps_) + " blocks placed");
+                 RobotName(1) + ": " + rr_[1].fault_reason + "); " +
+                 std::to_string(built_.block_count()) + " of " + std::to_string(steps_) +
+                 " blocks placed");
       for (size_t i = 0; i < task_state_.size(); ++i) {
         if (task_state_[i] == kQueued) {
           task_state_[i] = kCancelledTask;
@@ -1378,11 +1482,12 @@ void TeamExecutor::Cancel() {
     if (run.state != RobotState::kFault) run.state = RobotState::kStopped;
   }
   arm_task_ = -1;
-  EndRun(RunState::kCancelled, "cancelled: " + std::to_string(next_place_) + " of " +
+  EndRun(RunState::kCancelled, "cancelled: " + std::to_string(built_.block_count()) + " of " +
                                    std::to_string(steps_) + " blocks placed");
 }
 
 void TeamExecutor::EmergencyStop() {
+  homing_ = false;
   for (auto& r : robots_) r->Stop();
   sim_arm_->Stop();
   const bool was = estop_;
@@ -1416,7 +1521,7 @@ void TeamExecutor::EmergencyStop() {
       run.slot = -1;
     }
     arm_task_ = -1;
-    EndRun(RunState::kAborted, "emergency stop: " + std::to_string(next_place_) + " of " +
+    EndRun(RunState::kAborted, "emergency stop: " + std::to_string(built_.block_count()) + " of " +
                                    std::to_string(steps_) + " blocks placed");
   }
   manual_ = false;
@@ -1434,6 +1539,264 @@ Status TeamExecutor::RunManual(const std::function<bool()>& done, const char* wh
   while (!done() && time_ < until && !estop_) Tick();
   if (estop_) return Status::Aborted(std::string(what) + ": emergency stop");
   if (!done()) return Status::DeadlineExceeded(std::string(what) + " did not finish in 600 s");
+  return Status::Ok();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Material: places, the supply, restocking.
+
+std::vector<int> TeamExecutor::Shortfall() const {
+  const size_t types = static_cast<size_t>(config_.spec->type_count());
+  std::vector<int> need(types, 0);
+  if (run_ != RunState::kRunning) return need;
+  auto material = [&](int id) {
+    const BlockState* b = const_cast<SimWorld&>(*world_).Find(id);
+    return b != nullptr && b->area == BlockArea::kMaterial;
+  };
+  for (size_t i = 0; i < tasks_.size(); ++i) {
+    if (tasks_[i].kind != TaskKind::kFetch || tasks_[i].step < 0) continue;
+    bool pending = task_state_[i] == kQueued;
+    for (const RobotRun& run : rr_) {
+      // Running and not yet gripped: its block still lies in the area (counted below).
+      pending = pending || (task_state_[i] == kRunning && run.task == static_cast<int>(i) &&
+                            material(run.block));
+    }
+    const size_t t = static_cast<size_t>(tasks_[i].action.block);
+    if (pending && t < types) ++need[t];
+  }
+  for (const BlockState& b : world_->blocks) {
+    if (b.area != BlockArea::kMaterial || b.type < 0 || static_cast<size_t>(b.type) >= types) continue;
+    // A block only a failed robot's body fences in is no supply (ChooseBlock skips it).
+    bool usable = false;
+    for (int r = 0; r < kRobotCount && !usable; ++r) {
+      usable = rr_[static_cast<size_t>(r)].state != RobotState::kFault && !Obstructed(r, b);
+    }
+    if (usable) --need[static_cast<size_t>(b.type)];
+  }
+  for (int& n : need) n = std::max(n, 0);
+  return need;
+}
+
+std::string TeamExecutor::DescribeWait(int type) const {
+  const std::vector<int> s = Shortfall();
+  const int n = type >= 0 && static_cast<size_t>(type) < s.size() ? s[static_cast<size_t>(type)] : 0;
+  return "waiting for " + std::to_string(std::max(n, 1)) + " " + config_.spec->BlockName(type);
+}
+
+bool TeamExecutor::PlaceUnderRobot(const Pose2& p) const {
+  const Obb fp = BlockFootprint(p).Inflated(0.02);
+  for (int r = 0; r < kRobotCount; ++r) {
+    const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(r)],
+                                  world_->robot_carrying[static_cast<size_t>(r)]);
+    for (int k = 0; k < body.count; ++k) {
+      if (Intersects(fp, body.parts[k])) return true;
+    }
+    for (const Obb& o : world_->reservation[static_cast<size_t>(r)]) {
+      if (Intersects(fp, o)) return true;
+    }
+  }
+  return false;
+}
+
+int TeamExecutor::FreeMarkerId() const {
+  for (int id = kFirstBlockMarkerId; id <= kLastBlockMarkerId; ++id) {
+    if (const_cast<SimWorld&>(*world_).Find(id) == nullptr) return id;
+  }
+  return -1;
+}
+
+void TeamExecutor::FillPlace(size_t k, int type) {
+  BlockState s;
+  s.id = FreeMarkerId();
+  s.type = type;
+  s.pose = places_[k].pose;
+  world_->blocks.push_back(s);
+  world_->map.SetBlock(s.id, BlockFootprint(s.pose));
+  places_[k].block = s.id;
+}
+
+void TeamExecutor::OnGripped(int block_id) {
+  for (Place& p : places_) {
+    if (p.block == block_id) {
+      p.block = -1;
+      p.free_since = time_;
+    }
+  }
+}
+
+void TeamExecutor::SetMaterialWait(int r, int type) {
+  RobotRun& run = rr_[static_cast<size_t>(r)];
+  TeamEvent e;
+  e.robot = r;
+  if (type < 0) {
+    if (run.material_wait < 0) return;
+    e.kind = EventKind::kMaterialWaitOver;
+    e.message = "material for " + RobotName(r) + " arrived";
+    run.material_wait = -1;
+    run.wait_message.clear();
+    Emit(e);
+    return;
+  }
+  // A new event when the wait begins or what it lacks changes; not when material has come and
+  // the robot takes it next tick (its WAIT_OVER follows).
+  const std::string m = DescribeWait(type);
+  const int lacking = Shortfall()[static_cast<size_t>(type)];
+  if (run.material_wait == type && (run.wait_message == m || lacking == 0)) return;
+  run.material_wait = type;
+  run.wait_message = m;
+  e.kind = EventKind::kMaterialWait;
+  e.counts = Shortfall();
+  e.message = m;
+  Emit(e);
+}
+
+void TeamExecutor::TickSupply() {
+  if (run_ != RunState::kRunning) return;
+  bool waiting = false;
+  for (const RobotRun& run : rr_) waiting = waiting || run.material_wait >= 0;
+  if (waiting) report_.material_wait += config_.step;
+  if (config_.supply.mode != SupplyMode::kAutomatic || time_ < supply_busy_until_ - 1e-9) return;
+  const std::vector<int> lack = Shortfall();
+  int most = -1, lacking = 0;
+  for (size_t t = 0; t < lack.size(); ++t) {
+    lacking += lack[t];
+    if (lack[t] > 0 && (most < 0 || lack[t] > lack[static_cast<size_t>(most)])) most = static_cast<int>(t);
+  }
+  if (most < 0) return;  // the area covers the run: the supply never acts
+  const double refill = config_.supply.refill_time;
+  // The free place nearest the unloading area that has waited long enough and no robot is on.
+  int best = -1, free_places = 0;
+  for (size_t k = 0; k < places_.size(); ++k) {
+    if (places_[k].block >= 0) continue;
+    ++free_places;
+    if (time_ - places_[k].free_since < refill - 1e-9 || PlaceUnderRobot(places_[k].pose)) continue;
+    if (best < 0 || places_[k].pose.x > places_[static_cast<size_t>(best)].pose.x) best = static_cast<int>(k);
+  }
+  TeamEvent e;
+  e.kind = EventKind::kRestocked;
+  e.counts.assign(lack.size(), 0);
+  if (best >= 0 && FreeMarkerId() >= 0) {
+    FillPlace(static_cast<size_t>(best), most);
+    supply_busy_until_ = time_ + refill;
+    e.counts[static_cast<size_t>(most)] = 1;
+    e.block_id = places_[static_cast<size_t>(best)].block;
+    e.message = "supply: restocked 1 " + config_.spec->BlockName(most);
+    Emit(e);
+    for (int r = 0; r < kRobotCount; ++r) {
+      if (rr_[static_cast<size_t>(r)].material_wait >= 0) {
+        SetMaterialWait(r, rr_[static_cast<size_t>(r)].material_wait);  // the count went down
+      }
+    }
+    return;
+  }
+  if (free_places >= lacking) return;  // places will free up as robots leave them
+  // No room for what the run lacks: take away a block the run does not need, from its place.
+  std::vector<int> spare(lack.size(), 0);
+  {
+    // Blocks of a type beyond what the remaining fetches use.
+    std::vector<int> need(lack.size(), 0);
+    for (size_t i = 0; i < tasks_.size(); ++i) {
+      const bool open = task_state_[i] == kQueued || task_state_[i] == kRunning;
+      if (tasks_[i].kind == TaskKind::kFetch && open && tasks_[i].step >= 0) {
+        ++need[static_cast<size_t>(tasks_[i].action.block)];
+      }
+    }
+    for (const BlockState& b : world_->blocks) {
+      if (b.area == BlockArea::kMaterial) ++spare[static_cast<size_t>(b.type)];
+    }
+    for (size_t t = 0; t < spare.size(); ++t) spare[t] -= need[t];
+  }
+  for (size_t k = 0; k < places_.size(); ++k) {
+    const int id = places_[k].block;
+    if (id < 0) continue;
+    const BlockState* b = world_->Find(id);
+    if (b == nullptr || spare[static_cast<size_t>(b->type)] <= 0 || PlaceUnderRobot(b->pose)) continue;
+    bool targeted = false;
+    for (const RobotRun& run : rr_) targeted = targeted || (run.task >= 0 && run.block == id);
+    if (targeted) continue;
+    const int type = b->type;
+    world_->map.RemoveBlock(id);
+    world_->blocks.erase(std::find_if(world_->blocks.begin(), world_->blocks.end(),
+                                      [&](const BlockState& x) { return x.id == id; }));
+    places_[k].block = -1;
+    places_[k].free_since = time_;
+    supply_busy_until_ = time_ + refill;
+    e.counts[static_cast<size_t>(type)] = -1;
+    e.block_id = id;
+    e.message = "supply: took away 1 " + config_.spec->BlockName(type) +
+                " the build does not need, to make room";
+    Emit(e);
+    return;
+  }
+}
+
+Status TeamExecutor::Restock(const std::vector<int>& counts) {
+  if (estop_) {
+    return Status::FailedPrecondition(
+        "the emergency stop is latched; clear it first (nothing was restocked)");
+  }
+  const WorkspaceSpec& spec = *config_.spec;
+  if (static_cast<int>(counts.size()) != spec.type_count()) {
+    return Status::InvalidArgument("counts: " + std::to_string(counts.size()) +
+                                   " entries for " + std::to_string(spec.type_count()) +
+                                   " block types");
+  }
+  int total = 0;
+  for (size_t t = 0; t < counts.size(); ++t) {
+    if (counts[t] < 0) {
+      return Status::InvalidArgument(spec.BlockName(static_cast<int>(t)) + ": count " +
+                                     std::to_string(counts[t]) + " is negative");
+    }
+    total += counts[t];
+  }
+  if (total == 0) return Status::InvalidArgument("counts: no blocks to restock");
+  std::vector<size_t> free;
+  int held = 0;
+  for (size_t k = 0; k < places_.size(); ++k) {
+    if (places_[k].block >= 0) ++held;
+    else if (!PlaceUnderRobot(places_[k].pose)) free.push_back(k);
+  }
+  if (total > static_cast<int>(free.size())) {
+    return Status::InvalidArgument(
+        "counts: " + std::to_string(total) + " blocks are more than the material area holds: " +
+        std::to_string(free.size()) + " free places (" + std::to_string(places_.size()) +
+        " places, " + std::to_string(held) + " hold blocks" +
+        (static_cast<int>(places_.size()) - held > static_cast<int>(free.size())
+             ? ", the rest under a robot)"
+             : ")"));
+  }
+  int ids = 0;
+  for (int id = kFirstBlockMarkerId; id <= kLastBlockMarkerId; ++id) ids += world_->Find(id) ? 0 : 1;
+  if (total > ids) {
+    return Status::InvalidArgument("counts: " + std::to_string(total) +
+                                   " blocks need more marker ids than are unused (" +
+                                   std::to_string(ids) + " of " +
+                                   std::to_string(kFirstBlockMarkerId) + ".." +
+                                   std::to_string(kLastBlockMarkerId) + ")");
+  }
+  // Nearest the unloading area first: the shortest fetches.
+  std::stable_sort(free.begin(), free.end(), [&](size_t a, size_t b) {
+    return places_[a].pose.x > places_[b].pose.x;
+  });
+  size_t next = 0;
+  std::string what;
+  for (size_t t = 0; t < counts.size(); ++t) {
+    for (int i = 0; i < counts[t]; ++i) FillPlace(free[next++], static_cast<int>(t));
+    if (counts[t] > 0) {
+      what += (what.empty() ? "" : ", ") + std::to_string(counts[t]) + " " +
+              spec.BlockName(static_cast<int>(t));
+    }
+  }
+  TeamEvent e;
+  e.kind = EventKind::kRestocked;
+  e.counts = counts;
+  e.message = "operator: restocked " + what;
+  Emit(e);
+  for (int r = 0; r < kRobotCount; ++r) {
+    if (rr_[static_cast<size_t>(r)].material_wait >= 0) {
+      SetMaterialWait(r, rr_[static_cast<size_t>(r)].material_wait);
+    }
+  }
   return Status::Ok();
 }
 
@@ -1455,7 +1818,7 @@ StatusOr<int> TeamExecutor::ManualFetch(int robot, int block_type) {
   if (!slot_free) return Status::FailedPrecondition("every unloading slot holds a block");
   if (ChooseBlock(robot, block_type, -1) < 0) {
     return Status::NotFound("no " + config_.spec->BlockName(block_type) +
-                            " left in the material area");
+                            " left in the material area (Restock adds blocks)");
   }
   Task t;
   t.index = static_cast<int>(tasks_.size());
@@ -1563,6 +1926,25 @@ TeamStatus TeamExecutor::Snapshot() const {
   s.placed = built_.block_count();
   s.total_steps = steps_;
   s.reassigned_tasks = report_.reassigned_tasks;
+  s.supply = config_.supply.mode;
+  s.material_available = CountAvailable(
+      [&] {
+        std::vector<BlockInfo> m;
+        for (const BlockState& b : world_->blocks) {
+          if (b.area == BlockArea::kMaterial) m.push_back({b.id, b.type, b.pose});
+        }
+        return m;
+      }(),
+      config_.spec->type_count());
+  for (const Place& p : places_) s.material_free_places += p.block < 0 && !PlaceUnderRobot(p.pose);
+  s.material_shortfall = Shortfall();
+  std::vector<int> waits;
+  for (const RobotRun& run : rr_) {
+    if (run.material_wait >= 0 && std::find(waits.begin(), waits.end(), run.material_wait) == waits.end()) {
+      waits.push_back(run.material_wait);
+      s.material_wait += (s.material_wait.empty() ? "" : "; ") + DescribeWait(run.material_wait);
+    }
+  }
   return s;
 }
 

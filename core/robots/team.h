@@ -3,7 +3,7 @@
 //
 //   StatusOr<std::unique_ptr<TeamExecutor>> team = TeamExecutor::Create(TeamConfig{.seed = 7});
 //   (*team)->SetEventSink([](const TeamEvent& e) { std::cout << Describe(e) << "\n"; });
-//   Status s = (*team)->StartPlan(plan);   // FAILED_PRECONDITION if a block type is short
+//   Status s = (*team)->StartPlan(plan);   // a short block type is refilled during the build
 //   while ((*team)->run_state() == RunState::kRunning) (*team)->Step(0.1);   // sim seconds
 //   TeamStatus st = (*team)->Snapshot();   // poses, tasks, batteries, blocks, construction
 //
@@ -16,6 +16,18 @@
 // moves in real time. A real team also needs a world model (the overhead camera's block poses
 // instead of SimWorld) and a traffic rule between its robots equivalent to navigation.h's
 // reservations.
+//
+// ## Material
+// The material area has places (those of the layout for kMaterialCapacity blocks, or more when
+// the layout holds more); a block gripped from a place frees it. A plan may need more blocks of
+// a type than the area holds: the run then waits for material ("waiting for 6 CYLINDER":
+// TeamStatus::material_wait, a MATERIAL_WAIT event) until the supply fills free places.
+// SupplyMode::kAutomatic (the simulated cell) does so itself: a place free for refill_time and
+// clear of both robots gets a block of the type the run lacks most, one block per refill_time;
+// when no place is free and the area holds blocks the run does not need, it takes one of those
+// away first. SupplyMode::kOperator (a real cell) waits for Restock. Refilled blocks lie where a
+// layout block lay, so every block keeps its free approach lane. The supply only acts while the
+// run lacks a type: a run the area covers behaves exactly as without it.
 //
 // ## Time and threads
 // The executor is deterministic given its seed: it runs in fixed steps of TeamConfig::step
@@ -215,6 +227,9 @@ enum class EventKind {
   kResumed,
   kEmergencyStop,
   kRunFinished,    // message: "succeeded", or the reason it failed / was cancelled / aborted
+  kMaterialWait,   // a robot waits for material ("waiting for 6 CYLINDER"; counts: shortfall)
+  kMaterialWaitOver,
+  kRestocked,      // blocks added to the material area (counts: per type; message: by whom)
 };
 const char* EventKindName(EventKind k);
 
@@ -229,6 +244,7 @@ struct TeamEvent {
   int block_id = -1;
   Pose2 pose;                 // kRobotPose of a mobile robot
   std::array<double, kArmJoints> joints_deg{};  // kRobotPose of the arm
+  std::vector<int> counts;    // per block type: kMaterialWait's shortfall, kRestocked's blocks
   std::string message;
 };
 // One line for logs: "t=12.35 TASK_STARTED task 4 FETCH step 2 mobile-1 block 17 ...".
@@ -243,9 +259,18 @@ enum class RobotState { kIdle, kBusy, kStopped, kFault };
 const char* RobotStateName(RobotState s);
 enum class FaultTiming { kNow, kAtNextTask };
 
+// Who refills the material area during a run (see "Material" above).
+enum class SupplyMode { kAutomatic, kOperator };
+const char* SupplyModeName(SupplyMode m);  // "automatic", "operator"
+struct SupplyConfig {
+  SupplyMode mode = SupplyMode::kAutomatic;
+  double refill_time = 3.0;  // s a place stays free before it is refilled; s between two refills
+};
+
 struct TeamConfig {
   uint64_t seed = 1;                           // the material layout's seed
   std::vector<int> block_counts = DefaultBlockCounts();
+  SupplyConfig supply;
   double step = 0.05;                          // fixed simulation step (s)
   double pose_period = 0.2;                    // pose events every this many simulated seconds
                                                // (rounded to whole steps)
@@ -277,12 +302,20 @@ struct TeamStatus {
   int placed = 0;
   int total_steps = 0;
   int reassigned_tasks = 0;
+  SupplyMode supply = SupplyMode::kAutomatic;
+  std::vector<int> material_available;  // per block type: blocks lying in the material area
+  int material_free_places = 0;         // places without a block (what Restock may fill)
+  std::vector<int> material_shortfall;  // per block type: what the run needs beyond the area
+  std::string material_wait;            // "waiting for 6 CYLINDER" while a robot waits, else ""
 };
 
 struct RunReport {
   RunState state = RunState::kIdle;
   std::string message;
-  double makespan = 0.0;      // run start to the last placement (s)
+  int placed = 0;             // blocks placed by the run
+  int total = 0;              // the plan's steps
+  double makespan = 0.0;      // run start to the last placement (s); unfinished: to its end
+  double material_wait = 0.0; // seconds some robot waited for material
   double arm_busy = 0.0;      // seconds the arm was moving
   double arm_idle = 0.0;      // makespan - arm_busy
   ScheduleEstimate estimate;  // the allocation's estimate, lower bound included
@@ -301,10 +334,16 @@ class TeamExecutor {
   void SetEventSink(std::function<void(const TeamEvent&)> sink) { sink_ = std::move(sink); }
 
   // Allocates `plan` and starts running it. Nothing moves on error: INVALID_ARGUMENT for an
-  // invalid plan (naming the step); FAILED_PRECONDITION when a block type is short ("material
-  // area lacks blocks: ..."), the emergency stop is latched, a run is in progress, or the
-  // construction area is not empty (Reset first).
+  // invalid plan (naming the step); FAILED_PRECONDITION when the emergency stop is latched, a
+  // run is in progress, the construction area is not empty (Reset first), or (operator supply
+  // only) a block type is short and the area has no place it could be restocked into ("material
+  // area lacks blocks: ...; no free place to restock and no block there the plan uses"). A
+  // shortage is otherwise no error: the run waits for material (see "Material").
   Status StartPlan(const std::vector<Action>& plan);
+
+  // StartPlan's material check for the structure `s`, without starting (a gateway asks before
+  // it plans): OK, or FAILED_PRECONDITION (operator supply without room; see StartPlan).
+  Status CheckMaterial(const Structure& s) const;
 
   // Advances simulated time by dt seconds (fixed steps; see above). Does nothing while paused or
   // stopped.
@@ -344,9 +383,18 @@ class TeamExecutor {
   Status ManualPlace(const Cell& cell, int block_id = -1);
 
   // Everything back to the start: a new layout from `seed`, robots home and healthy, arm ready,
-  // construction empty, time 0. The emergency-stop latch is kept. FAILED_PRECONDITION while a run
-  // is in progress (Cancel first).
+  // construction empty, time 0. FAILED_PRECONDITION, changing nothing, while a run is in
+  // progress (Cancel first) or the emergency stop is latched (clear it first).
   Status Reset(uint64_t seed);
+
+  // An operator puts counts[t] blocks of type t into free material places (new marker ids;
+  // places nearest the middle of the area first, clear of both robots), during a run or not.
+  // Nothing changes on error: INVALID_ARGUMENT "counts: ..." when the vector's size is not the
+  // spec's type count, "<TYPE>: count -1 is negative", "... more than the material area's N
+  // free places" (a place under a robot is not free) or when it would need more marker ids than
+  // kFirstBlockMarkerId..kLastBlockMarkerId allow; FAILED_PRECONDITION while the emergency stop
+  // is latched. A RESTOCKED event reports what was added.
+  Status Restock(const std::vector<int>& counts);
 
   TeamStatus Snapshot() const;
   RunState run_state() const { return run_; }
@@ -355,6 +403,7 @@ class TeamExecutor {
   double time() const { return time_; }
   const Structure& construction() const { return built_; }
   const ArmKinematics& arm() const { return arm_; }
+  const TeamConfig& config() const { return config_; }
   const SimWorld& world() const { return *world_; }
   const SimMobileRobot& sim_robot(int r) const { return *robots_[static_cast<size_t>(r)]; }
 
@@ -367,6 +416,28 @@ class TeamExecutor {
   void EndRun(RunState s, std::string message);
   void TickRobot(int r);
   void TickArm();
+  // The material area's places and its supply (see "Material").
+  struct Place {
+    Pose2 pose;
+    int block = -1;            // block id lying there, -1 free
+    double free_since = 0.0;   // simulated time it became free
+  };
+  // Per block type: blocks the run still has to grip beyond those lying in the material area.
+  std::vector<int> Shortfall() const;
+  std::string DescribeWait(int type) const;  // "waiting for 6 CYLINDER"
+  // Whether a block at `p` would touch a robot or what it has reserved.
+  bool PlaceUnderRobot(const Pose2& p) const;
+  // Puts a new block of `type` at place `k`; its marker id: the lowest unused.
+  void FillPlace(size_t k, int type);
+  int FreeMarkerId() const;
+  void TickSupply();
+  // Robot r waits for material of `type` (or stops waiting, type -1): events and the report.
+  void SetMaterialWait(int r, int type);
+  void OnGripped(int block_id);
+  // Every healthy robot drives home after a run succeeded or failed, then is idle.
+  bool homing_ = false;
+  std::vector<Place> places_;
+  double supply_busy_until_ = 0.0;
   void FailRobot(int r, const std::string& why);
   void Reassign(int from_robot);
   bool StartFetch(int r, size_t task);
@@ -390,6 +461,8 @@ class TeamExecutor {
   static constexpr double kParkingSearchPeriod = 1.0;
   bool SlotUsable(int slot, int robot) const;
   int ChooseBlock(int robot, int type, int preferred) const;
+  // Whether a failed robot's body fences in the approach to `b` for robot `robot`.
+  bool Obstructed(int robot, const BlockState& b) const;
   Status RunManual(const std::function<bool()>& done, const char* what);
 
   TeamConfig config_;
@@ -440,6 +513,9 @@ class TeamExecutor {
     int yields = 0;            // times it made way during the current task
     double slot_wait = 0.0;    // seconds waiting for an unloading slot
     std::optional<Pose2> home_wait;  // HomeFallback's pose, used instead of home (until next task)
+    int material_wait = -1;    // block type it waits for, -1 none
+    int home_trips = 0;        // drives home since the run ended (bounded: home may be blocked)
+    std::string wait_message;  // the last MATERIAL_WAIT message it emitted
   };
   std::array<RobotRun, kRobotCount> rr_;
   // The arm.

@@ -2,6 +2,7 @@ add_executable(robots_tests
   allocation_test.cc
   arm_test.cc
   geometry_test.cc
+  material_test.cc
   navigation_test.cc
   team_test.cc
 )

@@ -124,22 +124,7 @@ TEST(RobotsTeamTest, SameSeedSameRun) {
   EXPECT_EQ(runs[0], runs[1]);
 }
 
-TEST(RobotsTeamTest, MissingBlockTypeIsRejectedBeforeAnythingMoves) {
-  auto team = MakeTeam(4);
-  Recorder rec;
-  rec.Attach(*team);
-  const Structure s = *Structure::ParseValid(WorkspaceSpec::Default(), "xxxxx/xxxxx/xxxxx");
-  std::mt19937_64 rng(1);
-  const TeamStatus before = team->Snapshot();
-  const Status st = team->StartPlan(RandomValidOrder(s, rng));
-  EXPECT_EQ(st.code(), StatusCode::kFailedPrecondition);
-  EXPECT_THAT(st.message(), HasSubstr("CUBE needed 15, available 12"));
-  team->Step(5.0);
-  const TeamStatus after = team->Snapshot();
-  for (int r = 0; r < kRobotCount; ++r) EXPECT_EQ(after.robots[r].pose, before.robots[r].pose);
-  EXPECT_EQ(rec.Count(EventKind::kTaskStarted), 0);
-  EXPECT_EQ(team->run_state(), RunState::kIdle);
-}
+// A block type the area lacks: material_test.cc (the supply, or a refusal without room).
 
 TEST(RobotsTeamTest, FaultMidTaskIsReassignedAndTheBuildCompletes) {
   auto team = MakeTeam(5);
