@@ -2,12 +2,17 @@
 // structures, 50 people; Algorithm 2 with the paper's network; the paper's table beside ours,
 // with the trivial rules and the ceilings of what any predictor could reach on the same data.
 // With --kinds, one model per kind on the same data: the paper's state-only input, the state
-// plus the build's history, and the history plus a per-demonstrator embedding (issue 10).
+// plus the build's history, and the history plus a per-demonstrator embedding.
 //
-//   build/core/training/paper_experiment [--seed 1] [--epochs 30] [--threads 2]
-//       [--self-training-rounds 0] [--validation 0.1] [--dropout 0] [--weight-decay 0]
-//       [--patience 0] [--conv 32,64] [--dense 256] [--embedding-dim 8]
-//       [--kinds state,history,person] [--masked-loss 1]
+//   build/core/training/paper_experiment [--seed 1] [--population classic|crowd]
+//       [--per-structure 3] [--candidates default|flags] [--budget 0] [--epochs 30]
+//       [--threads 2] [--self-training-rounds 0] [--validation 0.1] [--dropout 0]
+//       [--weight-decay 0] [--patience 0] [--conv 32,64] [--dense 256] [--head dense|per-cell]
+//       [--context 0|1] [--cell-features 0|1] [--learning-rate 1e-3] [--batch 64]
+//       [--embedding-dim 8] [--kinds state,history,person] [--masked-loss 1]
+// --candidates default trains the trainer's default search for each kind (search.h) with
+// --epochs, --seed and --threads laid over it; flags (the default) trains the one network the
+// other flags describe, which are the paper's unless given.
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -22,6 +27,7 @@
 #include "core/synth/dataset.h"
 #include "core/synth/reference.h"
 #include "core/training/evaluation.h"
+#include "core/training/search.h"
 #include "core/training/training.h"
 
 namespace robotteam {
@@ -60,6 +66,9 @@ int Run(int argc, char** argv) {
   options.threads = 2;
   int embedding_dim = 8;
   std::vector<Kind> kinds = {*KindNamed("state")};
+  bool use_defaults = false;  // --candidates default: the trainer's default search
+  bool epochs_given = false;
+  double budget = 0;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     const char* value = argv[i + 1];
@@ -67,6 +76,15 @@ int Run(int argc, char** argv) {
       config.seed = options.seed = std::strtoull(value, nullptr, 10);
     } else if (flag == "--epochs") {
       options.epochs = std::atoi(value);
+      epochs_given = true;
+    } else if (flag == "--candidates") {
+      if (std::strcmp(value, "default") != 0 && std::strcmp(value, "flags") != 0) {
+        fprintf(stderr, "--candidates: %s is not default or flags\n", value);
+        return 2;
+      }
+      use_defaults = std::strcmp(value, "default") == 0;
+    } else if (flag == "--budget") {
+      budget = std::atof(value);
     } else if (flag == "--threads") {
       options.threads = std::atoi(value);
     } else if (flag == "--self-training-rounds") {
@@ -83,6 +101,15 @@ int Run(int argc, char** argv) {
       options.conv_channels = Ints(value);
     } else if (flag == "--dense") {
       options.dense_units = Ints(value);
+    } else if (flag == "--population") {
+      std::optional<synth::Population> p = synth::ParsePopulation(value);
+      if (!p) {
+        fprintf(stderr, "--population: %s is not classic or crowd\n", value);
+        return 2;
+      }
+      config.population = *p;
+    } else if (flag == "--per-structure") {
+      config.demos_per_structure = std::atoi(value);
     } else if (flag == "--head") {
       if (std::strcmp(value, "per-cell") != 0 && std::strcmp(value, "dense") != 0) {
         fprintf(stderr, "--head: %s is not dense or per-cell\n", value);
@@ -143,9 +170,10 @@ int Run(int argc, char** argv) {
     }
   }
   printf("data: %zu training demonstrations (%zu pairs) of %d structures, %zu test "
-         "demonstrations of %d unseen structures, %d people, seed %llu\n",
+         "demonstrations of %d unseen structures, %d people of the %s population, seed %llu\n",
          data.train.size(), examples.size(), config.structures, data.test.size(),
          config.test_structures, config.demonstrators,
+         std::string(synth::PopulationName(config.population)).c_str(),
          static_cast<unsigned long long>(config.seed));
 
   StatusOr<training::FittedRule> fitted = training::FitOrderingRule(data.train);
@@ -163,21 +191,40 @@ int Run(int argc, char** argv) {
     training::TrainingOptions o = options;
     o.input_encoding = kind.encoding;
     o.embedding_dim = kind.person ? embedding_dim : 0;
+    std::vector<training::TrainingOptions> candidates = {o};
+    if (use_defaults) {
+      candidates = training::DefaultCandidates(o.input_encoding, o.embedding_dim);
+      for (training::TrainingOptions& c : candidates) {
+        c.seed = o.seed;
+        c.threads = o.threads;
+        c.self_training_rounds = o.self_training_rounds;
+        if (epochs_given) c.epochs = o.epochs;
+      }
+    }
     const auto start = std::chrono::steady_clock::now();
-    auto trained = training::Train(spec, examples, unlabelled, o,
-                                   [&](const training::EpochReport& r) {
-                                     fprintf(stderr,
-                                             "%s: round %d epoch %2d/%d loss %.3f train %.3f "
-                                             "val %.3f %.0f samples/s\n",
-                                             kind.name.c_str(), r.round, r.epoch, r.epochs,
-                                             r.train_loss, r.train_top1, r.validation_top1,
-                                             r.samples_per_second);
-                                     return true;
-                                   });
-    if (!trained.ok()) {
-      fprintf(stderr, "%s\n", trained.status().ToString().c_str());
+    auto found = training::Search(
+        spec, examples, unlabelled, candidates, {.budget_seconds = budget},
+        [&](int c, const training::EpochReport& r) {
+          fprintf(stderr,
+                  "%s candidate %d: round %d epoch %2d/%d loss %.3f train %.3f val %.3f %.0f "
+                  "samples/s\n",
+                  kind.name.c_str(), c, r.round, r.epoch, r.epochs, r.train_loss, r.train_top1,
+                  r.validation_top1, r.samples_per_second);
+          return true;
+        });
+    if (!found.ok()) {
+      fprintf(stderr, "%s\n", found.status().ToString().c_str());
       return 1;
     }
+    for (size_t c = 0; c < found->rows.size(); ++c) {
+      const training::SearchRow& r = found->rows[c];
+      printf("%s candidate %zu: %s, %s %.0f s, validation top-1 %.3f%s\n", kind.name.c_str(), c,
+             training::NetworkShape(candidates[c]).ToString().c_str(),
+             r.trained ? "trained" : "skipped, estimated", r.seconds, r.validation_top1,
+             r.chosen ? " (chosen)" : "");
+    }
+    const training::TrainingOutcome* trained = &found->best;
+    o = candidates[static_cast<size_t>(found->best_index)];
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     printf("%s model: %s; %zu epochs, batch %d, %d threads, %.1f s, best validation top-1 "
@@ -201,7 +248,8 @@ int Run(int argc, char** argv) {
   const training::EvaluationResult& row_major = baselines->row_major;
   const training::EvaluationResult& uniform = baselines->uniform_valid;
   const training::EvaluationResult& best_rule = baselines->best_rule_result;
-  auto ceilings = synth::ComputeCeilings(data.test_structures, data.people, data.test);
+  auto ceilings = synth::ComputeCeilings(data.test_structures, data.persons(), data.test,
+                                         synth::CeilingOptionsFor(config.population));
 
   printf("\n%-40s %7s %7s %7s %7s %7s\n", "top-k state accuracy (%)", "top-1", "top-2",
          "top-3", "top-4", "top-5");

@@ -95,6 +95,72 @@ TEST(ModelArtifactTest, MismatchedTensorShapeIsNamed) {
   EXPECT_THAT(loaded.status().message(), HasSubstr("artifact: tensor"));
 }
 
+// A per-cell network with global context, history and cell-feature input round-trips and
+// predicts the same after loading; the predictor encodes its input from the artifact alone.
+TEST(ModelArtifactTest, PerCellNetworkWithCellFeaturesRoundTrips) {
+  const WorkspaceSpec& spec = WorkspaceSpec::Default();
+  training::ModelInput input{.encoding = training::InputEncoding::kStateAndHistory,
+                             .cell_features = true};
+  nn::Architecture shape;
+  shape.conv_channels = {4, 4};
+  shape.dense_units = {8};
+  shape.head = nn::Head::kPerCell;
+  shape.global_context = true;
+  nn::Model model = *nn::Model::Create(input.ArchitectureFor(spec, shape), 5);
+  StatusOr<std::string> bytes = SerializeModelArtifact(model, spec, {}, input);
+  ASSERT_TRUE(bytes.ok()) << bytes.status().ToString();
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(*bytes);
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  EXPECT_EQ(loaded->input, input);
+  EXPECT_EQ(loaded->model.architecture(), model.architecture());
+  EXPECT_EQ(loaded->metadata.architecture().head(), v1::HEAD_PER_CELL);
+  std::mt19937_64 rng(2);
+  State state(RandomValidStructure(spec, rng, 0.5));
+  const std::vector<int> history;
+  std::vector<float> x(model.input_size()), a(90), b(90);
+  loaded->input.Encode(state, history, x.data());
+  model.Probabilities(x.data(), nullptr, a.data());
+  loaded->model.Probabilities(x.data(), nullptr, b.data());
+  EXPECT_EQ(a, b);
+}
+
+// An artifact of a head this build does not know (a newer build's) is refused naming it.
+TEST(ModelArtifactTest, UnknownHeadIsRefusedNamingIt) {
+  v1::ModelPayload metadata;
+  std::string bytes = *SerializeModelArtifact(SmallModel(WorkspaceSpec::Default()),
+                                              WorkspaceSpec::Default(), metadata);
+  v1::ModelArtifact artifact;
+  ASSERT_TRUE(artifact.ParseFromString(bytes));
+  v1::ModelPayload payload;
+  ASSERT_TRUE(payload.ParseFromString(artifact.payload()));
+  payload.mutable_architecture()->set_head(static_cast<v1::ModelHead>(7));
+  artifact.set_payload(payload.SerializeAsString());
+  artifact.set_payload_sha256(Sha256Hex(artifact.payload()));
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(artifact.SerializeAsString());
+  EXPECT_EQ(loaded.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(loaded.status().message(),
+              HasSubstr("architecture.head: 7 is not a known kind of network head"));
+}
+
+// A model written before heads existed (no head, no context, no cell features) still loads as
+// the paper's dense network.
+TEST(ModelArtifactTest, AnArtifactWithoutAHeadLoadsAsTheDenseNetwork) {
+  v1::ModelPayload metadata;
+  std::string bytes = *SerializeModelArtifact(SmallModel(WorkspaceSpec::Default()),
+                                              WorkspaceSpec::Default(), metadata);
+  v1::ModelArtifact artifact;
+  ASSERT_TRUE(artifact.ParseFromString(bytes));
+  v1::ModelPayload payload;
+  ASSERT_TRUE(payload.ParseFromString(artifact.payload()));
+  payload.mutable_architecture()->clear_head();
+  artifact.set_payload(payload.SerializeAsString());
+  artifact.set_payload_sha256(Sha256Hex(artifact.payload()));
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(artifact.SerializeAsString());
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  EXPECT_EQ(loaded->model.architecture().head, nn::Head::kDense);
+  EXPECT_FALSE(loaded->input.cell_features);
+}
+
 // A payload of a few bytes declaring a network of ~2^28 parameters and no tensors: refused by
 // counting the values before the network is built (building it first took minutes and
 // gigabytes; found by tests/fuzz/model_artifact).

@@ -86,6 +86,55 @@ TEST_F(TrainerTest, JobTrainsPublishesAndPromotesWithProgressToTheEnd) {
   EXPECT_EQ(loaded->metadata.training_job(), created.name());
 }
 
+// A config that names no network searches the default candidates (explicit epochs and seed
+// laid over each), keeps the best, fits the simple rules and says what the user should know.
+TEST_F(TrainerTest, ADefaultConfigSearchesTheDefaultCandidatesAndFitsTheRules) {
+  TrainerServer trainer(store_.address(), dir_.path());
+  for (double budget : {0.0, 1e-6}) {
+    v1::TrainingJob job;
+    job.mutable_config()->set_epochs(2);
+    job.mutable_config()->set_seed(7);
+    job.mutable_config()->set_threads(1);
+    job.mutable_config()->set_search_budget_seconds(budget);
+    job.set_test_fraction(0.25);
+    v1::TrainingJob created;
+    ASSERT_TRUE(trainer.Create(job, &created).ok());
+    trainer.Follow(created.name());
+    v1::TrainingJob done = trainer.Get(created.name());
+    ASSERT_EQ(done.state(), v1::TrainingJob::SUCCEEDED) << done.error();
+    EXPECT_FALSE(done.metrics().best_rule().empty());
+    EXPECT_TRUE(done.metrics().reference().contains("best_rule_top1"));
+    EXPECT_TRUE(done.metrics().reference().contains("best_rule_demonstrations_all_correct"));
+    EXPECT_GT(done.metrics().demonstrations(), 0);
+
+    server::StoreClient client({.address = store_.address(), .max_message_bytes = 64 << 20});
+    auto downloaded = client.DownloadModel(done.model());
+    ASSERT_TRUE(downloaded.ok()) << downloaded.status().ToString();
+    auto loaded = artifact::ParseModelArtifact(downloaded->artifact);
+    ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+    ASSERT_EQ(loaded->metadata.search_size(), 2);
+    for (const v1::SearchResult& row : loaded->metadata.search()) {
+      EXPECT_EQ(row.config().epochs(), 2);
+      EXPECT_EQ(row.config().architecture().head(), v1::HEAD_PER_CELL);
+    }
+    EXPECT_EQ(loaded->model.architecture().head, nn::Head::kPerCell);
+    EXPECT_EQ(loaded->metadata.metrics().best_rule(), done.metrics().best_rule());
+    bool skipped_note = false;
+    for (const std::string& n : done.notes()) {
+      skipped_note = skipped_note || n.find("candidate 1 (") != std::string::npos;
+    }
+    if (budget > 0) {
+      // The first candidate always runs; the second would pass the budget.
+      EXPECT_TRUE(loaded->metadata.search(0).chosen());
+      EXPECT_EQ(loaded->metadata.search(1).epochs_run(), 0);
+      EXPECT_TRUE(skipped_note) << "notes: " << done.notes_size();
+    } else {
+      EXPECT_GT(loaded->metadata.search(1).epochs_run(), 0);
+      EXPECT_FALSE(skipped_note);
+    }
+  }
+}
+
 TEST_F(TrainerTest, BadConfigAndBadSelfTrainingGridAreRefusedNamingTheField) {
   TrainerServer trainer(store_.address(), dir_.path());
   v1::TrainingJob job;
@@ -100,6 +149,18 @@ TEST_F(TrainerTest, BadConfigAndBadSelfTrainingGridAreRefusedNamingTheField) {
   job.mutable_config()->add_search()->mutable_architecture()->set_dropout(1.5);
   s = trainer.Create(job, &out);
   EXPECT_THAT(s.error_message(), HasSubstr("config.search[0].architecture.dropout"));
+
+  *job.mutable_config() = TinyConfig();
+  job.mutable_config()->mutable_architecture()->set_head(static_cast<v1::ModelHead>(9));
+  s = trainer.Create(job, &out);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(),
+              HasSubstr("config.architecture.head: 9 is not a known kind of network head"));
+
+  *job.mutable_config() = TinyConfig();
+  job.mutable_config()->set_search_budget_seconds(-1);
+  s = trainer.Create(job, &out);
+  EXPECT_THAT(s.error_message(), HasSubstr("config.search_budget_seconds: -1 is negative"));
 
   *job.mutable_config() = TinyConfig();
   job.add_self_training_grids("xxxxx/...../.....");
