@@ -1,5 +1,5 @@
 // rtctl's commands over the robot gateway: build, execute, job control (cancel, pause,
-// resume), estop, status, robots, reset, fault, and the camera's frame.
+// resume), estop, status, robots, reset, restock, fault, and the camera's frame.
 #include <google/protobuf/util/json_util.h>
 
 #include <CLI/CLI.hpp>
@@ -22,13 +22,20 @@ void PrintJob(const v1::Job& job) {
   printf("%s  %s  %s", job.name().c_str(), v1::Job::Kind_Name(job.kind()).c_str(),
          v1::Job::State_Name(job.state()).c_str());
   if (!job.error().empty()) printf("  (%s)", job.error().c_str());
+  if (!job.waiting_for().empty()) printf("  %s", job.waiting_for().c_str());
   printf("\n  target        %s\n  construction  %s\n", job.grid().c_str(),
          job.construction_grid().c_str());
   if (job.has_report()) {
     const auto& r = job.report();
-    printf("  makespan %.1f s simulated (lower bound %.1f s), arm idle %.1f s, %d tasks "
-           "reassigned\n",
-           r.makespan_s(), r.makespan_lower_bound_s(), r.arm_idle_s(), r.reassigned_tasks());
+    if (job.state() == v1::Job::SUCCEEDED) {
+      printf("  makespan %.1f s simulated (lower bound %.1f s), arm idle %.1f s, %d tasks "
+             "reassigned\n",
+             r.makespan_s(), r.makespan_lower_bound_s(), r.arm_idle_s(), r.reassigned_tasks());
+    } else {
+      // A partial build: what it placed, not a makespan against the whole structure's bound.
+      printf("  placed %d of %d blocks in %.1f s simulated, %d tasks reassigned\n", r.placed(),
+             r.total(), r.makespan_s(), r.reassigned_tasks());
+    }
   }
 }
 
@@ -59,6 +66,8 @@ Result FollowJob(const Client& client, const std::string& name, v1::Job* final_j
                e.block().action().row(), e.block().action().col());
     } else if (e.has_error()) {
       snprintf(text, sizeof text, "t=%.1fs %s", e.sim_time_s(), e.error().c_str());
+    } else if (e.has_material()) {
+      snprintf(text, sizeof text, "t=%.1fs %s", e.sim_time_s(), e.material().message().c_str());
     } else if (e.kind_case() == v1::JobEvent::kJobState) {
       snprintf(text, sizeof text, "t=%.1fs %s", e.sim_time_s(),
                v1::Job::State_Name(e.job_state()).c_str());
@@ -204,6 +213,18 @@ void PrintStatus(const v1::TeamStatus& st, bool robots_only) {
   if (robots_only) return;
   printf("active job    %s\n", st.active_job().empty() ? "(none)" : st.active_job().c_str());
   printf("construction  %s\n", st.construction_grid().c_str());
+  if (st.has_material()) {
+    const v1::MaterialStatus& m = st.material();
+    std::string have;
+    for (const char* type : {"CUBE", "CYLINDER"}) {
+      auto it = m.available().find(type);
+      have += (have.empty() ? "" : ", ") + std::to_string(it == m.available().end() ? 0 : it->second) +
+              " " + type;
+    }
+    printf("material      %s, %d free places, supply %s%s%s\n", have.c_str(), m.free_places(),
+           m.supply() == v1::MaterialStatus::OPERATOR ? "operator (rtctl restock)" : "automatic",
+           m.waiting_for().empty() ? "" : "; ", m.waiting_for().c_str());
+  }
   int areas[5] = {0, 0, 0, 0, 0};
   for (const auto& b : st.map().blocks()) ++areas[b.area()];
   printf("map           %d blocks: %d material, %d unloading, %d carried, %d placed "
@@ -254,6 +275,22 @@ Result Reset(const Client& client, uint64_t seed, int cubes, int cylinders) {
   v1::TeamStatus st;
   grpc::Status s = client.Gateway()->ResetWorkspace(&ctx, request, &st);
   if (!s.ok()) return Fail(s, "reset");
+  if (!PrintedAsJson(client, st)) PrintStatus(st, false);
+  return std::nullopt;
+}
+
+Result Restock(const Client& client, int cubes, int cylinders) {
+  if (cubes < 0 && cylinders < 0) {
+    return Failure{kUsage, "restock: give --cubes N and/or --cylinders N"};
+  }
+  grpc::ClientContext ctx;
+  client.Prepare(&ctx, client.globals().gateway);
+  v1::RestockRequest request;
+  if (cubes >= 0) (*request.mutable_material())["CUBE"] = cubes;
+  if (cylinders >= 0) (*request.mutable_material())["CYLINDER"] = cylinders;
+  v1::TeamStatus st;
+  grpc::Status s = client.Gateway()->Restock(&ctx, request, &st);
+  if (!s.ok()) return Fail(s, "restock");
   if (!PrintedAsJson(client, st)) PrintStatus(st, false);
   return std::nullopt;
 }
@@ -362,6 +399,13 @@ void AddGatewayCommands(CLI::App& app, Runner& run) {
   reset->add_option("--cubes", cubes, "Cubes in the material area");
   reset->add_option("--cylinders", cylinders, "Cylinders in the material area");
   run.Bind(reset, [&run] { return Reset(run.client, seed, cubes, cylinders); });
+
+  static int add_cubes = -1, add_cylinders = -1;
+  auto* restock = app.add_subcommand(
+      "restock", "Put blocks into the material area's free places (an operator restocking)");
+  restock->add_option("--cubes", add_cubes, "Cubes to add");
+  restock->add_option("--cylinders", add_cylinders, "Cylinders to add");
+  run.Bind(restock, [&run] { return Restock(run.client, add_cubes, add_cylinders); });
 
   static std::string fault_robot;
   static bool next_task = false;

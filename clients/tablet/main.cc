@@ -56,7 +56,13 @@ int Manual(tablet::TabletClient& tablet, const std::string& grid, const std::str
       }
     } else if (verb == "status") {
       StatusOr<v1::TeamStatus> st = tablet.Status();
-      if (st.ok()) printf("construction %s\n", st->construction_grid().c_str());
+      if (st.ok()) {
+        printf("construction %s\n", st->construction_grid().c_str());
+        // A build waiting for material says so: the person sees why nothing moves.
+        if (!st->material().waiting_for().empty()) {
+          printf("material %s\n", st->material().waiting_for().c_str());
+        }
+      }
       continue;
     } else if (verb == "end") {
       result = tablet.End(name);
@@ -86,6 +92,8 @@ int Build(tablet::TabletClient& tablet, const std::string& grid, const std::stri
                  e.block().action().row(), e.block().action().col(), e.construction_grid().c_str());
         } else if (e.has_error()) {
           printf("t=%7.1fs %s\n", e.sim_time_s(), e.error().c_str());
+        } else if (e.has_material()) {
+          printf("t=%7.1fs %s\n", e.sim_time_s(), e.material().message().c_str());
         }
         fflush(stdout);
       },

@@ -194,6 +194,12 @@ grpc::Status GatewayService::ResetWorkspace(grpc::ServerContext* ctx,
   return Answer(team_.ResetWorkspace(*request), out);
 }
 
+grpc::Status GatewayService::Restock(grpc::ServerContext* ctx, const v1::RestockRequest* request,
+                                     v1::TeamStatus* out) {
+  RT_AUTHORIZE(auth_, ctx, v1::RobotGateway, "Restock");
+  return Answer(team_.Restock(*request), out);
+}
+
 grpc::Status GatewayService::InjectFault(grpc::ServerContext* ctx,
                                          const v1::InjectFaultRequest* request,
                                          v1::TeamStatus* out) {

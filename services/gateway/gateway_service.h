@@ -68,6 +68,8 @@ class GatewayService final : public v1::RobotGateway::Service {
                               v1::CameraFrame*) override;
   grpc::Status ResetWorkspace(grpc::ServerContext*, const v1::ResetWorkspaceRequest*,
                               v1::TeamStatus*) override;
+  grpc::Status Restock(grpc::ServerContext*, const v1::RestockRequest*,
+                       v1::TeamStatus*) override;
   grpc::Status InjectFault(grpc::ServerContext*, const v1::InjectFaultRequest*,
                            v1::TeamStatus*) override;
   grpc::Status StartManualSession(grpc::ServerContext*, const v1::StartManualSessionRequest*,

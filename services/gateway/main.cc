@@ -49,6 +49,13 @@ int main(int argc, char** argv) {
   app.add_option("--calibration", camera_options.calibration,
                  "OpenCV YAML calibration of a real camera")
       ->envname(server::EnvName("GATEWAY", "calibration"));
+  std::string supply = "automatic";
+  app.add_option("--supply", supply,
+                 "Who refills the material area during a build: automatic (the simulated "
+                 "supply) or operator (rtctl restock, as in a real cell)")
+      ->envname(server::EnvName("GATEWAY", "supply"))
+      ->check(CLI::IsMember({"automatic", "operator"}))
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   predictor_options.tls_ca_file = store_options.tls_ca_file;
 
@@ -58,6 +65,8 @@ int main(int argc, char** argv) {
   }
   robots::TeamConfig team_config;
   team_config.seed = team_options.layout_seed;
+  team_config.supply.mode =
+      supply == "operator" ? robots::SupplyMode::kOperator : robots::SupplyMode::kAutomatic;
   StatusOr<std::unique_ptr<robots::TeamExecutor>> executor = robots::TeamExecutor::Create(team_config);
   if (!executor.ok()) {
     spdlog::error("cannot set up the robot team: {}", executor.status().ToString());

@@ -39,6 +39,14 @@ StatusOr<int> ParseMobileRobot(const std::string& name) {
                                  "\" is not a mobile robot (robots/mobile-1, robots/mobile-2)");
 }
 
+// Per-type counts as a map by type name; zeros left out unless `zeros`.
+void CountsToProto(const WorkspaceSpec& spec, const std::vector<int>& counts,
+                   google::protobuf::Map<std::string, int32_t>* out, bool zeros = false) {
+  for (size_t t = 0; t < counts.size(); ++t) {
+    if (counts[t] != 0 || zeros) (*out)[spec.BlockName(static_cast<int>(t))] = counts[t];
+  }
+}
+
 void PoseToProto(const robots::Pose2& p, v1::Pose2D* out) {
   out->set_x(p.x);
   out->set_y(p.y);
@@ -256,13 +264,9 @@ StatusOr<v1::Job> TeamControl::Build(const v1::BuildRequest& request) {
   StatusOr<Structure> structure = Structure::ParseValid(spec_, request.grid());
   if (!structure.ok()) return structure.status().WithContext("grid");
   {
+    // A short type is refilled during the build; only an operator supply without room refuses.
     std::lock_guard lock(mu_);
-    std::vector<robots::BlockInfo> material;
-    for (const robots::BlockState& b : team_->Snapshot().blocks) {
-      if (b.area == robots::BlockArea::kMaterial) material.push_back({b.id, b.type, b.pose});
-    }
-    RT_RETURN_IF_ERROR(robots::CheckInventory(
-        *structure, robots::CountAvailable(material, spec_.type_count())));
+    RT_RETURN_IF_ERROR(team_->CheckMaterial(*structure));
   }
   v1::PlanRequest plan_request;
   plan_request.set_grid(structure->ToText());
@@ -424,23 +428,44 @@ void TeamControl::OnEvent(const robots::TeamEvent& e) {
       job.set_state(v1::Job::RUNNING);
       event.set_job_state(v1::Job::RUNNING);
       break;
+    case robots::EventKind::kMaterialWait:
+    case robots::EventKind::kMaterialWaitOver:
+    case robots::EventKind::kRestocked: {
+      v1::MaterialEvent* m = event.mutable_material();
+      m->set_kind(e.kind == robots::EventKind::kMaterialWait       ? v1::MaterialEvent::WAITING
+                  : e.kind == robots::EventKind::kMaterialWaitOver ? v1::MaterialEvent::WAIT_OVER
+                                                                   : v1::MaterialEvent::RESTOCKED);
+      CountsToProto(spec_, e.counts, m->mutable_blocks());
+      m->set_message(e.message);
+      job.set_waiting_for(team_->Snapshot().material_wait);
+      break;
+    }
     case robots::EventKind::kRunFinished: {
       const robots::RunReport& r = team_->report();
       const v1::Job::State state = JobStateOf(r.state);
       job.set_state(state);
+      job.clear_waiting_for();
       if (state != v1::Job::SUCCEEDED) job.set_error(r.message);
       Stamp(job.mutable_end_time());
       v1::ExecutionReport* report = job.mutable_report();
       report->set_makespan_s(r.makespan);
       report->set_arm_idle_s(r.arm_idle);
-      report->set_makespan_lower_bound_s(r.estimate.lower_bound);
+      // The bound is the whole structure's: beside a partial build it would mislead.
+      if (state == v1::Job::SUCCEEDED) report->set_makespan_lower_bound_s(r.estimate.lower_bound);
       report->set_reassigned_tasks(r.reassigned_tasks);
+      report->set_placed(r.placed);
+      report->set_total(r.total);
       job.set_construction_grid(team_->construction().ToText());
       event.set_job_state(state);
       Append(record, std::move(event));
       ArchiveEvents(record);
-      spdlog::info("{} {}: {} (makespan {:.1f} s simulated, lower bound {:.1f} s)", job.name(),
-                   v1::Job::State_Name(state), r.message, r.makespan, r.estimate.lower_bound);
+      if (state == v1::Job::SUCCEEDED) {
+        spdlog::info("{} {}: {} (makespan {:.1f} s simulated, lower bound {:.1f} s)", job.name(),
+                     v1::Job::State_Name(state), r.message, r.makespan, r.estimate.lower_bound);
+      } else {
+        spdlog::info("{} {}: {} (placed {} of {} blocks in {:.1f} s simulated)", job.name(),
+                     v1::Job::State_Name(state), r.message, r.placed, r.total, r.makespan);
+      }
       active_ = nullptr;
       return;
     }
@@ -610,6 +635,13 @@ void TeamControl::FillStatus(v1::TeamStatus* out) const {
   out->set_construction_grid(st.construction.ToText());
   out->set_emergency_stopped(st.estop_latched);
   if (active_) out->set_active_job(active_->job.name());
+  v1::MaterialStatus* m = out->mutable_material();
+  CountsToProto(spec_, st.material_available, m->mutable_available(), /*zeros=*/true);
+  m->set_free_places(st.material_free_places);
+  CountsToProto(spec_, st.material_shortfall, m->mutable_shortfall());
+  m->set_waiting_for(st.material_wait);
+  m->set_supply(st.supply == robots::SupplyMode::kAutomatic ? v1::MaterialStatus::AUTOMATIC
+                                                             : v1::MaterialStatus::OPERATOR);
 }
 
 v1::TeamStatus TeamControl::GetStatus() const {
@@ -657,6 +689,11 @@ StatusOr<v1::TeamStatus> TeamControl::ResetWorkspace(const v1::ResetWorkspaceReq
     return Status::FailedPrecondition("ResetWorkspace: manual session " + active_session_ +
                                       " is active (end it first)");
   }
+  if (team_->estop_latched()) {
+    return Status::FailedPrecondition(
+        "ResetWorkspace: the emergency stop is latched; clear it first (ClearEmergencyStop); "
+        "nothing was reset");
+  }
   const uint64_t seed = request.seed() ? request.seed() : options_.layout_seed;
   if (!request.material().empty()) {
     std::vector<int> counts(spec_.type_count(), 0);
@@ -666,19 +703,48 @@ StatusOr<v1::TeamStatus> TeamControl::ResetWorkspace(const v1::ResetWorkspaceReq
       if (count < 0) return Status::InvalidArgument("material: " + name + ": negative count");
       counts[static_cast<size_t>(*type)] = count;
     }
-    robots::TeamConfig config;
+    robots::TeamConfig config = team_->config();  // its supply and timing stay
     config.seed = seed;
     config.block_counts = counts;
     config.spec = &spec_;
-    const bool estop = team_->estop_latched();
     StatusOr<std::unique_ptr<robots::TeamExecutor>> fresh = robots::TeamExecutor::Create(config);
     if (!fresh.ok()) return fresh.status().WithContext("material");
     team_ = std::move(*fresh);
     team_->SetEventSink([this](const robots::TeamEvent& e) { OnEvent(e); });
-    if (estop) team_->EmergencyStop();
   } else {
     RT_RETURN_IF_ERROR(team_->Reset(seed));
   }
+  RefreshMap(lock, /*supersede=*/true);
+  v1::TeamStatus out;
+  FillStatus(&out);
+  return out;
+}
+
+StatusOr<v1::TeamStatus> TeamControl::Restock(const v1::RestockRequest& request) {
+  if (request.material().empty()) return Status::InvalidArgument("material: required");
+  std::vector<int> counts(static_cast<size_t>(spec_.type_count()), 0);
+  for (const auto& [name, count] : request.material()) {
+    std::optional<int> type = spec_.BlockByName(name);
+    if (!type) return Status::InvalidArgument("material: unknown block type \"" + name + "\"");
+    if (count < 0) {
+      return Status::InvalidArgument("material: " + name + ": count " + std::to_string(count) +
+                                     " is negative");
+    }
+    counts[static_cast<size_t>(*type)] = count;
+  }
+  std::unique_lock lock(mu_);
+  if (team_->estop_latched()) {
+    return Status::FailedPrecondition(
+        "Restock: the emergency stop is latched; clear it first (ClearEmergencyStop); nothing "
+        "was restocked");
+  }
+  if (Status s = team_->Restock(counts); !s.ok()) {
+    // The executor names its vector "counts"; here the field is the request's material.
+    std::string m = s.message();
+    if (m.rfind("counts: ", 0) == 0) m = m.substr(8);
+    return Status(s.code(), "material: " + m);
+  }
+  spdlog::info("material area restocked by an operator");
   RefreshMap(lock, /*supersede=*/true);
   v1::TeamStatus out;
   FillStatus(&out);

@@ -10,7 +10,10 @@
 // Jobs run one at a time: Build and ExecutePlan are refused (FAILED_PRECONDITION) while a job
 // is running or paused, while the emergency stop is latched, or while the construction area
 // holds blocks (ResetWorkspace first), and every check (structure, plan, material, predictor)
-// happens before anything moves. Simulated time advances on the pacing thread at
+// happens before anything moves. A structure needing more of a type than the material area
+// holds is no error: the job waits for material (Job.waiting_for, MaterialEvent) while the
+// executor's supply (automatic in the simulation) or an operator's Restock refills the area.
+// ResetWorkspace and Restock are refused while the emergency stop is latched. Simulated time advances on the pacing thread at
 // options.speed times the wall clock, as far as the machine keeps up: one tick advances at most
 // four ticks' worth, so on a starved machine the simulation slows down rather than holding the
 // state lock through one long step.
@@ -120,6 +123,8 @@ class TeamControl {
   v1::TeamStatus GetStatus() const;
   [[nodiscard]] StatusOr<v1::CameraFrame> CameraFrame(bool annotate) const;
   [[nodiscard]] StatusOr<v1::TeamStatus> ResetWorkspace(const v1::ResetWorkspaceRequest& request);
+  // An operator's restock of the material area (TeamExecutor::Restock; also during a job).
+  [[nodiscard]] StatusOr<v1::TeamStatus> Restock(const v1::RestockRequest& request);
   [[nodiscard]] StatusOr<v1::TeamStatus> InjectFault(const v1::InjectFaultRequest& request);
 
   [[nodiscard]] StatusOr<v1::ManualSession> StartManualSession(

@@ -1,13 +1,16 @@
 // The RobotGateway through real gRPC channels: a real store, a real predictor serving a small
 // trained model, and the gateway over the simulated team.
 #include <gmock/gmock.h>
+#include <google/protobuf/util/message_differencer.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <condition_variable>
 #include <filesystem>
 #include <future>
 #include <mutex>
+#include <thread>
 
 #include "clients/tablet/tablet_client.h"
 #include "core/robots/geometry.h"
@@ -26,11 +29,14 @@ namespace v1 = robotteam::v1;
 class GatewayServer {
  public:
   GatewayServer(const std::string& store_address, const std::string& predictor_address,
-                const std::string& data_dir, bool camera = false)
+                const std::string& data_dir, bool camera = false,
+                robots::SupplyMode supply = robots::SupplyMode::kAutomatic)
       : store_({.address = store_address}),
         sink_(store_),
         planner_({.address = predictor_address}, std::chrono::seconds(5)) {
-    auto executor = robots::TeamExecutor::Create(robots::TeamConfig{.seed = 3});
+    robots::TeamConfig config{.seed = 3};
+    config.supply.mode = supply;
+    auto executor = robots::TeamExecutor::Create(config);
     if (!executor.ok()) throw std::runtime_error(executor.status().ToString());
     if (camera) {
       auto map = gateway::CameraMap::Create(WorkspaceSpec::Default(), {});
@@ -96,6 +102,29 @@ class GatewayServer {
     for (const auto& [k, v] : material) (*request.mutable_material())[k] = v;
     v1::TeamStatus status;
     return stub_->ResetWorkspace(&ctx, request, &status);
+  }
+  grpc::Status Restock(std::map<std::string, int> material, v1::TeamStatus* status) {
+    grpc::ClientContext ctx;
+    v1::RestockRequest request;
+    for (const auto& [k, v] : material) (*request.mutable_material())[k] = v;
+    return stub_->Restock(&ctx, request, status);
+  }
+  grpc::Status EmergencyStop(bool clear = false) {
+    grpc::ClientContext ctx;
+    v1::TeamStatus status;
+    return clear ? stub_->ClearEmergencyStop(&ctx, {}, &status)
+                 : stub_->EmergencyStop(&ctx, {}, &status);
+  }
+  // Polls GetStatus until `done` holds or 60 s pass; returns the last status.
+  template <typename Pred>
+  v1::TeamStatus WaitForStatus(Pred done) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    v1::TeamStatus st = TeamState();
+    while (!done(st) && std::chrono::steady_clock::now() < until) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      st = TeamState();
+    }
+    return st;
   }
   grpc::Status Fault(const std::string& robot, v1::InjectFaultRequest::When when) {
     grpc::ClientContext ctx;
@@ -217,14 +246,142 @@ TEST_F(GatewayTest, UnreachablePredictorFailsFastWithUnavailableAndNothingMoves)
   EXPECT_EQ(after.construction_grid(), before.construction_grid());
 }
 
-TEST_F(GatewayTest, AMissingBlockTypeIsFailedPreconditionBeforeAnythingMoves) {
+// Material events of a job's stream, as "KIND: message".
+std::vector<std::string> MaterialEvents(const std::vector<v1::JobEvent>& events) {
+  std::vector<std::string> out;
+  for (const auto& e : events) {
+    if (e.has_material()) {
+      out.push_back(v1::MaterialEvent::Kind_Name(e.material().kind()) + ": " +
+                    e.material().message());
+    }
+  }
+  return out;
+}
+
+// A type the area lacks is no refusal in the simulation: the build waits, visibly, for the
+// automatic supply, which refills a free place, and completes with no operator.
+TEST_F(GatewayTest, AMissingBlockTypeComesFromTheSupplyAndTheBuildCompletes) {
   GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+  ASSERT_TRUE(gateway.Reset({{"CUBE", 12}, {"CYLINDER", 0}}).ok());
+  v1::TeamStatus st = gateway.TeamState();
+  EXPECT_EQ(st.material().available().at("CYLINDER"), 0);
+  EXPECT_EQ(st.material().free_places(), 12);
+  EXPECT_EQ(st.material().supply(), v1::MaterialStatus::AUTOMATIC);
+  v1::Job job;
+  grpc::Status s = gateway.Build("xo.../...../.....", &job);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  const std::vector<v1::JobEvent> events = gateway.Follow(job.name());
+  const v1::Job done = gateway.Get(job.name());
+  EXPECT_EQ(done.state(), v1::Job::SUCCEEDED) << done.error();
+  EXPECT_EQ(done.construction_grid(), "xo.../...../.....");
+  EXPECT_EQ(done.waiting_for(), "");
+  EXPECT_THAT(MaterialEvents(events),
+              ::testing::ElementsAre("WAITING: waiting for 1 CYLINDER",
+                                     "RESTOCKED: supply: restocked 1 CYLINDER",
+                                     ::testing::StartsWith("WAIT_OVER: material for mobile-")));
+  for (const auto& e : events) {
+    if (e.has_material() && e.material().kind() == v1::MaterialEvent::WAITING) {
+      EXPECT_EQ(e.material().blocks().at("CYLINDER"), 1);
+    }
+  }
+}
+
+// The issue-sized structure: 28 cylinders where the area holds 12 (beside 12 cubes). Over gRPC,
+// as `rtctl build GRID --wait` does it, with no operator; then both mobile robots go home and
+// are idle (they used to stay busy, away from home, until a reset).
+TEST_F(GatewayTest, TwentyEightCylindersBuildAndTheRobotsGoHomeIdle) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path());
+  const std::string grid = "ooooo/ooooo/ooooo|ooooo/ooooo/ooo..";
+  v1::Job job;
+  grpc::Status s = gateway.Build(grid, &job);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  gateway.Follow(job.name());
+  const v1::Job done = gateway.Get(job.name());
+  ASSERT_EQ(done.state(), v1::Job::SUCCEEDED) << done.error();
+  EXPECT_EQ(done.construction_grid(), grid);
+  EXPECT_EQ(done.report().placed(), 28);
+  EXPECT_EQ(done.report().total(), 28);
+  EXPECT_GT(done.report().makespan_lower_bound_s(), 0);
+  const v1::TeamStatus st = gateway.WaitForStatus([](const v1::TeamStatus& t) {
+    return t.robots(0).state() == v1::Robot::IDLE && t.robots(1).state() == v1::Robot::IDLE;
+  });
+  for (int r = 0; r < 2; ++r) {
+    SCOPED_TRACE(r);
+    EXPECT_EQ(st.robots(r).state(), v1::Robot::IDLE);
+    EXPECT_EQ(st.robots(r).current_task(), "");
+    const robots::Pose2 home = robots::RobotHome(r);
+    EXPECT_LE(std::hypot(st.robots(r).pose().x() - home.x, st.robots(r).pose().y() - home.y),
+              0.201);
+  }
+}
+
+// A real cell's operator: the build waits for material until `Restock`, which checks its input;
+// with the stop latched Restock and ResetWorkspace are refused and change nothing.
+TEST_F(GatewayTest, AnOperatorRestocksAWaitingBuildAndBadRestocksChangeNothing) {
+  GatewayServer gateway(store_.address(), predictor_.address(), dir_.path(), false,
+                        robots::SupplyMode::kOperator);
   ASSERT_TRUE(gateway.Reset({{"CUBE", 12}, {"CYLINDER", 0}}).ok());
   v1::Job job;
   grpc::Status s = gateway.Build("xo.../...../.....", &job);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  v1::TeamStatus st = gateway.WaitForStatus(
+      [](const v1::TeamStatus& t) { return !t.material().waiting_for().empty(); });
+  EXPECT_EQ(st.material().waiting_for(), "waiting for 1 CYLINDER");
+  EXPECT_EQ(st.material().shortfall().at("CYLINDER"), 1);
+  EXPECT_EQ(st.material().supply(), v1::MaterialStatus::OPERATOR);
+  EXPECT_EQ(gateway.Get(job.name()).waiting_for(), "waiting for 1 CYLINDER");
+  EXPECT_EQ(gateway.Get(job.name()).state(), v1::Job::RUNNING);
+
+  v1::TeamStatus out;
+  s = gateway.Restock({{"PRISM", 1}}, &out);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(s.error_message(), "material: unknown block type \"PRISM\"");
+  s = gateway.Restock({{"CYLINDER", -1}}, &out);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(s.error_message(), "material: CYLINDER: count -1 is negative");
+  s = gateway.Restock({{"CYLINDER", 60}}, &out);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(),
+              HasSubstr("material: 60 blocks are more than the material area holds: "));
+  s = gateway.Restock({}, &out);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(s.error_message(), "material: required");
+  EXPECT_EQ(gateway.TeamState().material().available().at("CYLINDER"), 0);
+
+  s = gateway.Restock({{"CYLINDER", 2}}, &out);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(out.material().available().at("CYLINDER"), 2);
+  const std::vector<v1::JobEvent> events = gateway.Follow(job.name());
+  const v1::Job done = gateway.Get(job.name());
+  EXPECT_EQ(done.state(), v1::Job::SUCCEEDED) << done.error();
+  EXPECT_EQ(done.waiting_for(), "");
+  EXPECT_THAT(MaterialEvents(events),
+              ::testing::ElementsAre("WAITING: waiting for 1 CYLINDER",
+                                     "RESTOCKED: operator: restocked 2 CYLINDER",
+                                     ::testing::StartsWith("WAIT_OVER: material for mobile-")));
+
+  // The stop latched: Restock and ResetWorkspace say to clear it first, and nothing changes.
+  ASSERT_TRUE(gateway.EmergencyStop().ok());
+  const v1::TeamStatus before = gateway.TeamState();
+  s = gateway.Restock({{"CUBE", 1}}, &out);
   EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
-  EXPECT_THAT(s.error_message(), HasSubstr("CYLINDER needed 1, available 0"));
-  EXPECT_TRUE(gateway.TeamState().active_job().empty());
+  EXPECT_EQ(s.error_message(),
+            "Restock: the emergency stop is latched; clear it first (ClearEmergencyStop); "
+            "nothing was restocked");
+  s = gateway.Reset();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_EQ(s.error_message(),
+            "ResetWorkspace: the emergency stop is latched; clear it first (ClearEmergencyStop); "
+            "nothing was reset");
+  s = gateway.Reset({{"CUBE", 3}});
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  const v1::TeamStatus after = gateway.TeamState();
+  EXPECT_EQ(after.construction_grid(), before.construction_grid());
+  EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(after.material(), before.material()))
+      << after.material().ShortDebugString() << " vs " << before.material().ShortDebugString();
+  EXPECT_TRUE(after.emergency_stopped());
+  ASSERT_TRUE(gateway.EmergencyStop(/*clear=*/true).ok());
+  EXPECT_TRUE(gateway.Reset().ok());
 }
 
 TEST_F(GatewayTest, ARobotFailingMidTaskHandsItsTaskToTheOtherAndTheBuildCompletes) {
@@ -275,14 +432,26 @@ TEST_F(GatewayTest, EmergencyStopAbortsLatchesAndRefusesUntilCleared) {
   EXPECT_TRUE(status.emergency_stopped());
   EXPECT_EQ(stopped.construction_grid(), status.construction_grid());
   for (const auto& r : status.robots()) EXPECT_NE(r.state(), v1::Robot::BUSY) << r.name();
-  ASSERT_TRUE(gateway.Reset().ok());
+  // An aborted job reports what it placed, with no bound of the whole structure beside it.
+  const int placed = static_cast<int>(std::count_if(
+      stopped.construction_grid().begin(), stopped.construction_grid().end(),
+      [](char c) { return c != '.' && c != '/' && c != '|'; }));
+  EXPECT_EQ(stopped.report().placed(), placed);
+  EXPECT_EQ(stopped.report().total(), stopped.plan().steps_size());
+  EXPECT_EQ(stopped.report().makespan_lower_bound_s(), 0);
+  EXPECT_EQ(stopped.error(), "emergency stop: " + std::to_string(placed) + " of " +
+                                 std::to_string(stopped.plan().steps_size()) + " blocks placed");
+  grpc::Status s = gateway.Reset();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(s.error_message(), HasSubstr("clear it first"));
   v1::Job refused;
-  grpc::Status s = gateway.Build(unseen_, &refused);
+  s = gateway.Build(unseen_, &refused);
   EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_THAT(s.error_message(), HasSubstr("emergency stop is latched"));
   grpc::ClientContext ctx;
   ASSERT_TRUE(gateway.stub().ClearEmergencyStop(&ctx, {}, &status).ok());
   EXPECT_FALSE(status.emergency_stopped());
+  ASSERT_TRUE(gateway.Reset().ok());
   EXPECT_TRUE(gateway.Build(unseen_, &refused).ok());
 }
 
