@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "clients/rtctl/rtctl.h"
@@ -279,15 +280,18 @@ Result Reset(const Client& client, uint64_t seed, int cubes, int cylinders) {
   return std::nullopt;
 }
 
+// A count not given (a negative one goes to the gateway, which names it).
+constexpr int kNotGiven = std::numeric_limits<int>::min();
+
 Result Restock(const Client& client, int cubes, int cylinders) {
-  if (cubes < 0 && cylinders < 0) {
+  if (cubes == kNotGiven && cylinders == kNotGiven) {
     return Failure{kUsage, "restock: give --cubes N and/or --cylinders N"};
   }
   grpc::ClientContext ctx;
   client.Prepare(&ctx, client.globals().gateway);
   v1::RestockRequest request;
-  if (cubes >= 0) (*request.mutable_material())["CUBE"] = cubes;
-  if (cylinders >= 0) (*request.mutable_material())["CYLINDER"] = cylinders;
+  if (cubes != kNotGiven) (*request.mutable_material())["CUBE"] = cubes;
+  if (cylinders != kNotGiven) (*request.mutable_material())["CYLINDER"] = cylinders;
   v1::TeamStatus st;
   grpc::Status s = client.Gateway()->Restock(&ctx, request, &st);
   if (!s.ok()) return Fail(s, "restock");
@@ -400,7 +404,7 @@ void AddGatewayCommands(CLI::App& app, Runner& run) {
   reset->add_option("--cylinders", cylinders, "Cylinders in the material area");
   run.Bind(reset, [&run] { return Reset(run.client, seed, cubes, cylinders); });
 
-  static int add_cubes = -1, add_cylinders = -1;
+  static int add_cubes = kNotGiven, add_cylinders = kNotGiven;
   auto* restock = app.add_subcommand(
       "restock", "Put blocks into the material area's free places (an operator restocking)");
   restock->add_option("--cubes", add_cubes, "Cubes to add");
