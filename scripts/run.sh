@@ -6,11 +6,12 @@
 #   2. generate demonstrations of 300 structures by 50 human-like synthetic people (and 50
 #      unseen test structures) and submit them through the store; a file with a bad line is
 #      refused whole;
-#   3. train on the store's replay stream (Algorithm 2) with a live progress bar: a model that
-#      sees the build's history and who is building (issue 10); it is registered with its
-#      metrics and promoted; the predictor loads it;
-#   4. evaluate on the 50 unseen structures: the paper's table beside ours, the trivial rules
-#      and the ceilings of what any predictor could reach;
+#   3. train on the store's replay stream (Algorithm 2) with a live progress bar: the default
+#      search for a model that sees the build's history and who is building; it is registered
+#      with its metrics and promoted; the predictor loads it;
+#   4. evaluate on the 50 unseen structures: the paper's table beside ours, the simple rules
+#      (the best one fitted on the training data) and the ceilings of what any predictor could
+#      reach;
 #   5. plan an unseen structure as person p07 would (the plan as a sequence of grids);
 #   6. build it with the simulated robot team, progress from the gateway's event stream, the map
 #      from the overhead camera's frames;
@@ -18,14 +19,15 @@
 #      print a one-screen summary.
 #
 # Environment: ROBOTTEAM_OUT (output folder, default out/run-TIMESTAMP), ROBOTTEAM_PORT_BASE
-# (default 50051: store, trainer +1, predictor +2, gateway +3), ROBOTTEAM_EPOCHS (default 12).
+# (default 50051: store, trainer +1, predictor +2, gateway +3), ROBOTTEAM_EPOCHS (epochs of every
+# candidate; default: each candidate's own).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/build.sh
 
 OUT=${ROBOTTEAM_OUT:-out/run-$(date +%Y%m%d-%H%M%S)}
 BASE=${ROBOTTEAM_PORT_BASE:-50051}
-EPOCHS=${ROBOTTEAM_EPOCHS:-12}
+EPOCHS_FLAG=${ROBOTTEAM_EPOCHS:+--epochs $ROBOTTEAM_EPOCHS}
 mkdir -p "$OUT"
 RTCTL=build/clients/rtctl/rtctl
 export ROBOTTEAM_STORE=127.0.0.1:$BASE
@@ -82,10 +84,11 @@ echo "a file with a bad line is refused whole: $(cat "$OUT/bad.err")"
 "$RTCTL" stats | head -n 4
 
 echo
-echo "== 3. training on the store's replay stream ($EPOCHS epochs, held-out structures for validation)"
-# The history-aware, personalised model trained over the valid actions (docs/results.md).
-"$RTCTL" train --epochs "$EPOCHS" --patience 4 --seed 7 --masked-loss --input history \
-  --person-embedding 8 --wait --promote \
+echo "== 3. training on the store's replay stream (the default search, held-out structures for validation)"
+# The history-aware, personalised kind with the default settings: the trainer searches its
+# default candidates (docs/results.md); ROBOTTEAM_EPOCHS, when set, applies to every candidate.
+# shellcheck disable=SC2086
+"$RTCTL" train $EPOCHS_FLAG --seed 7 --input history --person-embedding 8 --wait --promote \
   --curve "$OUT/training-curve.png" | tee "$OUT/train.txt"
 MODEL=$(grep -o 'model models/[0-9]*' "$OUT/train.txt" | head -n 1 | cut -d' ' -f2)
 for _ in $(seq 1 100); do
@@ -120,11 +123,12 @@ sleep 0.5  # one more camera frame after the last placement
 echo
 echo "== summary ($(( $(date +%s) - START )) s)"
 TOP1=$(grep '^top-1 state accuracy' "$OUT/evaluation.txt" | awk '{print $NF}')
+RULE=$(grep '^best_rule_top1' "$OUT/evaluation.txt" | awk '{print $NF}')
 ROW=$(grep '^row_major_top1' "$OUT/evaluation.txt" | awk '{print $NF}')
-CEILING=$(grep '^ceiling_history_top1' "$OUT/evaluation.txt" | awk '{print $NF}')
+CEILING=$(grep '^ceiling_person_top1' "$OUT/evaluation.txt" | awk '{print $NF}')
 echo "demonstrations:    $(wc -l < "$OUT/demos.jsonl") of 300 structures by 50 people, stored in $OUT/demostore.db"
 echo "model:             $MODEL (trained on the store's replay stream, promoted, served)"
-echo "unseen top-1:      $TOP1 (paper 75.6 %; bottom-up row-major rule $ROW; best any predictor of the order so far could do $CEILING)"
+echo "unseen top-1:      $TOP1 (paper 75.6 %; best fitted ordering rule $RULE, bottom-up row-major $ROW; best any predictor knowing the person could do $CEILING)"
 echo "plan:              $GRID ($(grep -c '^[0-9]*: p=' "$OUT/plan.txt" || true) rows of steps)"
 echo "build:             $(grep -o 'jobs/[0-9]*  BUILD  [A-Z]*' "$OUT/build.txt")"
 grep 'construction\|makespan' "$OUT/build.txt" | sed 's/^ */                   /'
