@@ -245,16 +245,86 @@ internal::Detector internal::MakeDetector(int dictionary_id) {
   *high = *p;
   high->adaptiveThreshConstant = 30;
   d.passes = {p, high};
+  // On the sharpened image the usual offset (7) finds mostly amplified noise, slowly; offsets 30
+  // and 60 found 92.6 % of the markers at blur sigma 2 px (90.1 % with 30 alone; vision_benchmark
+  // scenes, 20 frames), none false.
+  cv::Ptr<cv::aruco::DetectorParameters> sharp30 = cv::aruco::DetectorParameters::create();
+  *sharp30 = *high;
+  cv::Ptr<cv::aruco::DetectorParameters> sharp60 = cv::aruco::DetectorParameters::create();
+  *sharp60 = *high;
+  sharp60->adaptiveThreshConstant = 60;
+  d.sharpened_passes = {sharp30, sharp60};
   return d;
+}
+
+double internal::EstimateBlurSigma(const cv::Mat& gray, const Detections& detections) {
+  // The four largest markers: their sides are long and their quiet zones wide.
+  std::vector<std::pair<double, std::size_t>> by_size;
+  for (std::size_t i = 0; i < detections.corners.size(); ++i) {
+    const auto& c = detections.corners[i];
+    by_size.push_back({cv::norm(c[2] - c[0]) + cv::norm(c[3] - c[1]), i});
+  }
+  if (by_size.empty()) return -1;
+  std::sort(by_size.rbegin(), by_size.rend());
+  std::vector<double> spreads;
+  for (std::size_t n = 0; n < by_size.size() && n < 4; ++n) {
+    const auto& c = detections.corners[by_size[n].second];
+    double area = 0;
+    for (int i = 0; i < 4; ++i) area += c[i].x * c[(i + 1) % 4].y - c[(i + 1) % 4].x * c[i].y;
+    const double sign = area > 0 ? 1.0 : -1.0;
+    for (int k = 0; k < 4; ++k) {
+      const cv::Point2d a(c[k].x, c[k].y), b(c[(k + 1) % 4].x, c[(k + 1) % 4].y);
+      const double len = cv::norm(b - a);
+      if (len < 12) continue;
+      const cv::Point2d dir = (b - a) / len;
+      const cv::Point2d normal = cv::Point2d(dir.y, -dir.x) * sign;  // outward
+      const double reach = std::min(4.0, len / 8);
+      for (int i = 0; i < 8; ++i) {
+        const cv::Point2d p = a + dir * (len * (0.2 + 0.6 * (i + 0.5) / 8));
+        constexpr double kStep = 0.25;
+        double sw = 0, swd = 0, swdd = 0;
+        float prev = Sample(gray, p.x - normal.x * reach, p.y - normal.y * reach);
+        bool inside = prev >= 0;
+        for (double d = -reach + kStep; d <= reach + 1e-9 && inside; d += kStep) {
+          const float v = Sample(gray, p.x + normal.x * d, p.y + normal.y * d);
+          if (v < 0) inside = false;
+          const double grad = v - prev;
+          if (grad > 0) {
+            sw += grad;
+            swd += grad * (d - kStep / 2);
+            swdd += grad * (d - kStep / 2) * (d - kStep / 2);
+          }
+          prev = v;
+        }
+        if (!inside || sw < 30) continue;
+        const double mean = swd / sw;
+        spreads.push_back(swdd / sw - mean * mean);
+      }
+    }
+  }
+  if (spreads.empty()) return -1;
+  std::nth_element(spreads.begin(), spreads.begin() + spreads.size() / 2, spreads.end());
+  // A sharp antialiased edge sampled bilinearly spreads by about 0.45 px by itself.
+  return std::sqrt(std::max(0.0, spreads[spreads.size() / 2] - 0.2));
+}
+
+cv::Mat internal::SharpenForDetection(const cv::Mat& gray) {
+  auto unsharp = [](const cv::Mat& in, double sigma, double amount) {
+    cv::Mat blurred, out;
+    cv::GaussianBlur(in, blurred, cv::Size(0, 0), sigma);
+    cv::addWeighted(in, 1 + amount, blurred, -amount, 0, out);
+    return out;
+  };
+  return unsharp(unsharp(gray, 2.0, 4.0), 1.5, 2.0);
 }
 
 internal::Detections internal::DetectMarkers(const cv::Mat& gray, const Detector& detector) {
   Detections out;
   auto centre = [](const std::vector<cv::Point2f>& c) { return (c[0] + c[1] + c[2] + c[3]) * 0.25f; };
-  for (const cv::Ptr<cv::aruco::DetectorParameters>& params : detector.passes) {
+  auto run = [&](const cv::Mat& image, const cv::Ptr<cv::aruco::DetectorParameters>& params) {
     std::vector<std::vector<cv::Point2f>> corners;
     std::vector<int> ids;
-    cv::aruco::detectMarkers(gray, detector.dictionary, corners, ids, params);
+    cv::aruco::detectMarkers(image, detector.dictionary, corners, ids, params);
     const std::size_t first = out.ids.size();
     for (std::size_t i = 0; i < ids.size(); ++i) {
       bool known = false;
@@ -266,8 +336,32 @@ internal::Detections internal::DetectMarkers(const cv::Mat& gray, const Detector
         out.corners.push_back(corners[i]);
       }
     }
+  };
+  for (const auto& params : detector.passes) run(gray, params);
+  if (!detector.sharpened_passes.empty() &&
+      EstimateBlurSigma(gray, out) >= kSharpenAboveBlurSigma - (out.ids.empty() ? 1e9 : 0)) {
+    const cv::Mat sharp = SharpenForDetection(gray);
+    for (const auto& params : detector.sharpened_passes) run(sharp, params);
   }
-  return out;
+  // Markers never nest: a quad around another detected marker's corners is a false read.
+  std::vector<bool> encloses(out.ids.size(), false);
+  for (std::size_t i = 0; i < out.ids.size(); ++i) {
+    for (std::size_t j = 0; j < out.ids.size() && !encloses[i]; ++j) {
+      if (i == j) continue;
+      bool all_inside = true;
+      for (const cv::Point2f& p : out.corners[j]) {
+        all_inside = all_inside && cv::pointPolygonTest(out.corners[i], p, false) > 0;
+      }
+      encloses[i] = all_inside;
+    }
+  }
+  Detections kept;
+  for (std::size_t i = 0; i < out.ids.size(); ++i) {
+    if (encloses[i]) continue;
+    kept.ids.push_back(out.ids[i]);
+    kept.corners.push_back(std::move(out.corners[i]));
+  }
+  return kept;
 }
 
 void internal::RefineCorners(const cv::Mat& gray, int bits, Detections* detections) {

@@ -543,6 +543,15 @@ Scene RandomScene(std::uint64_t seed, const RandomSceneOptions& o) {
     remaining -= height;
     if (!placed) break;
   }
+  for (int k = 0; k < std::min(o.flat_markers, 4); ++k) {
+    for (int attempt = 0; attempt < 200; ++attempt) {
+      const double x = uni(0.10, s.table_length - 0.10), y = uni(0.10, s.table_width - 0.10);
+      if (!free_at(x, y, 0.045)) continue;
+      used.push_back({x, y, 0.045});
+      s.reference_markers.push_back({6 + k, x, y, 0.05, uni(0, 360)});
+      break;
+    }
+  }
   return s;
 }
 

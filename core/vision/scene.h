@@ -158,6 +158,10 @@ struct RandomSceneOptions {
   double marker_scale = 1;
   // Another predefined dictionary ("" = the default workspace's); ids it lacks are not drawn.
   std::string dictionary;
+  // Up to 4 loose 5 cm markers lying flat on the table (ids 6..9, appended to
+  // reference_markers but not references of the default configuration): exact ground truth for
+  // the homography method, which maps the plane z = 0.
+  int flat_markers = 0;
 };
 Scene RandomScene(std::uint64_t seed, const RandomSceneOptions& options = {});
 // A random camera pose near the default: position within +-`shift` m, yaw within +-`yaw_deg`

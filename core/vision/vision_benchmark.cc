@@ -1,7 +1,8 @@
 // The overhead camera's figures: localization accuracy over random layouts and camera poses,
 // detection rate under noise and blur, and time per 1280x720 frame (one thread).
 //
-//   vision_benchmark [--frames N] [--grid-frames N] [--timing-frames N] [--seed S]
+//   vision_benchmark [--frames N] [--grid-frames N] [--timing-frames N] [--level-frames N]
+//                    [--seed S] [--levels-only]
 //
 // Prints Markdown tables (docs/benchmarks.md holds a run). Errors are against the scene's
 // ground truth; only markers the scene shows (not covered by a block above) count.
@@ -12,6 +13,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <map>
+#include <optional>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -45,6 +47,9 @@ struct Stats {
 struct Tally {
   Stats pos_mm, head_deg;
   int expected = 0, found = 0, frames = 0, rejected = 0;
+  // Markers reported that the scene does not show, or reported more than 2 cm from where their
+  // id is (a misread id).
+  int false_markers = 0;
 };
 
 double AngleDiff(double a, double b) {
@@ -62,16 +67,25 @@ std::string Kind(const rv::Scene& s, int id) {
   for (const auto& b : s.blocks) {
     if (b.id == id) return b.shape == rv::BlockShape::kCube ? "cube" : "cylinder";
   }
+  for (const auto& m : s.reference_markers) {
+    if (m.id == id) return "flat";
+  }
   return "other";
 }
 
-// Renders and localizes one frame; adds to `all` and to `by_kind`.
+// Renders and localizes one frame; adds to `all` and to `by_kind`. `only` (when not empty) are
+// the ids scored.
 void RunFrame(rv::Renderer& renderer, const rv::Scene& scene, const rv::RenderOptions& opt,
               const rv::Locator& locator, Tally* all, std::map<std::string, Tally>* by_kind,
-              bool pass_heights) {
+              bool pass_heights, const std::vector<int>& only = {}) {
   rv::Image frame = renderer.Render(scene, opt);
   rv::LocateOptions lo;
   std::vector<rv::TruthMarker> truth = rv::SceneMarkers(scene);
+  if (!only.empty()) {
+    std::erase_if(truth, [&](const rv::TruthMarker& t) {
+      return std::find(only.begin(), only.end(), t.id) == only.end();
+    });
+  }
   if (pass_heights) {
     for (const rv::TruthMarker& t : truth) lo.height_by_id[t.id] = t.z;
   }
@@ -95,7 +109,143 @@ void RunFrame(rv::Renderer& renderer, const rv::Scene& scene, const rv::RenderOp
       k->head_deg.Add(h);
     }
   }
-  if (!r.ok()) all->rejected++;
+  if (!r.ok()) {
+    all->rejected++;
+    return;
+  }
+  const std::vector<rv::TruthMarker> every = rv::SceneMarkers(scene);
+  for (const rv::LocatedMarker& m : r->markers) {
+    bool shown = false, scored = only.empty();
+    for (const rv::TruthMarker& t : every) {
+      if (t.id != m.id) continue;
+      // An unscored marker (the homography's raised ones) only has to exist.
+      shown = shown || std::hypot(m.x - t.x, m.y - t.y) < 0.02 ||
+              std::find(only.begin(), only.end(), t.id) == only.end();
+      scored = true;
+    }
+    if (!shown || !scored) {
+      all->false_markers++;
+      if (std::getenv("VISION_BENCHMARK_VERBOSE") != nullptr) {
+        std::fprintf(stderr, "false marker: id %d at (%.4f, %.4f) z %.3f, seed %llu;", m.id, m.x,
+                     m.y, m.z, static_cast<unsigned long long>(opt.seed));
+        for (const rv::TruthMarker& t : every) {
+          if (t.id == m.id) std::fprintf(stderr, " truth (%.4f, %.4f) z %.3f", t.x, t.y, t.z);
+        }
+        for (const rv::SceneBlock& b : scene.blocks) {
+          if (b.id == m.id) std::fprintf(stderr, " block level %d at (%.4f, %.4f)", b.level, b.x, b.y);
+        }
+        std::fprintf(stderr, "\n");
+      }
+    }
+  }
+}
+
+// The markers file a user would write for `scene`: dictionary, and each reference's id, centre
+// and size, no heading.
+rv::MarkersConfig ConfigFor(const rv::Scene& scene) {
+  rv::MarkersConfig c = rv::MarkersConfig::Default();
+  c.dictionary = scene.dictionary;
+  for (rv::ReferenceMarker& r : c.references) {
+    for (const rv::SceneMarker& m : scene.reference_markers) {
+      if (m.id == r.id) r.side = m.side;
+    }
+    r.heading_deg.reset();
+  }
+  return c;
+}
+
+// The harder levels: references taped at random headings (and a markers file without them),
+// stronger blur, smaller markers, bigger references, another dictionary, lens distortion.
+void RunLevels(long frames, std::uint64_t seed) {
+  const rv::CameraIntrinsics k = rv::DefaultIntrinsics();
+  rv::CameraIntrinsics kd = k;
+  kd.distortion = {-0.25, 0.08, 0.0008, -0.0005, 0.0};
+  struct Level {
+    const char* name;
+    rv::RandomSceneOptions scene;
+    double blur;
+    const rv::CameraIntrinsics* render_k;
+    bool calibrated;
+    bool flat_only;  // score only the markers on the table (the homography's plane)
+  };
+  rv::RandomSceneOptions random_refs;
+  random_refs.random_reference_headings = true;
+  random_refs.flat_markers = 4;
+  rv::RandomSceneOptions small = random_refs;
+  small.marker_scale = 0.75;
+  rv::RandomSceneOptions big_refs = random_refs;
+  big_refs.reference_side = 0.10;
+  big_refs.dictionary = "DICT_5X5_100";
+  const Level levels[] = {
+      {"pnp, blur 0.6", random_refs, 0.6, &k, true, false},
+      {"pnp, blur 1.0", random_refs, 1.0, &k, true, false},
+      {"pnp, blur 1.5", random_refs, 1.5, &k, true, false},
+      {"pnp, blur 2.0", random_refs, 2.0, &k, true, false},
+      {"pnp, markers 0.75x, blur 1.0", small, 1.0, &k, true, false},
+      {"pnp, 10 cm references, DICT_5X5_100, blur 1.0", big_refs, 1.0, &k, true, false},
+      {"pnp, lens k1 = -0.25 + calibration, blur 1.0", random_refs, 1.0, &kd, true, false},
+      {"homography, markers on the table, blur 1.0", random_refs, 1.0, &k, false, true},
+      {"homography, lens k1 = -0.25, no calibration, markers on the table", random_refs, 1.0,
+       &kd, false, true},
+  };
+  std::printf("## Harder levels: references at random headings, %ld frames per level\n\n", frames);
+  std::printf(
+      "Each frame: a random layout (2 robots, 12 blocks in stacks of 1-3, 4 loose 5 cm markers "
+      "flat on the table), every reference marker at its own random heading, a markers file "
+      "without headings; camera pose, noise (sigma 2) and lighting as above. pnp levels are "
+      "given the blocks' true heights. False: markers reported that the scene does not show (or "
+      "2 cm and more from their id's place).\n\n");
+  std::printf(
+      "| level | frames rejected | markers shown | found | blocks found | false | pos p95 mm | "
+      "pos max mm | heading p95 deg |\n|---|---|---|---|---|---|---|---|---|\n");
+  rv::Renderer renderer, renderer_d;
+  for (const Level& level : levels) {
+    Tally all;
+    std::map<std::string, Tally> by_kind;
+    std::optional<rv::Locator> locator;
+    for (long f = 0; f < frames; ++f) {
+      const std::uint64_t s = seed * 424243ULL + static_cast<std::uint64_t>(f);
+      rv::Scene scene = rv::RandomScene(s, level.scene);
+      if (!locator) {
+        auto l = level.calibrated ? rv::Locator::Create(ConfigFor(scene), *level.render_k)
+                                  : rv::Locator::Create(ConfigFor(scene));
+        if (!l.ok()) {
+          std::fprintf(stderr, "%s: %s\n", level.name, l.status().ToString().c_str());
+          return;
+        }
+        locator.emplace(std::move(*l));
+      }
+      rv::RenderOptions opt;
+      opt.intrinsics = *level.render_k;
+      rv::RandomPoseOptions po;
+      po.reference_side = level.scene.reference_side;
+      po.rotated_references = true;
+      opt.pose = rv::RandomCameraPose(s, po, *level.render_k);
+      opt.noise_sigma = 2;
+      opt.blur_sigma = level.blur;
+      opt.contrast = 0.85 + 0.3 * ((s * 7919) % 100) / 100.0;
+      opt.brightness = -15 + 30 * ((s * 104729) % 100) / 100.0;
+      opt.gradient = 0.3 * ((s * 31) % 100) / 100.0;
+      opt.gradient_angle_deg = static_cast<double>((s * 37) % 360);
+      opt.seed = s;
+      std::vector<int> only;
+      if (level.flat_only) {
+        for (const rv::SceneMarker& m : scene.reference_markers) only.push_back(m.id);
+      }
+      RunFrame(level.render_k->distortion.empty() ? renderer : renderer_d, scene, opt, *locator,
+               &all, &by_kind, level.calibrated, only);
+    }
+    const Tally& cube = by_kind["cube"];
+    const Tally& cyl = by_kind["cylinder"];
+    const int blocks_shown = cube.expected + cyl.expected;
+    std::printf("| %s | %d of %d | %d | %.2f %% | %.2f %% | %d | %.2f | %.2f | %.3f |\n",
+                level.name, all.rejected, all.frames, all.expected,
+                100.0 * all.found / std::max(1, all.expected),
+                100.0 * (cube.found + cyl.found) / std::max(1, blocks_shown), all.false_markers,
+                all.pos_mm.Pct(0.95), all.pos_mm.Max(), all.head_deg.Pct(0.95));
+    std::fflush(stdout);
+  }
+  std::printf("\n");
 }
 
 void PrintAccuracyRow(const char* name, const Tally& t) {
@@ -125,7 +275,7 @@ int main(int argc, char** argv) {
     if (std::strcmp(argv[i], "--help") == 0) {
       std::printf(
           "vision_benchmark [--frames N=200] [--grid-frames N=20] [--timing-frames N=100] "
-          "[--seed S=1]\n");
+          "[--level-frames N=100] [--seed S=1] [--levels-only]\n");
       return 0;
     }
   }
@@ -133,7 +283,14 @@ int main(int argc, char** argv) {
   const long grid_frames = Arg(argc, argv, "--grid-frames", 20);
   const long timing_frames = Arg(argc, argv, "--timing-frames", 100);
   const std::uint64_t seed = static_cast<std::uint64_t>(Arg(argc, argv, "--seed", 1));
+  const long level_frames = Arg(argc, argv, "--level-frames", 100);
   cv::setNumThreads(1);
+  bool levels_only = false;
+  for (int i = 1; i < argc; ++i) levels_only = levels_only || std::strcmp(argv[i], "--levels-only") == 0;
+  if (levels_only) {
+    RunLevels(level_frames, seed);
+    return 0;
+  }
 
   rv::Renderer renderer;
   const rv::CameraIntrinsics k = rv::DefaultIntrinsics();
@@ -190,6 +347,8 @@ int main(int argc, char** argv) {
     }
     std::printf("\n");
   }
+
+  RunLevels(level_frames, seed);
 
   std::printf("## Detection rate under noise and blur (pnp, %ld frames per cell)\n\n", grid_frames);
   std::printf(

@@ -29,13 +29,32 @@ struct Detections {
 
 struct Detector {
   cv::Ptr<cv::aruco::Dictionary> dictionary;
-  // The passes, merged in order (a later pass adds only markers the earlier ones missed).
+  // The passes, merged in order (a later pass adds only markers the earlier ones missed): on the
+  // image, then on a sharpened copy (SharpenForDetection) when `sharpened_passes` is not empty and
+// the frame is blurred (EstimateBlurSigma >= kSharpenAboveBlurSigma).
   std::vector<cv::Ptr<cv::aruco::DetectorParameters>> passes;
+  std::vector<cv::Ptr<cv::aruco::DetectorParameters>> sharpened_passes;
   int bits = 6;  // cells across a marker, border included
 };
 // The locator's passes for a predefined dictionary (locator.h describes them).
 Detector MakeDetector(int dictionary_id);
+// The defocus blur (Gaussian sigma, px) on the outer edges of the largest detected markers: the
+// spread of the dark-to-light gradient across each side (the sampling's own spread taken off);
+// -1 when nothing was detected.
+double EstimateBlurSigma(const cv::Mat& gray, const Detections& detections);
+// The sharpened passes run only on frames at least this blurred (or with nothing detected):
+// on rendered frames the estimate reads 0.3-0.4 at no blur, 0.6-0.7 at sigma 0.6, 0.9-1.05 at
+// 1.0, 1.3-1.4 at 1.5 and 1.6-1.7 at 2.0 (it underestimates wide blurs, which does not matter
+// here); from sigma 1 on, the sharpened passes find markers the others miss.
+inline constexpr double kSharpenAboveBlurSigma = 0.85;
+
+// Every marker the passes find; a quad that encloses another detected marker is dropped (a
+// robot's top or a block face read as a marker around the real one: markers never nest).
 Detections DetectMarkers(const cv::Mat& gray, const Detector& detector);
+// The image for the sharpened passes: two unsharp masks (sigma 2 px x 4, then sigma 1.5 px x 2),
+// a crude inverse of a defocus blur; it restores the bits of small markers that a blur of
+// sigma 1.5-2 px merges, and only feeds detection (corners are refined on the image itself).
+cv::Mat SharpenForDetection(const cv::Mat& gray);
 
 // ---- Corner refinement ----
 
