@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <algorithm>
 #include <opencv2/imgproc.hpp>
 #include <random>
 #include <set>
@@ -199,6 +200,89 @@ TEST(VisionStages, DetectionFindsTheSceneAndInventsNothing) {
       }
     }
   }
+}
+
+// The frames of vision_benchmark's harder levels.
+RenderOptions LevelFrame(std::uint64_t s, double blur) {
+  RenderOptions opt;
+  opt.pose = RandomCameraPose(s, {.rotated_references = true});
+  opt.noise_sigma = 2;
+  opt.blur_sigma = blur;
+  opt.contrast = 0.85 + 0.3 * ((s * 7919) % 100) / 100.0;
+  opt.brightness = -15 + 30 * ((s * 104729) % 100) / 100.0;
+  opt.gradient = 0.3 * ((s * 31) % 100) / 100.0;
+  opt.gradient_angle_deg = static_cast<double>((s * 37) % 360);
+  opt.seed = s;
+  return opt;
+}
+
+TEST(VisionStages, BlurIsEstimatedFromTheMarkersEdges) {
+  Renderer renderer;
+  const Scene scene = RandomScene(7, {.random_reference_headings = true});
+  internal::Detector detector = internal::MakeDetector(*DictionaryIdByName(scene.dictionary));
+  double previous = 0;
+  for (double blur : {0.0, 0.6, 1.0, 1.5, 2.0}) {
+    SCOPED_TRACE("blur " + std::to_string(blur));
+    Image frame = renderer.Render(scene, LevelFrame(7, blur));
+    cv::Mat gray;
+    cv::cvtColor(AsMat(frame), gray, cv::COLOR_BGR2GRAY);
+    const double sigma = internal::EstimateBlurSigma(gray, internal::DetectMarkers(gray, detector));
+    EXPECT_GT(sigma, previous);
+    EXPECT_LT(std::abs(sigma - blur), blur < 1.6 ? 0.45 : 0.5);
+    // The sharpened passes are for blurred frames only.
+    EXPECT_EQ(sigma >= internal::kSharpenAboveBlurSigma, blur >= 1.0);
+    previous = sigma;
+  }
+  EXPECT_EQ(internal::EstimateBlurSigma(cv::Mat(720, 1280, CV_8U, cv::Scalar(128)), {}), -1);
+}
+
+TEST(VisionStages, SharpenedPassesFindBlurredMarkersAndNothingElse) {
+  Renderer renderer;
+  RandomSceneOptions so;
+  so.random_reference_headings = true;
+  internal::Detector detector = internal::MakeDetector(*DictionaryIdByName("DICT_4X4_100"));
+  internal::Detector plain = detector;
+  plain.sharpened_passes.clear();
+  int shown = 0, found = 0, found_plain = 0;
+  for (std::uint64_t seed = 424243; seed < 424249; ++seed) {
+    const Scene scene = RandomScene(seed, so);
+    Image frame = renderer.Render(scene, LevelFrame(seed, 2.0));
+    cv::Mat gray;
+    cv::cvtColor(AsMat(frame), gray, cv::COLOR_BGR2GRAY);
+    std::set<int> truth;
+    for (const TruthMarker& t : SceneMarkers(scene)) truth.insert(t.id);
+    shown += static_cast<int>(truth.size());
+    for (int id : internal::DetectMarkers(gray, detector).ids) {
+      EXPECT_TRUE(truth.count(id)) << "false marker " << id << " seed " << seed;
+      ++found;
+    }
+    found_plain += static_cast<int>(internal::DetectMarkers(gray, plain).ids.size());
+  }
+  RecordProperty("found_percent", std::to_string(100.0 * found / shown));
+  EXPECT_GT(found, 0.88 * shown);
+  EXPECT_LT(found_plain, 0.7 * shown);
+}
+
+TEST(VisionStages, AQuadAroundAnotherMarkerIsNotAMarker) {
+  // In this frame aruco reads robot 4's top with its marker inside as a 27 cm "id 40".
+  Renderer renderer;
+  const std::uint64_t seed = 424264;
+  const Scene scene = RandomScene(seed, {.random_reference_headings = true, .flat_markers = 4});
+  Image frame = renderer.Render(scene, LevelFrame(seed, 0.6));
+  cv::Mat gray;
+  cv::cvtColor(AsMat(frame), gray, cv::COLOR_BGR2GRAY);
+  const internal::Detector detector = internal::MakeDetector(*DictionaryIdByName(scene.dictionary));
+  bool aruco_reads_40 = false;  // aruco alone, in either pass
+  for (const auto& params : detector.passes) {
+    std::vector<std::vector<cv::Point2f>> corners;
+    std::vector<int> ids;
+    cv::aruco::detectMarkers(gray, detector.dictionary, corners, ids, params);
+    aruco_reads_40 = aruco_reads_40 || std::find(ids.begin(), ids.end(), 40) != ids.end();
+  }
+  EXPECT_TRUE(aruco_reads_40);
+  internal::Detections d = internal::DetectMarkers(gray, detector);
+  EXPECT_EQ(std::find(d.ids.begin(), d.ids.end(), 40), d.ids.end());
+  EXPECT_NE(std::find(d.ids.begin(), d.ids.end(), 4), d.ids.end());
 }
 
 TEST(VisionStages, PlaneMappingRecoversTheCamera) {
