@@ -141,7 +141,7 @@ class Demonstrator : public PersonPolicy {
   double deviation_rate_;
 };
 
-// The lowest and highest deviation rate MakePopulation draws (design.md's 5-20 %).
+// The lowest and highest deviation rate MakePopulation draws (docs/design.md: 5-20 %).
 inline constexpr double kMinDeviation = 0.05;
 inline constexpr double kMaxDeviation = 0.20;
 

@@ -1,5 +1,5 @@
 // Reference predictors and Bayes ceilings for synthetic demonstrations: what a model's top-1 should
-// be judged against (design.md, "What accuracy means here"; issue 10 part 4).
+// be judged against (docs/design.md, "What accuracy means here").
 //
 //   synth::SynthDataset data = synth::GenerateDataset(WorkspaceSpec::Default(), {});
 //   double row_major = synth::ExpectedTop1(synth::RowMajorRule, data.test);

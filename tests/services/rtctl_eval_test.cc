@@ -1,5 +1,5 @@
 // `rtctl eval` end to end: a model trained here is uploaded to a real store, and rtctl downloads
-// and evaluates it on a JSONL file, printing design.md's fixed JSON keys.
+// and evaluates it on a JSONL file, printing its fixed JSON keys (docs/design.md).
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>

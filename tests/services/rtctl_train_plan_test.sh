@@ -86,7 +86,7 @@ grep -q "BUILD  SUCCEEDED" "$DIR/build.out" || fail "build said: $(cat "$DIR/bui
 "$RTCTL" --json status | grep -q "\"construction_grid\":\"$BUILD_GRID\"" ||
   fail "status does not show the built structure"
 
-# The camera's frame, and the markers found in it by rtctl alone (design.md's fixed point).
+# The camera's frame, and the markers found in it by rtctl alone (a fixed point: docs/design.md).
 "$RTCTL" camera frame --out "$DIR/frame.png" 2>/dev/null || fail "camera frame"
 "$RTCTL" --json camera locate "$DIR/frame.png" --annotate "$DIR/annotated.png" >"$DIR/locate.json" \
   2>/dev/null || fail "camera locate: $(cat "$DIR/locate.json")"
