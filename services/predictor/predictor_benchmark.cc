@@ -1,4 +1,4 @@
-// Speed of the Predictor (issue 5, part 4): in-process PredictNext and Plan, and PredictNext
+// Speed of the Predictor: in-process PredictNext and Plan, and PredictNext
 // through gRPC on loopback at fixed open-loop rates. Prints markdown tables for
 // docs/benchmarks.md; the figures are not assertions (exit 1 only when setup fails).
 //

@@ -1,4 +1,4 @@
-// Load and soak (issue 9, item 4): the four service binaries as child processes on loopback,
+// Load and soak: the four service binaries as child processes on loopback,
 // many simulated tablets submitting demonstrations and asking for plans while training jobs run
 // (each promoted, so the predictor swaps models under load) and the gateway builds, for a
 // bounded time. Prints a markdown report for docs/reliability.md; exit 1 when a request failed
