@@ -172,16 +172,19 @@ int64_t Architecture::ParameterCount() const {
   return params;
 }
 
-std::string Architecture::ToString() const {
+std::string Architecture::LayersToString() const {
   std::string d = std::to_string(dropout);
   d.erase(d.find_last_not_of('0') + 1);
   if (d.back() == '.') d.pop_back();
-  return "input " + std::to_string(input_channels) + "x" + std::to_string(levels) + "x" +
-         std::to_string(rows) + "x" + std::to_string(cols) + ", conv " + Join(conv_channels) +
-         (global_context ? " + context" : "") +
+  return "conv " + Join(conv_channels) + (global_context ? " + context" : "") +
          (head == Head::kPerCell ? ", per-cell " : ", dense ") + Join(dense_units) +
-         ", dropout " + d + ", outputs " +
-         std::to_string(outputs) +
+         ", dropout " + d;
+}
+
+std::string Architecture::ToString() const {
+  return "input " + std::to_string(input_channels) + "x" + std::to_string(levels) + "x" +
+         std::to_string(rows) + "x" + std::to_string(cols) + ", " + LayersToString() +
+         ", outputs " + std::to_string(outputs) +
          (embedding_dim > 0 ? ", embedding " + std::to_string(embedding_rows) + "x" +
                                   std::to_string(embedding_dim)
                             : "");

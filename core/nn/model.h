@@ -113,6 +113,9 @@ struct Architecture {
   // there is one); a per-cell head: "input 9x3x3x5, conv 32-32-32 + context, per-cell 32,
   // dropout 0, outputs 90".
   std::string ToString() const;
+  // The layers alone, without the sizes the input and workspace fill in: "conv 32-64, dense
+  // 256, dropout 0".
+  std::string LayersToString() const;
 
   friend bool operator==(const Architecture&, const Architecture&) = default;
 };

@@ -1,6 +1,7 @@
 #include "core/training/model_input.h"
 
 #include <algorithm>
+#include <vector>
 
 namespace robotteam::training {
 
@@ -40,29 +41,51 @@ void EncodeHistory(const WorkspaceSpec& spec, std::span<const int> history, floa
 void EncodeCellFeatures(const WorkspaceSpec& spec, const float* state, float* out) {
   const int cells = spec.cell_count();
   const int types = spec.type_count();
-  const int per_level = spec.rows() * spec.cols();
+  const int rows = spec.rows(), cols = spec.cols();
+  const int per_level = rows * cols;
   auto scaled = [](int i, int n) { return n > 1 ? static_cast<float>(i) / (n - 1) : 0.0f; };
-  auto built = [&](int cell) {
-    for (int t = 0; t < types; ++t) {
-      if (state[t * cells + cell] < 0) return true;
-    }
-    return false;
-  };
-  float* level = out;
-  float* row = level + cells;
-  float* col = row + cells;
-  float* supported = col + cells;
-  float* open = supported + cells;
+  std::vector<int8_t> built(static_cast<size_t>(cells)), target(static_cast<size_t>(cells));
   for (int cell = 0; cell < cells; ++cell) {
-    const int l = cell / per_level, r = cell % per_level / spec.cols(), c = cell % spec.cols();
-    level[cell] = scaled(l, spec.levels());
-    row[cell] = scaled(r, spec.rows());
-    col[cell] = scaled(c, spec.cols());
-    const bool stands = l == 0 || built(cell - per_level);
-    bool needed = false;
-    for (int t = 0; t < types; ++t) needed = needed || state[t * cells + cell] > 0;
-    supported[cell] = stands ? 1.0f : 0.0f;
-    open[cell] = stands && needed ? 1.0f : 0.0f;
+    for (int t = 0; t < types; ++t) {
+      const float v = state[t * cells + cell];
+      built[cell] = built[cell] || v < 0;
+      target[cell] = target[cell] || v != 0;
+    }
+  }
+  // The fraction of the target's cells on `level` that pass `in` which are built (1 when
+  // there are none: nothing is left to do there).
+  auto built_fraction = [&](int level, auto in) {
+    int want = 0, have = 0;
+    for (int r = 0; r < rows; ++r) {
+      for (int c = 0; c < cols; ++c) {
+        const int cell = level * per_level + r * cols + c;
+        if (!target[cell] || !in(r, c)) continue;
+        ++want;
+        have += built[cell];
+      }
+    }
+    return want > 0 ? static_cast<float>(have) / want : 1.0f;
+  };
+  auto channel = [&](int k) { return out + int64_t{k} * cells; };
+  for (int cell = 0; cell < cells; ++cell) {
+    const int l = cell / per_level, r = cell % per_level / cols, c = cell % cols;
+    const bool stands = l == 0 || built[cell - per_level];
+    channel(0)[cell] = scaled(l, spec.levels());
+    channel(1)[cell] = scaled(r, rows);
+    channel(2)[cell] = scaled(c, cols);
+    channel(3)[cell] = stands ? 1.0f : 0.0f;
+    channel(4)[cell] = stands && target[cell] && !built[cell] ? 1.0f : 0.0f;
+    // How far a sweep along each direction has come around this cell.
+    channel(5)[cell] = built_fraction(l, [&](int r2, int c2) { return r2 == r && c2 < c; });
+    channel(6)[cell] = built_fraction(l, [&](int r2, int c2) { return r2 == r && c2 > c; });
+    channel(7)[cell] = built_fraction(l, [&](int r2, int c2) { return c2 == c && r2 < r; });
+    channel(8)[cell] = built_fraction(l, [&](int r2, int c2) { return c2 == c && r2 > r; });
+    channel(9)[cell] = built_fraction(l, [&](int r2, int) { return r2 < r; });
+    channel(10)[cell] = built_fraction(l, [&](int r2, int) { return r2 > r; });
+    channel(11)[cell] = built_fraction(l, [&](int, int c2) { return c2 < c; });
+    channel(12)[cell] = built_fraction(l, [&](int, int c2) { return c2 > c; });
+    channel(13)[cell] = l > 0 ? built_fraction(l - 1, [](int, int) { return true; }) : 1.0f;
+    channel(14)[cell] = built_fraction(l, [](int, int) { return true; });
   }
 }
 

@@ -17,8 +17,13 @@
 // Cell-feature channels (cell_features), after those, each over the cells: the cell's level,
 // row and column, each scaled to [0, 1]; "supported": 1 where a block could stand (level 0, or
 // the cell beneath is built); "open": 1 where a block can be placed now (the target needs one
-// there, the cell is empty and supported). A convolution cannot tell where in the workspace it
-// is, or what the rules allow, without them: a per-cell head needs them to rank cells.
+// there, the cell is empty and supported); then ten sweep features, each the fraction of the
+// target's cells on the cell's level that are built (1 when there are none) among: those before
+// it in its row, after it in its row, before it in its column, after it in its column, in the
+// rows before its row, in the rows after, in the columns before, in the columns after; the
+// whole level beneath (1 on level 0); the whole level. A convolution cannot tell where in the
+// workspace it is, what the rules allow, or how far a sweep across a level has come, without
+// them: a per-cell head needs them to rank cells the way people order their work.
 //
 // Embedding rows: row 0 is the unknown person (trained on everyone, see training.h); row i is
 // demonstrators[i - 1]. A name not in the list, or empty, is row 0.
@@ -46,7 +51,7 @@ std::string_view InputEncodingName(InputEncoding encoding);
 
 struct ModelInput {
   static constexpr int kHistoryChannels = 2;
-  static constexpr int kCellFeatureChannels = 5;
+  static constexpr int kCellFeatureChannels = 15;
 
   InputEncoding encoding = InputEncoding::kStateOnly;
   int embedding_dim = 0;                   // 0: the model does not know who is building

@@ -116,6 +116,8 @@ int Run(int argc, char** argv) {
         return 2;
       }
       options.head = std::strcmp(value, "per-cell") == 0 ? nn::Head::kPerCell : nn::Head::kDense;
+    } else if (flag == "--cosine") {
+      options.cosine_schedule = std::atoi(value) != 0;
     } else if (flag == "--context") {
       options.global_context = std::atoi(value) != 0;
     } else if (flag == "--cell-features") {
@@ -219,7 +221,7 @@ int Run(int argc, char** argv) {
     for (size_t c = 0; c < found->rows.size(); ++c) {
       const training::SearchRow& r = found->rows[c];
       printf("%s candidate %zu: %s, %s %.0f s, validation top-1 %.3f%s\n", kind.name.c_str(), c,
-             training::NetworkShape(candidates[c]).ToString().c_str(),
+             training::NetworkShape(candidates[c]).LayersToString().c_str(),
              r.trained ? "trained" : "skipped, estimated", r.seconds, r.validation_top1,
              r.chosen ? " (chosen)" : "");
     }

@@ -27,7 +27,7 @@ std::vector<TrainingOptions> DefaultCandidates(InputEncoding encoding, int embed
   // Measured on both synthetic populations, structures held out whole (docs/results.md): a
   // per-cell head over three convolutions with global context and the cell features, trained
   // on the valid actions only, carries over to unseen structures far better than the paper's
-  // dense head; a wider, shallower variant comes second.
+  // dense head; a wider, shallower variant with dropout is about as good and wins on some data.
   TrainingOptions best;
   best.conv_channels = {32, 32, 32};
   best.dense_units = {32};
@@ -43,6 +43,7 @@ std::vector<TrainingOptions> DefaultCandidates(InputEncoding encoding, int embed
   TrainingOptions wide = best;
   wide.conv_channels = {64, 64};
   wide.dense_units = {64};
+  wide.dropout = 0.3f;
   wide.learning_rate = 1e-3;
   return {best, wide};
 }
