@@ -1,13 +1,16 @@
 #include "clients/common/pictures.h"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdio>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 namespace robotteam::pictures {
 namespace {
 
-const cv::Scalar kWhite(255, 255, 255), kGrey(200, 200, 200), kDark(60, 60, 60),
+const cv::Scalar kWhite(255, 255, 255), kGrey(200, 200, 200), kLight(235, 235, 235),
+    kDark(60, 60, 60),
     kRed(40, 40, 220), kBlue(200, 120, 40), kOrange(40, 140, 240);
 // Colours of block types 0, 1, 2, ... (BGR).
 const cv::Scalar kBlockColours[] = {{180, 130, 70}, {70, 160, 230}, {90, 180, 90},
@@ -82,41 +85,70 @@ Status WritePlanPng(const Structure& structure, const std::vector<Action>& plan,
 }
 
 Status WriteTrainingCurvePng(const std::vector<CurvePoint>& points, const std::string& path) {
-  constexpr int kW = 420, kH = 300, kMargin = 45;
+  // Each panel: title and legend above the plot (never over the curves), values on both axes
+  // with light grid lines, so a reader can read a figure off the picture.
+  constexpr int kW = 420, kH = 320, kLeft = 55, kRight = 20, kTop = 75, kBottom = 45;
+  constexpr int kYTicks = 4;
   cv::Mat image(kH, 2 * kW, CV_8UC3, kWhite);
   double max_epoch = 1, max_loss = 1e-9;
   for (const auto& p : points) {
     max_epoch = std::max(max_epoch, p.epoch);
     max_loss = std::max({max_loss, p.train_loss, p.validation_loss});
   }
-  auto plot = [&](int panel, const std::string& title, double y_max, auto train, auto validation) {
-    const cv::Point o(panel * kW + kMargin, kH - kMargin);
-    const int w = kW - 2 * kMargin + 20, h = kH - 2 * kMargin;
-    cv::line(image, o, o + cv::Point(w, 0), kDark);
-    cv::line(image, o, o - cv::Point(0, h), kDark);
-    Text(image, title, cv::Point(panel * kW + kMargin, 25), 0.55);
-    Text(image, "epoch", o + cv::Point(w - 40, 30));
-    char label[32];
-    snprintf(label, sizeof label, "%.2f", y_max);
-    Text(image, label, o - cv::Point(kMargin - 2, h - 4), 0.4);
-    snprintf(label, sizeof label, "%.0f", max_epoch);
-    Text(image, label, o + cv::Point(w - 10, 15), 0.4);
+  const double epoch_step = std::max(1.0, std::ceil(max_epoch / 6));
+  // The loss axis ends at four round steps, so that its ticks read as round numbers.
+  double loss_step = 0.01;
+  for (double step : {0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 25.0}) {
+    loss_step = step;
+    if (step * kYTicks >= max_loss) break;
+  }
+  const double loss_axis = loss_step * kYTicks;
+  auto plot = [&](int panel, const std::string& title, double y_max, bool percent, auto train,
+                  auto validation) {
+    const cv::Point o(panel * kW + kLeft, kH - kBottom);
+    const int w = kW - kLeft - kRight, h = kH - kTop - kBottom;
     auto to_px = [&](double x, double y) {
       return cv::Point(o.x + static_cast<int>(x / max_epoch * w),
                        o.y - static_cast<int>(std::clamp(y / y_max, 0.0, 1.0) * h));
     };
+    char label[32];
+    for (int t = 0; t <= kYTicks; ++t) {
+      const double y = y_max * t / kYTicks;
+      const cv::Point at = to_px(0, y);
+      if (t > 0) cv::line(image, at, at + cv::Point(w, 0), kLight);
+      if (percent) {
+        snprintf(label, sizeof label, "%.0f%%", 100 * y);
+      } else {
+        snprintf(label, sizeof label, "%.2f", y);
+      }
+      Text(image, label, at + cv::Point(-kLeft + 6, 4), 0.4);
+    }
+    for (double e = 0; e <= max_epoch + 1e-9; e += epoch_step) {
+      const cv::Point at = to_px(e, 0);
+      cv::line(image, at, at + cv::Point(0, 4), kDark);
+      snprintf(label, sizeof label, "%.0f", e);
+      Text(image, label, at + cv::Point(-4, 17), 0.4);
+    }
+    cv::line(image, o, o + cv::Point(w, 0), kDark);
+    cv::line(image, o, o - cv::Point(0, h), kDark);
+    Text(image, title, cv::Point(panel * kW + kLeft, 25), 0.55);
+    Text(image, "epoch", o + cv::Point(w / 2 - 20, 36));
+    cv::line(image, cv::Point(panel * kW + kLeft, 45), cv::Point(panel * kW + kLeft + 20, 45),
+             kBlue, 2, cv::LINE_AA);
+    Text(image, "training", cv::Point(panel * kW + kLeft + 26, 50), 0.45, kBlue);
+    cv::line(image, cv::Point(panel * kW + kLeft + 110, 45),
+             cv::Point(panel * kW + kLeft + 130, 45), kOrange, 2, cv::LINE_AA);
+    Text(image, "validation", cv::Point(panel * kW + kLeft + 136, 50), 0.45, kOrange);
     for (size_t i = 1; i < points.size(); ++i) {
       cv::line(image, to_px(points[i - 1].epoch, train(points[i - 1])),
                to_px(points[i].epoch, train(points[i])), kBlue, 2, cv::LINE_AA);
       cv::line(image, to_px(points[i - 1].epoch, validation(points[i - 1])),
                to_px(points[i].epoch, validation(points[i])), kOrange, 2, cv::LINE_AA);
     }
-    Text(image, "training", cv::Point(panel * kW + kW - 130, 45), 0.45, kBlue);
-    Text(image, "validation", cv::Point(panel * kW + kW - 130, 62), 0.45, kOrange);
   };
-  plot(0, "loss", max_loss, [](const CurvePoint& p) { return p.train_loss; },
+  plot(0, "loss", std::max(loss_axis, max_loss), false, [](const CurvePoint& p) { return p.train_loss; },
        [](const CurvePoint& p) { return p.validation_loss; });
-  plot(1, "top-1 accuracy", 1.0, [](const CurvePoint& p) { return p.train_top1; },
+  plot(1, "top-1 accuracy", 1.0, true, [](const CurvePoint& p) { return p.train_top1; },
        [](const CurvePoint& p) { return p.validation_top1; });
   return Write(image, path);
 }

@@ -31,7 +31,8 @@ struct CurvePoint {
   double validation_top1 = 0;
 };
 
-// Loss (left) and top-1 accuracy (right) against epochs, training and validation.
+// Loss (left) and top-1 accuracy (right, in %) against epochs, training and validation, with
+// values on both axes.
 [[nodiscard]] Status WriteTrainingCurvePng(const std::vector<CurvePoint>& points,
                                            const std::string& path);
 

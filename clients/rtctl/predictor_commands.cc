@@ -163,9 +163,22 @@ Result PlanCommand(const Client& client, const PlanFlags& f) {
     fprintf(stderr, "plan picture written to %s\n", f.png.c_str());
   }
   if (PrintedAsJson(client, plan)) return std::nullopt;
-  printf("plan of %s by %s: %d steps, log-likelihood %.3f\n\n", plan.grid().c_str(),
+  // The header names the search, so a beam plan is not taken for a greedy one.
+  const bool beam = f.beam > 1;
+  const std::string search = beam ? "beam search plan (width " + std::to_string(f.beam) + ")"
+                                  : "greedy plan";
+  printf("%s of %s by %s: %d steps, log-likelihood %.3f\n", search.c_str(), plan.grid().c_str(),
          plan.model().c_str(), plan.steps_size(), plan.log_likelihood());
+  printf("  (%s)\n", beam ? "the most probable whole sequence the search found"
+                          : "the most probable valid block at each step");
   if (target.ok()) {
+    std::string symbols;
+    for (const BlockType& t : target->spec().block_types()) {
+      symbols += std::string(symbols.empty() ? "" : ", ") + t.symbol + " " + t.name;
+    }
+    printf("each step: its levels side by side, bottom first; %s; upper case the block\n"
+           "it places, ':' a cell still to build, '.' empty; p the model's probability of it\n\n",
+           symbols.c_str());
     PrintPlanGrids(*target, actions, probabilities, f.per_row);
   } else {
     for (const auto& step : plan.steps()) printf("%s\n", ToJson(step).c_str());

@@ -470,15 +470,21 @@ void AddStoreCommands(CLI::App& app, Runner& run) {
   synth->add_option("--test-out", synth_test, "JSONL file of the unseen test structures'");
   synth->add_option("--structures", synth_config.structures, "Training structures")
       ->capture_default_str();
-  synth->add_option("--test-structures", synth_config.test_structures)->capture_default_str();
-  synth->add_option("--demonstrators", synth_config.demonstrators)->capture_default_str();
+  synth->add_option("--test-structures", synth_config.test_structures,
+                    "Unseen test structures (none equal to a training one), for --test-out")
+      ->capture_default_str();
+  synth->add_option("--demonstrators", synth_config.demonstrators,
+                    "Synthetic people (p01, p02, ...), each with a strategy of their own")
+      ->capture_default_str();
   synth->add_option("--per-structure", synth_config.demos_per_structure,
                     "Demonstrations per structure")
       ->capture_default_str();
   synth->add_option("--patternless", synth_config.patternless_fraction,
                     "Fraction of patternless structures")
       ->check(CLI::Range(0.0, 1.0))->capture_default_str();
-  synth->add_option("--seed", synth_config.seed)->capture_default_str();
+  synth->add_option("--seed", synth_config.seed,
+                    "Seed of every random choice: the same seed writes the same files")
+      ->capture_default_str();
   static std::string synth_population = "classic";
   synth->add_option("--population", synth_population,
                     "Which synthetic people: classic (one fixed order each, uniform slips) or "
