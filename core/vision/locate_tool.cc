@@ -74,6 +74,21 @@ std::string LocalizationToJson(const Localization& l, int indent) {
     const auto& c = *l.camera_position;
     doc["camera"] = {{"x", Round(c[0], 5)}, {"y", Round(c[1], 5)}, {"z", Round(c[2], 5)}};
   }
+  if (l.distortion) {
+    const EstimatedDistortion& d = *l.distortion;
+    doc["distortion"] = {{"source", "estimated"},
+                         {"applied", d.applied},
+                         {"model", "undistorted = c + (d - c)(1 + k1 r^2 + k2 r^4), r = |d - c| / scale_px"},
+                         {"k1", Round(d.k1, 5)},
+                         {"k2", Round(d.k2, 5)},
+                         {"centre_px", {Round(d.cx, 2), Round(d.cy, 2)}},
+                         {"scale_px", Round(d.scale_px, 2)},
+                         {"rms_before_px", Round(d.rms_before_px, 3)},
+                         {"rms_after_px", Round(d.rms_after_px, 3)},
+                         {"markers_used", d.markers_used}};
+  } else if (l.intrinsics) {
+    doc["distortion"] = {{"source", "calibration"}, {"coefficients", l.intrinsics->distortion}};
+  }
   if (!l.dropped.empty()) doc["dropped"] = l.dropped;
   if (!l.warnings.empty()) doc["warnings"] = l.warnings;
   return doc.dump(indent);

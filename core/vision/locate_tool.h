@@ -33,7 +33,11 @@ StatusOr<LocateFileResult> LocateImageFile(const std::string& image_path,
 // {"markers": [{"id": 4, "x": 1.30012, "y": 0.40031, "heading_deg": 119.87, "z": 0.09,
 //   "reference": false, "side_m": 0.12, "corners_px": [[u, v] x4], "centre_px": [u, v]}, ...],
 //  "references_seen": 4, "method": "pnp", "reference_rms_px": 0.08,
-//  "camera": {"x": .., "y": .., "z": ..} (pnp only), "dropped": [...], "warnings": [...]}
+//  "camera": {"x": .., "y": .., "z": ..} (pnp only),
+//  "distortion": {"source": "calibration", "coefficients": [k1, k2, p1, p2, k3]} (pnp) or
+//                {"source": "estimated", "applied", "model": "...", "k1", "k2", "centre_px", "scale_px",
+//                 "rms_before_px", "rms_after_px", "markers_used"} (homography),
+//  "dropped": [...], "warnings": [...]}
 // ("dropped" and "warnings" only when not empty.)
 // Markers by id; x, y, z in m (rounded to 0.01 mm), heading_deg to 0.001 degrees. One line when
 // `indent` < 0, else pretty-printed with that indent.

@@ -496,6 +496,7 @@ StatusOr<internal::ReferenceOrientation> internal::OrientReferences(
     if (m.empty()) return no_fit;
     h = cv::Matx33d(m);
   }
+  out.table_to_points = h;
   for (std::size_t i = 0; i < n; ++i) {
     const std::optional<double>& given = refs[i].config->heading_deg;
     if (!given) continue;
@@ -508,6 +509,149 @@ StatusOr<internal::ReferenceOrientation> internal::OrientReferences(
     }
   }
   return out;
+}
+
+cv::Point2d internal::RadialUndistortion::Undistort(const cv::Point2d& p) const {
+  const cv::Point2d d = p - centre;
+  const double r2 = (d.x * d.x + d.y * d.y) / (scale * scale);
+  return centre + d * (1 + k1 * r2 + k2 * r2 * r2);
+}
+
+cv::Point2d internal::RadialUndistortion::Distort(const cv::Point2d& u) const {
+  // Solve rd (1 + k1 rd^2 + k2 rd^4) = ru along the ray (radii in units of `scale`).
+  const cv::Point2d d = u - centre;
+  const double ru = std::hypot(d.x, d.y) / scale;
+  if (ru < 1e-12) return u;
+  double rd = ru;
+  for (int i = 0; i < 20; ++i) {
+    const double f = rd * (1 + k1 * rd * rd + k2 * rd * rd * rd * rd) - ru;
+    const double df = 1 + 3 * k1 * rd * rd + 5 * k2 * rd * rd * rd * rd;
+    if (std::abs(df) < 1e-9) break;
+    const double step = f / df;
+    rd -= step;
+    if (std::abs(step) < 1e-12) break;
+  }
+  return centre + d * (rd / ru);
+}
+
+internal::DistortionEstimate internal::EstimateRadialDistortion(
+    const Detections& detections, const std::vector<ReferenceObservation>& refs,
+    cv::Size image_size) {
+  DistortionEstimate est;
+  est.model.centre = cv::Point2d((image_size.width - 1) / 2.0, (image_size.height - 1) / 2.0);
+  est.model.scale = std::hypot(image_size.width, image_size.height) / 2;
+  std::vector<bool> is_ref(detections.ids.size(), false);
+  for (const ReferenceObservation& r : refs) is_ref[r.detection] = true;
+  std::vector<std::size_t> squares;  // other markers big enough to show their shape
+  for (std::size_t i = 0; i < detections.ids.size(); ++i) {
+    if (is_ref[i]) continue;
+    const auto& c = detections.corners[i];
+    double shortest = 1e9;
+    for (int j = 0; j < 4; ++j) shortest = std::min(shortest, static_cast<double>(cv::norm(c[(j + 1) % 4] - c[j])));
+    if (shortest >= 12) squares.push_back(i);
+  }
+  est.markers_used = static_cast<int>(refs.size() + squares.size());
+  const cv::Point2d unit[4] = {{-1, 1}, {1, 1}, {1, -1}, {-1, -1}};
+  // Residuals (px) for a model: the references' corners against the homography's prediction,
+  // every other marker's corners against the best square (similarity) after mapping.
+  auto residuals = [&](const RadialUndistortion& m, std::vector<double>* r) {
+    r->clear();
+    std::vector<ReferenceObservation> u = refs;
+    for (ReferenceObservation& o : u) {
+      for (cv::Point2d& p : o.points) p = m.Undistort(p);
+    }
+    StatusOr<ReferenceOrientation> o = OrientReferences(u);
+    if (!o.ok()) return false;
+    const cv::Matx33d h = o->table_to_points;
+    const std::vector<cv::Point3d> tc = ReferenceTableCorners(u, o->heading_deg);
+    for (std::size_t i = 0; i < tc.size(); ++i) {
+      const cv::Point2d e = Apply(h, cv::Point2d(tc[i].x, tc[i].y)) - u[i / 4].points[i % 4];
+      r->push_back(e.x);
+      r->push_back(e.y);
+    }
+    const cv::Matx33d inv = h.inv();
+    for (std::size_t i : squares) {
+      std::array<cv::Point2d, 4> q;
+      cv::Point2d mean(0, 0);
+      double side_px = 0;
+      for (int j = 0; j < 4; ++j) {
+        const cv::Point2d a(detections.corners[i][j].x, detections.corners[i][j].y);
+        const cv::Point2d b(detections.corners[i][(j + 1) % 4].x, detections.corners[i][(j + 1) % 4].y);
+        side_px += cv::norm(m.Undistort(b) - m.Undistort(a)) / 4;
+        q[j] = Apply(inv, m.Undistort(a));
+        mean += q[j] * 0.25;
+      }
+      double dot = 0, cross = 0;
+      for (int j = 0; j < 4; ++j) {
+        const cv::Point2d d = q[j] - mean;
+        dot += unit[j].x * d.x + unit[j].y * d.y;
+        cross += unit[j].x * d.y - unit[j].y * d.x;
+      }
+      const double a = dot / 8, b = cross / 8;  // the square: a * unit + b * perp(unit)
+      const double side_table = 2 * std::hypot(a, b);
+      if (!(side_table > 0)) continue;
+      const double to_px = side_px / side_table;
+      for (int j = 0; j < 4; ++j) {
+        const cv::Point2d fit(a * unit[j].x - b * unit[j].y, a * unit[j].y + b * unit[j].x);
+        const cv::Point2d e = (q[j] - mean - fit) * to_px;
+        r->push_back(e.x);
+        r->push_back(e.y);
+      }
+    }
+    return true;
+  };
+  auto cost = [](const std::vector<double>& r) {
+    double s = 0;
+    for (double v : r) s += v * v;
+    return s;
+  };
+  RadialUndistortion m = est.model;
+  std::vector<double> r0;
+  if (!residuals(m, &r0) || r0.empty()) return est;
+  est.rms_before_px = std::sqrt(cost(r0) / r0.size() * 2);
+  double c0 = cost(r0);
+  constexpr double kDelta = 1e-4;
+  for (int iter = 0; iter < 8; ++iter) {
+    std::vector<double> r1, r2;
+    RadialUndistortion m1 = m, m2 = m;
+    m1.k1 += kDelta;
+    m2.k2 += kDelta;
+    if (!residuals(m1, &r1) || !residuals(m2, &r2) || r1.size() != r0.size() ||
+        r2.size() != r0.size()) {
+      break;
+    }
+    // Normal equations of the 2-parameter linearised problem.
+    double a11 = 0, a12 = 0, a22 = 0, b1 = 0, b2 = 0;
+    for (std::size_t i = 0; i < r0.size(); ++i) {
+      const double j1 = (r1[i] - r0[i]) / kDelta, j2 = (r2[i] - r0[i]) / kDelta;
+      a11 += j1 * j1;
+      a12 += j1 * j2;
+      a22 += j2 * j2;
+      b1 -= j1 * r0[i];
+      b2 -= j2 * r0[i];
+    }
+    const double det = a11 * a22 - a12 * a12;
+    if (!(std::abs(det) > 1e-18)) break;
+    double d1 = (b1 * a22 - b2 * a12) / det, d2 = (a11 * b2 - a12 * b1) / det;
+    bool improved = false;  // by more than a rounding's worth
+    for (int halve = 0; halve < 6; ++halve, d1 /= 2, d2 /= 2) {
+      RadialUndistortion t = m;
+      t.k1 += d1;
+      t.k2 += d2;
+      std::vector<double> rt;
+      if (!residuals(t, &rt) || rt.size() != r0.size() || !(cost(rt) < c0)) continue;
+      improved = c0 - cost(rt) > 1e-9 * c0;
+      m = t;
+      r0 = rt;
+      c0 = cost(rt);
+      break;
+    }
+    if (!improved || (std::abs(d1) < 1e-6 && std::abs(d2) < 1e-6)) break;
+  }
+  est.rms_after_px = std::sqrt(c0 / r0.size() * 2);
+  est.applied = est.rms_after_px < kDistortionGain * est.rms_before_px;
+  if (est.applied) est.model = m;
+  return est;
 }
 
 std::optional<internal::HeldOut> internal::FindInconsistentReference(
@@ -625,9 +769,10 @@ StatusOr<internal::PlaneMapping> internal::FitPlaneMapping(
     }
     return pm;
   }
+  // In the working space: the pixels, or undistorted pixels when the lens was estimated.
   std::vector<cv::Point2d> table_pts;
   for (const cv::Point3d& p : obj) table_pts.push_back(cv::Point2d(p.x, p.y));
-  cv::Mat h = cv::findHomography(img, table_pts, 0);
+  cv::Mat h = cv::findHomography(pts, table_pts, 0);
   if (h.empty()) return Status::FailedPrecondition("the reference corners give no homography");
   pm.h_it = cv::Matx33d(h);
   pm.h_ti = pm.h_it.inv();
@@ -644,11 +789,11 @@ StatusOr<internal::PlaneMapping> internal::FitPlaneMapping(
         "configured reference positions may be mirrored relative to the image");
   }
   double sum = 0;
-  for (std::size_t i = 0; i < img.size(); ++i) {
-    const double e = cv::norm(Apply(pm.h_ti, table_pts[i]) - img[i]);
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const double e = cv::norm(Apply(pm.h_ti, table_pts[i]) - pts[i]);
     sum += e * e;
   }
-  pm.reference_rms_px = std::sqrt(sum / img.size());
+  pm.reference_rms_px = std::sqrt(sum / pts.size());
   return pm;
 }
 
@@ -740,7 +885,15 @@ std::optional<Point2> Localization::ProjectToImage(double x, double y, double z)
   const std::array<double, 9>& h = homography;
   const double w = h[6] * x + h[7] * y + h[8];
   if (std::abs(w) < 1e-12) return std::nullopt;
-  return Point2{(h[0] * x + h[1] * y + h[2]) / w, (h[3] * x + h[4] * y + h[5]) / w};
+  const Point2 p{(h[0] * x + h[1] * y + h[2]) / w, (h[3] * x + h[4] * y + h[5]) / w};
+  if (!distortion) return p;
+  internal::RadialUndistortion lens;
+  lens.k1 = distortion->k1;
+  lens.k2 = distortion->k2;
+  lens.centre = cv::Point2d(distortion->cx, distortion->cy);
+  lens.scale = distortion->scale_px;
+  const cv::Point2d d = lens.Distort(cv::Point2d(p.x, p.y));
+  return Point2{d.x, d.y};
 }
 
 StatusOr<Localization> Locator::Locate(const Image& image, const LocateOptions& options) const {
@@ -784,6 +937,21 @@ StatusOr<Localization> Locator::Locate(const Image& image, const LocateOptions& 
     for (int j = 0; j < 4; ++j) r.points[j] = all_pts[r.detection * 4 + j];
   }
   out.references_seen = static_cast<int>(refs->size());
+  if (!calibrated && im.options.estimate_distortion) {
+    // An uncalibrated lens: its radial distortion from the markers' shapes, then every corner
+    // undistorted (the working space becomes undistorted pixels).
+    const internal::DistortionEstimate est = internal::EstimateRadialDistortion(
+        det, *refs, cv::Size(image.width(), image.height()));
+    out.distortion = EstimatedDistortion{est.model.k1,           est.model.k2,
+                                         est.model.centre.x,     est.model.centre.y,
+                                         est.model.scale,        est.rms_before_px,
+                                         est.rms_after_px,       est.markers_used,
+                                         est.applied};
+    for (cv::Point2d& p : all_pts) p = est.model.Undistort(p);
+    for (internal::ReferenceObservation& r : *refs) {
+      for (int j = 0; j < 4; ++j) r.points[j] = all_pts[r.detection * 4 + j];
+    }
+  }
   std::map<int, double> heading_by_id;  // as the image shows each reference
   internal::ReferenceOrientation orientation;
   while (true) {

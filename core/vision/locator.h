@@ -23,7 +23,9 @@
 //   it is accepted (near ties go to the more downward-looking camera); a marker whose
 //   table-frame corners run counterclockwise (its face turned away from the camera, or a
 //   mirrored image) is dropped. No per-marker pose is ever used.
-// - Without intrinsics ("homography"): a homography from the reference corners, plane z = 0. A
+// - Without intrinsics ("homography"): the lens's radial distortion (k1, k2) is estimated from
+//   the markers' shapes and every corner undistorted (LocatorOptions::estimate_distortion); then
+//   a homography from the reference corners, plane z = 0. A
 //   raised marker is then displaced away from the camera's foot point by about z / camera height
 //   of its distance to it (approximate; use a calibration for robots and blocks). A mirrored
 //   homography is rejected the same way.
@@ -67,6 +69,23 @@ struct LocatedMarker {
   double reprojection_error_px = 0;
 };
 
+// Without a calibration: the lens's radial distortion as estimated from the markers' shapes
+// (internal::EstimateRadialDistortion): undistorted = c + (d - c) (1 + k1 r^2 + k2 r^4), with
+// r = |d - c| / scale_px, c = (cx, cy) the image centre and scale_px its half diagonal.
+struct EstimatedDistortion {
+  double k1 = 0;
+  double k2 = 0;
+  double cx = 0;
+  double cy = 0;
+  double scale_px = 1;
+  double rms_before_px = 0;  // the markers' misfit (px) without, then with the correction
+  double rms_after_px = 0;
+  int markers_used = 0;
+  // false: the correction did not explain the misfit (rms_after_px not below 0.8 x
+  // rms_before_px, a distortion-free lens); k1 = k2 = 0 were used.
+  bool applied = false;
+};
+
 struct Localization {
   std::vector<LocatedMarker> markers;  // every accepted marker, references included, by id
   int references_seen = 0;
@@ -79,8 +98,10 @@ struct Localization {
   std::array<double, 3> rvec{};
   std::array<double, 3> tvec{};
   std::optional<CameraIntrinsics> intrinsics;
-  // "homography": table (z = 0, m) -> pixels, row-major.
+  // "homography": table (z = 0, m) -> pixels, row-major (undistorted pixels when `distortion`).
   std::array<double, 9> homography{};
+  // "homography" with LocatorOptions::estimate_distortion: the estimated lens.
+  std::optional<EstimatedDistortion> distortion;
   int image_width = 0;
   int image_height = 0;
   // Markers detected but dropped, with the reason ("id 7: face turned away from the camera").
@@ -107,6 +128,9 @@ struct LocatorOptions {
   // Sub-pixel corners (edge lines, cornerSubPix as the fallback); false = aruco's raw corners
   // (about 1 px off).
   bool subpixel_refinement = true;
+  // Without intrinsics: estimate the lens's radial distortion from the markers and undistort
+  // every corner before the homography (Localization::distortion).
+  bool estimate_distortion = true;
 };
 
 class Locator {

@@ -84,6 +84,7 @@ struct ReferenceOrientation {
   std::vector<double> heading_deg;  // per observation, in [0, 360), as the image shows it
   std::vector<std::string> warnings;  // file headings the image contradicts
   int iterations = 0;
+  cv::Matx33d table_to_points = cv::Matx33d::eye();  // the last homography (table z = 0 -> space)
 };
 // Each reference's printed rotation from the image: a first table -> working-space mapping from
 // the references' centres alone (the diagonals' intersection of the detected corners; a
@@ -99,6 +100,37 @@ StatusOr<ReferenceOrientation> OrientReferences(const std::vector<ReferenceObser
 // The table-frame corners of the references with the given headings, 4 per reference in order.
 std::vector<cv::Point3d> ReferenceTableCorners(const std::vector<ReferenceObservation>& refs,
                                                const std::vector<double>& heading_deg);
+
+// ---- Lens distortion without a calibration ----
+
+// Radial undistortion in pixels: p_u = c + (p_d - c) (1 + k1 r^2 + k2 r^4), r = |p_d - c| / scale
+// (c the image centre, scale its half diagonal).
+struct RadialUndistortion {
+  double k1 = 0, k2 = 0;
+  cv::Point2d centre;
+  double scale = 1;
+  cv::Point2d Undistort(const cv::Point2d& distorted) const;
+  cv::Point2d Distort(const cv::Point2d& undistorted) const;  // the inverse (Newton)
+};
+struct DistortionEstimate {
+  RadialUndistortion model;
+  double rms_before_px = 0;  // the residual below at k1 = k2 = 0
+  double rms_after_px = 0;
+  int markers_used = 0;
+  // The fitted model explains the misfit: rms_after_px below kDistortionGain x rms_before_px.
+  // Otherwise the model is k1 = k2 = 0 (on a distortion-free lens the fit only follows the
+  // corners' noise: k ~ 0.005, up to 5 mm at the image's edge).
+  bool applied = false;
+};
+inline constexpr double kDistortionGain = 0.8;
+// k1, k2 such that, undistorted, the references fit a homography with the table (their corners,
+// at the headings the image shows) and every other marker maps through it onto a square (a
+// square on any plane parallel to the table does: the planes differ by a scaling about the
+// camera's foot point); Gauss-Newton from k = 0. Markers with fewer than 12 px sides are left
+// out. `refs` with points = pixels.
+DistortionEstimate EstimateRadialDistortion(const Detections& detections,
+                                            const std::vector<ReferenceObservation>& refs,
+                                            cv::Size image_size);
 
 // ---- The outlier check ----
 

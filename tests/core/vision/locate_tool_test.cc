@@ -56,6 +56,7 @@ TEST(VisionLocateTool, PrintsTheFixedPointJson) {
   EXPECT_NEAR(ref2["y"].get<double>(), 1.14, 0.001);
   EXPECT_NEAR(ref2["heading_deg"].get<double>(), 90, 0.3);
   EXPECT_EQ(doc["method"], "pnp");
+  EXPECT_EQ(doc["distortion"]["source"], "calibration");
   EXPECT_EQ(doc["references_seen"], 4);
   EXPECT_NEAR(doc["camera"]["z"].get<double>(), 2.1, 0.01);
   // Pretty form parses to the same document.
@@ -67,6 +68,11 @@ TEST(VisionLocateTool, PrintsTheFixedPointJson) {
   const nlohmann::json hd = nlohmann::json::parse(LocalizationToJson(h->localization));
   EXPECT_EQ(hd["method"], "homography");
   EXPECT_FALSE(hd.contains("camera"));
+  // A distortion-free frame: estimated, and not applied.
+  EXPECT_EQ(hd["distortion"]["source"], "estimated");
+  EXPECT_EQ(hd["distortion"]["applied"], false);
+  EXPECT_EQ(hd["distortion"]["k1"], 0.0);
+  EXPECT_GE(hd["distortion"]["markers_used"].get<int>(), 4);
   EXPECT_NEAR(hd["markers"][0]["x"].get<double>(), 0.06, 0.001);
 }
 

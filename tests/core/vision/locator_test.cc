@@ -288,6 +288,65 @@ distortion_coefficients: !!opencv-matrix
   EXPECT_GT(bad->reference_rms_px, 10 * loc->reference_rms_px);
 }
 
+// Without a calibration file the lens's radial distortion is estimated from the markers' shapes:
+// the references' corners and every other marker's squareness.
+TEST(VisionLocate, AnUncalibratedLensIsEstimatedAndUndistorted) {
+  Renderer renderer;
+  RandomSceneOptions so;
+  so.random_reference_headings = true;
+  so.flat_markers = 4;
+  auto estimating = Locator::Create(WithoutHeadings());
+  auto plain = Locator::Create(WithoutHeadings(), std::nullopt,
+                               LocatorOptions{.max_reference_rms_px = 100, .estimate_distortion = false});
+  ASSERT_TRUE(estimating.ok() && plain.ok());
+  for (std::uint64_t seed = 31; seed <= 33; ++seed) {
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    const Scene scene = RandomScene(seed, so);
+    RenderOptions opt;
+    opt.intrinsics.distortion = {-0.25, 0.08, 0.0008, -0.0005, 0.0};
+    opt.pose = RandomCameraPose(seed, {.rotated_references = true}, opt.intrinsics);
+    opt.noise_sigma = 2;
+    opt.blur_sigma = 0.8;
+    opt.seed = seed;
+    Image frame = renderer.Render(scene, opt);
+    auto loc = estimating->Locate(frame);
+    ASSERT_TRUE(loc.ok()) << loc.status().ToString();
+    ASSERT_TRUE(loc->distortion.has_value());
+    EXPECT_TRUE(loc->distortion->applied);
+    // Barrel distortion is undone by a positive k1 in this (undistorting) model.
+    EXPECT_GT(loc->distortion->k1, 0.08);
+    EXPECT_LT(loc->distortion->rms_after_px, 0.3);
+    EXPECT_GT(loc->distortion->rms_before_px, 0.6);
+    auto naive = plain->Locate(frame);
+    ASSERT_TRUE(naive.ok()) << naive.status().ToString();
+    EXPECT_FALSE(naive->distortion.has_value());
+    double worst = 0, worst_naive = 0;
+    for (const SceneMarker& m : scene.reference_markers) {  // the markers on the table
+      const LocatedMarker* a = loc->Find(m.id);
+      const LocatedMarker* b = naive->Find(m.id);
+      ASSERT_TRUE(a != nullptr && b != nullptr) << m.id;
+      worst = std::max(worst, std::hypot(a->x - m.x, a->y - m.y));
+      worst_naive = std::max(worst_naive, std::hypot(b->x - m.x, b->y - m.y));
+      // Projections land on the distorted image again.
+      auto p = loc->ProjectToImage(m.x, m.y);
+      auto truth = ProjectPoint(opt.intrinsics, opt.pose, m.x, m.y, 0);
+      EXPECT_LT(std::hypot(p->x - truth->x, p->y - truth->y), 1.5) << m.id;
+    }
+    EXPECT_LT(worst * 1000, 4.0);
+    EXPECT_GT(worst_naive * 1000, 15.0);
+  }
+  // A distortion-free lens: the fit explains nothing, nothing is applied.
+  const Scene scene = RandomScene(34, so);
+  auto loc = estimating->Locate(
+      renderer.Render(scene, RenderOptions{.pose = RandomCameraPose(34, {.rotated_references = true}),
+                                           .noise_sigma = 2, .seed = 34}));
+  ASSERT_TRUE(loc.ok()) << loc.status().ToString();
+  ASSERT_TRUE(loc->distortion.has_value());
+  EXPECT_FALSE(loc->distortion->applied);
+  EXPECT_EQ(loc->distortion->k1, 0.0);
+  EXPECT_EQ(loc->distortion->k2, 0.0);
+}
+
 TEST(VisionLocate, HeightsMatterForRaisedMarkers) {
   Renderer renderer;
   const Scene scene = FixedScene();

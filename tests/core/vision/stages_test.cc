@@ -285,6 +285,17 @@ TEST(VisionStages, AQuadAroundAnotherMarkerIsNotAMarker) {
   EXPECT_NE(std::find(d.ids.begin(), d.ids.end(), 4), d.ids.end());
 }
 
+TEST(VisionStages, RadialUndistortionInvertsItself) {
+  internal::RadialUndistortion lens{.k1 = 0.13, .k2 = 0.04, .centre = {639.5, 359.5}, .scale = 734.3};
+  for (const cv::Point2d p : {cv::Point2d(0, 0), cv::Point2d(1279, 719), cv::Point2d(640, 10),
+                              cv::Point2d(639.5, 359.5), cv::Point2d(100, 600)}) {
+    const cv::Point2d u = lens.Undistort(p);
+    EXPECT_LT(cv::norm(lens.Distort(u) - p), 1e-6) << p;
+  }
+  // Outward: the corner moves 17 % of its radius.
+  EXPECT_NEAR(cv::norm(lens.Undistort({1279, 719}) - lens.centre) / 734.3, 1.17, 0.01);
+}
+
 TEST(VisionStages, PlaneMappingRecoversTheCamera) {
   const MarkersConfig config = WithoutHeadings();
   const std::vector<double> headings = {0, 90, 180, 270};
