@@ -23,7 +23,7 @@
 # candidate; default: each candidate's own).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-./scripts/build.sh
+./scripts/build.sh --main  # only the services and rtctl: no tests or benchmarks
 
 OUT=${ROBOTTEAM_OUT:-out/run-$(date +%Y%m%d-%H%M%S)}
 BASE=${ROBOTTEAM_PORT_BASE:-50051}
