@@ -152,6 +152,7 @@ NavContext SimMobileRobot::Context() const {
 Status SimMobileRobot::NavigateTo(const Pose2& goal) {
   if (fb_.battery <= 0.0) return Status::FailedPrecondition(RobotName(index_) + ": battery empty");
   touch_block_ = -1;
+  docking_in_ = false;
   astar_done_ += nav_.stats().astar_runs;
   nav_.Start(fb_.pose, goal);
   action_ = Action::kNavigate;
@@ -162,6 +163,7 @@ Status SimMobileRobot::NavigateTo(const Pose2& goal) {
 
 Status SimMobileRobot::DriveStraight(double metres, int touch_block) {
   touch_block_ = touch_block;
+  docking_in_ = metres > 0 && touch_block >= 0 && fb_.held_block < 0;
   astar_done_ += nav_.stats().astar_runs;
   nav_.StartStraight(fb_.pose, metres);
   action_ = Action::kNavigate;
@@ -289,6 +291,16 @@ void SimMobileRobot::Advance(double dt) {
                                     const RobotBody b = BodyAt(fb_.pose, fb_.held_block >= 0);
                                     return std::vector<Obb>(b.parts, b.parts + b.count);
                                   }();
+  // Docking in to grip a block, and gripping it: the block is about to be lifted into this
+  // robot's body, so its footprint is reserved too. (A lifted block clears lying blocks; the
+  // other robot's lifted block hovering over this one would meet it as it rises.)
+  const bool gripping = action_ == Action::kGrip || (action_ == Action::kNavigate && docking_in_);
+  if (fb_.held_block < 0 && gripping) {
+    const BlockState* b = world_->Find(action_ == Action::kGrip ? action_block_ : touch_block_);
+    if (b != nullptr && b->area == BlockArea::kMaterial) {
+      world_->reservation[me].push_back(BlockFootprint(b->pose));
+    }
+  }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -728,6 +740,7 @@ bool TeamExecutor::StartFetch(int r, size_t task) {
   run.yields = 0;
   run.slot_wait = 0.0;
   run.home_wait.reset();
+  run.dock_wait = false;
   run.state = RobotState::kBusy;
   BlockState* b = world_->Find(block);
   run.heading = GripHeadingFor(b->pose.position(), robots_[static_cast<size_t>(r)]->Feedback().pose.position());
@@ -850,11 +863,24 @@ void TeamExecutor::TickRobot(int r) {
     if (!s.ok()) fail_task(s.message());
   };
   switch (run.phase) {
-    case kToPreGrip:
+    case kToPreGrip: {
+      // The other robot (its lifted block, typically) over the block: wait until it has gone.
+      // ResolveDeadlock may move this robot aside meanwhile (dock_wait), as while it drives.
+      const Obb lift = BlockFootprint(b->pose).Inflated(0.005);
+      bool covered = false;
+      for (int o = 0; o < kRobotCount; ++o) {
+        if (o == r) continue;
+        for (const Obb& part : world_->reservation[static_cast<size_t>(o)]) {
+          covered = covered || Intersects(lift, part);
+        }
+      }
+      run.dock_wait = covered;
+      if (covered) break;
       run.phase = kDockIn;
       run.navigating = false;
       start(d.DriveStraight(kDockDistance, run.block));
       break;
+    }
     case kDockIn:
       run.phase = kGripping;
       start(d.Grip(run.block));
@@ -1097,7 +1123,7 @@ void TeamExecutor::ResolveDeadlock() {
     if (run.state == RobotState::kFault || run.yields >= kMaxYields) return false;
     // Only while driving somewhere (resumed afterwards), idle, or waiting for a slot: a robot
     // between the steps of a grip or a drop stays put.
-    return driving(r) || run.task < 0 || run.phase == kChooseSlot;
+    return driving(r) || run.task < 0 || run.phase == kChooseSlot || run.dock_wait;
   };
   auto can_go_home = [&](int r) {
     if (!can_move(r) || rr_[static_cast<size_t>(r)].yielding) return false;
@@ -1191,7 +1217,9 @@ void TeamExecutor::ResolveDeadlock() {
   RobotRun& run = rr_[static_cast<size_t>(yielder)];
   MobileRobotDriver& d = *robots_[static_cast<size_t>(yielder)];
   const Pose2 resume = run.nav_goal;
-  const bool was_navigating = driving(yielder);
+  // Waiting to dock counts as driving: it drives back to its pre-grip pose afterwards.
+  const bool was_navigating = driving(yielder) || run.dock_wait;
+  run.dock_wait = false;
   d.Stop();
   ++run.yields;
   run.yielding = was_navigating;

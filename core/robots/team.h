@@ -183,6 +183,7 @@ class SimMobileRobot : public MobileRobotDriver {
   double action_left_ = 0.0;
   int action_block_ = -1;
   int touch_block_ = -1;
+  bool docking_in_ = false;  // a straight drive into a grip pose (touch_block_ is its block)
   int astar_done_ = 0;
   MobileFeedback fb_;
 };
@@ -514,6 +515,8 @@ class TeamExecutor {
     double slot_wait = 0.0;    // seconds waiting for an unloading slot
     std::optional<Pose2> home_wait;  // HomeFallback's pose, used instead of home (until next task)
     int material_wait = -1;    // block type it waits for, -1 none
+    bool dock_wait = false;    // at the pre-grip pose, waiting for the other robot's body to clear
+                               // the block (a lifted block must not meet it)
     int home_trips = 0;        // drives home since the run ended (bounded: home may be blocked)
     std::string wait_message;  // the last MATERIAL_WAIT message it emitted
   };

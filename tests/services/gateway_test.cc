@@ -350,7 +350,8 @@ TEST_F(GatewayTest, AnOperatorRestocksAWaitingBuildAndBadRestocksChangeNothing) 
 
   s = gateway.Restock({{"CYLINDER", 2}}, &out);
   ASSERT_TRUE(s.ok()) << s.error_message();
-  EXPECT_EQ(out.material().available().at("CYLINDER"), 2);
+  // The waiting robot may already have gripped one of the two (the team runs on meanwhile).
+  EXPECT_GE(out.material().available().at("CYLINDER"), 1);
   const std::vector<v1::JobEvent> events = gateway.Follow(job.name());
   const v1::Job done = gateway.Get(job.name());
   EXPECT_EQ(done.state(), v1::Job::SUCCEEDED) << done.error();

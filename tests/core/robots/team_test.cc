@@ -377,5 +377,18 @@ TEST(RobotsTeamTest, UnreachableHomeWhileCarryingDoesNotFailTheBuild) {
   }
 }
 
+// robots_benchmark's random build 94 (fill 0.3, layout and build seed alike) used to fail "FETCH
+// step 3 (mobile-2): blocked by the other robot for 60 s on the way to (0.916, 0.895, -90.0 deg)":
+// mobile-1, carrying, drove its lifted block over the block mobile-2 was docking in to grip (a
+// lifted block clears lying ones), mobile-2 lifted it into mobile-1's block, and neither could
+// move. Now a robot docking in to grip reserves the block's footprint, and waits at the pre-grip
+// pose while the other robot's body is over it.
+TEST(RobotsTeamTest, ABlockIsNotLiftedIntoTheOtherRobotsCarriedBlock) {
+  std::mt19937_64 rng(94);
+  const Structure target = RandomValidStructure(WorkspaceSpec::Default(), rng, 0.3);
+  const std::vector<Action> plan = RandomValidOrder(target, rng);
+  ExpectBuilds(94, plan, target);
+}
+
 }  // namespace
 }  // namespace robotteam::robots
