@@ -145,6 +145,11 @@ Status WriteTrainingCurvePng(const std::vector<CurvePoint>& points, const std::s
       cv::line(image, to_px(points[i - 1].epoch, validation(points[i - 1])),
                to_px(points[i].epoch, validation(points[i])), kOrange, 2, cv::LINE_AA);
     }
+    // A dot per epoch, so that a run of one or two epochs still shows its figures.
+    for (const CurvePoint& p : points) {
+      cv::circle(image, to_px(p.epoch, train(p)), 3, kBlue, cv::FILLED, cv::LINE_AA);
+      cv::circle(image, to_px(p.epoch, validation(p)), 3, kOrange, cv::FILLED, cv::LINE_AA);
+    }
   };
   plot(0, "loss", std::max(loss_axis, max_loss), false, [](const CurvePoint& p) { return p.train_loss; },
        [](const CurvePoint& p) { return p.validation_loss; });
