@@ -116,8 +116,6 @@ int Run(int argc, char** argv) {
         return 2;
       }
       options.head = std::strcmp(value, "per-cell") == 0 ? nn::Head::kPerCell : nn::Head::kDense;
-    } else if (flag == "--cosine") {
-      options.cosine_schedule = std::atoi(value) != 0;
     } else if (flag == "--context") {
       options.global_context = std::atoi(value) != 0;
     } else if (flag == "--cell-features") {

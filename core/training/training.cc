@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
-#include <numbers>
 #include <set>
 #include <span>
 #include <string>
@@ -272,10 +271,6 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
     std::vector<float> best_params(model.flat_parameters().begin(), model.flat_parameters().end());
     int since_best = 0;
     for (int epoch = 1; epoch <= options.epochs; ++epoch) {
-      if (options.cosine_schedule) {
-        optimizer->set_learning_rate(options.learning_rate * 0.5 *
-                                     (1 + std::cos(std::numbers::pi * (epoch - 1) / options.epochs)));
-      }
       Shuffle(train_idx, rng);
       double loss_sum = 0;
       for (size_t begin = 0; begin < train_idx.size(); begin += batch) {

@@ -63,9 +63,6 @@ struct TrainingOptions {
   int epochs = 30;
   int batch_size = 64;
   double learning_rate = 1e-3;
-  // Each epoch's learning rate falls from learning_rate along half a cosine, to a small
-  // fraction of it in the last epoch (per round of self-training alike); false: constant.
-  bool cosine_schedule = false;
   OptimizerKind optimizer = OptimizerKind::kAdam;
   double momentum = 0.9;      // SGD only
   double weight_decay = 0;    // decoupled (AdamW) for Adam, L2 for SGD

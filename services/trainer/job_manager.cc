@@ -534,7 +534,7 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
       snprintf(text, sizeof text,
                "candidate %zu (%s) was skipped: its estimated %.0f s would take the search past "
                "its %.0f s budget",
-               c, training::NetworkShape(candidates[c]).ToString().c_str(), r.seconds,
+               c, training::NetworkShape(candidates[c]).LayersToString().c_str(), r.seconds,
                candidate_set->budget_seconds);
       notes.push_back(text);
     }
