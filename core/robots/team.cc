@@ -1126,7 +1126,11 @@ void TeamExecutor::ResolveDeadlock() {
     return driving(r) || run.task < 0 || run.phase == kChooseSlot || run.dock_wait;
   };
   auto can_go_home = [&](int r) {
-    if (!can_move(r) || rr_[static_cast<size_t>(r)].yielding) return false;
+    const RobotRun& run = rr_[static_cast<size_t>(r)];
+    if (!can_move(r) || run.yielding) return false;
+    // Already driving home (to wait for a slot, or parked there by this rule before): sending it
+    // home again changes nothing, and would keep the parking search below from ever running.
+    if (driving(r) && Distance(run.nav_goal.position(), RobotHome(r).position()) < 1e-6) return false;
     const Pose2 at = robots_[static_cast<size_t>(r)]->Feedback().pose;
     return Distance(at.position(), RobotHome(r).position()) > 0.05;
   };
