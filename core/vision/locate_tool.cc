@@ -78,7 +78,8 @@ std::string LocalizationToJson(const Localization& l, int indent) {
     const EstimatedDistortion& d = *l.distortion;
     doc["distortion"] = {{"source", "estimated"},
                          {"applied", d.applied},
-                         {"model", "undistorted = c + (d - c)(1 + k1 r^2 + k2 r^4), r = |d - c| / scale_px"},
+                         {"model",
+                          "undistorted = c + (d - c)(1 + k1 r^2 + k2 r^4), r = |d - c| / scale_px"},
                          {"k1", Round(d.k1, 5)},
                          {"k2", Round(d.k2, 5)},
                          {"centre_px", {Round(d.cx, 2), Round(d.cy, 2)}},

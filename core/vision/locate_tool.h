@@ -35,8 +35,8 @@ StatusOr<LocateFileResult> LocateImageFile(const std::string& image_path,
 //  "references_seen": 4, "method": "pnp", "reference_rms_px": 0.08,
 //  "camera": {"x": .., "y": .., "z": ..} (pnp only),
 //  "distortion": {"source": "calibration", "coefficients": [k1, k2, p1, p2, k3]} (pnp) or
-//                {"source": "estimated", "applied", "model": "...", "k1", "k2", "centre_px", "scale_px",
-//                 "rms_before_px", "rms_after_px", "markers_used"} (homography),
+//                {"source": "estimated", "applied", "model": "...", "k1", "k2", "centre_px",
+//                 "scale_px", "rms_before_px", "rms_after_px", "markers_used"} (homography),
 //  "dropped": [...], "warnings": [...]}
 // ("dropped" and "warnings" only when not empty.)
 // Markers by id; x, y, z in m (rounded to 0.01 mm), heading_deg to 0.001 degrees. One line when

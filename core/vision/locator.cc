@@ -320,7 +320,9 @@ cv::Mat internal::SharpenForDetection(const cv::Mat& gray) {
 
 internal::Detections internal::DetectMarkers(const cv::Mat& gray, const Detector& detector) {
   Detections out;
-  auto centre = [](const std::vector<cv::Point2f>& c) { return (c[0] + c[1] + c[2] + c[3]) * 0.25f; };
+  auto centre = [](const std::vector<cv::Point2f>& c) {
+    return (c[0] + c[1] + c[2] + c[3]) * 0.25f;
+  };
   auto run = [&](const cv::Mat& image, const cv::Ptr<cv::aruco::DetectorParameters>& params) {
     std::vector<std::vector<cv::Point2f>> corners;
     std::vector<int> ids;
@@ -443,8 +445,10 @@ StatusOr<internal::ReferenceOrientation> internal::OrientReferences(
   } else {
     cv::Point2f a[3], b[3];
     for (int i = 0; i < 3; ++i) {
-      a[i] = cv::Point2f(static_cast<float>(table_centres[i].x), static_cast<float>(table_centres[i].y));
-      b[i] = cv::Point2f(static_cast<float>(image_centres[i].x), static_cast<float>(image_centres[i].y));
+      a[i] = cv::Point2f(static_cast<float>(table_centres[i].x),
+                         static_cast<float>(table_centres[i].y));
+      b[i] = cv::Point2f(static_cast<float>(image_centres[i].x),
+                         static_cast<float>(image_centres[i].y));
     }
     cv::Mat m = cv::getAffineTransform(a, b);
     h = cv::Matx33d(m.at<double>(0, 0), m.at<double>(0, 1), m.at<double>(0, 2), m.at<double>(1, 0),
@@ -547,7 +551,9 @@ internal::DistortionEstimate internal::EstimateRadialDistortion(
     if (is_ref[i]) continue;
     const auto& c = detections.corners[i];
     double shortest = 1e9;
-    for (int j = 0; j < 4; ++j) shortest = std::min(shortest, static_cast<double>(cv::norm(c[(j + 1) % 4] - c[j])));
+    for (int j = 0; j < 4; ++j) {
+      shortest = std::min(shortest, static_cast<double>(cv::norm(c[(j + 1) % 4] - c[j])));
+    }
     if (shortest >= 12) squares.push_back(i);
   }
   est.markers_used = static_cast<int>(refs.size() + squares.size());
@@ -576,7 +582,8 @@ internal::DistortionEstimate internal::EstimateRadialDistortion(
       double side_px = 0;
       for (int j = 0; j < 4; ++j) {
         const cv::Point2d a(detections.corners[i][j].x, detections.corners[i][j].y);
-        const cv::Point2d b(detections.corners[i][(j + 1) % 4].x, detections.corners[i][(j + 1) % 4].y);
+        const cv::Point2d b(detections.corners[i][(j + 1) % 4].x,
+                            detections.corners[i][(j + 1) % 4].y);
         side_px += cv::norm(m.Undistort(b) - m.Undistort(a)) / 4;
         q[j] = Apply(inv, m.Undistort(a));
         mean += q[j] * 0.25;
@@ -851,7 +858,8 @@ StatusOr<Locator> Locator::Create(MarkersConfig config, std::optional<CameraIntr
     if (!valid.ok()) return Status::InvalidArgument("intrinsics: " + valid.message());
     impl->k = (cv::Mat_<double>(3, 3) << intrinsics->fx, 0, intrinsics->cx, 0, intrinsics->fy,
                intrinsics->cy, 0, 0, 1);
-    if (!intrinsics->distortion.empty()) impl->d = cv::Mat(intrinsics->distortion, true).reshape(1, 1);
+    if (!intrinsics->distortion.empty())
+      impl->d = cv::Mat(intrinsics->distortion, true).reshape(1, 1);
   }
   impl->config = std::move(config);
   impl->intrinsics = std::move(intrinsics);
@@ -998,7 +1006,8 @@ StatusOr<Localization> Locator::Locate(const Image& image, const LocateOptions& 
     return Status::FailedPrecondition(
         "the reference markers do not fit one camera: reprojection RMS " +
         std::to_string(out.reference_rms_px) + " px > " +
-        std::to_string(im.options.max_reference_rms_px) + " px (ids " + IdList(out.references_used) + ")");
+        std::to_string(im.options.max_reference_rms_px) + " px (ids " +
+        IdList(out.references_used) + ")");
   }
 
   // Every detected marker onto its plane.
@@ -1016,7 +1025,8 @@ StatusOr<Localization> Locator::Locate(const Image& image, const LocateOptions& 
       m.image_corners[j] = Point2{det.corners[i][j].x, det.corners[i][j].y};
       points[j] = all_pts[i * 4 + j];
     }
-    const std::optional<std::array<cv::Point2d, 4>> table = internal::MapToPlane(*mapping, points, m.z);
+    const std::optional<std::array<cv::Point2d, 4>> table =
+        internal::MapToPlane(*mapping, points, m.z);
     if (!table) {
       out.dropped.push_back("id " + std::to_string(id) + ": its rays miss the plane z = " +
                             std::to_string(m.z));
@@ -1048,7 +1058,8 @@ StatusOr<Localization> Locator::Locate(const Image& image, const LocateOptions& 
       double sum = 0;
       for (int j = 0; j < 4; ++j) {
         auto p = out.ProjectToImage(tc[j].x, tc[j].y, 0);
-        const double e = p ? std::hypot(p->x - det.corners[i][j].x, p->y - det.corners[i][j].y) : 1e9;
+        const double e =
+            p ? std::hypot(p->x - det.corners[i][j].x, p->y - det.corners[i][j].y) : 1e9;
         sum += e * e;
       }
       m.reprojection_error_px = std::sqrt(sum / 4);

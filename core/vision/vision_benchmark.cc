@@ -238,11 +238,14 @@ void RunLevels(long frames, std::uint64_t seed) {
     const Tally& cube = by_kind["cube"];
     const Tally& cyl = by_kind["cylinder"];
     const int blocks_shown = cube.expected + cyl.expected;
-    std::printf("| %s | %d of %d | %d | %.2f %% | %.2f %% | %d | %.2f | %.2f | %.3f |\n",
-                level.name, all.rejected, all.frames, all.expected,
-                100.0 * all.found / std::max(1, all.expected),
-                100.0 * (cube.found + cyl.found) / std::max(1, blocks_shown), all.false_markers,
-                all.pos_mm.Pct(0.95), all.pos_mm.Max(), all.head_deg.Pct(0.95));
+    char blocks[32] = "-";  // not scored
+    if (blocks_shown > 0) {
+      std::snprintf(blocks, sizeof blocks, "%.2f %%", 100.0 * (cube.found + cyl.found) / blocks_shown);
+    }
+    std::printf("| %s | %d of %d | %d | %.2f %% | %s | %d | %.2f | %.2f | %.3f |\n", level.name,
+                all.rejected, all.frames, all.expected, 100.0 * all.found / std::max(1, all.expected),
+                blocks, all.false_markers, all.pos_mm.Pct(0.95), all.pos_mm.Max(),
+                all.head_deg.Pct(0.95));
     std::fflush(stdout);
   }
   std::printf("\n");
@@ -383,9 +386,9 @@ int main(int argc, char** argv) {
 
   std::printf("\n## Time per 1280x720 frame, one thread (cv::setNumThreads(1)), %ld frames\n\n",
               timing_frames);
-  Stats render_ms, locate_ms, locate_d_ms, locate_h_ms, render_d_ms;
+  Stats render_ms, locate_ms, locate_d_ms, locate_h_ms, render_d_ms, locate_b_ms;
   rv::Renderer renderer_d;  // its own lens maps
-  rv::Image frame, frame_d;
+  rv::Image frame, frame_d, frame_b;
   for (long f = 0; f < timing_frames; ++f) {
     const std::uint64_t s = seed * 55555ULL + static_cast<std::uint64_t>(f);
     rv::Scene scene = rv::RandomScene(s);
@@ -406,6 +409,14 @@ int main(int argc, char** argv) {
     auto t4 = std::chrono::steady_clock::now();
     auto rd = pnp_d->Locate(frame_d);
     auto t5 = std::chrono::steady_clock::now();
+    opt.intrinsics = k;
+    opt.blur_sigma = 1.5;
+    renderer.RenderInto(scene, opt, &frame_b);
+    auto t6 = std::chrono::steady_clock::now();
+    auto rb = pnp->Locate(frame_b);
+    auto t7 = std::chrono::steady_clock::now();
+    (void)rb;
+    locate_b_ms.Add(std::chrono::duration<double, std::milli>(t7 - t6).count());
     (void)r;
     (void)rh;
     (void)rd;
@@ -424,6 +435,7 @@ int main(int argc, char** argv) {
   row("render with lens distortion (maps cached)", render_d_ms);
   row("locate, pnp", locate_ms);
   row("locate, pnp with lens distortion", locate_d_ms);
-  row("locate, homography", locate_h_ms);
+  row("locate, homography (with the lens estimate)", locate_h_ms);
+  row("locate, pnp, blur 1.5 (the sharpened passes run)", locate_b_ms);
   return 0;
 }

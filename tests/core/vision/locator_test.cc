@@ -296,8 +296,9 @@ TEST(VisionLocate, AnUncalibratedLensIsEstimatedAndUndistorted) {
   so.random_reference_headings = true;
   so.flat_markers = 4;
   auto estimating = Locator::Create(WithoutHeadings());
-  auto plain = Locator::Create(WithoutHeadings(), std::nullopt,
-                               LocatorOptions{.max_reference_rms_px = 100, .estimate_distortion = false});
+  auto plain =
+      Locator::Create(WithoutHeadings(), std::nullopt,
+                      LocatorOptions{.max_reference_rms_px = 100, .estimate_distortion = false});
   ASSERT_TRUE(estimating.ok() && plain.ok());
   for (std::uint64_t seed = 31; seed <= 33; ++seed) {
     SCOPED_TRACE("seed " + std::to_string(seed));
@@ -337,9 +338,10 @@ TEST(VisionLocate, AnUncalibratedLensIsEstimatedAndUndistorted) {
   }
   // A distortion-free lens: the fit explains nothing, nothing is applied.
   const Scene scene = RandomScene(34, so);
-  auto loc = estimating->Locate(
-      renderer.Render(scene, RenderOptions{.pose = RandomCameraPose(34, {.rotated_references = true}),
-                                           .noise_sigma = 2, .seed = 34}));
+  auto loc = estimating->Locate(renderer.Render(
+      scene, RenderOptions{.pose = RandomCameraPose(34, {.rotated_references = true}),
+                           .noise_sigma = 2,
+                           .seed = 34}));
   ASSERT_TRUE(loc.ok()) << loc.status().ToString();
   ASSERT_TRUE(loc->distortion.has_value());
   EXPECT_FALSE(loc->distortion->applied);
@@ -383,7 +385,8 @@ TEST(VisionLocate, HomographyWithoutIntrinsicsIsExactOnTheTable) {
   Scene scene = FixedScene();
   // Loose markers lying on the table (z = 0) besides the references.
   scene.reference_markers.push_back({.id = 7, .x = 0.7, .y = 0.9, .side = 0.06, .heading_deg = 10});
-  scene.reference_markers.push_back({.id = 8, .x = 1.8, .y = 0.3, .side = 0.06, .heading_deg = 200});
+  scene.reference_markers.push_back(
+      {.id = 8, .x = 1.8, .y = 0.3, .side = 0.06, .heading_deg = 200});
   RenderOptions opt;
   opt.pose.pitch_deg = 2;
   opt.pose.yaw_deg = -1.5;
@@ -477,7 +480,8 @@ TEST(VisionLocate, AReferenceThatFitsBadlyIsLeftOut) {
     EXPECT_LT(loc->reference_rms_px, 0.3);
     // The bumped marker is reported where it really is.
     EXPECT_NEAR(loc->Find(2)->x, 1.91, 0.002);
-    EXPECT_LT(std::hypot(loc->Find(13)->x - 1.50, loc->Find(13)->y - 0.50), calibrated ? 0.002 : 0.05);
+    EXPECT_LT(std::hypot(loc->Find(13)->x - 1.50, loc->Find(13)->y - 0.50),
+              calibrated ? 0.002 : 0.05);
   }
 }
 
@@ -514,7 +518,8 @@ TEST(VisionLocate, FlipGuardChoosesTheCameraAboveTheTable) {
   cv::Rodrigues(r_ct, rvec);
   std::vector<cv::Point3d> obj;
   for (const auto& m : world::kReferenceMarkers) {
-    for (const cv::Point3d& p : internal::MarkerTableCorners(m.x, m.y, m.side, 90, 0)) obj.push_back(p);
+    for (const cv::Point3d& p : internal::MarkerTableCorners(m.x, m.y, m.side, 90, 0))
+      obj.push_back(p);
   }
   // A camera at the mirror position below the table looking up sees the same image. Listed first
   // and with the lower error it still loses.
@@ -612,7 +617,8 @@ TEST(VisionLocate, RejectsImagesThatDoNotMatchTheCalibration) {
   c.dictionary = "DICT_NOPE";
   auto bad = Locator::Create(c);
   ASSERT_FALSE(bad.ok());
-  EXPECT_THAT(bad.status().message(), HasSubstr("unknown dictionary \"DICT_NOPE\"; valid: DICT_4X4_50"));
+  EXPECT_THAT(bad.status().message(),
+              HasSubstr("unknown dictionary \"DICT_NOPE\"; valid: DICT_4X4_50"));
 }
 
 TEST(VisionRender, IsDeterministicAndSeeded) {

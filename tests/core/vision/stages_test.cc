@@ -182,7 +182,8 @@ TEST(VisionStages, DetectionFindsTheSceneAndInventsNothing) {
     Image frame = renderer.Render(scene, opt);
     cv::Mat gray;
     cv::cvtColor(AsMat(frame), gray, cv::COLOR_BGR2GRAY);
-    const internal::Detector detector = internal::MakeDetector(*DictionaryIdByName(scene.dictionary));
+    const internal::Detector detector =
+        internal::MakeDetector(*DictionaryIdByName(scene.dictionary));
     internal::Detections d = internal::DetectMarkers(gray, detector);
     std::multiset<int> got(d.ids.begin(), d.ids.end()), want;
     for (const TruthMarker& t : SceneMarkers(scene)) want.insert(t.id);
@@ -286,7 +287,8 @@ TEST(VisionStages, AQuadAroundAnotherMarkerIsNotAMarker) {
 }
 
 TEST(VisionStages, RadialUndistortionInvertsItself) {
-  internal::RadialUndistortion lens{.k1 = 0.13, .k2 = 0.04, .centre = {639.5, 359.5}, .scale = 734.3};
+  internal::RadialUndistortion lens{
+      .k1 = 0.13, .k2 = 0.04, .centre = {639.5, 359.5}, .scale = 734.3};
   for (const cv::Point2d p : {cv::Point2d(0, 0), cv::Point2d(1279, 719), cv::Point2d(640, 10),
                               cv::Point2d(639.5, 359.5), cv::Point2d(100, 600)}) {
     const cv::Point2d u = lens.Undistort(p);
