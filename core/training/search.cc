@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <optional>
 
 namespace robotteam::training {
@@ -62,8 +63,9 @@ StatusOr<SearchOutcome> Search(const WorkspaceSpec& spec,
                                const SearchOptions& options, const SearchProgress& progress) {
   if (candidates.empty()) return Status::InvalidArgument("no candidates to search");
   if (!(options.budget_seconds >= 0)) {
-    return Status::InvalidArgument("budget_seconds: " + std::to_string(options.budget_seconds) +
-                                   " is negative");
+    char text[64];
+    snprintf(text, sizeof text, "budget_seconds: %g is negative", options.budget_seconds);
+    return Status::InvalidArgument(text);
   }
   std::vector<SearchRow> rows;
   int best_index = 0;

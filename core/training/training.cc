@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <memory>
 #include <set>
 #include <span>
@@ -19,9 +20,9 @@ using Clock = std::chrono::steady_clock;
 
 Status CheckOptions(const TrainingOptions& o) {
   auto positive = [](const char* name, double v) {
-    return v > 0 ? Status::Ok()
-                 : Status::InvalidArgument(std::string(name) + ": " + std::to_string(v) +
-                                           " is not positive");
+    char text[96];
+    snprintf(text, sizeof text, "%s: %g is not positive", name, v);
+    return v > 0 ? Status::Ok() : Status::InvalidArgument(text);
   };
   RT_RETURN_IF_ERROR(positive("epochs", o.epochs));
   RT_RETURN_IF_ERROR(positive("batch_size", o.batch_size));
