@@ -322,7 +322,7 @@ Result Eval(const Client& client, const std::string& version, const std::string&
     printf("%s\n", ToJson(metrics).c_str());
     return std::nullopt;
   }
-  // The paper's test figures (design.md) beside ours: context, not a target (docs/results.md).
+  // The paper's test figures (docs/design.md) beside ours: context, not a target (docs/results.md).
   printf("%s on %s: %lld states of %d structures\n\n", downloaded->model.name().c_str(),
          path.c_str(), static_cast<long long>(metrics.states()), metrics.structures());
   printf("%-34s %-16s %s\n", "", "paper (unseen)", "this model");

@@ -207,7 +207,7 @@ class BasicModel {
   int64_t parameter_count() const { return static_cast<int64_t>(params_.size()); }
   // FLOPs (multiply-adds x 2) of one sample's forward pass, counting the convolutions' products
   // with the zero padding, since the GEMMs perform them, and not the bias additions: 6.65 M for
-  // the paper-sized net (toolchain.md's 6.66 M includes the biases).
+  // the paper-sized net (6.66 M with the bias additions).
   double ForwardFlops() const;
   // The same for one sample's forward plus backward pass: each layer's backward costs twice its
   // forward (weight gradient and input gradient), except the first layer's, which needs no input

@@ -14,7 +14,7 @@
 //     threads (Eigen without OpenMP is single-threaded, so this is how its kernel would use
 //     them), and the ratio of training GFLOP/s to it;
 //   - with --epochs N, an N-epoch run over --pairs random (state, action) pairs in shuffled
-//     minibatches, timed end to end (issue 4's goal: 5,000 pairs x 30 epochs in under 60 s).
+//     minibatches, timed end to end (the goal: 5,000 pairs x 30 epochs in under 60 s).
 // Timed figures are the median of several repetitions, because the machine is shared.
 #include <sys/resource.h>
 
