@@ -390,5 +390,15 @@ TEST(RobotsTeamTest, ABlockIsNotLiftedIntoTheOtherRobotsCarriedBlock) {
   ExpectBuilds(94, plan, target);
 }
 
+// robots_benchmark's random build 251 at fill 0.45 used to fail "FETCH step 5 (mobile-1): blocked
+// by the other robot for 60 s on the way to (1.400, 0.186, 0.0 deg)": in the standoff the plain
+// rule kept sending home a robot already driving home, so the parking search never ran.
+TEST(RobotsTeamTest, TheTrafficRuleDoesNotSendHomeARobotAlreadyDrivingHome) {
+  std::mt19937_64 rng(251);
+  const Structure target = RandomValidStructure(WorkspaceSpec::Default(), rng, 0.45);
+  const std::vector<Action> plan = RandomValidOrder(target, rng);
+  ExpectBuilds(251, plan, target);
+}
+
 }  // namespace
 }  // namespace robotteam::robots
