@@ -5,6 +5,7 @@
 add_library(rt_vision STATIC
   annotate.cc
   io.cc
+  label_layout.cc
   locate_tool.cc
   locator.cc
   markers_config.cc

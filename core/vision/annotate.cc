@@ -1,8 +1,11 @@
 // The annotated picture of a localization (rtctl camera locate --annotate).
 #include <cmath>
 #include <cstdio>
+#include <string>
+#include <vector>
 #include <opencv2/imgproc.hpp>
 
+#include "core/vision/internal/label_layout.h"
 #include "core/vision/locate_tool.h"
 #include "core/vision/opencv_interop.h"
 
@@ -69,11 +72,43 @@ Image AnnotateImage(const Image& image, const Localization& l, double table_leng
     auto from = project(m.x, m.y, m.z);
     auto to = project(m.x + m.side_m * std::cos(h), m.y + m.side_m * std::sin(h), m.z);
     if (from && to) cv::arrowedLine(img, *from, *to, cv::Scalar(0, 0, 255), 2, cv::LINE_AA, 0, 0.25);
+  }
+  // Labels beside their markers where they fit clear of each other; the others listed in the
+  // lower left corner, their marker marked with its id alone (where markers crowd, such as
+  // the unloading area, full labels would overwrite each other).
+  constexpr double kLabelScale = 0.4;
+  std::vector<std::string> labels;
+  std::vector<LabelBox> boxes;
+  for (const LocatedMarker& m : l.markers) {
+    double heading = std::fmod(m.heading_deg, 360.0);
+    if (heading < 0) heading += 360.0;
+    if (heading >= 359.95) heading = 0;  // would print as 360.0
     char label[96];
-    std::snprintf(label, sizeof(label), "%d (%.3f, %.3f) %.1f", m.id, m.x, m.y, m.heading_deg);
+    std::snprintf(label, sizeof(label), "%d (%.3f, %.3f) %.1f", m.id, m.x, m.y, heading);
+    labels.push_back(label);
+    int baseline = 0;
+    const cv::Size size =
+        cv::getTextSize(label, cv::FONT_HERSHEY_SIMPLEX, kLabelScale, 1, &baseline);
     const cv::Point2d centre = P(m.image_centre);
-    Text(img, label, cv::Point(static_cast<int>(centre.x) + 8, static_cast<int>(centre.y) - 8),
-         0.4, cv::Scalar(255, 255, 255));
+    boxes.push_back({.anchor_x = static_cast<int>(centre.x), .anchor_y = static_cast<int>(centre.y),
+                     .width = size.width, .height = size.height});
+  }
+  const std::vector<LabelSpot> spots = PlaceLabels(boxes, img.cols, img.rows);
+  std::vector<std::string> listed;
+  for (size_t i = 0; i < spots.size(); ++i) {
+    if (spots[i].placed) {
+      Text(img, labels[i], cv::Point(spots[i].x, spots[i].y), kLabelScale,
+           cv::Scalar(255, 255, 255));
+      continue;
+    }
+    Text(img, std::to_string(l.markers[i].id),
+         cv::Point(boxes[i].anchor_x + 6, boxes[i].anchor_y - 6), kLabelScale,
+         cv::Scalar(255, 255, 255));
+    listed.push_back(labels[i]);
+  }
+  for (size_t i = 0; i < listed.size(); ++i) {
+    const int y = img.rows - 10 - static_cast<int>(listed.size() - 1 - i) * 16;
+    Text(img, listed[i], cv::Point(10, y), kLabelScale, cv::Scalar(255, 255, 255));
   }
   char status[128];
   std::snprintf(status, sizeof(status), "%s, %d references, rms %.2f px, %zu markers",
