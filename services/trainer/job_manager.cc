@@ -428,6 +428,93 @@ auto JobManager::RetryStore(const std::string& name, std::string_view what, cons
   }
 }
 
+namespace {
+
+// A training epoch of candidate `c` as a progress record; its ETA counts the candidates after it
+// as taking about as long (the budget may skip some).
+v1::TrainingProgress ProgressRecord(const training::EpochReport& r, int c,
+                                    const std::vector<training::TrainingOptions>& candidates) {
+  v1::TrainingProgress p;
+  p.set_phase(r.round == 0 ? v1::TrainingProgress::TRAINING : v1::TrainingProgress::SELF_TRAINING);
+  p.set_round(r.round);
+  p.set_epoch(r.epoch);
+  p.set_epochs(r.epochs);
+  p.set_train_loss(r.train_loss);
+  p.set_train_top1(r.train_top1);
+  p.set_validation_loss(r.validation_loss);
+  p.set_validation_top1(r.validation_top1);
+  p.set_samples_per_second(r.samples_per_second);
+  const training::TrainingOptions& o = candidates[static_cast<size_t>(c)];
+  const double per_candidate = r.samples_per_second > 0
+                                   ? static_cast<double>(r.examples) * r.epochs *
+                                         (o.self_training_rounds + 1) / r.samples_per_second
+                                   : 0;
+  p.set_eta_seconds(r.eta_seconds +
+                    static_cast<double>(candidates.size() - 1 - static_cast<size_t>(c)) *
+                        per_candidate);
+  p.set_pairs(r.examples);
+  p.set_candidate(c);
+  return p;
+}
+
+// The search's rows for the artifact; a note for each candidate the budget skipped.
+std::vector<v1::SearchResult> SearchTable(const CandidateSet& set,
+                                          const training::SearchOutcome& found,
+                                          std::vector<std::string>* notes) {
+  std::vector<v1::SearchResult> table;
+  for (size_t c = 0; c < set.candidates.size(); ++c) {
+    const training::SearchRow& r = found.rows[c];
+    v1::SearchResult row;
+    *row.mutable_config() = ConfigFromOptions(set.candidates[c]);
+    row.set_validation_top1(r.validation_top1);
+    row.set_epochs_run(r.epochs_run);
+    row.set_chosen(r.chosen);
+    table.push_back(row);
+    if (r.trained) continue;
+    char text[200];
+    snprintf(text, sizeof text,
+             "candidate %zu (%s) was skipped: its estimated %.0f s would take the search past its "
+             "%.0f s budget",
+             c, training::NetworkShape(set.candidates[c]).LayersToString().c_str(), r.seconds,
+             set.budget_seconds);
+    notes->push_back(text);
+  }
+  return table;
+}
+
+// The simple rule the model must beat: fitted on the training demonstrations outside the
+// model's validation structures and judged, like the model, on those. Adds a note when the
+// model does not beat it there.
+StatusOr<training::FittedRule> FitRuleToBeat(const training::TrainingOutcome& model,
+                                             const std::vector<Demonstration>& demos,
+                                             const std::vector<int64_t>& groups,
+                                             std::vector<std::string>* notes) {
+  const std::set<int64_t> validation(model.validation_groups.begin(),
+                                     model.validation_groups.end());
+  std::vector<Demonstration> fit_demos, validation_demos;
+  for (size_t i = 0; i < demos.size(); ++i) {
+    (validation.count(groups[i]) ? validation_demos : fit_demos).push_back(demos[i]);
+  }
+  StatusOr<training::FittedRule> rule = training::FitOrderingRule(fit_demos);
+  if (!rule.ok()) return rule.status().WithContext("fitting the ordering rules");
+  if (validation_demos.empty()) return rule;
+  StatusOr<training::EvaluationResult> on_validation =
+      training::Evaluate(training::OrderingRulePolicy(rule->rule), validation_demos);
+  if (!on_validation.ok()) return on_validation.status().WithContext("validation");
+  if (model.best_validation_top1 <= on_validation->top_k[0]) {
+    char text[300];
+    snprintf(text, sizeof text,
+             "the model does not beat the best fitted ordering rule on validation: top-1 %.1f %% "
+             "against %.1f %% for \"%s\"",
+             100 * model.best_validation_top1, 100 * on_validation->top_k[0],
+             rule->rule.Name().c_str());
+    notes->push_back(text);
+  }
+  return rule;
+}
+
+}  // namespace
+
 Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   auto stop = [&] { return StopRequested(name); };
   v1::TrainingProgress loading;
@@ -491,28 +578,7 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   StatusOr<training::SearchOutcome> found = training::Search(
       spec, examples, unlabelled, candidates, {.budget_seconds = candidate_set->budget_seconds},
       [&](int c, const training::EpochReport& r) {
-        v1::TrainingProgress p;
-        p.set_phase(r.round == 0 ? v1::TrainingProgress::TRAINING
-                                 : v1::TrainingProgress::SELF_TRAINING);
-        p.set_round(r.round);
-        p.set_epoch(r.epoch);
-        p.set_epochs(r.epochs);
-        p.set_train_loss(r.train_loss);
-        p.set_train_top1(r.train_top1);
-        p.set_validation_loss(r.validation_loss);
-        p.set_validation_top1(r.validation_top1);
-        p.set_samples_per_second(r.samples_per_second);
-        // The remaining candidates take about as long as this one (the budget may skip some).
-        const auto& o = candidates[static_cast<size_t>(c)];
-        p.set_eta_seconds(r.eta_seconds +
-                          (candidates.size() - 1 - c) *
-                              (r.samples_per_second > 0
-                                   ? static_cast<double>(r.examples) * r.epochs *
-                                         (o.self_training_rounds + 1) / r.samples_per_second
-                                   : 0));
-        p.set_pairs(r.examples);
-        p.set_candidate(c);
-        AddProgress(name, p);
+        AddProgress(name, ProgressRecord(r, c, candidates));
         return !stop();
       });
   if (!found.ok()) return found.status();
@@ -520,53 +586,14 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   training::TrainingOutcome& best = found->best;
   const int best_index = found->best_index;
   std::vector<std::string> notes;
-  std::vector<v1::SearchResult> search;
-  for (size_t c = 0; c < candidates.size(); ++c) {
-    const training::SearchRow& r = found->rows[c];
-    v1::SearchResult row;
-    *row.mutable_config() = ConfigFromOptions(candidates[c]);
-    row.set_validation_top1(r.validation_top1);
-    row.set_epochs_run(r.epochs_run);
-    row.set_chosen(r.chosen);
-    search.push_back(row);
-    if (!r.trained) {
-      char text[200];
-      snprintf(text, sizeof text,
-               "candidate %zu (%s) was skipped: its estimated %.0f s would take the search past "
-               "its %.0f s budget",
-               c, training::NetworkShape(candidates[c]).LayersToString().c_str(), r.seconds,
-               candidate_set->budget_seconds);
-      notes.push_back(text);
-    }
-  }
+  const std::vector<v1::SearchResult> search = SearchTable(*candidate_set, *found, &notes);
   if (best.validation_groups.empty()) {
     notes.push_back("no structure was held out for validation (the data has too few "
                     "structures): the last epoch was kept and no candidate could be compared");
   }
 
-  // The simple rule to beat, fitted on the training structures outside validation and judged,
-  // like the model, on validation.
-  const std::set<int64_t> validation(best.validation_groups.begin(), best.validation_groups.end());
-  std::vector<Demonstration> fit_demos, validation_demos;
-  for (size_t i = 0; i < train_demos.size(); ++i) {
-    (validation.count(train_groups[i]) ? validation_demos : fit_demos).push_back(train_demos[i]);
-  }
-  StatusOr<training::FittedRule> rule = training::FitOrderingRule(fit_demos);
-  if (!rule.ok()) return rule.status().WithContext("fitting the ordering rules");
-  if (!validation_demos.empty()) {
-    StatusOr<training::EvaluationResult> rule_on_validation =
-        training::Evaluate(training::OrderingRulePolicy(rule->rule), validation_demos);
-    if (!rule_on_validation.ok()) return rule_on_validation.status().WithContext("validation");
-    if (best.best_validation_top1 <= rule_on_validation->top_k[0]) {
-      char text[300];
-      snprintf(text, sizeof text,
-               "the model does not beat the best fitted ordering rule on validation: top-1 "
-               "%.1f %% against %.1f %% for \"%s\"",
-               100 * best.best_validation_top1, 100 * rule_on_validation->top_k[0],
-               rule->rule.Name().c_str());
-      notes.push_back(text);
-    }
-  }
+  StatusOr<training::FittedRule> rule = FitRuleToBeat(best, train_demos, train_groups, &notes);
+  if (!rule.ok()) return rule.status();
   for (const std::string& n : notes) spdlog::warn("{}: {}", name, n);
 
   v1::TrainingProgress evaluating;
