@@ -54,6 +54,11 @@ add_compile_definitions(EIGEN_FAST_MATH=0)
 function(robotteam_warnings target)
   # Designated initializers that leave fields at their defaults are intended, not a mistake.
   target_compile_options(${target} PRIVATE -Wall -Wextra -Werror -Wno-missing-field-initializers)
+  # gcc 12 at -O3 (the Release build) warns falsely on "literal" + std::string (-Wrestrict,
+  # gcc bug 105329, fixed in gcc 13): the warning is off for gcc rather than the code contorted.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    target_compile_options(${target} PRIVATE -Wno-restrict)
+  endif()
 endfunction()
 
 find_package(Threads REQUIRED)
