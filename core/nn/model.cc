@@ -106,8 +106,6 @@ void AppendContextBackward(const T* grad_out, int n, int positions, int c, T* gr
 
 }  // namespace
 
-const char* HeadName(Head head) { return head == Head::kPerCell ? "PER_CELL" : "DENSE"; }
-
 Architecture Architecture::ForWorkspace(const WorkspaceSpec& spec, int extra_input_channels) {
   Architecture a;
   a.input_channels = spec.type_count() + extra_input_channels;

@@ -69,9 +69,6 @@ namespace robotteam::nn {
 
 enum class Head { kDense, kPerCell };
 
-// "DENSE", "PER_CELL".
-const char* HeadName(Head head);
-
 // The shape of the network; part of a training config and of a model artifact.
 struct Architecture {
   std::vector<int> conv_channels{32, 64};  // output channels of each 3x3x3 convolution
