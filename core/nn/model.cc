@@ -89,17 +89,15 @@ void AppendContext(const T* in, int n, int positions, int c, T* out) {
 // sum_p' grad_out[s][p'][c + k].
 template <typename T>
 void AppendContextBackward(const T* grad_out, int n, int positions, int c, T* grad_in) {
-  std::vector<T> mean(static_cast<size_t>(c));
+  // Channel by channel, so that a training step allocates nothing (see model.h).
   for (int s = 0; s < n; ++s) {
     const T* g = grad_out + int64_t{s} * positions * 2 * c;
     T* d = grad_in + int64_t{s} * positions * c;
-    std::fill(mean.begin(), mean.end(), T(0));
-    for (int p = 0; p < positions; ++p) {
-      for (int k = 0; k < c; ++k) mean[k] += g[p * 2 * c + c + k];
-    }
-    for (int k = 0; k < c; ++k) mean[k] /= static_cast<T>(positions);
-    for (int p = 0; p < positions; ++p) {
-      for (int k = 0; k < c; ++k) d[p * c + k] = g[p * 2 * c + k] + mean[k];
+    for (int k = 0; k < c; ++k) {
+      T mean = 0;
+      for (int p = 0; p < positions; ++p) mean += g[p * 2 * c + c + k];
+      mean /= static_cast<T>(positions);
+      for (int p = 0; p < positions; ++p) d[p * c + k] = g[p * 2 * c + k] + mean;
     }
   }
 }
