@@ -16,9 +16,13 @@ void ArchitectureToProto(const nn::Architecture& arch, const training::ModelInpu
   proto->set_demonstrator_embedding_dim(input.embedding_dim);
   proto->clear_demonstrators();
   for (const std::string& d : input.demonstrators) proto->add_demonstrators(d);
-  proto->set_head(arch.head == nn::Head::kPerCell ? v1::HEAD_PER_CELL : v1::HEAD_DENSE);
+  proto->set_head(HeadToProto(arch.head));
   proto->set_global_context(arch.global_context);
   proto->set_cell_features(input.cell_features);
+}
+
+v1::ModelHead HeadToProto(nn::Head head) {
+  return head == nn::Head::kPerCell ? v1::HEAD_PER_CELL : v1::HEAD_DENSE;
 }
 
 StatusOr<nn::Head> HeadFromProto(int value, const std::string& field) {

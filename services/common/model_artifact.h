@@ -65,6 +65,7 @@ v1::InputEncoding InputEncodingToProto(training::InputEncoding encoding);
 // trained before heads existed); an unknown value is INVALID_ARGUMENT "<field>: 7 is not a known
 // kind of network head ...", so an artifact from a newer build is refused by name.
 StatusOr<nn::Head> HeadFromProto(int value, const std::string& field);
+v1::ModelHead HeadToProto(nn::Head head);
 
 struct Network {
   nn::Architecture arch;

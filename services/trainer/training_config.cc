@@ -159,7 +159,7 @@ v1::TrainingConfig ConfigFromOptions(const training::TrainingOptions& o) {
   a->set_dropout(o.dropout);
   a->set_input_encoding(artifact::InputEncodingToProto(o.input_encoding));
   a->set_demonstrator_embedding_dim(o.embedding_dim);
-  a->set_head(o.head == nn::Head::kPerCell ? v1::HEAD_PER_CELL : v1::HEAD_DENSE);
+  a->set_head(artifact::HeadToProto(o.head));
   a->set_global_context(o.global_context);
   a->set_cell_features(o.cell_features);
   c.set_epochs(o.epochs);

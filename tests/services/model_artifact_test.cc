@@ -30,6 +30,21 @@ std::string Bytes(const nn::Model& model, const WorkspaceSpec& spec) {
   return *SerializeModelArtifact(model, spec, metadata);
 }
 
+// A small model's artifact with its payload changed by `edit` and its checksum made to match,
+// as a damaged-but-consistent or a newer build's file would be.
+template <typename Edit>
+std::string TamperedArtifact(const Edit& edit) {
+  std::string bytes = Bytes(SmallModel(WorkspaceSpec::Default()), WorkspaceSpec::Default());
+  v1::ModelArtifact artifact;
+  EXPECT_TRUE(artifact.ParseFromString(bytes));
+  v1::ModelPayload payload;
+  EXPECT_TRUE(payload.ParseFromString(artifact.payload()));
+  edit(payload);
+  artifact.set_payload(payload.SerializeAsString());
+  artifact.set_payload_sha256(Sha256Hex(artifact.payload()));
+  return artifact.SerializeAsString();
+}
+
 TEST(ModelArtifactTest, RoundTripPredictsTheSame) {
   for (const WorkspaceSpec* spec : {&WorkspaceSpec::Default(), &WorkspaceSpec::PaperThreeTypes()}) {
     nn::Model model = SmallModel(*spec);
@@ -80,17 +95,9 @@ TEST(ModelArtifactTest, NewerFormatIsRefused) {
 }
 
 TEST(ModelArtifactTest, MismatchedTensorShapeIsNamed) {
-  nn::Model model = SmallModel(WorkspaceSpec::Default());
-  v1::ModelPayload metadata;
-  std::string bytes = *SerializeModelArtifact(model, WorkspaceSpec::Default(), metadata);
-  v1::ModelArtifact artifact;
-  ASSERT_TRUE(artifact.ParseFromString(bytes));
-  v1::ModelPayload payload;
-  ASSERT_TRUE(payload.ParseFromString(artifact.payload()));
-  payload.mutable_architecture()->set_dense_units(0, 17);  // the tensors say 16
-  artifact.set_payload(payload.SerializeAsString());
-  artifact.set_payload_sha256(Sha256Hex(artifact.payload()));
-  StatusOr<LoadedModel> loaded = ParseModelArtifact(artifact.SerializeAsString());
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(TamperedArtifact([](v1::ModelPayload& p) {
+    p.mutable_architecture()->set_dense_units(0, 17);  // the tensors say 16
+  }));
   EXPECT_EQ(loaded.status().code(), StatusCode::kInvalidArgument);
   EXPECT_THAT(loaded.status().message(), HasSubstr("artifact: tensor"));
 }
@@ -126,17 +133,9 @@ TEST(ModelArtifactTest, PerCellNetworkWithCellFeaturesRoundTrips) {
 
 // An artifact of a head this build does not know (a newer build's) is refused naming it.
 TEST(ModelArtifactTest, UnknownHeadIsRefusedNamingIt) {
-  v1::ModelPayload metadata;
-  std::string bytes = *SerializeModelArtifact(SmallModel(WorkspaceSpec::Default()),
-                                              WorkspaceSpec::Default(), metadata);
-  v1::ModelArtifact artifact;
-  ASSERT_TRUE(artifact.ParseFromString(bytes));
-  v1::ModelPayload payload;
-  ASSERT_TRUE(payload.ParseFromString(artifact.payload()));
-  payload.mutable_architecture()->set_head(static_cast<v1::ModelHead>(7));
-  artifact.set_payload(payload.SerializeAsString());
-  artifact.set_payload_sha256(Sha256Hex(artifact.payload()));
-  StatusOr<LoadedModel> loaded = ParseModelArtifact(artifact.SerializeAsString());
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(TamperedArtifact([](v1::ModelPayload& p) {
+    p.mutable_architecture()->set_head(static_cast<v1::ModelHead>(7));
+  }));
   EXPECT_EQ(loaded.status().code(), StatusCode::kInvalidArgument);
   EXPECT_THAT(loaded.status().message(),
               HasSubstr("architecture.head: 7 is not a known kind of network head"));
@@ -145,17 +144,8 @@ TEST(ModelArtifactTest, UnknownHeadIsRefusedNamingIt) {
 // A model written before heads existed (no head, no context, no cell features) still loads as
 // the paper's dense network.
 TEST(ModelArtifactTest, AnArtifactWithoutAHeadLoadsAsTheDenseNetwork) {
-  v1::ModelPayload metadata;
-  std::string bytes = *SerializeModelArtifact(SmallModel(WorkspaceSpec::Default()),
-                                              WorkspaceSpec::Default(), metadata);
-  v1::ModelArtifact artifact;
-  ASSERT_TRUE(artifact.ParseFromString(bytes));
-  v1::ModelPayload payload;
-  ASSERT_TRUE(payload.ParseFromString(artifact.payload()));
-  payload.mutable_architecture()->clear_head();
-  artifact.set_payload(payload.SerializeAsString());
-  artifact.set_payload_sha256(Sha256Hex(artifact.payload()));
-  StatusOr<LoadedModel> loaded = ParseModelArtifact(artifact.SerializeAsString());
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(
+      TamperedArtifact([](v1::ModelPayload& p) { p.mutable_architecture()->clear_head(); }));
   ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
   EXPECT_EQ(loaded->model.architecture().head, nn::Head::kDense);
   EXPECT_FALSE(loaded->input.cell_features);
