@@ -118,6 +118,11 @@ float Sample(const cv::Mat& g, double x, double y) {
 
 }  // namespace
 
+double internal::AngleDiffDeg(double a, double b) {
+  double d = std::fmod(std::abs(a - b), 360.0);
+  return d > 180 ? 360 - d : d;
+}
+
 bool internal::RefineCornersByEdges(const cv::Mat& g, std::vector<cv::Point2f>& corners, int bits) {
   if (corners.size() != 4) return false;
   std::array<cv::Point2d, 4> c;
@@ -201,11 +206,6 @@ cv::Point2d DiagonalsMeet(const std::array<cv::Point2d, 4>& p) {
   const double den = d1.x * d2.y - d1.y * d2.x;
   if (std::abs(den) < 1e-18) return (p[0] + p[1] + p[2] + p[3]) * 0.25;
   return p[0] + d1 * ((w.x * d2.y - w.y * d2.x) / den);
-}
-
-double AngleDiffDeg(double a, double b) {
-  double d = std::fmod(std::abs(a - b), 360.0);
-  return d > 180 ? 360 - d : d;
 }
 
 std::string Deg(double v) {
@@ -480,7 +480,7 @@ StatusOr<internal::ReferenceOrientation> internal::OrientReferences(
         dot += u[j].x * d.x + u[j].y * d.y;
       }
       const double heading = NormalizeDeg(90.0 + std::atan2(cross, dot) * 180.0 / M_PI);
-      change = std::max(change, AngleDiffDeg(heading, out.heading_deg[i]));
+      change = std::max(change, internal::AngleDiffDeg(heading, out.heading_deg[i]));
       out.heading_deg[i] = heading;
     }
     if (2 * mirrored > n) {
@@ -505,7 +505,7 @@ StatusOr<internal::ReferenceOrientation> internal::OrientReferences(
     const std::optional<double>& given = refs[i].config->heading_deg;
     if (!given) continue;
     const double file = NormalizeDeg(*given);
-    if (AngleDiffDeg(file, out.heading_deg[i]) > warn_deg) {
+    if (internal::AngleDiffDeg(file, out.heading_deg[i]) > warn_deg) {
       out.warnings.push_back("reference id " + std::to_string(refs[i].id) +
                              ": the markers file gives heading_deg " + Deg(file) +
                              " but the image shows " + Deg(out.heading_deg[i]) +

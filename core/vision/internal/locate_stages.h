@@ -174,4 +174,7 @@ std::optional<std::array<cv::Point2d, 4>> MapToPlane(const PlaneMapping& mapping
                                                      const std::array<cv::Point2d, 4>& points,
                                                      double z);
 
+// The smaller angle between two headings, in degrees, in [0, 180].
+double AngleDiffDeg(double a, double b);
+
 }  // namespace robotteam::vision::internal

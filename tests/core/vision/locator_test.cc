@@ -11,6 +11,7 @@
 #include "core/vision/default_workspace.h"
 #include "core/vision/internal/planar_pose.h"
 #include "core/vision/locator.h"
+#include "core/vision/internal/locate_stages.h"
 #include "core/vision/opencv_interop.h"
 #include "core/vision/scene.h"
 #include "tests/util/temp_dir.h"
@@ -19,11 +20,6 @@ namespace robotteam::vision {
 namespace {
 
 using ::testing::HasSubstr;
-
-double AngleDiff(double a, double b) {
-  double d = std::fmod(std::abs(a - b), 360.0);
-  return d > 180 ? 360 - d : d;
-}
 
 // A fixed layout with every kind of marker: both robots, cubes on levels 0..2, cylinders.
 Scene FixedScene() {
@@ -66,7 +62,7 @@ Errors Compare(const Scene& scene, const Localization& loc, std::string* report)
       continue;
     }
     const double pos = std::hypot(m->x - t.x, m->y - t.y) * 1000;
-    const double head = AngleDiff(m->heading_deg, t.heading_deg);
+    const double head = internal::AngleDiffDeg(m->heading_deg, t.heading_deg);
     if (pos > e.max_pos_mm) e.max_pos_mm = pos;
     if (head > e.max_heading_deg) e.max_heading_deg = head;
     if (pos > 2 || head > 0.7) {
@@ -169,9 +165,9 @@ TEST(VisionLocate, ReferencesTapedAtAnyHeadingNeedNoHeadingInTheFile) {
     opt.blur_sigma = 0.6;
     opt.seed = seed;
     // The four headings really differ.
-    EXPECT_GT(AngleDiff(scene.reference_markers[0].heading_deg,
+    EXPECT_GT(internal::AngleDiffDeg(scene.reference_markers[0].heading_deg,
                         scene.reference_markers[1].heading_deg) +
-                  AngleDiff(scene.reference_markers[2].heading_deg,
+                  internal::AngleDiffDeg(scene.reference_markers[2].heading_deg,
                             scene.reference_markers[3].heading_deg),
               5.0);
     MarkersConfig config = WithoutHeadings();
@@ -196,7 +192,7 @@ TEST(VisionLocate, ReferencesTapedAtAnyHeadingNeedNoHeadingInTheFile) {
       const LocatedMarker* m = h->Find(r.id);
       ASSERT_NE(m, nullptr) << r.id;
       EXPECT_LT(std::hypot(m->x - r.x, m->y - r.y), 0.001) << r.id;
-      EXPECT_LT(AngleDiff(m->heading_deg, r.heading_deg), 0.5) << r.id;
+      EXPECT_LT(internal::AngleDiffDeg(m->heading_deg, r.heading_deg), 0.5) << r.id;
     }
     // One reference hidden: three at their own headings still localise the frame.
     scene.reference_markers.erase(scene.reference_markers.begin() + static_cast<long>(seed % 4));
@@ -230,7 +226,7 @@ TEST(VisionLocate, AFileHeadingTheImageContradictsIsAWarning) {
   Errors e = Compare(scene, *loc, &report);
   EXPECT_EQ(e.missing, 0) << report;
   EXPECT_LT(e.max_pos_mm, 2.0) << report;
-  EXPECT_LT(AngleDiff(loc->Find(2)->heading_deg, 200), 0.3);
+  EXPECT_LT(internal::AngleDiffDeg(loc->Find(2)->heading_deg, 200), 0.3);
 }
 
 TEST(VisionLocate, DistortedLensWithCalibrationYamlWrittenHere) {
@@ -403,7 +399,7 @@ TEST(VisionLocate, HomographyWithoutIntrinsicsIsExactOnTheTable) {
     ASSERT_NE(m, nullptr) << id;
     const SceneMarker& t = scene.reference_markers[id == 7 ? 4 : 5];
     EXPECT_LT(std::hypot(m->x - t.x, m->y - t.y), 0.002) << id;
-    EXPECT_LT(AngleDiff(m->heading_deg, t.heading_deg), 0.5) << id;
+    EXPECT_LT(internal::AngleDiffDeg(m->heading_deg, t.heading_deg), 0.5) << id;
   }
   // A raised marker is pushed away from the camera's foot point by about z / height of its
   // distance to it (documented as approximate): robot 5 at 9 cm, 0.31 m from the foot point.
@@ -590,7 +586,7 @@ TEST(VisionLocate, SingleMarkerPoseIsAmbiguousButTheHeadingIsNot) {
   const cv::Vec3d n0(r0(0, 2), r0(1, 2), r0(2, 2)), n1(r1(0, 2), r1(1, 2), r1(2, 2));
   EXPECT_GT(std::acos(std::clamp(n0.dot(n1), -1.0, 1.0)) * 180 / M_PI, 2.0);
   // Our heading (from the reference camera and the plane) is right.
-  EXPECT_LT(AngleDiff(m->heading_deg, 12), 1.0);
+  EXPECT_LT(internal::AngleDiffDeg(m->heading_deg, 12), 1.0);
 }
 
 TEST(VisionLocate, MirroredImageIsRejected) {

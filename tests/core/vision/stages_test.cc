@@ -22,11 +22,6 @@ namespace {
 
 using ::testing::HasSubstr;
 
-double AngleDiff(double a, double b) {
-  double d = std::fmod(std::abs(a - b), 360.0);
-  return d > 180 ? 360 - d : d;
-}
-
 // References of `config` as a camera at `pose` sees them, printed at `headings`, exactly
 // (pixels = points, no noise).
 std::vector<internal::ReferenceObservation> Observe(const MarkersConfig& config,
@@ -71,7 +66,7 @@ TEST(VisionStages, OrientReferencesReadsEachPrintedRotation) {
     std::vector<internal::ReferenceObservation> refs = Observe(config, truth, pose);
     auto o = internal::OrientReferences(refs);
     ASSERT_TRUE(o.ok()) << o.status().ToString();
-    for (int i = 0; i < 4; ++i) EXPECT_LT(AngleDiff(o->heading_deg[i], truth[i]), 1e-3) << i;
+    for (int i = 0; i < 4; ++i) EXPECT_LT(internal::AngleDiffDeg(o->heading_deg[i], truth[i]), 1e-3) << i;
     EXPECT_TRUE(o->warnings.empty());
     // Three references (the first map is then affine) are enough.
     refs.erase(refs.begin() + trial % 4);
@@ -79,7 +74,7 @@ TEST(VisionStages, OrientReferencesReadsEachPrintedRotation) {
     ASSERT_TRUE(three.ok()) << three.status().ToString();
     for (std::size_t i = 0; i < 3; ++i) {
       const double want = truth[i < static_cast<std::size_t>(trial % 4) ? i : i + 1];
-      EXPECT_LT(AngleDiff(three->heading_deg[i], want), 1e-3) << i;
+      EXPECT_LT(internal::AngleDiffDeg(three->heading_deg[i], want), 1e-3) << i;
     }
   }
 }
