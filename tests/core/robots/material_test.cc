@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include "core/generate.h"
+#include "tests/core/robots/event_recorder.h"
 #include "core/robots/team.h"
 
 namespace robotteam::robots {
@@ -13,26 +14,7 @@ namespace {
 
 using ::testing::HasSubstr;
 
-struct Recorder {
-  std::vector<TeamEvent> events;
-  void Attach(TeamExecutor& t) {
-    t.SetEventSink([this](const TeamEvent& e) { events.push_back(e); });
-  }
-  int Count(EventKind k) const {
-    return static_cast<int>(std::count_if(events.begin(), events.end(),
-                                          [k](const TeamEvent& e) { return e.kind == k; }));
-  }
-  // Blocks the RESTOCKED events added of `type` (negative: taken away).
-  int Restocked(int type, bool added) const {
-    int n = 0;
-    for (const TeamEvent& e : events) {
-      if (e.kind != EventKind::kRestocked) continue;
-      const int c = e.counts.at(static_cast<size_t>(type));
-      n += added ? std::max(c, 0) : std::max(-c, 0);
-    }
-    return n;
-  }
-};
+using testing::Recorder;
 
 std::unique_ptr<TeamExecutor> MakeTeam(TeamConfig cfg) {
   StatusOr<std::unique_ptr<TeamExecutor>> t = TeamExecutor::Create(std::move(cfg));

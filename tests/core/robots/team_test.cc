@@ -7,21 +7,14 @@
 #include <gtest/gtest.h>
 
 #include "core/generate.h"
+#include "tests/core/robots/event_recorder.h"
 
 namespace robotteam::robots {
 namespace {
 
 using ::testing::HasSubstr;
 
-struct Recorder {
-  std::vector<TeamEvent> events;
-  void Attach(TeamExecutor& t) {
-    t.SetEventSink([this](const TeamEvent& e) { events.push_back(e); });
-  }
-  int Count(EventKind k) const {
-    return static_cast<int>(std::count_if(events.begin(), events.end(), [k](const TeamEvent& e) { return e.kind == k; }));
-  }
-};
+using testing::Recorder;
 
 std::unique_ptr<TeamExecutor> MakeTeam(uint64_t seed) {
   StatusOr<std::unique_ptr<TeamExecutor>> t = TeamExecutor::Create(TeamConfig{.seed = seed});
