@@ -8,6 +8,8 @@
 set -eu
 cd "$(dirname "$0")/.."
 ./scripts/build.sh
+# The browser tests' chromium and the console's npm packages (they skip without them).
+./scripts/install-console-deps.sh
 echo "== tests"
 (cd build && ctest --output-on-failure -j2 --timeout 600)
 

@@ -1,0 +1,326 @@
+// The console in a real browser: Debian's chromium, headless, driven by puppeteer-core, against
+// the real services and the console server that tests/browser/run_test.sh started. What the page
+// did is checked through the services' own RPCs, not through the page.
+//
+//   node dist/browser_test.mjs record-data|train-build-estop|measure
+//
+// Environment (set by run_test.sh): CONSOLE_TEST_URL, CONSOLE_TEST_STORE, CONSOLE_TEST_GATEWAY,
+// CONSOLE_TEST_TRAINER, CONSOLE_TEST_CHROMIUM, CONSOLE_TEST_TMP, CONSOLE_TEST_RTCTL, and for
+// train-build-estop the tokens CONSOLE_TEST_ADMIN, CONSOLE_TEST_DEMONSTRATOR. Optional:
+// CONSOLE_TEST_SCREENSHOTS=DIR writes a PNG of each page there (docs/images come from it).
+import { execFileSync } from "node:child_process";
+import * as fs from "node:fs";
+import * as path from "node:path";
+import { createClient } from "@connectrpc/connect";
+import { createGrpcTransport } from "@connectrpc/connect-node";
+import puppeteer, { type Browser, type Page } from "puppeteer-core";
+import { DemoSource } from "../gen/robotteam/v1/common_pb";
+import { DemonstrationStore } from "../gen/robotteam/v1/demostore_pb";
+import { Job_State, Robot_State, RobotGateway } from "../gen/robotteam/v1/gateway_pb";
+
+const env = (k: string) => {
+  const v = process.env[k];
+  if (!v) throw new Error(`${k} is not set (run through tests/browser/run_test.sh)`);
+  return v;
+};
+const URL_ = env("CONSOLE_TEST_URL");
+const TMP = env("CONSOLE_TEST_TMP");
+const SHOTS = process.env.CONSOLE_TEST_SCREENSHOTS ?? "";
+const ADMIN = process.env.CONSOLE_TEST_ADMIN ?? "";
+const auth = ADMIN ? { authorization: `Bearer ${ADMIN}` } : undefined;
+const store = createClient(DemonstrationStore, createGrpcTransport({ baseUrl: `http://${env("CONSOLE_TEST_STORE")}` }));
+const gateway = createClient(RobotGateway, createGrpcTransport({ baseUrl: `http://${env("CONSOLE_TEST_GATEWAY")}` }));
+
+let passes = 0;
+let failures = 0;
+function check(ok: boolean, what: string): void {
+  if (ok) { passes++; console.log(`  PASS ${what}`); } else { failures++; console.log(`  FAIL ${what}`); }
+}
+const show = (v: unknown) => JSON.stringify(v, (_k, x) => (typeof x === "bigint" ? `${x}n` : x));
+function equal<T>(got: T, want: T, what: string): void {
+  const ok = show(got) === show(want);
+  check(ok, ok ? `${what}: ${show(got)}` : `${what}: got ${show(got)}, want ${show(want)}`);
+}
+
+async function text(page: Page, sel: string): Promise<string> {
+  return page.$eval(sel, (e) => (e as HTMLElement).textContent ?? "");
+}
+async function waitText(page: Page, sel: string, want: RegExp, timeoutMs = 15000): Promise<string> {
+  const t0 = Date.now();
+  let last = "";
+  while (Date.now() - t0 < timeoutMs) {
+    last = await page.$eval(sel, (e) => (e as HTMLElement).textContent ?? "").catch(() => "");
+    if (want.test(last)) return last;
+    await new Promise((r) => setTimeout(r, 100));
+  }
+  throw new Error(`${sel}: waited ${timeoutMs} ms for ${want}, last "${last}"`);
+}
+async function shot(page: Page, name: string): Promise<void> {
+  if (!SHOTS) return;
+  fs.mkdirSync(SHOTS, { recursive: true });
+  await page.screenshot({ path: path.join(SHOTS, `console-${name}.png`) as `${string}.png`, fullPage: false });
+}
+async function go(page: Page, hash: string): Promise<void> {
+  await page.goto(`${URL_}/#${hash}`, { waitUntil: "load" });
+  await page.waitForFunction((h) => document.getElementById("page")?.dataset.page === h, {}, hash);
+}
+async function setToken(page: Page, token: string): Promise<void> {
+  await go(page, "auth");
+  await page.$eval("#auth-token", (e, t) => { (e as HTMLInputElement).value = t as string; }, token);
+  await page.click("#auth-save");
+  await waitText(page, "#auth-message", /./);
+}
+async function cellClick(page: Page, prefix: string, l: number, r: number, c: number): Promise<void> {
+  await page.click(`#${prefix}-${l}-${r}-${c}`);
+}
+
+const TARGET = "xox../...../.....|.x.../...../.....";
+
+async function recordData(browser: Browser): Promise<void> {
+  const page = await browser.newPage();
+  await page.setViewport({ width: 1280, height: 900, hasTouch: true });
+  console.log("== Record: a demonstration by clicks and taps");
+  await go(page, "record");
+  const clicks = { n: 0 };
+  await page.type("#record-demonstrator", "browser-tester");
+  await page.type("#record-grid", TARGET);
+  await page.click("#record-use-grid");
+  await page.waitForSelector("#rc-0-0-0.placeable");
+  equal(await page.$$eval(".cell.placeable", (els) => els.map((e) => e.id)), ["rc-0-0-0", "rc-0-0-1", "rc-0-0-2"], "the placeable cells are the ground's three ghosts");
+  equal(await page.$$eval(".cell.ghost", (els) => els.length), 4, "the target's four blocks are ghosts");
+  // Refused placements, in the store's words.
+  await cellClick(page, "rc", 1, 0, 1);
+  equal(await text(page, "#record-message"), "Refused: CUBE at (level 1, row 0, col 1): nothing beneath it yet", "a block with nothing beneath it is refused with the reason");
+  await cellClick(page, "rc", 0, 1, 1);
+  equal(await text(page, "#record-message"), "Refused: CUBE at (level 0, row 1, col 1): the structure has no block there", "a cell outside the structure is refused");
+  await page.select("#record-block", "CUBE");
+  await cellClick(page, "rc", 0, 0, 1);
+  equal(await text(page, "#record-message"), "Refused: CUBE at (level 0, row 0, col 1): the structure needs a CYLINDER there", "the wrong type is refused");
+  await page.select("#record-block", "");
+  // The order: (0,0,1) cylinder by a tap, (0,0,0), (1,0,1), (0,0,2). Undo once on the way.
+  const box = await (await page.$("#rc-0-0-1"))!.boundingBox();
+  await page.touchscreen.tap(box!.x + box!.width / 2, box!.y + box!.height / 2); clicks.n++;
+  await page.waitForSelector("#rc-0-0-1.placed");
+  check(true, "a tap places a block (touch)");
+  await cellClick(page, "rc", 0, 0, 0); clicks.n++;
+  await cellClick(page, "rc", 0, 0, 2);
+  await page.click("#record-undo");
+  equal(await page.$eval("#rc-0-0-2", (e) => e.className.includes("placeable")), true, "undo takes the last placement back");
+  await page.reload({ waitUntil: "load" });
+  await page.waitForSelector("#rc-0-0-0.placed");
+  equal(await page.$$eval(".cell.placed", (els) => els.map((e) => e.textContent)), ["2", "1"], "the draft survives a reload (steps 2 and 1 placed)");
+  await cellClick(page, "rc", 1, 0, 1); clicks.n++;
+  await cellClick(page, "rc", 0, 0, 2); clicks.n++;
+  equal(await text(page, "#record-count-CUBE"), "CUBE: 3 placed of 3, 0 left", "the material counts");
+  await shot(page, "record");
+  await page.click("#record-submit"); clicks.n++;
+  const stored = await waitText(page, "#record-message", /^Stored as demonstrations\/\d+$/);
+  const name = stored.replace("Stored as ", "");
+  equal(clicks.n, 5, "clicks or taps to record the four-block structure: one per block plus one to submit");
+  const d = await store.getDemonstration({ name });
+  equal(d.grid, TARGET, `${name}'s grid, read through GetDemonstration`);
+  equal(d.source, DemoSource.SIMULATOR, `${name}'s source is SIMULATOR`);
+  equal(d.demonstrator, "browser-tester", `${name}'s demonstrator`);
+  equal(d.actions.map((a) => `${a.block}@${a.level}${a.row}${a.col}`), ["CYLINDER@001", "CUBE@000", "CUBE@101", "CUBE@002"], `${name}'s actions are the clicks, in order`);
+  equal((await store.listDemonstrations({ filter: { sources: [DemoSource.SIMULATOR] } })).totalSize, 1n, "one SIMULATOR demonstration in the store");
+
+  console.log("== Data: import (all or nothing), paging, filters, replay, statistics, export");
+  const good = path.join(TMP, "demos.jsonl");
+  execFileSync(env("CONSOLE_TEST_RTCTL"), ["synth", "--out", good, "--structures", "14", "--per-structure", "2", "--demonstrators", "4", "--seed", "3"]);
+  const lines = fs.readFileSync(good, "utf8").trim().split("\n");
+  const bad = path.join(TMP, "bad.jsonl");
+  const broken = JSON.parse(lines[2]);
+  broken.actions[1] = broken.actions[0];
+  fs.writeFileSync(bad, [lines[0], lines[1], JSON.stringify(broken), lines[3]].join("\n") + "\n");
+  await go(page, "data");
+  const input = await page.$("#import-file");
+  await (input as unknown as { uploadFile(p: string): Promise<void> }).uploadFile(bad);
+  await page.click("#import-button");
+  const refused = await waitText(page, "#import-result", /Nothing stored|Imported/);
+  check(/^Nothing stored: line 3: step 2: .*already filled/.test(refused), `a file with a bad line stores nothing and names the line: "${refused}"`);
+  equal((await store.listDemonstrations({})).totalSize, 1n, "the store still holds only the recorded demonstration");
+  const badJson = path.join(TMP, "badjson.jsonl");
+  fs.writeFileSync(badJson, `${lines[0]}\n{"grid": \n`);
+  await (input as unknown as { uploadFile(p: string): Promise<void> }).uploadFile(badJson);
+  await page.click("#import-button");
+  const notJson = await waitText(page, "#import-result", /Nothing stored|Imported/);
+  check(/^Nothing stored: line 2: not valid JSON/.test(notJson), `a line that is not JSON is named: "${notJson}"`);
+  await (input as unknown as { uploadFile(p: string): Promise<void> }).uploadFile(good);
+  await page.click("#import-button");
+  equal(await waitText(page, "#import-result", /Imported|Nothing/), `Imported demos.jsonl: ${lines.length} stored, 0 already there, of ${lines.length} lines.`, "the good file is imported whole");
+  equal((await store.listDemonstrations({})).totalSize, BigInt(lines.length + 1), "the store holds them all");
+  await waitText(page, "#structures-info", /15 structures match/);
+  const page1 = await page.$$eval("#structures-rows tr", (rows) => rows.map((r) => r.firstElementChild!.textContent));
+  await page.click("#structures-next");
+  await waitText(page, "#structures-info", /^page 2, 15 structures match/);
+  const page2 = await page.$$eval("#structures-rows tr", (rows) => rows.map((r) => r.firstElementChild!.textContent));
+  equal([page1.length, page2.length], [10, 5], "structures page by page (10 a page)");
+  check(!page2.some((n) => page1.includes(n)), "page 2 holds other structures than page 1");
+  await page.select("#demos-source", "SIMULATOR");
+  await page.click("#demos-apply");
+  await waitText(page, "#demos-info", /^page 1, 1 demonstrations match/);
+  check(true, "the source filter finds the one SIMULATOR demonstration");
+  await page.click(".replay-link");
+  await page.click("#replay-next");
+  await page.click("#replay-next");
+  equal(await text(page, "#replay-step"), "step 2 of 4: CUBE at (level 0, row 0, col 0)", "the replay steps through the demonstration");
+  equal(await page.$$eval("#replay-levels .placed", (els) => els.length), 2, "two blocks stand after step 2");
+  await page.click("#replay-last");
+  equal(await page.$$eval("#replay-levels .placed", (els) => els.length), 4, "the whole structure at the last step");
+  const summary = await waitText(page, "#data-stats-summary", /demonstrations of/);
+  check(summary.startsWith(`${lines.length + 1} demonstrations of 15 structures`), `statistics: "${summary.slice(0, 90)}..."`);
+  check(/SIMULATOR 1/.test(summary) && /SYNTHETIC 28/.test(summary), "statistics by source");
+  await page.select("#demos-source", "");
+  await page.click("#demos-apply");
+  await page.click("#export-button");
+  await waitText(page, "#import-result", /^Exported/);
+  equal(await page.$eval("#export-link", (e) => (e as HTMLElement).dataset.lines), String(lines.length + 1), "export writes every demonstration");
+  await shot(page, "data");
+  await page.close();
+}
+
+async function waitJob(name: string, states: Job_State[], timeoutMs: number) {
+  const t0 = Date.now();
+  for (;;) {
+    const j = await gateway.getJob({ name }, { headers: auth });
+    if (states.includes(j.state)) return j;
+    if (Date.now() - t0 > timeoutMs) throw new Error(`${name} still ${Job_State[j.state]} after ${timeoutMs} ms`);
+    await new Promise((r) => setTimeout(r, 100));
+  }
+}
+
+async function trainBuildEstop(browser: Browser): Promise<void> {
+  const page = await browser.newPage();
+  await page.setViewport({ width: 1280, height: 900 });
+  const data = path.join(TMP, "demos.jsonl");
+  execFileSync(env("CONSOLE_TEST_RTCTL"), ["synth", "--out", data, "--structures", "30", "--per-structure", "2", "--demonstrators", "4", "--seed", "5"]);
+  execFileSync(env("CONSOLE_TEST_RTCTL"), ["--store", env("CONSOLE_TEST_STORE"), "--token", ADMIN, "import", data], { stdio: "ignore" });
+
+  console.log("== Auth: a demonstrator's token is refused where an operator is needed");
+  await setToken(page, env("CONSOLE_TEST_DEMONSTRATOR"));
+  equal(await text(page, "#auth-message"), "The store accepts this token (demonstrator or above). Actions that need more say so when refused.", "the demonstrator's token is accepted for reading");
+  await page.click("#estop");
+  const denied = await waitText(page, "#estop-message", /not allowed/);
+  check(denied.startsWith("not allowed: RobotGateway.EmergencyStop needs the operator role (the token on the Auth page does not have it"), `e-stop with a demonstrator's token: "${denied}"`);
+  await setToken(page, "wrong-token");
+  await go(page, "train");
+  await page.click("#train-start");
+  const wrong = await waitText(page, "#train-message", /not allowed/);
+  check(wrong.startsWith("not allowed: Trainer.CreateTrainingJob needs the admin role"), `training with a wrong token: "${wrong}"`);
+  await setToken(page, ADMIN);
+
+  console.log("== Train: a job with live progress, the registry, promote");
+  await go(page, "train");
+  await page.select("#train-network", "custom");
+  await page.type("#train-conv", "8");
+  await page.type("#train-dense", "32");
+  await page.type("#train-epochs", "4");
+  await page.click("#train-start");
+  await waitText(page, "#train-message", /^Training job trainingJobs\/\S+ queued$/);
+  await waitText(page, "#train-status", /TRAINING|EVALUATING|PUBLISHING|SUCCEEDED/, 60000);
+  await waitText(page, "#train-status", /SUCCEEDED, published as models\/1/, 90000);
+  const points = Number(await page.$eval("#train-curve", (e) => (e as HTMLElement).dataset.points));
+  check(points >= 4, `the curve has a point per epoch (${points})`);
+  await page.waitForSelector('tr[data-model="models/1"] .promote-button');
+  await shot(page, "train");
+  await page.click('tr[data-model="models/1"] .promote-button');
+  await waitText(page, "#train-message", /models\/1 is production/);
+  equal((await store.getModel({ name: "models/production" }, { headers: auth })).name, "models/1", "models/1 is production in the store");
+
+  console.log("== Robots: plan, build with live events, e-stop stops every robot");
+  await go(page, "robots");
+  await page.type("#build-grid", TARGET);
+  // The predictor loads the promoted model within a moment.
+  for (let i = 0; i < 50; i++) {
+    await page.click("#plan-button");
+    const info = await waitText(page, "#plan-info", /./);
+    if (info.startsWith("Plan by")) break;
+    await new Promise((r) => setTimeout(r, 200));
+  }
+  check((await text(page, "#plan-info")).startsWith("Plan by models/1: 4 steps"), `the plan: "${await text(page, "#plan-info")}"`);
+  equal(await page.$$eval("#plan-view .plan-step", (els) => els.map((e) => e.textContent).sort()), ["1", "2", "3", "4"], "the plan is shown as grids, numbered");
+  await page.click("#build-button");
+  await waitText(page, "#robots-message", /^Build queued as jobs\//);
+  const job = (await text(page, "#robots-message")).replace("Build queued as ", "");
+  await waitText(page, "#job-info", /SUCCEEDED/, 60000);
+  const final = await waitJob(job, [Job_State.SUCCEEDED], 1000);
+  equal(final.constructionGrid, TARGET, `${job} built the structure (GetJob)`);
+  await page.waitForFunction((t) => document.getElementById("robots-construction")?.dataset.grid === t, { timeout: 5000 }, TARGET);
+  check(true, "the page shows the final construction");
+  const kinds = await page.$$eval("#job-events li", (els) => els.map((e) => e.textContent ?? ""));
+  equal(kinds.filter((k) => / PLACED by /.test(k)).length, 4, "four PLACED events on the page");
+  check(kinds.some((k) => /job SUCCEEDED/.test(k)), "the job's end event on the page");
+  const lat = await page.evaluate(() => window.__console.eventLatencies);
+  lat.sort((a, b) => a - b);
+  console.log(`  event latency over ${lat.length} events: median ${lat[Math.floor(lat.length / 2)]} ms, max ${lat[lat.length - 1]} ms`);
+  await shot(page, "robots");
+
+  // A second, larger build; the e-stop while it runs.
+  await page.click("#reset-workspace");
+  await waitText(page, "#robots-message", /Workspace reset/);
+  const big = "xxxxx/x...x/xxxxx|o...o/...../o...o";
+  await page.$eval("#build-grid", (e, g) => { (e as HTMLInputElement).value = g as string; }, big);
+  await page.click("#build-button");
+  await waitText(page, "#robots-message", /^Build queued as jobs\//);
+  const job2 = (await text(page, "#robots-message")).replace("Build queued as ", "");
+  await waitJob(job2, [Job_State.RUNNING], 20000);
+  await page.click("#estop");
+  await page.waitForSelector("#estop-banner:not([hidden])", { timeout: 3000 });
+  check(true, "the latched e-stop banner shows");
+  const st = await gateway.getStatus({}, { headers: auth });
+  equal(st.emergencyStopped, true, "the gateway reports the stop latched");
+  equal(st.robots.map((r) => Robot_State[r.state]), st.robots.map(() => "STOPPED"), "every robot is STOPPED (GetStatus)");
+  equal(Job_State[(await waitJob(job2, [Job_State.ABORTED, Job_State.SUCCEEDED, Job_State.FAILED], 5000)).state], "ABORTED", `${job2} is aborted`);
+  await page.waitForFunction(() => [...document.querySelectorAll("#robots-rows tr td:nth-child(3)")].every((e) => e.textContent === "STOPPED"), { timeout: 5000 });
+  check(true, "the page shows every robot STOPPED");
+  await go(page, "data");
+  check(await page.$eval("#estop-banner", (e) => !(e as HTMLElement).hidden), "the stop stays visible on another page (latched)");
+  await shot(page, "estop");
+  await page.click("#estop-clear");
+  await page.waitForSelector("#estop-banner[hidden]", { timeout: 3000 });
+  equal((await gateway.getStatus({}, { headers: auth })).emergencyStopped, false, "cleared from the page");
+  await page.close();
+}
+
+// First-load time of each page, and nothing else: `measure` in docs/console.md.
+async function measure(browser: Browser): Promise<void> {
+  const page = await browser.newPage();
+  const loads: number[] = [];
+  for (let i = 0; i < 10; i++) {
+    const ctx = await browser.createBrowserContext();
+    const p = await ctx.newPage();
+    const t0 = Date.now();
+    await p.goto(`${URL_}/#record`, { waitUntil: "load" });
+    await p.waitForSelector("#record-structure option");
+    loads.push(Date.now() - t0);
+    await ctx.close();
+  }
+  loads.sort((a, b) => a - b);
+  console.log(`first load (fresh browser context, page load and first RPCs): median ${loads[5]} ms, max ${loads[9]} ms over 10`);
+  await page.close();
+}
+
+async function main() {
+  const scenario = process.argv[2];
+  const browser = await puppeteer.launch({
+    executablePath: env("CONSOLE_TEST_CHROMIUM"),
+    headless: true,
+    args: ["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run"],
+  });
+  const t0 = Date.now();
+  try {
+    if (scenario === "record-data") await recordData(browser);
+    else if (scenario === "train-build-estop") await trainBuildEstop(browser);
+    else if (scenario === "measure") await measure(browser);
+    else throw new Error(`unknown scenario "${scenario}"`);
+  } catch (e) {
+    failures++;
+    console.log(`  FAIL ${(e as Error).stack ?? e}`);
+  } finally {
+    await browser.close();
+  }
+  console.log(`${scenario}: ${((Date.now() - t0) / 1000).toFixed(1)} s`);
+  console.log(`${passes} passed, ${failures} failed`);
+  process.exit(failures === 0 ? 0 : 1);
+}
+void main();
