@@ -8,7 +8,9 @@
 
 #include "clients/common/pictures.h"
 #include "clients/rtctl/rtctl.h"
+#include "core/training/search.h"
 #include "services/common/server.h"
+#include "services/trainer/training_config.h"
 
 namespace robotteam::rtctl {
 namespace {
@@ -25,6 +27,7 @@ struct TrainFlags {
   double weight_decay = 0;
   bool masked_loss = false;
   bool paper = false;
+  std::string network;  // "", "paper" or "per-cell"
   double budget = 0;
   std::string encoding = "state";  // or "history"
   int embedding_dim = 0;
@@ -141,12 +144,25 @@ Result Train(const Client& client, const TrainFlags& f) {
                                                                              : v1::STATE_ONLY);
   config->mutable_architecture()->set_demonstrator_embedding_dim(f.embedding_dim);
   config->set_search_budget_seconds(f.budget);
-  if (f.paper) {  // naming the network opts out of the default search
+  // Naming the network opts out of the default search.
+  if (f.paper || f.network == "paper") {
     v1::ModelArchitecture* a = config->mutable_architecture();
     a->set_head(v1::HEAD_DENSE);
     a->add_conv_channels(32);
     a->add_conv_channels(64);
     a->add_dense_units(256);
+  } else if (f.network == "per-cell") {
+    // The default search's first candidate alone, with the flags given laid over it.
+    const training::TrainingOptions candidate = training::DefaultCandidates(
+        f.encoding == "history" ? training::InputEncoding::kStateAndHistory
+                                : training::InputEncoding::kStateOnly,
+        f.embedding_dim)[0];
+    v1::TrainingConfig given = *config;
+    *config = trainer::ConfigFromOptions(candidate);
+    given.clear_architecture();
+    config->MergeFrom(given);  // proto3 merges only the fields the flags set (non-zero)
+    v1::ModelArchitecture* a = config->mutable_architecture();
+    if (f.dropout > 0) a->set_dropout(static_cast<float>(f.dropout));
   }
   job->set_test_fraction(f.test_fraction);
   job->set_promote(f.promote);
@@ -250,6 +266,11 @@ void AddTrainerCommands(CLI::App& app, Runner& run) {
   train->add_flag("--paper", f.paper,
                   "The paper's network (conv 32-64, dense 256 over all actions) trained as the "
                   "paper says, instead of searching the default candidates");
+  train->add_option("--network", f.network,
+                    "Train one network instead of searching the default candidates: paper (the "
+                    "same as --paper) or per-cell (the search's first candidate: conv 32-32-32 "
+                    "with global context, per-cell 32, cell features, valid actions only)")
+      ->check(CLI::IsMember({"paper", "per-cell"}));
   train->add_option("--budget", f.budget,
                     "Seconds the default search may take; a candidate that would pass it is "
                     "skipped (default 120)")

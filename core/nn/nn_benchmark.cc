@@ -2,20 +2,26 @@
 //
 //   cmake -S . -B build-rel -DCMAKE_BUILD_TYPE=Release -DROBOTTEAM_UNIT_ONLY=ON
 //   cmake --build build-rel -j2 --target nn_benchmark
-//   build-rel/core/nn/nn_benchmark [--threads 2] [--batch 64] [--steps 300] [--pairs 5000]
-//                                  [--epochs 0] [--forwards 20000]
+//   build-rel/core/nn/nn_benchmark [--network paper|per-cell] [--threads 2] [--batch 64]
+//                                  [--steps 300] [--pairs 5000] [--epochs 0] [--forwards 20000]
+//                                  [--json FILE]
 //
-// Prints, for the paper-sized model on the default workspace (2 block types, 90 actions):
+// Prints, for a network on the default workspace (2 block types, 90 actions): the paper's
+// (default), or with --network per-cell the default search's first candidate (conv 32-32-32
+// with global context, per-cell 32, 15 extra input channels, which here hold the cell's
+// coordinates and random values in place of the cell features);
 //   - training samples/s at the batch size, and the GFLOP/s that makes (forward + backward
 //     FLOPs counted densely, padding included, as the GEMMs compute them);
 //   - minor page faults per training step (should be 0: buffers are reused);
-//   - one-state forward latency p50/p99 (Model::Forward with batch 1);
+//   - one-state forward latency p50/p99 (Model::Forward with batch 1) and batch-256 inference
+//     in states/s (--json writes these three to FILE, for scripts/bench-vs-pytorch.sh);
 //   - Eigen's float GEMM on 1024x1024x1024, on one thread and split by columns over the same
 //     threads (Eigen without OpenMP is single-threaded, so this is how its kernel would use
 //     them), and the ratio of training GFLOP/s to it;
 //   - with --epochs N, an N-epoch run over --pairs random (state, action) pairs in shuffled
 //     minibatches, timed end to end (the goal: 5,000 pairs x 30 epochs in under 60 s).
-// Timed figures are the median of several repetitions, because the machine is shared.
+// --steps 0 skips the training figures. Timed figures are the median of several repetitions,
+// because the machine is shared.
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -55,6 +61,8 @@ long MinorFaults() {
 }
 
 struct Options {
+  std::string network = "paper";
+  std::string json;
   int threads = 2;
   int batch = 64;
   int steps = 300;
@@ -68,9 +76,11 @@ Options Parse(int argc, char** argv) {
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     const int v = std::atoi(argv[i + 1]);
-    if (flag == "--threads") o.threads = std::max(1, v);
+    if (flag == "--network") o.network = argv[i + 1];
+    else if (flag == "--json") o.json = argv[i + 1];
+    else if (flag == "--threads") o.threads = std::max(1, v);
     else if (flag == "--batch") o.batch = std::max(1, v);
-    else if (flag == "--steps") o.steps = std::max(10, v);
+    else if (flag == "--steps") o.steps = v <= 0 ? 0 : std::max(10, v);
     else if (flag == "--pairs") o.pairs = std::max(1, v);
     else if (flag == "--epochs") o.epochs = std::max(0, v);
     else if (flag == "--forwards") o.forwards = std::max(100, v);
@@ -79,22 +89,38 @@ Options Parse(int argc, char** argv) {
       std::exit(2);
     }
   }
+  if (o.network != "paper" && o.network != "per-cell") {
+    std::fprintf(stderr, "--network: %s is not paper or per-cell\n", o.network.c_str());
+    std::exit(2);
+  }
   return o;
 }
 
-// Random (state, action) pairs from random structures and orders, like a replay set.
-void MakePairs(int count, std::vector<float>* inputs, std::vector<int>* targets) {
+// Random (state, action) pairs from random structures and orders, like a replay set. Each
+// input is the state's encoding, then `extra` channels: the cell's level, row and column
+// scaled to [0, 1], then random values, half of them 0 (as a ReLU would leave them).
+void MakePairs(int count, int extra, std::vector<float>* inputs, std::vector<int>* targets) {
   const WorkspaceSpec& spec = WorkspaceSpec::Default();
   std::mt19937_64 rng(12345);
   inputs->clear();
   targets->clear();
-  std::vector<float> x(static_cast<size_t>(spec.action_count()));
+  const int cells = spec.cell_count();
+  std::vector<float> x(static_cast<size_t>(spec.action_count() + extra * cells));
   while (static_cast<int>(targets->size()) < count) {
     Structure s = RandomValidStructure(spec, rng, 0.6);
     State state(s);
     for (const Action& a : RandomValidOrder(s, rng)) {
       if (static_cast<int>(targets->size()) == count) break;
       state.Encode(x.data());
+      for (int c = 0; c < extra; ++c) {
+        for (int p = 0; p < cells; ++p) {
+          const Cell cell = spec.CellAt(p);
+          const double coordinate[3] = {cell.level / 2.0, cell.row / 2.0, cell.col / 4.0};
+          const double u = UniformDouble(rng);
+          x[static_cast<size_t>(spec.action_count() + c * cells + p)] = static_cast<float>(
+              c < 3 ? coordinate[c] : (u < 0.5 ? 0.0 : u));
+        }
+      }
       inputs->insert(inputs->end(), x.begin(), x.end());
       const int id = spec.ActionId(a);
       targets->push_back(id);
@@ -126,7 +152,15 @@ double EigenGemm(int n, int threads, ThreadPool& pool) {
 
 int Main(int argc, char** argv) {
   const Options o = Parse(argc, argv);
-  const Architecture arch = Architecture::ForWorkspace(WorkspaceSpec::Default());
+  const bool per_cell = o.network == "per-cell";
+  const int extra = per_cell ? 15 : 0;
+  Architecture arch = Architecture::ForWorkspace(WorkspaceSpec::Default(), extra);
+  if (per_cell) {
+    arch.conv_channels = {32, 32, 32};
+    arch.dense_units = {32};
+    arch.head = Head::kPerCell;
+    arch.global_context = true;
+  }
   StatusOr<Model> created = Model::Create(arch, 1);
   if (!created.ok()) {
     std::fprintf(stderr, "%s\n", created.status().ToString().c_str());
@@ -150,8 +184,9 @@ int Main(int argc, char** argv) {
 
   std::vector<float> inputs;
   std::vector<int> targets;
-  MakePairs(std::max(o.pairs, o.batch), &inputs, &targets);
+  MakePairs(std::max({o.pairs, o.batch, 256}), extra, &inputs, &targets);
   const int n_pairs = static_cast<int>(targets.size());
+  const size_t in = static_cast<size_t>(model.input_size());
 
   // Training throughput at a fixed batch size.
   Adam adam;
@@ -159,40 +194,67 @@ int Main(int argc, char** argv) {
   const int batches = n_pairs / o.batch;
   auto step = [&](int i) {
     const int b = i % batches;
-    model.TrainStep(inputs.data() + static_cast<size_t>(b) * o.batch * 90,
+    model.TrainStep(inputs.data() + static_cast<size_t>(b) * o.batch * in,
                     targets.data() + static_cast<size_t>(b) * o.batch, o.batch, adam, rng);
   };
-  for (int i = 0; i < 20; ++i) step(i);  // warm-up: buffers, caches, Adam state
-  const int reps = 5;
-  const int per_rep = std::max(1, o.steps / reps);
-  std::vector<double> step_times;
-  const long faults0 = MinorFaults();
-  for (int r = 0; r < reps; ++r) {
-    const auto t0 = Clock::now();
-    for (int i = 0; i < per_rep; ++i) step(i);
-    step_times.push_back(Seconds(t0, Clock::now()) / per_rep);
+  double train_gflops = 0;
+  if (o.steps > 0) {
+    for (int i = 0; i < 20; ++i) step(i);  // warm-up: buffers, caches, Adam state
+    const int reps = 5;
+    const int per_rep = std::max(1, o.steps / reps);
+    std::vector<double> step_times;
+    const long faults0 = MinorFaults();
+    for (int r = 0; r < reps; ++r) {
+      const auto t0 = Clock::now();
+      for (int i = 0; i < per_rep; ++i) step(i);
+      step_times.push_back(Seconds(t0, Clock::now()) / per_rep);
+    }
+    const double faults_per_step = static_cast<double>(MinorFaults() - faults0) / (reps * per_rep);
+    const double t_step = Median(step_times);
+    train_gflops = model.TrainingFlops() * o.batch / t_step / 1e9;
+    std::printf("training: batch %d, %.2f ms/step, %.0f samples/s, %.1f GFLOP/s, %.2f minor page "
+                "faults/step\n",
+                o.batch, t_step * 1e3, o.batch / t_step, train_gflops, faults_per_step);
   }
-  const double faults_per_step = static_cast<double>(MinorFaults() - faults0) / (reps * per_rep);
-  const double t_step = Median(step_times);
-  const double train_gflops = model.TrainingFlops() * o.batch / t_step / 1e9;
-  std::printf("training: batch %d, %.2f ms/step, %.0f samples/s, %.1f GFLOP/s, %.2f minor page "
-              "faults/step\n",
-              o.batch, t_step * 1e3, o.batch / t_step, train_gflops, faults_per_step);
 
   // One-state forward latency.
   std::vector<float> logits(90);
   std::vector<double> lat;
   lat.reserve(static_cast<size_t>(o.forwards));
-  for (int i = 0; i < 200; ++i) model.Forward(inputs.data() + (i % n_pairs) * 90, 1, logits.data());
+  for (int i = 0; i < 200; ++i) model.Forward(inputs.data() + (i % n_pairs) * in, 1, logits.data());
   for (int i = 0; i < o.forwards; ++i) {
-    const float* x = inputs.data() + static_cast<size_t>(i % n_pairs) * 90;
+    const float* x = inputs.data() + static_cast<size_t>(i % n_pairs) * in;
     const auto t0 = Clock::now();
     model.Forward(x, 1, logits.data());
     lat.push_back(Seconds(t0, Clock::now()) * 1e6);
   }
   std::sort(lat.begin(), lat.end());
-  std::printf("forward, one state: p50 %.1f us, p99 %.1f us (%d calls)\n", lat[lat.size() / 2],
-              lat[lat.size() * 99 / 100], o.forwards);
+  const double p50 = lat[lat.size() / 2], p99 = lat[lat.size() * 99 / 100];
+  std::printf("forward, one state: p50 %.1f us, p99 %.1f us (%d calls)\n", p50, p99, o.forwards);
+
+  // Inference in batches of 256 (the predictor's BatchPredictNext path).
+  std::vector<float> batch_logits(256 * 90);
+  std::vector<double> rates;
+  for (int rep = 0; rep < 7; ++rep) {
+    const auto t0 = Clock::now();
+    for (int i = 0; i < 20; ++i) model.Forward(inputs.data(), 256, batch_logits.data());
+    rates.push_back(20 * 256 / Seconds(t0, Clock::now()));
+  }
+  const double batch_rate = Median(rates);
+  std::printf("forward, batch 256: %.0f states/s\n", batch_rate);
+  if (!o.json.empty()) {
+    std::FILE* f = std::fopen(o.json.c_str(), "w");
+    if (f == nullptr) {
+      std::fprintf(stderr, "--json: cannot write %s\n", o.json.c_str());
+      return 1;
+    }
+    std::fprintf(f,
+                 "{\"network\": \"%s\", \"forward1_p50_us\": %.2f, \"forward1_p99_us\": %.2f, "
+                 "\"batch256_states_per_second\": %.0f}\n",
+                 o.network.c_str(), p50, p99, batch_rate);
+    std::fclose(f);
+  }
+  if (o.steps == 0) return 0;
 
   // Eigen's own large GEMM on the same threads.
   ThreadPool pool(o.threads);
@@ -209,7 +271,7 @@ int Main(int argc, char** argv) {
     Adam opt;
     std::mt19937_64 shuffle_rng(3);
     std::vector<int> order(static_cast<size_t>(n_pairs));
-    std::vector<float> bx(static_cast<size_t>(o.batch) * 90);
+    std::vector<float> bx(static_cast<size_t>(o.batch) * in);
     std::vector<int> by(static_cast<size_t>(o.batch));
     double last_loss = 0;
     const auto t0 = Clock::now();
@@ -222,8 +284,8 @@ int Main(int argc, char** argv) {
         const int n = std::min(o.batch, n_pairs - b0);
         for (int j = 0; j < n; ++j) {
           const int src = order[static_cast<size_t>(b0 + j)];
-          std::memcpy(bx.data() + j * 90, inputs.data() + static_cast<size_t>(src) * 90,
-                      90 * sizeof(float));
+          std::memcpy(bx.data() + j * in, inputs.data() + static_cast<size_t>(src) * in,
+                      in * sizeof(float));
           by[j] = targets[src];
         }
         sum += m.TrainStep(bx.data(), by.data(), n, opt, rng) * n;
