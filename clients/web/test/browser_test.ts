@@ -242,6 +242,15 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   await page.click("#build-button");
   await waitText(page, "#robots-message", /^Build queued as jobs\//);
   const job = (await text(page, "#robots-message")).replace("Build queued as ", "");
+  // The same stream straight from the gateway, for the latency the console adds.
+  const direct: number[] = [];
+  const directDone = (async () => {
+    const opened = Date.now();
+    for await (const ev of gateway.streamJobEvents({ name: job, includePoses: true }, { headers: auth })) {
+      const sent = ev.time ? Number(ev.time.seconds) * 1000 + Math.floor(ev.time.nanos / 1e6) : 0;
+      if (ev.kind.case !== "robotPose" && sent > opened) direct.push(Date.now() - sent);
+    }
+  })();
   await waitText(page, "#job-info", /SUCCEEDED/, 60000);
   const final = await waitJob(job, [Job_State.SUCCEEDED], 1000);
   equal(final.constructionGrid, TARGET, `${job} built the structure (GetJob)`);
@@ -250,9 +259,11 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   const kinds = await page.$$eval("#job-events li", (els) => els.map((e) => e.textContent ?? ""));
   equal(kinds.filter((k) => / PLACED by /.test(k)).length, 4, "four PLACED events on the page");
   check(kinds.some((k) => /job SUCCEEDED/.test(k)), "the job's end event on the page");
+  await directDone;
   const lat = await page.evaluate(() => window.__console.eventLatencies);
-  lat.sort((a, b) => a - b);
-  console.log(`  event latency over ${lat.length} events: median ${lat[Math.floor(lat.length / 2)]} ms, max ${lat[lat.length - 1]} ms`);
+  const stat = (xs: number[]) => { const v = [...xs].sort((a, b) => a - b); return `median ${v[Math.floor(v.length / 2)]} ms, 95th percentile ${v[Math.floor(v.length * 0.95)]} ms, max ${v[v.length - 1]} ms over ${v.length} events`; };
+  console.log(`  event latency, gateway to the page on screen: ${stat(lat)}`);
+  console.log(`  event latency, gateway to a direct gRPC client: ${stat(direct)}`);
   await shot(page, "robots");
 
   // A second, larger build; the e-stop while it runs.

@@ -57,6 +57,7 @@ export const robotsPage: Page = (root) => {
   let job: Job | null = null;
   let poses = new Map<string, { x: number; y: number }>();
   let lastStatus: TeamStatus | null = null;
+  let mapQueued = false;
   let session: ManualSession | null = null;
 
   function drawMap(s: TeamStatus) {
@@ -154,18 +155,25 @@ export const robotsPage: Page = (root) => {
 
   async function follow(name: string) {
     events.replaceChildren();
+    const opened = Date.now();
     try {
       for await (const ev of gateway.streamJobEvents({ name, includePoses: true }, { signal: abort.signal })) {
         if (ev.kind.case === "robotPose") {
           const p = ev.kind.value.pose;
           if (p) poses.set(ev.kind.value.robot, p);
-          if (lastStatus) drawMap(lastStatus);
+          // Poses come many a second: the map is redrawn at most once a frame.
+          if (lastStatus && !mapQueued) {
+            mapQueued = true;
+            requestAnimationFrame(() => { mapQueued = false; if (lastStatus) drawMap(lastStatus); });
+          }
           continue;
         }
         const li = h("li", { "data-kind": ev.kind.case ?? "" }, `#${ev.sequence} t=${ev.simTimeS.toFixed(1)} s ${describeEvent(ev)}`);
         events.prepend(li);
         while (events.childElementCount > 300) events.lastElementChild!.remove();
-        if (ev.time) window.__console.eventLatencies.push(Date.now() - timestampMs(ev.time));
+        // Measured at the next frame, when the event is on screen.
+        // Only live events count: those sent after the stream opened (not the replayed start).
+        if (ev.time && timestampMs(ev.time) > opened) { const sent = timestampMs(ev.time); requestAnimationFrame(() => window.__console.eventLatencies.push(Date.now() - sent)); }
         window.__console.events++;
         if (ev.constructionGrid) drawConstruction(ev.constructionGrid);
         if (job && ev.kind.case === "jobState") { job.state = ev.kind.value; drawJob(); }

@@ -27,6 +27,8 @@ export const trainPage: Page = (root) => {
   const budget = h("input", { id: "train-budget", size: 5, placeholder: "120" });
   const promote = h("input", { id: "train-promote", type: "checkbox" });
   const jobs = h("tbody", { id: "train-jobs" });
+  const jobsMessage = h("div", { id: "train-jobs-message", class: "message" });
+  const modelsMessage = h("div", { id: "train-models-message", class: "message" });
   const status = h("div", { id: "train-status" });
   const canvas = h("canvas", { id: "train-curve", width: 720, height: 260 });
   const models = h("tbody", { id: "train-models" });
@@ -95,15 +97,17 @@ export const trainPage: Page = (root) => {
 
   async function loadJobs() {
     try {
+      jobsMessage.textContent = "";
       const r = await trainer.listTrainingJobs({ pageSize: 20 });
       jobs.replaceChildren(...r.jobs.map((j) => h("tr", {},
         h("td", {}, h("a", { href: "#", onclick: (ev: Event) => { ev.preventDefault(); void follow(j.name); } }, j.name)),
         h("td", {}, TrainingJob_State[j.state]), h("td", {}, j.model), h("td", {}, j.metrics ? pct(j.metrics.topKAccuracy[0]) : ""), h("td", {}, j.error))));
-    } catch (e) { setMessage(message, explain(e, "Trainer.ListTrainingJobs"), "error"); }
+    } catch (e) { setMessage(jobsMessage, explain(e, "Trainer.ListTrainingJobs"), "error"); }
   }
 
   async function loadModels() {
     try {
+      modelsMessage.textContent = "";
       const r = await store.listModels({ pageSize: 50 });
       models.replaceChildren(...r.models.map((m) => {
         const ref = m.metrics?.reference ?? {};
@@ -113,7 +117,7 @@ export const trainPage: Page = (root) => {
           h("td", {}, m.metrics ? String(m.metrics.states) : ""), h("td", {}, m.metrics?.bestRule ?? ""), h("td", {}, m.trainingJob),
           h("td", {}, m.production ? "" : h("button", { class: "promote-button", onclick: () => promoteModel(m.name) }, "Promote")));
       }));
-    } catch (e) { setMessage(message, explain(e, "DemonstrationStore.ListModels"), "error"); }
+    } catch (e) { setMessage(modelsMessage, explain(e, "DemonstrationStore.ListModels"), "error"); }
   }
 
   async function promoteModel(name: string) {
@@ -128,8 +132,8 @@ export const trainPage: Page = (root) => {
       h("div", { class: "row" }, field("Masked loss", masked), field("Input", input), field("Person embedding", embedding), field("Test fraction", testFraction), field("Search budget (s)", budget), field("Promote when done", promote),
         h("button", { id: "train-start", class: "primary", onclick: start }, "Start training"))),
     h("section", {}, h("h3", {}, "Progress"), status, canvas),
-    h("section", {}, h("h3", {}, "Jobs"), h("table", { class: "table" }, h("thead", {}, h("tr", {}, h("th", {}, "job"), h("th", {}, "state"), h("th", {}, "model"), h("th", {}, "top-1"), h("th", {}, "error"))), jobs)),
-    h("section", {}, h("h3", {}, "Model registry"),
+    h("section", {}, h("h3", {}, "Jobs"), jobsMessage, h("table", { class: "table" }, h("thead", {}, h("tr", {}, h("th", {}, "job"), h("th", {}, "state"), h("th", {}, "model"), h("th", {}, "top-1"), h("th", {}, "error"))), jobs)),
+    h("section", {}, h("h3", {}, "Model registry"), modelsMessage,
       h("table", { class: "table" }, h("thead", {}, h("tr", {}, h("th", {}, "model"), h("th", {}), h("th", {}, "top-1"), h("th", {}, "best rule top-1"), h("th", {}, "row-major top-1"), h("th", {}, "uniform valid top-1"), h("th", {}, "states"), h("th", {}, "best rule"), h("th", {}, "job"), h("th", {}))), models)),
   );
   draw();

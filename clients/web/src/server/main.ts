@@ -118,12 +118,14 @@ function forwardHeaders(ctx: HandlerContext): Record<string, string> {
 }
 
 // Names the service that could not be reached, so that the page can say which one is down.
+// The upstream's metadata is dropped: its gRPC headers (content-type: application/grpc,
+// grpc-status) would be copied onto the Connect response and hide the error from the page.
 function upstreamError(e: unknown, key: ServiceKey): ConnectError {
   const err = ConnectError.from(e);
   if (err.code === Code.Unavailable || err.code === Code.DeadlineExceeded) {
-    return new ConnectError(`${key} (${addresses[key]}): ${err.rawMessage}`, err.code, err.metadata);
+    return new ConnectError(`${key} (${addresses[key]}): ${err.rawMessage}`, err.code);
   }
-  return err;
+  return new ConnectError(err.rawMessage, err.code);
 }
 
 // Every unary and server-streaming method of a service, passed through as it is. Client streams

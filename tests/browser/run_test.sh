@@ -1,0 +1,123 @@
+#!/bin/bash
+# The browser console in a real browser (a CTest test, tests/browser/CMakeLists.txt).
+#
+#   run_test.sh SCENARIO WORK_DIR RTCTL demostore=BIN trainer=BIN predictor=BIN gateway=BIN
+#
+# SCENARIO is record-data (open mode) or train-build-estop (every service with a token file,
+# the page using an admin's and a demonstrator's token). Builds the console (clients/web/build.sh),
+# starts the four services on free loopback ports with their own temporary folders, then the
+# console server, and runs clients/web/dist/browser_test.mjs, which drives Debian's chromium
+# (headless, --no-sandbox: it runs as root here) through puppeteer-core and checks what the page
+# did through the services' own RPCs. Exits 77 (skipped) when chromium or the console's npm
+# packages are not installed (scripts/install-console-deps.sh installs both).
+set -euo pipefail
+HERE=$(cd "$(dirname "$0")" && pwd)
+ROOT=$(cd "$HERE/../.." && pwd)
+WEB=$ROOT/clients/web
+fail() { echo "FAIL: $*" >&2; exit 1; }
+skip() { echo "SKIPPED: $*" >&2; exit 77; }
+[ $# -ge 7 ] || fail "usage: run_test.sh SCENARIO WORK_DIR RTCTL demostore=BIN trainer=BIN predictor=BIN gateway=BIN"
+SCENARIO=$1 WORK=$2 RTCTL=$3
+shift 3
+declare -A BIN=()
+for arg in "$@"; do
+  name=${arg%%=*}
+  path=${arg#*=}
+  case "$name" in demostore|trainer|predictor|gateway) ;; *) fail "unknown service $name" ;; esac
+  [ -x "$path" ] || fail "$name: $path is not an executable (build it first)"
+  BIN[$name]=$path
+done
+for s in demostore trainer predictor gateway; do [ -n "${BIN[$s]:-}" ] || fail "$s=BINARY is required"; done
+[ -x "$RTCTL" ] || fail "$RTCTL is not an executable"
+
+CHROMIUM=${ROBOTTEAM_CHROMIUM:-$(command -v chromium || true)}
+[ -n "$CHROMIUM" ] && [ -x "$CHROMIUM" ] || skip "Debian's chromium is not installed (bash scripts/install-console-deps.sh)"
+command -v node >/dev/null || skip "node is not installed (bash scripts/install-console-deps.sh)"
+[ -d "$WEB/node_modules/puppeteer-core" ] || skip "the console's npm packages are not installed in clients/web/node_modules (bash scripts/install-console-deps.sh)"
+
+bash "$WEB/build.sh" >/dev/null || fail "the console does not build (bash clients/web/build.sh)"
+
+mkdir -p "$WORK"
+TMP=$(mktemp -d "$WORK/run.XXXXXX")
+PIDS=()
+NAMES=()
+stop_all() {
+  local i
+  for i in "${!PIDS[@]}"; do kill -TERM "${PIDS[$i]}" 2>/dev/null || true; done
+  for i in "${!PIDS[@]}"; do
+    local pid=${PIDS[$i]} waited=0
+    while kill -0 "$pid" 2>/dev/null && [ $waited -lt 150 ]; do sleep 0.1; waited=$((waited + 1)); done
+    if kill -0 "$pid" 2>/dev/null; then
+      echo "warning: ${NAMES[$i]} did not stop within 15 s of SIGTERM; killing it" >&2
+      kill -KILL "$pid" 2>/dev/null || true
+    fi
+    wait "$pid" 2>/dev/null || true
+  done
+  PIDS=()
+  NAMES=()
+}
+cleanup() {
+  local code=$?
+  stop_all
+  if [ $code -ne 0 ] && [ $code -ne 77 ]; then
+    for log in "$TMP"/*.log; do
+      [ -f "$log" ] || continue
+      echo "---- $(basename "$log") (last 30 lines)" >&2
+      tail -n 30 "$log" >&2
+    done
+  fi
+  rm -rf "$TMP"
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM
+
+# start LABEL PATTERN BINARY ARGS...: starts it and sets ADDR from the "PATTERN HOST:PORT" it logs.
+start() {
+  local label=$1 pattern=$2 binary=$3
+  shift 3
+  local log=$TMP/$label.log
+  "$binary" "$@" 2>"$log" &
+  PIDS+=($!)
+  NAMES+=("$label")
+  local pid=$! port=""
+  for _ in $(seq 1 200); do
+    port=$(grep -o "$pattern[^0-9]*127.0.0.1:[0-9]*" "$log" | head -n 1 | grep -o '[0-9]*$' || true)
+    [ -n "$port" ] && break
+    kill -0 "$pid" 2>/dev/null || fail "$label exited before serving: $(cat "$log")"
+    sleep 0.05
+  done
+  [ -n "$port" ] || fail "$label did not log '$pattern' within 10 s: $(cat "$log")"
+  ADDR=127.0.0.1:$port
+  echo "$label: $ADDR"
+}
+
+AUTH=()
+STORE_TOKEN=() PRED_TOKEN=() TRAINER_STORE_TOKEN=()
+if [ "$SCENARIO" = train-build-estop ]; then
+  ADMIN=admin-$RANDOM$RANDOM OPERATOR=operator-$RANDOM$RANDOM DEMONSTRATOR=demo-$RANDOM$RANDOM
+  printf '# TOKEN ROLE\n%s admin\n%s operator\n%s demonstrator\n' "$ADMIN" "$OPERATOR" "$DEMONSTRATOR" >"$TMP/tokens"
+  AUTH=(--token-file "$TMP/tokens")
+  TRAINER_STORE_TOKEN=(--store-token "$ADMIN")
+  STORE_TOKEN=(--store-token "$DEMONSTRATOR")
+  PRED_TOKEN=(--predictor-token "$DEMONSTRATOR")
+  export CONSOLE_TEST_ADMIN=$ADMIN CONSOLE_TEST_OPERATOR=$OPERATOR CONSOLE_TEST_DEMONSTRATOR=$DEMONSTRATOR
+fi
+mkdir -p "$TMP/trainer" "$TMP/gateway"
+start demostore "serving on" "${BIN[demostore]}" --listen 127.0.0.1:0 --db "$TMP/demostore.db" "${AUTH[@]}"
+STORE=$ADDR
+start trainer "serving on" "${BIN[trainer]}" --listen 127.0.0.1:0 --store "$STORE" --data-dir "$TMP/trainer" "${AUTH[@]}" "${TRAINER_STORE_TOKEN[@]}"
+TRAINER=$ADDR
+start predictor "serving on" "${BIN[predictor]}" --listen 127.0.0.1:0 --store "$STORE" "${AUTH[@]}" "${STORE_TOKEN[@]}"
+PREDICTOR=$ADDR
+start gateway "serving on" "${BIN[gateway]}" --listen 127.0.0.1:0 --store "$STORE" --predictor "$PREDICTOR" \
+  --data-dir "$TMP/gateway" --speed 200 "${AUTH[@]}" "${STORE_TOKEN[@]}" "${PRED_TOKEN[@]}"
+GATEWAY=$ADDR
+start console "console serving on" node "$WEB/dist/server.mjs" --listen 127.0.0.1:0 \
+  --store "$STORE" --trainer "$TRAINER" --predictor "$PREDICTOR" --gateway "$GATEWAY"
+CONSOLE=http://$ADDR
+
+export CONSOLE_TEST_URL=$CONSOLE CONSOLE_TEST_STORE=$STORE CONSOLE_TEST_GATEWAY=$GATEWAY \
+  CONSOLE_TEST_TRAINER=$TRAINER CONSOLE_TEST_CHROMIUM=$CHROMIUM CONSOLE_TEST_TMP=$TMP CONSOLE_TEST_RTCTL=$RTCTL
+node "$WEB/dist/browser_test.mjs" "$SCENARIO" || fail "the browser test found a failure (see above)"
+stop_all
+echo "browser console ($SCENARIO): all checks passed"
