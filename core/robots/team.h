@@ -399,6 +399,9 @@ class TeamExecutor {
 
   TeamStatus Snapshot() const;
   RunState run_state() const { return run_; }
+  // After a run SUCCEEDED or FAILED its healthy robots drive home: Step moves them until this
+  // turns false (a caller pacing only running runs would leave them BUSY where they stopped).
+  bool homing() const { return homing_; }
   const RunReport& report() const { return report_; }
   const std::vector<Task>& tasks() const { return tasks_; }
   double time() const { return time_; }

@@ -133,6 +133,8 @@ TeamControl::TeamControl(TeamControlOptions options, std::unique_ptr<robots::Tea
     map_ = &truth;
   }
   team_->SetEventSink([this](const robots::TeamEvent& e) { OnEvent(e); });
+  std::lock_guard lock(mu_);
+  PublishStatus();
 }
 
 TeamControl::~TeamControl() { Shutdown(); }
@@ -178,6 +180,7 @@ void TeamControl::Shutdown() {
     if (shutdown_) return;
     shutdown_ = true;
     if (active_) team_->Cancel();  // ends the job CANCELLED through its events
+    PublishStatus();
   }
   changed_.notify_all();
   if (pacer_.joinable()) pacer_.join();
@@ -196,13 +199,15 @@ void TeamControl::PacingLoop() {
         std::min(std::chrono::duration<double>(now - last).count(),
                  kMaxTicksPerStep * std::chrono::duration<double>(options_.tick).count());
     last = now;
-    if (active_ && team_->run_state() == robots::RunState::kRunning) {
+    // After a job the team drives home: that is stepped too.
+    if ((active_ && team_->run_state() == robots::RunState::kRunning) || team_->homing()) {
       team_->Step(options_.speed * wall);
       if (active_ && team_->time() - active_->start_time > options_.max_job_seconds) {
         spdlog::warn("{}: over its time budget of {} simulated seconds; cancelling",
                      active_->job.name(), options_.max_job_seconds);
         team_->Cancel();
       }
+      PublishStatus();
     }
     if (now - last_map >= kMapPeriod && team_->time() != mapped_time) {
       mapped_time = team_->time();
@@ -225,6 +230,7 @@ void TeamControl::RefreshMap(std::unique_lock<std::mutex>& lock, bool supersede)
   if (map_version_ == version) {
     map_state_ = std::move(map);
     ++map_version_;
+    PublishStatus();
   }
 }
 
@@ -314,6 +320,7 @@ StatusOr<v1::Job> TeamControl::StartJob(v1::Job::Kind kind, const std::string& g
                                         const v1::Plan& plan_proto,
                                         const std::string& client_request_id) {
   std::lock_guard lock(mu_);
+  const PublishAtExit publish{this};
   if (shutdown_) return Status::Unavailable("the gateway is shutting down");
   RT_RETURN_IF_ERROR(CheckCanStart(kind == v1::Job::BUILD ? "Build" : "ExecutePlan"));
   const int64_t id = next_job_;
@@ -568,6 +575,7 @@ StatusOr<bool> TeamControl::WaitForEvents(const std::string& name, int64_t after
 
 StatusOr<v1::Job> TeamControl::Cancel(const std::string& name) {
   std::lock_guard lock(mu_);
+  const PublishAtExit publish{this};
   StatusOr<JobRecord*> found = LookUpJob(name);
   if (!found.ok()) return found.status();
   JobRecord* record = *found;
@@ -579,6 +587,7 @@ StatusOr<v1::Job> TeamControl::Cancel(const std::string& name) {
 StatusOr<v1::Job> TeamControl::CommandActiveJob(const std::string& name, const char* must_be,
                                                 void (robots::TeamExecutor::*command)()) {
   std::lock_guard lock(mu_);
+  const PublishAtExit publish{this};
   StatusOr<JobRecord*> found = LookUpJob(name);
   if (!found.ok()) return found.status();
   JobRecord* record = *found;
@@ -644,11 +653,21 @@ void TeamControl::FillStatus(v1::TeamStatus* out) const {
                                                              : v1::MaterialStatus::OPERATOR);
 }
 
+std::shared_ptr<const v1::TeamStatus> TeamControl::PublishStatus() {
+  auto status = std::make_shared<v1::TeamStatus>();
+  FillStatus(status.get());
+  std::lock_guard lock(status_mu_);
+  status_ = status;
+  return status;
+}
+
 v1::TeamStatus TeamControl::GetStatus() const {
-  std::lock_guard lock(mu_);
-  v1::TeamStatus out;
-  FillStatus(&out);
-  return out;
+  std::shared_ptr<const v1::TeamStatus> status;
+  {
+    std::lock_guard lock(status_mu_);
+    status = status_;
+  }
+  return *status;  // copied outside every lock
 }
 
 StatusOr<v1::CameraFrame> TeamControl::CameraFrame(bool annotate) const {
@@ -665,18 +684,14 @@ v1::TeamStatus TeamControl::EmergencyStop(const std::string& reason) {
   std::lock_guard lock(mu_);
   spdlog::warn("EMERGENCY STOP{}{}", reason.empty() ? "" : ": ", reason);
   team_->EmergencyStop();
-  v1::TeamStatus out;
-  FillStatus(&out);
-  return out;
+  return *PublishStatus();
 }
 
 v1::TeamStatus TeamControl::ClearEmergencyStop() {
   std::lock_guard lock(mu_);
   team_->ClearEmergencyStop();
   spdlog::info("emergency stop cleared");
-  v1::TeamStatus out;
-  FillStatus(&out);
-  return out;
+  return *PublishStatus();
 }
 
 StatusOr<v1::TeamStatus> TeamControl::ResetWorkspace(const v1::ResetWorkspaceRequest& request) {
@@ -715,9 +730,7 @@ StatusOr<v1::TeamStatus> TeamControl::ResetWorkspace(const v1::ResetWorkspaceReq
     RT_RETURN_IF_ERROR(team_->Reset(seed));
   }
   RefreshMap(lock, /*supersede=*/true);
-  v1::TeamStatus out;
-  FillStatus(&out);
-  return out;
+  return *PublishStatus();
 }
 
 StatusOr<v1::TeamStatus> TeamControl::Restock(const v1::RestockRequest& request) {
@@ -746,9 +759,7 @@ StatusOr<v1::TeamStatus> TeamControl::Restock(const v1::RestockRequest& request)
   }
   spdlog::info("material area restocked by an operator");
   RefreshMap(lock, /*supersede=*/true);
-  v1::TeamStatus out;
-  FillStatus(&out);
-  return out;
+  return *PublishStatus();
 }
 
 StatusOr<v1::TeamStatus> TeamControl::InjectFault(const v1::InjectFaultRequest& request) {
@@ -763,9 +774,7 @@ StatusOr<v1::TeamStatus> TeamControl::InjectFault(const v1::InjectFaultRequest& 
                                                     ? robots::FaultTiming::kAtNextTask
                                                     : robots::FaultTiming::kNow));
   spdlog::warn("fault injected into {}", request.robot());
-  v1::TeamStatus out;
-  FillStatus(&out);
-  return out;
+  return *PublishStatus();
 }
 
 // ---- Manual sessions.
@@ -826,6 +835,7 @@ StatusOr<v1::ManualSession> TeamControl::SendManualCommand(
     const v1::SendManualCommandRequest& request) {
   RT_RETURN_IF_ERROR(convert::ParseName(request.session(), kSessions).status().WithContext("session"));
   std::lock_guard lock(mu_);
+  const PublishAtExit publish{this};  // a fetch that failed part-way has moved a robot
   v1::ManualSession* session = FindSession(request.session());
   if (!session) return Status::NotFound(request.session() + " does not exist");
   if (session->state() != v1::ManualSession::ACTIVE || active_session_ != session->name()) {

@@ -29,7 +29,10 @@
 // each run of the gateway, so Start clears the logs an earlier run left.
 //
 // Thread-safe: every method may be called from any thread (one mutex serialises the executor;
-// the camera has its own, so a frame being localised holds up no other call).
+// the camera has its own, so a frame being localised holds up no other call). GetStatus takes
+// neither: it answers from a snapshot published after every pacing step, map update and
+// command, so a status poll never waits for a long simulation step or a command in progress,
+// and a command's result is in the next GetStatus once the command has returned.
 #pragma once
 
 #include <condition_variable>
@@ -120,6 +123,7 @@ class TeamControl {
   [[nodiscard]] StatusOr<v1::Job> Resume(const std::string& name);
   v1::TeamStatus EmergencyStop(const std::string& reason);
   v1::TeamStatus ClearEmergencyStop();
+  // The team as of the last published snapshot (see above); never waits for the state lock.
   v1::TeamStatus GetStatus() const;
   [[nodiscard]] StatusOr<v1::CameraFrame> CameraFrame(bool annotate) const;
   [[nodiscard]] StatusOr<v1::TeamStatus> ResetWorkspace(const v1::ResetWorkspaceRequest& request);
@@ -154,6 +158,14 @@ class TeamControl {
   void ArchiveEvents(JobRecord& record);                      // under mu_
   std::filesystem::path EventLogPath(const std::string& job) const;
   void FillStatus(v1::TeamStatus* out) const;                 // under mu_
+  // Replaces the snapshot GetStatus answers from with the present state; returns it.
+  std::shared_ptr<const v1::TeamStatus> PublishStatus();      // under mu_
+  // Publishes when it goes out of scope: declared after the lock, it runs while mu_ is held, on
+  // every return path of a command (an error part-way may already have moved robots).
+  struct PublishAtExit {
+    TeamControl* team;
+    ~PublishAtExit() { team->PublishStatus(); }
+  };
   // Renders a camera frame of the team's present state outside mu_ (`lock`, held on entry and
   // on return) and installs it unless another map was installed meanwhile. With `supersede`,
   // an update already in flight is discarded (the team was just replaced or reset).
@@ -193,6 +205,9 @@ class TeamControl {
   v1::WorkspaceMap map_state_;
   // Counts writes of map_state_ and supersessions, so a slow update cannot undo a newer one.
   uint64_t map_version_ = 0;
+  // GetStatus's snapshot; status_mu_ guards only the pointer (held for a copy of it).
+  mutable std::mutex status_mu_;
+  std::shared_ptr<const v1::TeamStatus> status_;
   bool shutdown_ = false;
   std::thread pacer_;
 };

@@ -10,11 +10,13 @@
 #include <filesystem>
 #include <future>
 #include <mutex>
+#include <set>
 #include <thread>
 
 #include "clients/tablet/tablet_client.h"
 #include "core/robots/geometry.h"
 #include "robotteam/v1/gateway.grpc.pb.h"
+#include "services/common/convert.h"
 #include "services/gateway/camera_map.h"
 #include "services/gateway/gateway_service.h"
 #include "services/gateway/team_control.h"
@@ -724,9 +726,9 @@ TEST_F(GatewayTest, TheMapComesFromCameraFramesAndShowsTheBuiltStructure) {
   EXPECT_EQ(frame.png().substr(1, 3), "PNG");
 }
 
-// A MapSource whose Update, once closed, waits until it is opened again: a camera frame that
-// takes as long as the test wants.
-class GatedMap final : public gateway::MapSource {
+// A gate a call passes only while it is open: a camera frame or a store call that takes as long
+// as the test wants.
+class Gate {
  public:
   void Close() {
     std::lock_guard lock(mu_);
@@ -743,16 +745,12 @@ class GatedMap final : public gateway::MapSource {
     std::unique_lock lock(mu_);
     return changed_.wait_for(lock, limit, [this] { return held_ > 0; });
   }
-  void Update(const robots::TeamStatus&, v1::WorkspaceMap* map) override {
+  void Pass() {
     std::unique_lock lock(mu_);
     ++held_;
     changed_.notify_all();
     changed_.wait(lock, [this] { return !closed_; });
     --held_;
-    map->set_frames(map->frames() + 1);
-  }
-  StatusOr<v1::CameraFrame> Frame(const robots::TeamStatus&, bool) override {
-    return Status::Unimplemented("no frames");
   }
 
  private:
@@ -760,6 +758,35 @@ class GatedMap final : public gateway::MapSource {
   std::condition_variable changed_;
   bool closed_ = false;
   int held_ = 0;
+};
+
+// A MapSource whose Update passes a gate.
+class GatedMap final : public gateway::MapSource {
+ public:
+  void Close() { gate_.Close(); }
+  void Open() { gate_.Open(); }
+  bool WaitUntilOneIsHeld(std::chrono::seconds limit) { return gate_.WaitUntilOneIsHeld(limit); }
+  void Update(const robots::TeamStatus&, v1::WorkspaceMap* map) override {
+    gate_.Pass();
+    map->set_frames(map->frames() + 1);
+  }
+  StatusOr<v1::CameraFrame> Frame(const robots::TeamStatus&, bool) override {
+    return Status::Unimplemented("no frames");
+  }
+
+ private:
+  Gate gate_;
+};
+
+// A store whose Submit passes a gate. TeamControl submits a completed manual session under its
+// state lock, so a closed gate holds that lock as long as the test wants.
+class GatedSink final : public gateway::DemonstrationSink {
+ public:
+  Gate gate;
+  StatusOr<std::string> Submit(const v1::SubmitDemonstrationRequest&) override {
+    gate.Pass();
+    return std::string("demonstrations/1");
+  }
 };
 
 TEST(TeamControlTest, ResetWorkspaceTakesItsCameraFrameOutsideTheStateLock) {
@@ -786,6 +813,132 @@ TEST(TeamControlTest, ResetWorkspaceTakesItsCameraFrameOutsideTheStateLock) {
   ASSERT_TRUE(after.ok()) << after.status().ToString();
   EXPECT_GT(after->map().frames(), frames_before);  // a frame rendered after the reset
   status.get();
+}
+
+v1::SendManualCommandRequest FetchCommand(const std::string& session, const std::string& block) {
+  v1::SendManualCommandRequest r;
+  r.set_session(session);
+  r.mutable_fetch()->set_block(block);
+  return r;
+}
+v1::SendManualCommandRequest PlaceCommand(const std::string& session, const Cell& c) {
+  v1::SendManualCommandRequest r;
+  r.set_session(session);
+  r.mutable_place()->set_level(c.level);
+  r.mutable_place()->set_row(c.row);
+  r.mutable_place()->set_col(c.col);
+  return r;
+}
+
+// GetStatus answers from the snapshot published after the last step or command, so it does not
+// wait while another call holds the state lock (here a store call, held as long as the test
+// wants; in the soak it was the pacer's simulation steps, p99 3.2 s).
+TEST(TeamControlTest, GetStatusAnswersFromTheSnapshotWhileTheStateLockIsHeld) {
+  testing::TempDir dir;
+  auto executor = robots::TeamExecutor::Create(robots::TeamConfig{.seed = 3});
+  ASSERT_TRUE(executor.ok()) << executor.status().ToString();
+  GatedSink store;
+  gateway::TeamControl team({.speed = 1000, .tick = std::chrono::milliseconds(5),
+                             .data_dir = dir.path()},
+                            std::move(*executor), nullptr, &store, nullptr);
+  ASSERT_TRUE(team.Start().ok());
+  v1::StartManualSessionRequest start;
+  start.set_grid("x..../...../.....");
+  start.set_demonstrator("p01");
+  StatusOr<v1::ManualSession> session = team.StartManualSession(start);
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  StatusOr<v1::ManualSession> fetched =
+      team.SendManualCommand(FetchCommand(session->name(), "CUBE"));
+  ASSERT_TRUE(fetched.ok()) << fetched.status().ToString();
+  const v1::TeamStatus before = team.GetStatus();
+  EXPECT_EQ(before.construction_grid(), "...../...../.....");
+
+  // The placement completes the structure: its submission holds the state lock.
+  store.gate.Close();
+  std::future<StatusOr<v1::ManualSession>> place = std::async(std::launch::async, [&] {
+    return team.SendManualCommand(PlaceCommand(session->name(), Cell{0, 0, 0}));
+  });
+  ASSERT_TRUE(store.gate.WaitUntilOneIsHeld(std::chrono::seconds(30)));
+  std::future<v1::TeamStatus> status =
+      std::async(std::launch::async, [&] { return team.GetStatus(); });
+  const bool answered = status.wait_for(std::chrono::seconds(10)) == std::future_status::ready;
+  store.gate.Open();
+  ASSERT_TRUE(answered) << "GetStatus waited for the state lock";
+  // What it answered: the state before the unfinished command.
+  EXPECT_EQ(status.get().construction_grid(), before.construction_grid());
+  StatusOr<v1::ManualSession> placed = place.get();
+  ASSERT_TRUE(placed.ok()) << placed.status().ToString();
+  EXPECT_EQ(placed->state(), v1::ManualSession::SUBMITTED) << placed->last_message();
+  // Once the command has returned, its result is in the snapshot.
+  EXPECT_EQ(team.GetStatus().construction_grid(), "x..../...../.....");
+}
+
+// The snapshot follows the pacer's steps during a job and each command's result is in the next
+// GetStatus; after the job the robots drive home (the pacer steps the homing too) and are IDLE.
+TEST(TeamControlTest, TheSnapshotFollowsTheStepsAndEachCommand) {
+  testing::TempDir dir;
+  auto executor = robots::TeamExecutor::Create(robots::TeamConfig{.seed = 3});
+  ASSERT_TRUE(executor.ok()) << executor.status().ToString();
+  const WorkspaceSpec& spec = WorkspaceSpec::Default();
+  gateway::TeamControl team({.speed = 200, .tick = std::chrono::milliseconds(5),
+                             .data_dir = dir.path()},
+                            std::move(*executor), nullptr, nullptr, nullptr);
+  ASSERT_TRUE(team.Start().ok());
+  v1::ExecutePlanRequest request;
+  for (const Cell& c : {Cell{0, 0, 0}, Cell{0, 0, 1}, Cell{0, 1, 0}, Cell{0, 1, 1}}) {
+    convert::ActionToProto(spec, Action{c, *spec.BlockByName("CUBE")},
+                           request.mutable_plan()->add_steps()->mutable_action());
+  }
+  StatusOr<v1::Job> job = team.ExecutePlan(request);
+  ASSERT_TRUE(job.ok()) << job.status().ToString();
+  EXPECT_EQ(team.GetStatus().active_job(), job->name());
+  // Poll while it runs: the robots' poses move from snapshot to snapshot.
+  std::set<std::pair<double, double>> poses;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  v1::TeamStatus st = team.GetStatus();
+  while (!st.active_job().empty() && std::chrono::steady_clock::now() < until) {
+    poses.insert({st.robots(0).pose().x(), st.robots(0).pose().y()});
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    st = team.GetStatus();
+  }
+  EXPECT_GT(poses.size(), 10u);
+  StatusOr<v1::Job> done = team.GetJob(job->name());
+  ASSERT_TRUE(done.ok());
+  ASSERT_EQ(done->state(), v1::Job::SUCCEEDED) << done->error();
+  EXPECT_EQ(team.GetStatus().construction_grid(), "xx.../xx.../.....");
+  // Home and idle, within 20 cm of home (where home itself is unreachable).
+  bool home = false;
+  while (!home && std::chrono::steady_clock::now() < until) {
+    st = team.GetStatus();
+    home = true;
+    for (int r = 0; r < robots::kRobotCount; ++r) {
+      const robots::Pose2 h = robots::RobotHome(r);
+      home = home && st.robots(r).state() == v1::Robot::IDLE &&
+             std::hypot(st.robots(r).pose().x() - h.x, st.robots(r).pose().y() - h.y) <= 0.201;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  EXPECT_TRUE(home) << st.ShortDebugString();
+
+  // Each command's result is in the next GetStatus.
+  EXPECT_TRUE(team.EmergencyStop("drill").emergency_stopped());
+  EXPECT_TRUE(team.GetStatus().emergency_stopped());
+  EXPECT_EQ(team.GetStatus().robots(2).state(), v1::Robot::STOPPED);
+  EXPECT_FALSE(team.ClearEmergencyStop().emergency_stopped());
+  EXPECT_FALSE(team.GetStatus().emergency_stopped());
+  v1::ResetWorkspaceRequest reset;
+  (*reset.mutable_material())["CUBE"] = 2;
+  ASSERT_TRUE(team.ResetWorkspace(reset).ok());
+  EXPECT_EQ(team.GetStatus().construction_grid(), "...../...../.....");
+  EXPECT_EQ(team.GetStatus().material().available().at("CUBE"), 2);
+  v1::RestockRequest restock;
+  (*restock.mutable_material())["CUBE"] = 3;
+  ASSERT_TRUE(team.Restock(restock).ok());
+  EXPECT_EQ(team.GetStatus().material().available().at("CUBE"), 5);
+  v1::InjectFaultRequest fault;
+  fault.set_robot("robots/mobile-2");
+  ASSERT_TRUE(team.InjectFault(fault).ok());
+  EXPECT_EQ(team.GetStatus().robots(1).state(), v1::Robot::FAULT);
 }
 
 }  // namespace
