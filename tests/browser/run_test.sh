@@ -105,6 +105,8 @@ fi
 mkdir -p "$TMP/trainer" "$TMP/gateway"
 start demostore "serving on" "${BIN[demostore]}" --listen 127.0.0.1:0 --db "$TMP/demostore.db" "${AUTH[@]}"
 STORE=$ADDR
+# The test stops the store itself at its end to see the page name it as down.
+export CONSOLE_TEST_STORE_PID=${PIDS[0]}
 start trainer "serving on" "${BIN[trainer]}" --listen 127.0.0.1:0 --store "$STORE" --data-dir "$TMP/trainer" "${AUTH[@]}" "${TRAINER_STORE_TOKEN[@]}"
 TRAINER=$ADDR
 start predictor "serving on" "${BIN[predictor]}" --listen 127.0.0.1:0 --store "$STORE" "${AUTH[@]}" "${STORE_TOKEN[@]}"

@@ -12,7 +12,7 @@ import { execFileSync } from "node:child_process";
 import * as fs from "node:fs";
 import * as path from "node:path";
 import { createClient } from "@connectrpc/connect";
-import { createGrpcTransport } from "@connectrpc/connect-node";
+import { createConnectTransport, createGrpcTransport } from "@connectrpc/connect-node";
 import puppeteer, { type Browser, type Page } from "puppeteer-core";
 import { DemoSource } from "../gen/robotteam/v1/common_pb";
 import { DemonstrationStore } from "../gen/robotteam/v1/demostore_pb";
@@ -58,7 +58,8 @@ async function waitText(page: Page, sel: string, want: RegExp, timeoutMs = 15000
 async function shot(page: Page, name: string): Promise<void> {
   if (!SHOTS) return;
   fs.mkdirSync(SHOTS, { recursive: true });
-  await page.screenshot({ path: path.join(SHOTS, `console-${name}.png`) as `${string}.png`, fullPage: false });
+  await page.evaluate(() => window.scrollTo(0, 0));
+  await page.screenshot({ path: path.join(SHOTS, `console-${name}.png`) as `${string}.png`, fullPage: true });
 }
 async function go(page: Page, hash: string): Promise<void> {
   await page.goto(`${URL_}/#${hash}`, { waitUntil: "load" });
@@ -81,6 +82,7 @@ async function recordData(browser: Browser): Promise<void> {
   await page.setViewport({ width: 1280, height: 900, hasTouch: true });
   console.log("== Record: a demonstration by clicks and taps");
   await go(page, "record");
+  await page.waitForSelector("#page[data-ready]");
   const clicks = { n: 0 };
   await page.type("#record-demonstrator", "browser-tester");
   await page.type("#record-grid", TARGET);
@@ -176,6 +178,22 @@ async function recordData(browser: Browser): Promise<void> {
   await waitText(page, "#import-result", /^Exported/);
   equal(await page.$eval("#export-link", (e) => (e as HTMLElement).dataset.lines), String(lines.length + 1), "export writes every demonstration");
   await shot(page, "data");
+
+  console.log("== A service that is down is named; a failed submit loses nothing");
+  await go(page, "record");
+  await page.waitForSelector("#page[data-ready]");
+  await page.$eval("#record-grid", (e) => { (e as HTMLInputElement).value = "x..../...../....."; });
+  await page.click("#record-use-grid");
+  await cellClick(page, "rc", 0, 0, 0);
+  process.kill(Number(env("CONSOLE_TEST_STORE_PID")), "SIGTERM");
+  await waitText(page, "#health-banner", /store \(127\.0\.0\.1:\d+\) is down: .*; retrying every 2 s/, 10000);
+  check(true, `the banner names the store: "${await text(page, "#health-banner")}"`);
+  await page.click("#record-submit");
+  const failed = await waitText(page, "#record-message", /Store error/);
+  check(/^Store error \(press Submit to retry\): service unavailable: store \(127\.0\.0\.1:\d+\)/.test(failed), `the submit fails naming the store: "${failed.slice(0, 100)}..."`);
+  await page.reload({ waitUntil: "load" });
+  await page.waitForSelector("#rc-0-0-0.placed");
+  check(true, "the draft is still there after the failed submit and a reload");
   await page.close();
 }
 
@@ -208,6 +226,7 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   const wrong = await waitText(page, "#train-message", /not allowed/);
   check(wrong.startsWith("not allowed: Trainer.CreateTrainingJob needs the admin role"), `training with a wrong token: "${wrong}"`);
   await setToken(page, ADMIN);
+  await shot(page, "auth");
 
   console.log("== Train: a job with live progress, the registry, promote");
   await go(page, "train");
@@ -293,21 +312,59 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   await page.close();
 }
 
-// First-load time of each page, and nothing else: `measure` in docs/console.md.
+// The figures of docs/console.md, "Performance": the first load of the page (a fresh browser
+// context each time, so nothing is cached) and the latency of the gateway's events to the
+// Robots page, beside a direct gRPC client of the same stream. Builds run by ExecutePlan, so
+// no model is needed.
 async function measure(browser: Browser): Promise<void> {
-  const page = await browser.newPage();
   const loads: number[] = [];
+  const ready: number[] = [];
   for (let i = 0; i < 10; i++) {
     const ctx = await browser.createBrowserContext();
     const p = await ctx.newPage();
-    const t0 = Date.now();
     await p.goto(`${URL_}/#record`, { waitUntil: "load" });
-    await p.waitForSelector("#record-structure option");
-    loads.push(Date.now() - t0);
+    await p.waitForSelector("#page[data-ready]");
+    // The browser's own clock: from the start of the navigation.
+    const [load, filled] = await p.evaluate(() => [
+      Math.round((performance.getEntriesByType("navigation")[0] as PerformanceNavigationTiming).loadEventEnd),
+      Math.round(Number(document.getElementById("page")!.dataset.readyAt))]);
+    loads.push(load);
+    ready.push(filled);
     await ctx.close();
   }
-  loads.sort((a, b) => a - b);
-  console.log(`first load (fresh browser context, page load and first RPCs): median ${loads[5]} ms, max ${loads[9]} ms over 10`);
+  const stat = (xs: number[]) => { const v = [...xs].sort((a, b) => a - b); return `median ${v[Math.floor(v.length / 2)]} ms, 95th percentile ${v[Math.floor(v.length * 0.95)]} ms, max ${v[v.length - 1]} ms (${v.length})`; };
+  console.log(`first load, navigation to the load event: ${stat(loads)}`);
+  console.log(`first load, navigation to the Record page filled from the store: ${stat(ready)}`);
+
+  const file = path.join(TMP, "plans.jsonl");
+  execFileSync(env("CONSOLE_TEST_RTCTL"), ["synth", "--out", file, "--structures", "20", "--per-structure", "1", "--seed", "7"]);
+  const demos = fs.readFileSync(file, "utf8").trim().split("\n").map((l) => JSON.parse(l) as { grid: string; actions: Array<{ level: number; row: number; col: number; block: string }> });
+  demos.sort((a, b) => b.actions.length - a.actions.length);
+  const page = await browser.newPage();
+  await page.setViewport({ width: 1280, height: 900 });
+  await go(page, "robots");
+  const direct: number[] = [];
+  const viaConsole: number[] = [];
+  const consoleGateway = createClient(RobotGateway, createConnectTransport({ baseUrl: `${URL_}/rpc`, httpVersion: "1.1", useBinaryFormat: true }));
+  const collect = async (client: typeof gateway, name: string, out: number[]) => {
+    const opened = Date.now();
+    for await (const ev of client.streamJobEvents({ name, includePoses: true })) {
+      const sent = ev.time ? Number(ev.time.seconds) * 1000 + Math.floor(ev.time.nanos / 1e6) : 0;
+      if (ev.kind.case !== "robotPose" && sent > opened) out.push(Date.now() - sent);
+    }
+  };
+  for (const d of demos.slice(0, 3)) {
+    await gateway.resetWorkspace({});
+    const job = await gateway.executePlan({ plan: { grid: d.grid, steps: d.actions.map((a) => ({ action: a })) } });
+    await Promise.all([collect(gateway, job.name, direct), collect(consoleGateway, job.name, viaConsole)]);
+    const end = await waitJob(job.name, [Job_State.SUCCEEDED, Job_State.FAILED, Job_State.ABORTED, Job_State.CANCELLED], 60000);
+    console.log(`${job.name}: ${d.actions.length} blocks, ${Job_State[end.state]}`);
+    await page.waitForFunction((n) => document.getElementById("job-info")?.textContent?.startsWith(`${n}: SUCCEEDED`), { timeout: 10000 }, job.name);
+  }
+  const onPage = await page.evaluate(() => window.__console.eventLatencies);
+  console.log(`event latency, gateway to the Robots page on screen: ${stat(onPage)}`);
+  console.log(`event latency, gateway to a Node.js Connect client through the console server: ${stat(viaConsole)}`);
+  console.log(`event latency, gateway to a direct gRPC client: ${stat(direct)}`);
   await page.close();
 }
 

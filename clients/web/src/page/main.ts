@@ -16,6 +16,7 @@ function show() {
   const name = location.hash.replace(/^#/, "") || "record";
   const page = PAGES[name] ?? recordPage;
   unmount();
+  $("estop-message").textContent = "";
   const root = $("page");
   root.replaceChildren();
   root.dataset.page = name;

@@ -187,10 +187,12 @@ export const recordPage: Page = (root) => {
       setMessage(message, explain(e, "DemonstrationStore.ListStructures"), "error");
     }
     if (draft) {
-      gridInput.value = draft.grid;
+      if (!gridInput.value) gridInput.value = draft.grid;
       if (!message.textContent) setMessage(message, draft.stored ? `Stored as ${draft.stored}` : `Draft restored: ${draft.actions.length} blocks placed.`);
     }
     render();
+    root.dataset.ready = "1";
+    root.dataset.readyAt = String(performance.now());
   })();
   render();
   return () => {};

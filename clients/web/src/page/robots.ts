@@ -41,13 +41,13 @@ export const robotsPage: Page = (root) => {
   const abort = new AbortController();
   const message = h("div", { id: "robots-message", class: "message" });
   const robots = h("tbody", { id: "robots-rows" });
-  const construction = h("div", { id: "robots-construction" });
+  const construction = h("div", { id: "robots-construction", class: "compact" });
   const materialInfo = h("div", { id: "robots-material" });
   const map = document.createElementNS("http://www.w3.org/2000/svg", "svg");
   map.id = "robots-map";
   map.setAttribute("viewBox", "0 0 100 60");
   const gridInput = h("input", { id: "build-grid", size: 40, placeholder: "xox../...../.....|.x.../...../....." });
-  const planView = h("div", { id: "plan-view" });
+  const planView = h("div", { id: "plan-view", class: "compact" });
   const planInfo = h("div", { id: "plan-info" });
   const jobInfo = h("div", { id: "job-info" });
   const events = h("ol", { id: "job-events", class: "events" });
@@ -58,6 +58,7 @@ export const robotsPage: Page = (root) => {
   let poses = new Map<string, { x: number; y: number }>();
   let lastStatus: TeamStatus | null = null;
   let mapQueued = false;
+  let followed = "";
   let session: ManualSession | null = null;
 
   function drawMap(s: TeamStatus) {
@@ -109,6 +110,12 @@ export const robotsPage: Page = (root) => {
 
   function onStatus(s: TeamStatus) {
     lastStatus = s;
+    // A build started elsewhere (rtctl, another console) is followed too.
+    if (s.activeJob && s.activeJob !== followed) {
+      const name = s.activeJob;
+      void follow(name);
+      void gateway.getJob({ name }).then((j) => { if (followed === name) { job = j; drawJob(); } }, () => {});
+    }
     robots.replaceChildren(...s.robots.map((r) => h("tr", { "data-robot": r.name },
       h("td", {}, r.name), h("td", {}, Robot_Kind[r.kind]), h("td", { class: `state state-${Robot_State[r.state].toLowerCase()}` }, Robot_State[r.state]),
       h("td", {}, `${Math.round(r.battery * 100)} %`), h("td", {}, r.currentTask), h("td", {}, r.fault),
@@ -154,10 +161,12 @@ export const robotsPage: Page = (root) => {
   }
 
   async function follow(name: string) {
+    followed = name;
     events.replaceChildren();
     const opened = Date.now();
     try {
       for await (const ev of gateway.streamJobEvents({ name, includePoses: true }, { signal: abort.signal })) {
+        if (followed !== name) return;
         if (ev.kind.case === "robotPose") {
           const p = ev.kind.value.pose;
           if (p) poses.set(ev.kind.value.robot, p);
@@ -178,7 +187,9 @@ export const robotsPage: Page = (root) => {
         if (ev.constructionGrid) drawConstruction(ev.constructionGrid);
         if (job && ev.kind.case === "jobState") { job.state = ev.kind.value; drawJob(); }
       }
-      job = await gateway.getJob({ name });
+      const ended = await gateway.getJob({ name });
+      if (followed !== name) return;
+      job = ended;
       drawJob();
       void refresh();
     } catch (e) {
@@ -278,7 +289,7 @@ export const robotsPage: Page = (root) => {
     try {
       const r = await gateway.listJobs({ pageSize: 1 });
       const j = r.jobs[0];
-      if (j && !job) { job = j; drawJob(); if (!ENDED.has(j.state)) void follow(j.name); }
+      if (j && !job && !followed) { job = j; drawJob(); }
     } catch { /* shown by refresh */ }
   });
   void countBlocks;

@@ -16,7 +16,7 @@ import { type ConnectRouter, Code, ConnectError, createClient, type HandlerConte
 import { connectNodeAdapter, createGrpcTransport } from "@connectrpc/connect-node";
 import { Health, HealthCheckResponse_ServingStatus } from "../../gen/grpc/health/v1/health_pb";
 import { BatchMode, DemonstrationStore } from "../../gen/robotteam/v1/demostore_pb";
-import { RobotGateway } from "../../gen/robotteam/v1/gateway_pb";
+import { type JobEvent, RobotGateway } from "../../gen/robotteam/v1/gateway_pb";
 import { Predictor } from "../../gen/robotteam/v1/predictor_pb";
 import { Trainer } from "../../gen/robotteam/v1/trainer_pb";
 import { parseLine } from "../shared/interchange";
@@ -131,6 +131,25 @@ function upstreamError(e: unknown, key: ServiceKey): ConnectError {
 // Every unary and server-streaming method of a service, passed through as it is. Client streams
 // cannot come from a browser (fetch has no request streams over HTTP/1.1); the one the console
 // needs, the JSONL import, is /api/import below.
+// The gateway sends robot poses at a fixed simulated rate, which a fast simulation turns into
+// thousands a second; a page cannot draw them that fast, and forwarding them all delays the
+// events that matter behind them. At most one pose per robot per POSE_PERIOD_MS is passed on
+// (the proto allows the gaps: a stream skips the numbers of the poses it leaves out); every
+// other event is passed on at once.
+const POSE_PERIOD_MS = 100;
+async function* thinPoses(events: AsyncIterable<unknown>): AsyncIterable<unknown> {
+  const last = new Map<string, number>();
+  for await (const ev of events as AsyncIterable<JobEvent>) {
+    if (ev.kind.case === "robotPose") {
+      const now = Date.now();
+      const robot = ev.kind.value.robot;
+      if (now - (last.get(robot) ?? 0) < POSE_PERIOD_MS) continue;
+      last.set(robot, now);
+    }
+    yield ev;
+  }
+}
+
 function forwarder(desc: DescService, key: ServiceKey) {
   const client = createClient(desc, transports[key]) as unknown as Record<string, (...a: unknown[]) => unknown>;
   const impl: Record<string, unknown> = {};
@@ -145,9 +164,10 @@ function forwarder(desc: DescService, key: ServiceKey) {
         }
       };
     } else if (method.methodKind === "server_streaming") {
+      const thin = desc === RobotGateway && method.name === "StreamJobEvents" ? thinPoses : (s: AsyncIterable<unknown>) => s;
       impl[method.localName] = async function* (req: unknown, ctx: HandlerContext) {
         try {
-          yield* call(req, { headers: forwardHeaders(ctx), signal: ctx.signal }) as AsyncIterable<unknown>;
+          yield* thin(call(req, { headers: forwardHeaders(ctx), signal: ctx.signal }) as AsyncIterable<unknown>);
         } catch (e) {
           throw upstreamError(e, key);
         }
