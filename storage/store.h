@@ -1,7 +1,10 @@
-// The demonstration store: workspaces, structures, demonstrations and the model registry, in one
-// SQLite file.
+// The demonstration store: workspaces, structures, demonstrations and the model registry. Two
+// backends implement the one interface below, chosen by what Open is given: a file path is a
+// SQLite file (storage/sqlite_store.h: one machine, one writer process), a postgresql:// URI a
+// PostgreSQL database (storage/postgres_store.h: several store processes on one database).
 //
 //   StatusOr<std::unique_ptr<Store>> store = Store::Open("/var/lib/robotteam/demostore.db");
+//   // or Store::Open("postgresql://robotteam@/robotteam?host=/run/postgresql")
 //   if (!store.ok()) return store.status();   // e.g. "database ... has schema version 7; ..."
 //
 //   StatusOr<SubmitResult> r = (*store)->SubmitDemonstration("default", demo, "req-42");
@@ -15,40 +18,30 @@
 //     return true;                            // false stops early
 //   }));
 //
-// Durability and concurrency. The file is in WAL mode with synchronous=FULL: every commit waits
-// for the WAL to reach the disk, so a write that returned OK survives a process crash and also a
-// power loss (with synchronous=NORMAL, the WAL default, the last commits can be lost on power
-// loss, which would break "every acknowledged demonstration is there"). Foreign keys are
-// enforced. Every write is one transaction (BEGIN IMMEDIATE) on the single writer connection,
-// which a mutex guards, so the store's own writers queue on the mutex and never see SQLITE_BUSY;
-// another process holding the write lock is waited for up to 5 s (busy_timeout), after which the
-// call fails with UNAVAILABLE. Single submits that arrive while another commit is in progress
-// are stored together in the next transaction (group commit: one disk flush for all of them, each
-// acknowledged only after that flush), so concurrent submitters do not wait for one flush each.
-// Reads run on a small pool of read-only connections, concurrently with each other and with the
-// writer; each read call sees one consistent snapshot.
+// Durability: a write that returned OK is durable (SQLite: WAL with synchronous=FULL;
+// PostgreSQL: a committed transaction, durable as the server is configured). Every write is one
+// transaction; on any error it has changed nothing. Each read call sees one consistent snapshot.
 //
 // Thread safety: a Store may be used from any number of threads at once; every method is
 // thread-safe. The Store must outlive the calls in progress (including ForEachDemonstration).
 //
-// Errors. Besides the ones each method lists, a SQLite failure is returned with the operation
-// named: "insert demonstration: database or disk is full" as RESOURCE_EXHAUSTED (SQLITE_FULL),
-// UNAVAILABLE for BUSY after the timeout, DATA_LOSS for a corrupt file, INTERNAL otherwise. On any
-// error, a write has changed nothing.
+// Errors. Besides the ones each method lists, a database failure is returned with the operation
+// named: "insert demonstration: database or disk is full" as RESOURCE_EXHAUSTED, UNAVAILABLE when
+// the database cannot be reached or is busy (SQLite's write lock held past 5 s by another
+// process; a PostgreSQL server gone away, which a later call reconnects to), DATA_LOSS for a
+// corrupt database, INTERNAL otherwise.
 //
 // A workspace id "" means "default" in every call.
 //
-// Schema. Numbered migrations (store.cc) run at Open inside a transaction each; PRAGMA
-// user_version records the last one applied. Action ids are stored relative to their workspace's
-// spec, so a workspace's spec never changes once created.
+// Schema. Numbered migrations (one list per backend, the same version numbers) run at Open inside
+// a transaction each. Action ids are stored relative to their workspace's spec, so a workspace's
+// spec never changes once created.
 #pragma once
 
-#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <utility>
@@ -61,11 +54,6 @@
 #include "core/workspace.h"
 
 namespace robotteam::storage {
-
-namespace internal {
-class Connection;
-class WorkspaceCache;
-}  // namespace internal
 
 struct WorkspaceRecord {
   std::string id;  // [a-z0-9-]{1,40}, e.g. "default", "paper3"
@@ -140,13 +128,13 @@ struct SubmitResult {
 };
 
 struct StoreOptions {
-  // Idle read-only connections kept open for reuse. More are opened on demand when all are busy
+  // Idle connections kept open for reuse (SQLite: read-only ones; PostgreSQL: all). More are opened on demand when all are busy
   // (reads never wait for each other); the surplus is closed when returned.
   int max_idle_readers = 4;
   // Unix ms for create and promote times; the system clock when empty. For tests.
   std::function<int64_t()> clock;
-  // The database file may grow to about this many bytes (SQLite's max_page_count); 0 means no
-  // limit but the volume's. A write beyond it fails as on a full disk: RESOURCE_EXHAUSTED
+  // SQLite only: the database file may grow to about this many bytes (SQLite's
+  // max_page_count); 0 means no limit but the volume's. A write beyond it fails as on a full disk: RESOURCE_EXHAUSTED
   // "...: database or disk is full (database /p)", and reads go on.
   int64_t max_db_bytes = 0;
 };
@@ -156,8 +144,10 @@ class Store {
   // The schema version this build writes and reads.
   static constexpr int kSchemaVersion = 1;
 
-  // Opens the SQLite file at `path`, creating it (and nothing else: the folder must exist) if
-  // missing, and applies the migrations it lacks. Errors:
+  // Opens the store `db` names and applies the migrations it lacks: a postgresql:// or
+  // postgres:// URI (libpq's form; PostgresStore::Open has its errors), anything else the path
+  // of a SQLite file, created (and nothing else: the folder must exist) if missing. SQLite's
+  // errors:
   //   INVALID_ARGUMENT "database path: ..."  for "" or ":memory:" (the pool needs a real file)
   //   FAILED_PRECONDITION "database /p has schema version 7; this build knows up to 1; upgrade
   //     robotteam"  (the file is not touched)
@@ -165,24 +155,31 @@ class Store {
   //   FAILED_PRECONDITION "database /p has tables but no robotteam schema version; it belongs to
   //     something else"  (a SQLite file of another program)
   //   FAILED_PRECONDITION "open /p: unable to open database file" (missing folder, permissions)
-  static StatusOr<std::unique_ptr<Store>> Open(const std::string& path, StoreOptions options = {});
-  ~Store();
+  static StatusOr<std::unique_ptr<Store>> Open(const std::string& db, StoreOptions options = {});
+  // True when `db` is a PostgreSQL URI (postgresql:// or postgres://).
+  static bool IsPostgresUri(const std::string& db);
+
+  Store() = default;
+  virtual ~Store() = default;
   Store(const Store&) = delete;
   Store& operator=(const Store&) = delete;
 
-  const std::string& path() const { return path_; }
+  // Where the data is, for logs: the file's path, or the URI without its password.
+  virtual std::string Describe() const = 0;
+  // The database's size in bytes (SQLite: the file's pages; PostgreSQL: pg_database_size).
+  virtual StatusOr<int64_t> DatabaseBytes() = 0;
 
   // ---- Workspaces. "default" (WorkspaceSpec::Default()) and "paper3"
   // (WorkspaceSpec::PaperThreeTypes()) always exist. Workspaces are never changed or deleted.
 
   // NOT_FOUND "workspace \"x\" not found".
-  StatusOr<WorkspaceRecord> GetWorkspace(const std::string& id);
+  virtual StatusOr<WorkspaceRecord> GetWorkspace(const std::string& id) = 0;
   // All workspaces, ascending id.
-  StatusOr<std::vector<WorkspaceRecord>> ListWorkspaces();
+  virtual StatusOr<std::vector<WorkspaceRecord>> ListWorkspaces() = 0;
   // Creates a workspace. Idempotent: an existing one with an equal spec is returned as stored
   // (its display name kept). INVALID_ARGUMENT "workspace id \"X\": must match [a-z0-9-]{1,40}";
   // ALREADY_EXISTS "workspace \"x\" already exists with a different spec: 3x3x5 [...]".
-  StatusOr<WorkspaceRecord> CreateWorkspace(const WorkspaceRecord& workspace);
+  virtual StatusOr<WorkspaceRecord> CreateWorkspace(const WorkspaceRecord& workspace) = 0;
 
   // ---- Structures, unique per workspace by canonical grid.
 
@@ -190,17 +187,17 @@ class Store {
   // its first label). Errors: NOT_FOUND for the workspace; INVALID_ARGUMENT "wrong workspace: ..."
   // when structure.spec() is not the workspace's spec; INVALID_ARGUMENT "structure: <reason>"
   // from Structure::Validate ("structure: the structure has no blocks").
-  StatusOr<StructureRecord> CreateStructure(const std::string& workspace_id,
-                                            const Structure& structure, const std::string& label);
+  virtual StatusOr<StructureRecord> CreateStructure(const std::string& workspace_id,
+                                            const Structure& structure, const std::string& label) = 0;
   // NOT_FOUND "structure 4 not found".
-  StatusOr<StructureRecord> GetStructure(int64_t id);
+  virtual StatusOr<StructureRecord> GetStructure(int64_t id) = 0;
   // Matching structures, ascending id, a page at a time. NOT_FOUND for the workspace.
-  StatusOr<PageResult<StructureRecord>> ListStructures(const StructureFilter& filter,
-                                                       const Page& page);
+  virtual StatusOr<PageResult<StructureRecord>> ListStructures(const StructureFilter& filter,
+                                                       const Page& page) = 0;
   // Deletes a structure. With demonstrations referencing it: FAILED_PRECONDITION "structure 4 has
   // 12 demonstrations; delete them first or force", unless `force`, which deletes them too (in
   // the same transaction). NOT_FOUND "structure 4 not found".
-  Status DeleteStructure(int64_t id, bool force);
+  virtual Status DeleteStructure(int64_t id, bool force) = 0;
 
   // ---- Demonstrations.
 
@@ -219,9 +216,9 @@ class Store {
   // Concurrent calls may share one transaction (group commit); each returns only after its
   // demonstration is durable, and a failure of one never stores or fails another, except a
   // failed commit, which all in the group report.
-  StatusOr<SubmitResult> SubmitDemonstration(const std::string& workspace_id,
+  virtual StatusOr<SubmitResult> SubmitDemonstration(const std::string& workspace_id,
                                              const Demonstration& demo,
-                                             const std::string& client_request_id);
+                                             const std::string& client_request_id) = 0;
 
   struct BatchItem {
     Demonstration demo;
@@ -243,25 +240,25 @@ class Store {
   // ("line 12: step 3: ...") and nothing is stored. Otherwise invalid items are listed in
   // `errors` and the valid ones stored. Either way a SQLite failure fails the whole batch and
   // stores nothing. NOT_FOUND for the workspace.
-  StatusOr<BatchOutcome> SubmitBatch(const std::string& workspace_id,
-                                     const std::vector<BatchItem>& items, bool all_or_nothing);
+  virtual StatusOr<BatchOutcome> SubmitBatch(const std::string& workspace_id,
+                                     const std::vector<BatchItem>& items, bool all_or_nothing) = 0;
   // NOT_FOUND "demonstration 5 not found".
-  StatusOr<DemonstrationRecord> GetDemonstration(int64_t id);
+  virtual StatusOr<DemonstrationRecord> GetDemonstration(int64_t id) = 0;
   // Matching demonstrations, ascending id, a page at a time. INVALID_ARGUMENT for a filter with
   // too many values; NOT_FOUND for the workspace.
-  StatusOr<PageResult<DemonstrationRecord>> ListDemonstrations(const DemoFilter& filter,
-                                                               const Page& page);
+  virtual StatusOr<PageResult<DemonstrationRecord>> ListDemonstrations(const DemoFilter& filter,
+                                                               const Page& page) = 0;
   // NOT_FOUND "demonstration 5 not found". Its structure stays.
-  Status DeleteDemonstration(int64_t id);
+  virtual Status DeleteDemonstration(int64_t id) = 0;
   // Calls visit for every matching demonstration in ascending id order, stepping one statement
   // (memory stays flat however many match), all from one snapshot: writes that commit meanwhile
   // are not seen. visit returning false stops early (OK). visit may call this Store (it runs on
   // its own read connection), but a long visit keeps the snapshot open, which holds back WAL
   // checkpoints. Errors as ListDemonstrations, or DATA_LOSS for an undecodable row.
-  Status ForEachDemonstration(const DemoFilter& filter,
-                              const std::function<bool(const DemonstrationRecord&)>& visit);
+  virtual Status ForEachDemonstration(const DemoFilter& filter,
+                              const std::function<bool(const DemonstrationRecord&)>& visit) = 0;
   // How many demonstrations match. Errors as ListDemonstrations.
-  StatusOr<int64_t> CountDemonstrations(const DemoFilter& filter);
+  virtual StatusOr<int64_t> CountDemonstrations(const DemoFilter& filter) = 0;
 
   // ---- Model registry. Versions are global and ascending; at most one production model per
   // workspace.
@@ -274,20 +271,21 @@ class Store {
   // repeated upload (the same training_job, not empty, and the same artifact) stores nothing
   // new and returns the earlier version (promoted if asked), so a trainer may retry an upload
   // whose answer it lost.
-  StatusOr<ModelRecord> PutModel(const ModelRecord& meta, const std::string& artifact,
-                                 bool promote);
+  virtual StatusOr<ModelRecord> PutModel(const ModelRecord& meta, const std::string& artifact,
+                                 bool promote) = 0;
   // NOT_FOUND "model version 7 not found".
-  StatusOr<ModelRecord> GetModel(int64_t version);
+  virtual StatusOr<ModelRecord> GetModel(int64_t version) = 0;
   // NOT_FOUND "no production model for workspace \"default\"" (or for the workspace itself).
-  StatusOr<ModelRecord> GetProductionModel(const std::string& workspace_id);
+  virtual StatusOr<ModelRecord> GetProductionModel(const std::string& workspace_id) = 0;
   // The artifact bytes, checked against the stored SHA-256 (DATA_LOSS "model version 7: artifact
   // checksum mismatch" if the file was damaged). NOT_FOUND as GetModel.
-  StatusOr<std::string> ReadArtifact(int64_t version);
+  virtual StatusOr<std::string> ReadArtifact(int64_t version) = 0;
   // A workspace's models, ascending version, a page at a time (Page::after_id is a version).
-  StatusOr<PageResult<ModelRecord>> ListModels(const std::string& workspace_id, const Page& page);
+  virtual StatusOr<PageResult<ModelRecord>> ListModels(const std::string& workspace_id,
+                                                       const Page& page) = 0;
   // Makes `version` its workspace's only production model (the previous one is demoted) and
   // returns it. Promoting the production model again changes nothing. NOT_FOUND as GetModel.
-  StatusOr<ModelRecord> PromoteModel(int64_t version);
+  virtual StatusOr<ModelRecord> PromoteModel(int64_t version) = 0;
 
   // ---- Statistics.
 
@@ -313,53 +311,7 @@ class Store {
   };
   // Statistics over the matching demonstrations, from one snapshot; the order agreement is
   // core/order_agreement.h's measure. Errors as ListDemonstrations.
-  StatusOr<Statistics> ComputeStatistics(const DemoFilter& filter);
-
-  // ---- Maintenance.
-
-  // OK when PRAGMA integrity_check says "ok"; otherwise DATA_LOSS "integrity check: <the first
-  // problems>". Reads the whole file: slow on a large database.
-  Status IntegrityCheck();
-
-  // The writer connection's settings, for diagnostics and tests.
-  struct Settings {
-    std::string journal_mode;  // "wal"
-    bool foreign_keys = false;
-    int synchronous = 0;  // 2 = FULL
-    int64_t busy_timeout_ms = 0;
-    int schema_version = 0;
-  };
-  StatusOr<Settings> ReadSettings();
-
- private:
-  class ReadLease;
-  Store(std::string path, StoreOptions options, std::unique_ptr<internal::Connection> writer);
-
-  int64_t NowMs() const;
-  // A read-only connection for the caller's exclusive use until the lease goes away.
-  StatusOr<ReadLease> AcquireReader();
-  void ReleaseReader(std::unique_ptr<internal::Connection> conn);
-  // The workspace `id` ("" = "default"): from the cache, else read on a reader connection.
-  StatusOr<WorkspaceRecord> Workspace(const std::string& id);
-  // Group commit of single submits: one submitter at a time (the leader) takes every queued
-  // submit and stores them in one transaction, a savepoint each, while the others wait.
-  struct PendingSubmit;
-  void CommitGroup(const std::vector<PendingSubmit*>& group);
-
-  const std::string path_;
-  const StoreOptions options_;
-  const std::unique_ptr<internal::WorkspaceCache> workspaces_;  // thread-safe itself
-
-  std::mutex write_mu_;  // guards writer_ and so every write transaction
-  std::unique_ptr<internal::Connection> writer_;
-
-  std::mutex read_mu_;  // guards idle_readers_
-  std::vector<std::unique_ptr<internal::Connection>> idle_readers_;
-
-  std::mutex queue_mu_;  // guards queue_, committing_ and PendingSubmit::done
-  std::condition_variable queue_cv_;
-  std::vector<PendingSubmit*> queue_;  // submits waiting for the next group
-  bool committing_ = false;            // a leader is storing a group
+  virtual StatusOr<Statistics> ComputeStatistics(const DemoFilter& filter) = 0;
 };
 
 }  // namespace robotteam::storage

@@ -41,7 +41,7 @@ int main(int argc, char** argv) {
     spdlog::error("cannot open the database: {}", store.status().ToString());
     return 1;
   }
-  spdlog::info("database {} (schema version {}{})", db, storage::Store::kSchemaVersion,
+  spdlog::info("database {} (schema version {}{})", (*store)->Describe(), storage::Store::kSchemaVersion,
                store_options.max_db_bytes > 0
                    ? ", at most " + std::to_string(store_options.max_db_bytes) + " bytes"
                    : "");

@@ -19,6 +19,7 @@
 #include "core/generate.h"
 #include "robotteam/v1/demostore.grpc.pb.h"
 #include "services/common/convert.h"
+#include "storage/sqlite_store.h"
 #include "storage/store.h"
 #include "tests/services/grpc_test_util.h"
 
@@ -128,7 +129,7 @@ TEST(DemostoreCrashTest, AcknowledgedDemonstrationsSurviveSigkill) {
     }
   }
   server.Signal(SIGTERM);
-  auto store = storage::Store::Open(db);
+  auto store = storage::SqliteStore::Open(db);
   ASSERT_TRUE(store.ok()) << store.status().ToString();
   Status integrity = (*store)->IntegrityCheck();
   EXPECT_TRUE(integrity.ok()) << integrity.ToString();

@@ -21,6 +21,7 @@
 #include "services/gateway/team_control.h"
 #include "tests/services/service_fixtures.h"
 #include "tests/services/trainer_fixture.h"
+#include "storage/sqlite_store.h"
 #include "tests/util/service_process.h"
 #include "tests/util/store_util.h"
 
@@ -83,7 +84,7 @@ std::vector<v1::Model> Models(const std::string& address) {
 }
 
 void ExpectIntact(const std::string& db) {
-  auto store = storage::Store::Open(db);
+  auto store = storage::SqliteStore::Open(db);
   ASSERT_TRUE(store.ok()) << store.status().ToString();
   Status integrity = (*store)->IntegrityCheck();
   EXPECT_TRUE(integrity.ok()) << integrity.ToString();

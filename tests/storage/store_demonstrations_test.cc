@@ -15,7 +15,7 @@ const char* const kGrid = "xx.../...../.....|o..../...../.....";  // a cylinder 
 
 Action At(int level, int row, int col, int block) { return Action{Cell{level, row, col}, block}; }
 
-TEST_F(StoreTest, SubmitThenGetRoundTripsExactly) {
+TEST_P(StoreTest, SubmitThenGetRoundTripsExactly) {
   Demonstration demo = MakeDemo(kGrid, "p07", DemoSource::kArTablet);
   demo.structure_id = "s017";
   demo.actions = {At(0, 0, 1, kCube), At(0, 0, 0, kCube), At(1, 0, 0, kCylinder)};
@@ -41,7 +41,7 @@ TEST_F(StoreTest, SubmitThenGetRoundTripsExactly) {
             Status::NotFound("demonstration 12345 not found"));
 }
 
-TEST_F(StoreTest, EachKindOfInvalidDemonstrationIsRefusedAndNothingStored) {
+TEST_P(StoreTest, EachKindOfInvalidDemonstrationIsRefusedAndNothingStored) {
   struct Case {
     const char* name;
     Demonstration demo;
@@ -109,7 +109,7 @@ TEST_F(StoreTest, EachKindOfInvalidDemonstrationIsRefusedAndNothingStored) {
   EXPECT_EQ(CountAll("paper3"), 1);
 }
 
-TEST_F(StoreTest, ClientRequestIdMakesARetryIdempotent) {
+TEST_P(StoreTest, ClientRequestIdMakesARetryIdempotent) {
   const Demonstration demo = MakeDemo(kGrid);
   StatusOr<SubmitResult> first = store_->SubmitDemonstration("default", demo, "req-1");
   ASSERT_TRUE(first.ok());
@@ -132,7 +132,7 @@ TEST_F(StoreTest, ClientRequestIdMakesARetryIdempotent) {
   EXPECT_EQ(CountAll(), 4);
 }
 
-TEST_F(StoreTest, BatchAllOrNothingStoresNothingWhenOneItemIsBad) {
+TEST_P(StoreTest, BatchAllOrNothingStoresNothingWhenOneItemIsBad) {
   std::vector<Store::BatchItem> items;
   for (int i = 0; i < 5; ++i) items.push_back({MakeDemo(NthGrid(10 + i)), "", 10 + i});
   items[3].demo.actions.pop_back();
@@ -144,7 +144,7 @@ TEST_F(StoreTest, BatchAllOrNothingStoresNothingWhenOneItemIsBad) {
   EXPECT_EQ(CountStructures(), 0);
 }
 
-TEST_F(StoreTest, BatchEachItemStoresTheGoodOnesAndReportsTheBad) {
+TEST_P(StoreTest, BatchEachItemStoresTheGoodOnesAndReportsTheBad) {
   std::vector<Store::BatchItem> items;
   for (int i = 0; i < 5; ++i)
     items.push_back({MakeDemo(NthGrid(i)), "b-" + std::to_string(i), i + 1});
@@ -223,7 +223,7 @@ class ListTest : public StoreTest {
   std::vector<int64_t> ids_, structures_;
 };
 
-TEST_F(ListTest, FiltersByDemonstratorSourceStructureAndTime) {
+TEST_P(ListTest, FiltersByDemonstratorSourceStructureAndTime) {
   DemoFilter all;
   EXPECT_EQ(Ids(all), Pick({0, 1, 2, 3}));
   DemoFilter f;
@@ -256,7 +256,7 @@ TEST_F(ListTest, FiltersByDemonstratorSourceStructureAndTime) {
             Status::InvalidArgument("filter: 10001 values, at most 10000"));
 }
 
-TEST_F(ListTest, PagesAndDeletes) {
+TEST_P(ListTest, PagesAndDeletes) {
   StatusOr<PageResult<DemonstrationRecord>> first = store_->ListDemonstrations({}, Page{3, 0});
   ASSERT_TRUE(first.ok());
   EXPECT_EQ(first->items.size(), 3u);
@@ -281,7 +281,7 @@ TEST_F(ListTest, PagesAndDeletes) {
   EXPECT_GT(next->record.id, ids_[3]);
 }
 
-TEST_F(ListTest, ForEachVisitsInIdOrderFromOneSnapshotAndStopsEarly) {
+TEST_P(ListTest, ForEachVisitsInIdOrderFromOneSnapshotAndStopsEarly) {
   std::vector<int64_t> seen;
   Status s = store_->ForEachDemonstration({}, [&](const DemonstrationRecord& d) {
     if (seen.empty()) {
@@ -320,7 +320,7 @@ TEST_F(ListTest, ForEachVisitsInIdOrderFromOneSnapshotAndStopsEarly) {
   EXPECT_EQ(seen, Pick({0, 1}));
 }
 
-TEST_F(StoreTest, EightConcurrentWritersAllSucceedWithDistinctIds) {
+TEST_P(StoreTest, EightConcurrentWritersAllSucceedWithDistinctIds) {
   constexpr int kThreads = 8;
   constexpr int kPerThread = 500;
   std::vector<Demonstration> demos;
@@ -374,8 +374,10 @@ TEST_F(StoreTest, EightConcurrentWritersAllSucceedWithDistinctIds) {
   EXPECT_EQ(*t3, kPerThread);
   EXPECT_EQ(CountStructures(), 25);
   EXPECT_GT(reads.load(), 0);
-  EXPECT_TRUE(store_->IntegrityCheck().ok());
+  ExpectIntact();
 }
+
+INSTANTIATE_ROBOTTEAM_STORE_TEST(ListTest);
 
 }  // namespace
 }  // namespace robotteam::storage::testing

@@ -1,5 +1,10 @@
-// Shared by the storage tests: a fresh temporary folder and Store per test, a settable clock,
-// and builders of valid demonstrations.
+// Shared by the storage tests: a fresh Store per test on either backend (a SQLite file in a
+// temporary folder, or a new database in the PostgreSQL test cluster), a settable clock, and
+// builders of valid demonstrations.
+//
+// StoreTest is parameterised by the backend (INSTANTIATE_ROBOTTEAM_STORE_TEST(StoreTest) runs
+// its TEST_Ps on both); on PostgreSQL it skips, with the reason, when no server is installed.
+// SqliteStoreTest is the same fixture on SQLite alone, for what only SQLite has (files, PRAGMAs).
 #pragma once
 
 #include <gmock/gmock.h>
@@ -10,6 +15,7 @@
 #include <atomic>
 #include <filesystem>
 #include <memory>
+#include <ostream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -17,7 +23,9 @@
 #include "core/demonstration.h"
 #include "core/structure.h"
 #include "core/workspace.h"
+#include "storage/sqlite_store.h"
 #include "storage/store.h"
+#include "tests/util/postgres_cluster.h"
 #include "tests/util/temp_dir.h"
 
 namespace robotteam::storage::testing {
@@ -63,17 +71,40 @@ inline std::string NthGrid(int i) {
   return grid;
 }
 
-class StoreTest : public ::testing::Test {
+enum class Backend { kSqlite, kPostgres };
+
+inline void PrintTo(Backend b, std::ostream* os) {
+  *os << (b == Backend::kSqlite ? "SQLite" : "PostgreSQL");
+}
+
+inline std::string BackendName(const ::testing::TestParamInfo<Backend>& info) {
+  return info.param == Backend::kSqlite ? "Sqlite" : "Postgres";
+}
+
+class StoreFixture : public ::testing::Test {
  protected:
+  virtual Backend backend() const = 0;
+
   void SetUp() override {
-    path_ = dir_.path() + "/store.db";
+    if (backend() == Backend::kPostgres) {
+      std::string skip;
+      cluster_ = robotteam::testing::PostgresCluster::Shared(&skip);
+      if (cluster_ == nullptr) GTEST_SKIP() << "PostgreSQL: " << skip;
+      location_ = cluster_->CreateDatabase();
+    } else {
+      location_ = dir_.path() + "/store.db";
+    }
     store_ = MustOpen();
+  }
+  void TearDown() override {
+    store_.reset();
+    if (cluster_ != nullptr) cluster_->DropDatabase(location_);
   }
 
   std::unique_ptr<Store> MustOpen() {
     StoreOptions options;
     options.clock = [this] { return clock_ms_.load(); };
-    StatusOr<std::unique_ptr<Store>> store = Store::Open(path_, std::move(options));
+    StatusOr<std::unique_ptr<Store>> store = Store::Open(location_, std::move(options));
     EXPECT_TRUE(store.ok()) << store.status().ToString();
     return store.ok() ? std::move(*store) : nullptr;
   }
@@ -93,10 +124,14 @@ class StoreTest : public ::testing::Test {
     return page.ok() ? page->total : -1;
   }
 
-  // Runs SQL on the file through a separate raw connection (to tamper with it).
+  // Runs SQL on the database through a separate raw connection (to tamper with it).
   void RawExec(const std::string& sql) {
+    if (backend() == Backend::kPostgres) {
+      EXPECT_EQ(robotteam::testing::PostgresCluster::Exec(location_, sql), "") << sql;
+      return;
+    }
     sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
+    ASSERT_EQ(sqlite3_open(location_.c_str(), &db), SQLITE_OK);
     char* error = nullptr;
     EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &error), SQLITE_OK)
         << (error ? error : "");
@@ -104,10 +139,37 @@ class StoreTest : public ::testing::Test {
     sqlite3_close(db);
   }
 
+  // SQLite's integrity check on a SQLite store (PostgreSQL has no cheap equivalent).
+  void ExpectIntact() {
+    if (auto* sqlite = dynamic_cast<SqliteStore*>(store_.get())) {
+      EXPECT_TRUE(sqlite->IntegrityCheck().ok());
+    }
+  }
+
   TempDir dir_;
-  std::string path_;
+  robotteam::testing::PostgresCluster* cluster_ = nullptr;
+  std::string location_;  // the SQLite file or the PostgreSQL URI
   std::atomic<int64_t> clock_ms_{1'700'000'000'000};
   std::unique_ptr<Store> store_;
+};
+
+// On both backends.
+class StoreTest : public StoreFixture, public ::testing::WithParamInterface<Backend> {
+ protected:
+  Backend backend() const override { return GetParam(); }
+};
+
+#define INSTANTIATE_ROBOTTEAM_STORE_TEST(fixture)                                         \
+  INSTANTIATE_TEST_SUITE_P(Backends, fixture,                                             \
+                           ::testing::Values(::robotteam::storage::testing::Backend::kSqlite, \
+                                             ::robotteam::storage::testing::Backend::kPostgres), \
+                           ::robotteam::storage::testing::BackendName)
+
+// On SQLite alone.
+class SqliteStoreTest : public StoreFixture {
+ protected:
+  Backend backend() const override { return Backend::kSqlite; }
+  SqliteStore& sqlite() { return dynamic_cast<SqliteStore&>(*store_); }
 };
 
 }  // namespace robotteam::storage::testing

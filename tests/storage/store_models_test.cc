@@ -17,7 +17,7 @@ ModelRecord Meta(const std::string& artifact, const std::string& job = "job-1") 
   return m;
 }
 
-TEST_F(StoreTest, PutModelStoresItAndItsArtifact) {
+TEST_P(StoreTest, PutModelStoresItAndItsArtifact) {
   const std::string artifact = std::string("weights\0\x01\x02", 10) + std::string(100000, 'w');
   StatusOr<ModelRecord> put = store_->PutModel(Meta(artifact), artifact, false);
   ASSERT_TRUE(put.ok()) << put.status().ToString();
@@ -39,7 +39,7 @@ TEST_F(StoreTest, PutModelStoresItAndItsArtifact) {
   EXPECT_EQ(store_->ReadArtifact(9).status(), Status::NotFound("model version 9 not found"));
 }
 
-TEST_F(StoreTest, PutModelRefusesAChecksumOrSizeMismatch) {
+TEST_P(StoreTest, PutModelRefusesAChecksumOrSizeMismatch) {
   ModelRecord meta = Meta("abc");
   StatusOr<ModelRecord> r = store_->PutModel(meta, "abd", false);
   EXPECT_EQ(r.status(), Status::InvalidArgument(
@@ -57,7 +57,7 @@ TEST_F(StoreTest, PutModelRefusesAChecksumOrSizeMismatch) {
   EXPECT_EQ(list->total, 0);
 }
 
-TEST_F(StoreTest, RepeatedUploadOfAJobsArtifactStoresOneVersion) {
+TEST_P(StoreTest, RepeatedUploadOfAJobsArtifactStoresOneVersion) {
   // A trainer that lost the answer to its upload sends it again: one version, promoted if asked.
   const std::string artifact = "the same weights";
   StatusOr<ModelRecord> first = store_->PutModel(Meta(artifact), artifact, false);
@@ -74,7 +74,7 @@ TEST_F(StoreTest, RepeatedUploadOfAJobsArtifactStoresOneVersion) {
   EXPECT_EQ(list->total, 3);
 }
 
-TEST_F(StoreTest, NoProductionModelBeforeAnyIsPromoted) {
+TEST_P(StoreTest, NoProductionModelBeforeAnyIsPromoted) {
   EXPECT_EQ(store_->GetProductionModel("default").status(),
             Status::NotFound("no production model for workspace \"default\""));
   ASSERT_TRUE(store_->PutModel(Meta("a"), "a", false).ok());
@@ -84,7 +84,7 @@ TEST_F(StoreTest, NoProductionModelBeforeAnyIsPromoted) {
             Status::NotFound("workspace \"nope\" not found"));
 }
 
-TEST_F(StoreTest, PromoteLeavesExactlyOneProductionModelPerWorkspace) {
+TEST_P(StoreTest, PromoteLeavesExactlyOneProductionModelPerWorkspace) {
   auto production_versions = [&](const std::string& workspace) {
     std::vector<int64_t> out;
     StatusOr<PageResult<ModelRecord>> list = store_->ListModels(workspace, Page{});
@@ -134,7 +134,7 @@ TEST_F(StoreTest, PromoteLeavesExactlyOneProductionModelPerWorkspace) {
   EXPECT_EQ(store_->PromoteModel(99).status(), Status::NotFound("model version 99 not found"));
 }
 
-TEST_F(StoreTest, ListModelsPagesInVersionOrder) {
+TEST_P(StoreTest, ListModelsPagesInVersionOrder) {
   for (int i = 0; i < 5; ++i) {
     const std::string a = "artifact " + std::to_string(i);
     ASSERT_TRUE(store_->PutModel(Meta(a), a, false).ok());
@@ -152,9 +152,11 @@ TEST_F(StoreTest, ListModelsPagesInVersionOrder) {
   EXPECT_EQ(rest->next_after_id, 0);
 }
 
-TEST_F(StoreTest, DamagedArtifactIsReportedAsDataLoss) {
+TEST_P(StoreTest, DamagedArtifactIsReportedAsDataLoss) {
   ASSERT_TRUE(store_->PutModel(Meta("good"), "good", false).ok());
-  RawExec("UPDATE models SET artifact = x'00' WHERE version = 1");
+  RawExec(backend() == Backend::kPostgres
+              ? "UPDATE models SET artifact = '\\x00'::bytea WHERE version = 1"
+              : "UPDATE models SET artifact = x'00' WHERE version = 1");
   EXPECT_EQ(store_->ReadArtifact(1).status(),
             Status::DataLoss("model version 1: artifact checksum mismatch"));
 }

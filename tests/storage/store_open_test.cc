@@ -16,9 +16,10 @@ std::string ReadFile(const std::string& path) {
   return s.str();
 }
 
-TEST_F(StoreTest, MaxDbBytesFailsWritesAsAFullDiskNamingTheFileAndReadsGoOn) {
+TEST_F(SqliteStoreTest, MaxDbBytesFailsWritesAsAFullDiskNamingTheFileAndReadsGoOn) {
   store_.reset();
-  StatusOr<std::unique_ptr<Store>> small = Store::Open(path_, {.max_db_bytes = 128 << 10});
+  StatusOr<std::unique_ptr<SqliteStore>> small =
+      SqliteStore::Open(location_, {.max_db_bytes = 128 << 10});
   ASSERT_TRUE(small.ok()) << small.status().ToString();
   Status full;
   int stored = 0;
@@ -28,17 +29,17 @@ TEST_F(StoreTest, MaxDbBytesFailsWritesAsAFullDiskNamingTheFileAndReadsGoOn) {
     full = r.status();
   }
   EXPECT_EQ(full.code(), StatusCode::kResourceExhausted) << full.ToString();
-  EXPECT_THAT(full.message(), HasSubstr("database or disk is full (database " + path_ + ")"));
+  EXPECT_THAT(full.message(), HasSubstr("database or disk is full (database " + location_ + ")"));
   EXPECT_GT(stored, 0);
   DemoFilter all;
   StatusOr<int64_t> n = (*small)->CountDemonstrations(all);
   ASSERT_TRUE(n.ok()) << n.status().ToString();
   EXPECT_EQ(*n, stored);
   EXPECT_TRUE((*small)->IntegrityCheck().ok());
-  EXPECT_EQ(Store::Open(path_, {.max_db_bytes = -1}).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(Store::Open(location_, {.max_db_bytes = -1}).status().code(), StatusCode::kInvalidArgument);
 }
 
-TEST_F(StoreTest, NewDatabaseHasTheBuiltInWorkspaces) {
+TEST_P(StoreTest, NewDatabaseHasTheBuiltInWorkspaces) {
   StatusOr<std::vector<WorkspaceRecord>> all = store_->ListWorkspaces();
   ASSERT_TRUE(all.ok()) << all.status().ToString();
   ASSERT_EQ(all->size(), 2u);
@@ -48,7 +49,7 @@ TEST_F(StoreTest, NewDatabaseHasTheBuiltInWorkspaces) {
   EXPECT_EQ((*all)[1].spec, WorkspaceSpec::PaperThreeTypes());
 }
 
-TEST_F(StoreTest, ReopenKeepsDataAndDoesNotMigrateAgain) {
+TEST_P(StoreTest, ReopenKeepsDataAndDoesNotMigrateAgain) {
   const Demonstration demo = MakeDemo("xxx../...../.....|o..../...../.....");
   StatusOr<SubmitResult> r = store_->SubmitDemonstration("default", demo, "req-1");
   ASSERT_TRUE(r.ok()) << r.status().ToString();
@@ -63,23 +64,25 @@ TEST_F(StoreTest, ReopenKeepsDataAndDoesNotMigrateAgain) {
   StatusOr<std::vector<WorkspaceRecord>> all = store_->ListWorkspaces();
   ASSERT_TRUE(all.ok());
   EXPECT_EQ(all->size(), 2u);  // the built-ins were not inserted twice
-  StatusOr<Store::Settings> settings = store_->ReadSettings();
-  ASSERT_TRUE(settings.ok());
-  EXPECT_EQ(settings->schema_version, Store::kSchemaVersion);
+  if (backend() == Backend::kSqlite) {
+    StatusOr<SqliteStore::Settings> settings = dynamic_cast<SqliteStore&>(*store_).ReadSettings();
+    ASSERT_TRUE(settings.ok());
+    EXPECT_EQ(settings->schema_version, Store::kSchemaVersion);
+  }
 }
 
-TEST_F(StoreTest, NewerSchemaVersionIsRefused) {
+TEST_F(SqliteStoreTest, NewerSchemaVersionIsRefused) {
   store_.reset();
   RawExec("PRAGMA user_version = 99");
-  StatusOr<std::unique_ptr<Store>> store = Store::Open(path_);
+  StatusOr<std::unique_ptr<Store>> store = Store::Open(location_);
   ASSERT_FALSE(store.ok());
   EXPECT_EQ(store.status(),
-            Status::FailedPrecondition("database " + path_ +
+            Status::FailedPrecondition("database " + location_ +
                                        " has schema version 99; this build knows up to 1; "
                                        "upgrade robotteam"));
 }
 
-TEST_F(StoreTest, GarbageFileIsRefusedAndLeftUntouched) {
+TEST_F(SqliteStoreTest, GarbageFileIsRefusedAndLeftUntouched) {
   const std::string garbage_path = dir_.path() + "/garbage.db";
   const std::string garbage(4096, 'g');
   std::ofstream(garbage_path, std::ios::binary) << garbage;
@@ -90,7 +93,7 @@ TEST_F(StoreTest, GarbageFileIsRefusedAndLeftUntouched) {
   EXPECT_EQ(ReadFile(garbage_path), garbage);
 }
 
-TEST_F(StoreTest, SqliteFileOfAnotherProgramIsRefused) {
+TEST_F(SqliteStoreTest, SqliteFileOfAnotherProgramIsRefused) {
   const std::string other = dir_.path() + "/other.db";
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(other.c_str(), &db), SQLITE_OK);
@@ -102,7 +105,7 @@ TEST_F(StoreTest, SqliteFileOfAnotherProgramIsRefused) {
   EXPECT_THAT(store.status().message(), HasSubstr("has tables but no robotteam schema version"));
 }
 
-TEST_F(StoreTest, PathsThatAreNotFilesAreRefused) {
+TEST_F(SqliteStoreTest, PathsThatAreNotFilesAreRefused) {
   EXPECT_EQ(Store::Open("").status(),
             Status::InvalidArgument("database path: must name a file, got \"\""));
   EXPECT_EQ(Store::Open(":memory:").status().code(), StatusCode::kInvalidArgument);
@@ -111,8 +114,8 @@ TEST_F(StoreTest, PathsThatAreNotFilesAreRefused) {
             Status::FailedPrecondition("open " + missing + ": unable to open database file"));
 }
 
-TEST_F(StoreTest, WalFullSyncForeignKeysAndBusyTimeoutAreOn) {
-  StatusOr<Store::Settings> s = store_->ReadSettings();
+TEST_F(SqliteStoreTest, WalFullSyncForeignKeysAndBusyTimeoutAreOn) {
+  StatusOr<SqliteStore::Settings> s = sqlite().ReadSettings();
   ASSERT_TRUE(s.ok()) << s.status().ToString();
   EXPECT_EQ(s->journal_mode, "wal");
   EXPECT_TRUE(s->foreign_keys);
@@ -122,7 +125,7 @@ TEST_F(StoreTest, WalFullSyncForeignKeysAndBusyTimeoutAreOn) {
 
   // WAL is a property of the file: another connection sees it too.
   sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open_v2(path_.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_open_v2(location_.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
   sqlite3_stmt* stmt = nullptr;
   ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA journal_mode", -1, &stmt, nullptr), SQLITE_OK);
   ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
@@ -131,13 +134,13 @@ TEST_F(StoreTest, WalFullSyncForeignKeysAndBusyTimeoutAreOn) {
   sqlite3_close(db);
 }
 
-TEST_F(StoreTest, IntegrityCheckIsOkOnAFreshAndAUsedDatabase) {
-  EXPECT_TRUE(store_->IntegrityCheck().ok());
+TEST_F(SqliteStoreTest, IntegrityCheckIsOkOnAFreshAndAUsedDatabase) {
+  EXPECT_TRUE(sqlite().IntegrityCheck().ok());
   ASSERT_TRUE(store_->SubmitDemonstration("default", MakeDemo("xx.../...../....."), "").ok());
-  EXPECT_TRUE(store_->IntegrityCheck().ok());
+  EXPECT_TRUE(sqlite().IntegrityCheck().ok());
 }
 
-TEST_F(StoreTest, WorkspaceCreateIsIdempotentAndRefusesADifferentSpec) {
+TEST_P(StoreTest, WorkspaceCreateIsIdempotentAndRefusesADifferentSpec) {
   StatusOr<WorkspaceSpec> spec = WorkspaceSpec::Create(2, 2, 2, {{"CUBE", 'x'}, {"COMMA", ','}});
   ASSERT_TRUE(spec.ok());
   StatusOr<WorkspaceRecord> created = store_->CreateWorkspace({"small-2", *spec, "Small"});
@@ -164,6 +167,8 @@ TEST_F(StoreTest, WorkspaceCreateIsIdempotentAndRefusesADifferentSpec) {
   EXPECT_EQ(back->spec, *spec);
   EXPECT_EQ(back->display_name, "Small");
 }
+
+INSTANTIATE_ROBOTTEAM_STORE_TEST(StoreTest);
 
 }  // namespace
 }  // namespace robotteam::storage::testing

@@ -73,7 +73,7 @@ TEST_F(SqliteWrapperTest, StatementErrorsNameTheOperation) {
               ::testing::StartsWith("typo (prepare): near \"SELEKT\": syntax error"));
 }
 
-TEST_F(StoreTest, ConcurrentRetriesOfOneRequestStoreItOnce) {
+TEST_P(StoreTest, ConcurrentRetriesOfOneRequestStoreItOnce) {
   constexpr int kThreads = 4;
   constexpr int kRequests = 100;
   std::vector<std::vector<SubmitResult>> results(kThreads);
@@ -104,10 +104,18 @@ TEST_F(StoreTest, ConcurrentRetriesOfOneRequestStoreItOnce) {
 
 // A trigger makes inserting a demonstration fail after its structure was inserted: every path
 // must then leave nothing behind, and in a group commit only the failing submit fails.
-TEST_F(StoreTest, AFailedInsertLeavesNothingBehind) {
-  RawExec(
-      "CREATE TRIGGER inject BEFORE INSERT ON demonstrations WHEN NEW.demonstrator = 'bad' "
-      "BEGIN SELECT RAISE(ABORT, 'injected'); END");
+TEST_P(StoreTest, AFailedInsertLeavesNothingBehind) {
+  if (backend() == Backend::kPostgres) {
+    RawExec(
+        "CREATE FUNCTION inject() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN "
+        "IF NEW.demonstrator = 'bad' THEN RAISE EXCEPTION 'injected'; END IF; RETURN NEW; END $$;"
+        "CREATE TRIGGER inject BEFORE INSERT ON demonstrations FOR EACH ROW "
+        "EXECUTE FUNCTION inject()");
+  } else {
+    RawExec(
+        "CREATE TRIGGER inject BEFORE INSERT ON demonstrations WHEN NEW.demonstrator = 'bad' "
+        "BEGIN SELECT RAISE(ABORT, 'injected'); END");
+  }
   const Demonstration bad = MakeDemo(NthGrid(1000), "bad");
   EXPECT_EQ(store_->SubmitDemonstration("default", bad, "").status(),
             Status::Internal("insert demonstration: injected"));
@@ -145,7 +153,7 @@ TEST_F(StoreTest, AFailedInsertLeavesNothingBehind) {
   EXPECT_EQ(CountAll(), good_ok.load());
   // The good ones use NthGrid(n % 10) with n % 5 != 0: 8 grids; none of the bad ones stayed.
   EXPECT_EQ(CountStructures(), 8);
-  EXPECT_TRUE(store_->IntegrityCheck().ok());
+  ExpectIntact();
 }
 
 }  // namespace

@@ -38,7 +38,7 @@ class StatisticsTest : public StoreTest {
   std::vector<int64_t> structure_of_;
 };
 
-TEST_F(StatisticsTest, FiguresMatchTheHandComputedOnes) {
+TEST_P(StatisticsTest, FiguresMatchTheHandComputedOnes) {
   StatusOr<Store::Statistics> s = store_->ComputeStatistics({});
   ASSERT_TRUE(s.ok()) << s.status().ToString();
   EXPECT_EQ(s->demonstrations, 6);
@@ -70,7 +70,7 @@ TEST_F(StatisticsTest, FiguresMatchTheHandComputedOnes) {
   EXPECT_NEAR(s->mean_modal_order_share, (2.0 / 3.0 + 0.5) / 2, 1e-12);
 }
 
-TEST_F(StatisticsTest, FilterNarrowsTheFigures) {
+TEST_P(StatisticsTest, FilterNarrowsTheFigures) {
   DemoFilter f;
   f.demonstrators = {"p1", "p2"};
   f.exclude_structure_ids = {structure_of_[3]};
@@ -84,7 +84,7 @@ TEST_F(StatisticsTest, FilterNarrowsTheFigures) {
   EXPECT_DOUBLE_EQ(s->mean_modal_order_share, 1.0);
 }
 
-TEST_F(StoreTest, StatisticsOfNothingAreZero) {
+TEST_P(StoreTest, StatisticsOfNothingAreZero) {
   StatusOr<Store::Statistics> s = store_->ComputeStatistics({});
   ASSERT_TRUE(s.ok());
   EXPECT_EQ(s->demonstrations, 0);
@@ -92,6 +92,8 @@ TEST_F(StoreTest, StatisticsOfNothingAreZero) {
   EXPECT_EQ(s->structures_compared, 0);
   EXPECT_EQ(s->mean_pairwise_order_agreement, 0.0);
 }
+
+INSTANTIATE_ROBOTTEAM_STORE_TEST(StatisticsTest);
 
 }  // namespace
 }  // namespace robotteam::storage::testing

@@ -10,7 +10,7 @@ using ::testing::HasSubstr;
 
 const WorkspaceSpec& kSpec = WorkspaceSpec::Default();
 
-TEST_F(StoreTest, CreateStructureIsIdempotentOnAnIdenticalGrid) {
+TEST_P(StoreTest, CreateStructureIsIdempotentOnAnIdenticalGrid) {
   const Structure s = MustParse(kSpec, "xxx../...../.....|o..../...../.....");
   StatusOr<StructureRecord> first = store_->CreateStructure("default", s, "s001");
   ASSERT_TRUE(first.ok()) << first.status().ToString();
@@ -37,7 +37,7 @@ TEST_F(StoreTest, CreateStructureIsIdempotentOnAnIdenticalGrid) {
   EXPECT_EQ(got->workspace_id, "default");
 }
 
-TEST_F(StoreTest, InvalidStructureIsRefusedWithTheReason) {
+TEST_P(StoreTest, InvalidStructureIsRefusedWithTheReason) {
   EXPECT_EQ(store_->CreateStructure("default", Structure(kSpec), "").status(),
             Status::InvalidArgument("structure: the structure has no blocks"));
   EXPECT_EQ(
@@ -49,7 +49,7 @@ TEST_F(StoreTest, InvalidStructureIsRefusedWithTheReason) {
   EXPECT_EQ(CountStructures(), 0);
 }
 
-TEST_F(StoreTest, StructureOfAnotherWorkspaceSpecIsRefused) {
+TEST_P(StoreTest, StructureOfAnotherWorkspaceSpecIsRefused) {
   const Structure paper = MustParse(WorkspaceSpec::PaperThreeTypes(), "v..../...../.....");
   StatusOr<StructureRecord> r = store_->CreateStructure("default", paper, "");
   EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
@@ -60,7 +60,7 @@ TEST_F(StoreTest, StructureOfAnotherWorkspaceSpecIsRefused) {
   EXPECT_EQ(store_->GetStructure(999).status(), Status::NotFound("structure 999 not found"));
 }
 
-TEST_F(StoreTest, ListStructuresFiltersByDemonstrationsAndBlockCount) {
+TEST_P(StoreTest, ListStructuresFiltersByDemonstrationsAndBlockCount) {
   // Two blocks with a demonstration, three blocks with none, four blocks with one.
   ASSERT_TRUE(store_->SubmitDemonstration("default", MakeDemo("xx.../...../....."), "").ok());
   ASSERT_TRUE(
@@ -98,7 +98,7 @@ TEST_F(StoreTest, ListStructuresFiltersByDemonstrationsAndBlockCount) {
   EXPECT_EQ(with->items[1].demonstration_count, 0);
 }
 
-TEST_F(StoreTest, PagingOver120StructuresReturnsEachOnce) {
+TEST_P(StoreTest, PagingOver120StructuresReturnsEachOnce) {
   for (int i = 0; i < 120; ++i) {
     ASSERT_TRUE(store_->CreateStructure("default", MustParse(kSpec, NthGrid(i)), "").ok());
   }
@@ -130,7 +130,7 @@ TEST_F(StoreTest, PagingOver120StructuresReturnsEachOnce) {
   EXPECT_EQ(big->next_after_id, 0);
 }
 
-TEST_F(StoreTest, DeleteStructureIsRefusedWithDemonstrationsUnlessForced) {
+TEST_P(StoreTest, DeleteStructureIsRefusedWithDemonstrationsUnlessForced) {
   StatusOr<SubmitResult> a =
       store_->SubmitDemonstration("default", MakeDemo("xx.../...../....."), "");
   ASSERT_TRUE(a.ok());
