@@ -8,7 +8,7 @@ PACKAGES="build-essential cmake pkg-config \
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler \
   libeigen3-dev libopencv-dev libopencv-contrib-dev \
   libspdlog-dev libsqlite3-dev libgtest-dev libgmock-dev libbenchmark-dev \
-  nlohmann-json3-dev libcli11-dev libssl-dev openssl sqlite3 python3 \
+  nlohmann-json3-dev libcli11-dev libssl-dev openssl sqlite3 libpq-dev postgresql python3 \
   python3-grpcio python3-protobuf docker-compose xvfb xauth xdotool \
   clang libclang-rt-14-dev"
 

@@ -67,8 +67,7 @@ std::string RedactUri(std::string_view uri) {
     }
   }
   // ...?password=secret&... -> password=***
-  for (size_t p = out.find("password="); p != std::string::npos;
-       p = out.find("password=", p + 1)) {
+  for (size_t p = out.find("password="); p != std::string::npos; p = out.find("password=", p + 1)) {
     const size_t value = p + std::strlen("password=");
     const size_t end = out.find('&', value);
     out.replace(value, (end == std::string::npos ? out.size() : end) - value, "***");
@@ -233,8 +232,9 @@ bool PgConnection::Reusable() const {
 // ---- Transaction ----
 
 StatusOr<PgTransaction> PgTransaction::Begin(PgConnection& conn, Kind kind) {
-  RT_RETURN_IF_ERROR(conn.Exec(kind == kWrite ? "BEGIN" : "BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY",
-                               "begin transaction"));
+  RT_RETURN_IF_ERROR(
+      conn.Exec(kind == kWrite ? "BEGIN" : "BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY",
+                "begin transaction"));
   return PgTransaction(&conn);
 }
 

@@ -19,9 +19,8 @@ using WorkspaceOf = std::function<StatusOr<WorkspaceRecord>(PgConnection&, const
 StatusOr<std::optional<DemonstrationRecord>> FindRequest(PgConnection& conn,
                                                          const WorkspaceOf& workspace_of,
                                                          const std::string& client_request_id) {
-  StatusOr<PgResult> r =
-      conn.Query(std::string(kDemoColumns) + " WHERE d.client_request_id = $1",
-                 {PgParam::Text(client_request_id)}, "find client_request_id");
+  StatusOr<PgResult> r = conn.Query(std::string(kDemoColumns) + " WHERE d.client_request_id = $1",
+                                    {PgParam::Text(client_request_id)}, "find client_request_id");
   if (!r.ok()) return r.status();
   if (r->rows() == 0) return std::optional<DemonstrationRecord>();
   StatusOr<WorkspaceRecord> ws = workspace_of(conn, std::string(r->row(0).Text(1)));
@@ -46,8 +45,8 @@ StatusOr<SubmitResult> InsertDemo(PgConnection& conn, const WorkspaceOf& workspa
     if (earlier->has_value()) return SubmitResult{std::move(**earlier), true};
   }
   bool inserted = false;
-  StatusOr<int64_t> structure_id = PgFindOrInsertStructure(
-      conn, workspace.id, demo.structure, demo.structure_id, now_ms, &inserted);
+  StatusOr<int64_t> structure_id = PgFindOrInsertStructure(conn, workspace.id, demo.structure,
+                                                           demo.structure_id, now_ms, &inserted);
   if (!structure_id.ok()) return structure_id.status();
 
   const std::string actions = EncodeActions(workspace.spec, demo.actions);
@@ -99,9 +98,9 @@ StatusOr<SubmitResult> PostgresStore::SubmitDemonstration(const std::string& wor
   StatusOr<PgTransaction> txn = PgTransaction::Begin(conn, PgTransaction::kWrite);
   if (!txn.ok()) return txn.status();
   bool raced = false;
-  StatusOr<SubmitResult> r =
-      InsertDemo(conn, [this](PgConnection& c, const std::string& w) { return WorkspaceOn(c, w); },
-                 *ws, demo, client_request_id, NowMs(), &raced);
+  StatusOr<SubmitResult> r = InsertDemo(
+      conn, [this](PgConnection& c, const std::string& w) { return WorkspaceOn(c, w); }, *ws, demo,
+      client_request_id, NowMs(), &raced);
   if (!r.ok() || r->duplicate) return r;  // the transaction rolls back: nothing of it stays
   RT_RETURN_IF_ERROR(txn->Commit());
   return r;
@@ -176,16 +175,16 @@ StatusOr<PageResult<DemonstrationRecord>> PostgresStore::ListDemonstrations(
   StructureCache cache;
   return PgReadPage<DemonstrationRecord>(
       lease->conn(), count, "count demonstrations", std::move(select), "d.id", page,
-      "list demonstrations",
-      [&](const PgRow& row) { return DecodeDemo(row, ws->spec, &cache); },
+      "list demonstrations", [&](const PgRow& row) { return DecodeDemo(row, ws->spec, &cache); },
       [](const DemonstrationRecord& d) { return d.id; });
 }
 
 Status PostgresStore::DeleteDemonstration(int64_t id) {
   StatusOr<Lease> lease = Acquire();
   if (!lease.ok()) return lease.status();
-  StatusOr<PgResult> r = lease->conn().Query("DELETE FROM demonstrations WHERE id = $1 RETURNING id",
-                                             {PgParam::Int(id)}, "delete demonstration");
+  StatusOr<PgResult> r =
+      lease->conn().Query("DELETE FROM demonstrations WHERE id = $1 RETURNING id",
+                          {PgParam::Int(id)}, "delete demonstration");
   if (!r.ok()) return r.status();
   if (r->rows() == 0) return DemonstrationNotFound(id);
   return Status::Ok();

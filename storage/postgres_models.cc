@@ -17,8 +17,9 @@ using namespace internal;  // the shared checks, encodings and decoders
 namespace {
 
 Status LockModels(PgConnection& conn) {
-  return conn.Query("SELECT pg_advisory_xact_lock($1)", {PgParam::Int(kModelsLock)},
-                    "take the model registry lock")
+  return conn
+      .Query("SELECT pg_advisory_xact_lock($1)", {PgParam::Int(kModelsLock)},
+             "take the model registry lock")
       .status();
 }
 
@@ -116,7 +117,8 @@ StatusOr<ModelRecord> PostgresStore::GetProductionModel(const std::string& works
   sql += " AND production = 1";
   StatusOr<PgResult> r = lease->conn().Query(sql, "read production model");
   if (!r.ok()) return r.status();
-  if (r->rows() == 0) return Status::NotFound("no production model for workspace " + Quoted(ws->id));
+  if (r->rows() == 0)
+    return Status::NotFound("no production model for workspace " + Quoted(ws->id));
   return DecodeModel(r->row(0));
 }
 

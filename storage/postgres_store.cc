@@ -131,10 +131,10 @@ Status Migrate(PgConnection& conn, const std::string& description) {
     StatusOr<int64_t> version = SchemaVersion(conn, description);
     if (!version.ok()) return version.status();
     if (*version > Store::kSchemaVersion) {
-      return Status::FailedPrecondition(
-          "database " + description + " has schema version " + std::to_string(*version) +
-          "; this build knows up to " + std::to_string(Store::kSchemaVersion) +
-          "; upgrade robotteam");
+      return Status::FailedPrecondition("database " + description + " has schema version " +
+                                        std::to_string(*version) + "; this build knows up to " +
+                                        std::to_string(Store::kSchemaVersion) +
+                                        "; upgrade robotteam");
     }
     if (*version >= m.version) continue;
     if (*version != m.version - 1) {
@@ -144,9 +144,9 @@ Status Migrate(PgConnection& conn, const std::string& description) {
     }
     const std::string op = "migration " + std::to_string(m.version);
     RT_RETURN_IF_ERROR(conn.Exec(m.sql, op));
-    RT_RETURN_IF_ERROR(conn.Query("UPDATE robotteam_schema SET version = $1",
-                                  {PgParam::Int(m.version)}, op)
-                           .status());
+    RT_RETURN_IF_ERROR(
+        conn.Query("UPDATE robotteam_schema SET version = $1", {PgParam::Int(m.version)}, op)
+            .status());
     RT_RETURN_IF_ERROR(txn->Commit());
   }
   return Status::Ok();
@@ -339,17 +339,17 @@ StatusOr<WorkspaceRecord> PostgresStore::CreateWorkspace(const WorkspaceRecord& 
   if (!stored.ok()) return stored.status();
   if (stored->spec == spec) return stored;
   return Status::AlreadyExists("workspace " + Quoted(id) +
-                               " already exists with a different spec: " +
-                               stored->spec.ToString());
+                               " already exists with a different spec: " + stored->spec.ToString());
 }
 
 // ---- Structures ----
 
 namespace {
 
-StatusOr<StructureRecord> PgLoadStructure(PgConnection& conn, int64_t id,
-                                          const std::function<StatusOr<WorkspaceRecord>(
-                                              PgConnection&, const std::string&)>& workspace_of) {
+StatusOr<StructureRecord> PgLoadStructure(
+    PgConnection& conn, int64_t id,
+    const std::function<StatusOr<WorkspaceRecord>(PgConnection&, const std::string&)>&
+        workspace_of) {
   Sql sql(kStructureColumns);
   (sql += " WHERE s.id = ").Bind(id);
   StatusOr<PgResult> r = conn.Query(sql, "read structure");
@@ -375,7 +375,8 @@ StatusOr<StructureRecord> PostgresStore::CreateStructure(const std::string& work
   StatusOr<PgTransaction> txn = PgTransaction::Begin(conn, PgTransaction::kWrite);
   if (!txn.ok()) return txn.status();
   bool inserted = false;
-  StatusOr<int64_t> id = PgFindOrInsertStructure(conn, ws->id, structure, label, NowMs(), &inserted);
+  StatusOr<int64_t> id =
+      PgFindOrInsertStructure(conn, ws->id, structure, label, NowMs(), &inserted);
   if (!id.ok()) return id.status();
   StatusOr<StructureRecord> record = PgLoadStructure(
       conn, *id, [this](PgConnection& c, const std::string& w) { return WorkspaceOn(c, w); });
@@ -404,8 +405,8 @@ StatusOr<PageResult<StructureRecord>> PostgresStore::ListStructures(const Struct
   Sql select(kStructureColumns);
   select += where;
   return PgReadPage<StructureRecord>(
-      lease->conn(), count, "count structures", std::move(select), "s.id", page,
-      "list structures", [&](const PgRow& row) { return DecodeStructure(row, ws->spec); },
+      lease->conn(), count, "count structures", std::move(select), "s.id", page, "list structures",
+      [&](const PgRow& row) { return DecodeStructure(row, ws->spec); },
       [](const StructureRecord& r) { return r.id; });
 }
 
@@ -417,14 +418,13 @@ Status PostgresStore::DeleteStructure(int64_t id, bool force) {
   if (!txn.ok()) return txn.status();
   // FOR UPDATE: a submit of this structure in another transaction waits for the delete (and then
   // fails on the foreign key, or creates the structure again), never slips a demonstration in.
-  StatusOr<PgResult> row =
-      conn.Query("SELECT id FROM structures WHERE id = $1 FOR UPDATE", {PgParam::Int(id)},
-                 "lock structure");
+  StatusOr<PgResult> row = conn.Query("SELECT id FROM structures WHERE id = $1 FOR UPDATE",
+                                      {PgParam::Int(id)}, "lock structure");
   if (!row.ok()) return row.status();
   if (row->rows() == 0) return StructureNotFound(id);
   StatusOr<PgResult> count =
-      conn.Query("SELECT COUNT(*) FROM demonstrations WHERE structure_id = $1",
-                 {PgParam::Int(id)}, "count demonstrations of structure");
+      conn.Query("SELECT COUNT(*) FROM demonstrations WHERE structure_id = $1", {PgParam::Int(id)},
+                 "count demonstrations of structure");
   if (!count.ok()) return count.status();
   const int64_t demos = count->row(0).Int(0);
   if (demos > 0 && !force) {

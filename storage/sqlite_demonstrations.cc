@@ -12,8 +12,8 @@ using internal::PrepareSql;
 using internal::Quoted;
 using internal::Sql;
 using internal::Statement;
-using internal::Transaction;
 using internal::StructureCache;
+using internal::Transaction;
 using namespace internal;  // the shared checks, encodings and decoders
 
 namespace {
@@ -87,8 +87,8 @@ struct SqliteStore::PendingSubmit {
 };
 
 StatusOr<SubmitResult> SqliteStore::SubmitDemonstration(const std::string& workspace_id,
-                                                  const Demonstration& demo,
-                                                  const std::string& client_request_id) {
+                                                        const Demonstration& demo,
+                                                        const std::string& client_request_id) {
   StatusOr<WorkspaceRecord> ws = Workspace(workspace_id);
   if (!ws.ok()) return ws.status();
   RT_RETURN_IF_ERROR(CheckSubmission(*ws, demo, client_request_id));
@@ -131,8 +131,8 @@ void SqliteStore::CommitGroup(const std::vector<PendingSubmit*>& group) {
         return fail_all(s);
       }
     }
-    p->result =
-        InsertDemo(*writer_, WorkspaceResolver(), *p->workspace, *p->demo, *p->client_request_id, now);
+    p->result = InsertDemo(*writer_, WorkspaceResolver(), *p->workspace, *p->demo,
+                           *p->client_request_id, now);
     if (!savepoints) {
       if (!p->result.ok()) return;  // the transaction rolls back: nothing of it stays
       break;
@@ -157,8 +157,8 @@ void SqliteStore::CommitGroup(const std::vector<PendingSubmit*>& group) {
 }
 
 StatusOr<SqliteStore::BatchOutcome> SqliteStore::SubmitBatch(const std::string& workspace_id,
-                                                 const std::vector<BatchItem>& items,
-                                                 bool all_or_nothing) {
+                                                             const std::vector<BatchItem>& items,
+                                                             bool all_or_nothing) {
   StatusOr<WorkspaceRecord> ws = Workspace(workspace_id);
   if (!ws.ok()) return ws.status();
   auto line_of = [](const BatchItem& item) { return "line " + std::to_string(item.line); };
@@ -182,8 +182,8 @@ StatusOr<SqliteStore::BatchOutcome> SqliteStore::SubmitBatch(const std::string& 
       outcome.errors.emplace_back(items[i].line, checks[i]);
       continue;
     }
-    StatusOr<SubmitResult> r =
-        InsertDemo(*writer_, WorkspaceResolver(), *ws, items[i].demo, items[i].client_request_id, now);
+    StatusOr<SubmitResult> r = InsertDemo(*writer_, WorkspaceResolver(), *ws, items[i].demo,
+                                          items[i].client_request_id, now);
     if (!r.ok()) return r.status().WithContext(line_of(items[i]));
     outcome.ids[i] = r->record.id;
     ++(r->duplicate ? outcome.duplicates : outcome.stored);
@@ -208,8 +208,8 @@ StatusOr<DemonstrationRecord> SqliteStore::GetDemonstration(int64_t id) {
   return DecodeDemo(*stmt, ws->spec, nullptr);
 }
 
-StatusOr<PageResult<DemonstrationRecord>> SqliteStore::ListDemonstrations(
-    const DemoFilter& filter, const Page& page) {
+StatusOr<PageResult<DemonstrationRecord>> SqliteStore::ListDemonstrations(const DemoFilter& filter,
+                                                                          const Page& page) {
   StatusOr<WorkspaceRecord> ws = Workspace(filter.workspace_id);
   if (!ws.ok()) return ws.status();
   StatusOr<Sql> where = DemoWhere(filter);
@@ -243,8 +243,8 @@ Status SqliteStore::DeleteDemonstration(int64_t id) {
   return txn->Commit();
 }
 
-Status SqliteStore::ForEachDemonstration(const DemoFilter& filter,
-                                   const std::function<bool(const DemonstrationRecord&)>& visit) {
+Status SqliteStore::ForEachDemonstration(
+    const DemoFilter& filter, const std::function<bool(const DemonstrationRecord&)>& visit) {
   StatusOr<WorkspaceRecord> ws = Workspace(filter.workspace_id);
   if (!ws.ok()) return ws.status();
   StatusOr<Sql> where = DemoWhere(filter);

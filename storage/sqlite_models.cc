@@ -8,12 +8,12 @@ namespace robotteam::storage {
 
 using internal::Connection;
 using internal::DemoWhere;
+using internal::LoadModel;
 using internal::PrepareSql;
 using internal::Quoted;
 using internal::Sql;
 using internal::Statement;
 using internal::Transaction;
-using internal::LoadModel;
 using namespace internal;  // the shared checks, encodings and decoders
 
 // ---- Models ----
@@ -42,7 +42,7 @@ Status SetProduction(Connection& w, const std::string& workspace_id, int64_t ver
 }  // namespace
 
 StatusOr<ModelRecord> SqliteStore::PutModel(const ModelRecord& meta, const std::string& artifact,
-                                      bool promote) {
+                                            bool promote) {
   StatusOr<WorkspaceRecord> ws = Workspace(meta.workspace_id);
   if (!ws.ok()) return ws.status();
   StatusOr<std::string> checked = CheckArtifact(meta, artifact);

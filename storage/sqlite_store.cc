@@ -138,8 +138,7 @@ StatusOr<ModelRecord> LoadModel(Connection& conn, int64_t version) {
 
 // ---- Connections ----
 
-SqliteStore::SqliteStore(std::string path, StoreOptions options,
-                         std::unique_ptr<Connection> writer)
+SqliteStore::SqliteStore(std::string path, StoreOptions options, std::unique_ptr<Connection> writer)
     : path_(std::move(path)),
       options_(std::move(options)),
       workspaces_(std::make_unique<WorkspaceCache>()),
@@ -230,7 +229,8 @@ Status Migrate(Connection& w, const std::string& path) {
 
 }  // namespace
 
-StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path, StoreOptions options) {
+StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path,
+                                                         StoreOptions options) {
   if (path.empty() || path == ":memory:") {
     return Status::InvalidArgument("database path: must name a file, got " + Quoted(path));
   }
@@ -288,10 +288,11 @@ StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path
     const int64_t pages = std::max<int64_t>(1, options.max_db_bytes / *page_size);
     // PRAGMA takes no bound parameters; the number is an integer computed here.
     const std::string limit = "PRAGMA max_page_count = " + std::to_string(pages);
-    RT_RETURN_IF_ERROR(w.QueryInt(limit.c_str(), "set max_page_count").status().WithContext(
-        "database " + path));
+    RT_RETURN_IF_ERROR(
+        w.QueryInt(limit.c_str(), "set max_page_count").status().WithContext("database " + path));
   }
-  return std::unique_ptr<SqliteStore>(new SqliteStore(path, std::move(options), std::move(*writer)));
+  return std::unique_ptr<SqliteStore>(
+      new SqliteStore(path, std::move(options), std::move(*writer)));
 }
 
 // ---- Maintenance ----

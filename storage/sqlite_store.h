@@ -1,6 +1,7 @@
 // The SQLite backend of storage::Store: one file, one writer process.
 //
-//   StatusOr<std::unique_ptr<SqliteStore>> store = SqliteStore::Open("/var/lib/robotteam/demostore.db");
+//   StatusOr<std::unique_ptr<SqliteStore>> store =
+//   SqliteStore::Open("/var/lib/robotteam/demostore.db");
 //
 // Durability and concurrency. The file is in WAL mode with synchronous=FULL: every commit waits
 // for the WAL to reach the disk, so a write that returned OK survives a process crash and also a
@@ -99,8 +100,7 @@ class SqliteStore final : public Store {
   class ReadLease;
 
  private:
-  SqliteStore(std::string path, StoreOptions options,
-              std::unique_ptr<internal::Connection> writer);
+  SqliteStore(std::string path, StoreOptions options, std::unique_ptr<internal::Connection> writer);
 
   int64_t NowMs() const;
   StatusOr<ReadLease> AcquireReader();
@@ -111,9 +111,8 @@ class SqliteStore final : public Store {
   StatusOr<WorkspaceRecord> WorkspaceOn(internal::Connection& conn, const std::string& id);
   // WorkspaceOn as a callable, for the helpers that resolve a row's workspace.
   auto WorkspaceResolver() {
-    return [this](internal::Connection& conn, const std::string& id) {
-      return WorkspaceOn(conn, id);
-    };
+    return
+        [this](internal::Connection& conn, const std::string& id) { return WorkspaceOn(conn, id); };
   }
   // Group commit of single submits: one submitter at a time (the leader) takes every queued
   // submit and stores them in one transaction, a savepoint each, while the others wait.

@@ -54,8 +54,7 @@ StatusOr<int64_t> FindOrInsertStructure(Connection& w, const std::string& worksp
 // next page.
 template <typename T, typename Decode, typename IdOf>
 StatusOr<PageResult<T>> ReadPage(Connection& conn, const Sql& count, std::string_view count_op,
-                                 Sql select,
-                                 std::string_view id_column, const Page& page,
+                                 Sql select, std::string_view id_column, const Page& page,
                                  std::string_view op, Decode decode, IdOf id_of) {
   StatusOr<Transaction> txn = Transaction::Begin(conn, Transaction::kDeferred);
   if (!txn.ok()) return txn.status();

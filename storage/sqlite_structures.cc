@@ -11,8 +11,8 @@ using internal::PrepareSql;
 using internal::Quoted;
 using internal::Sql;
 using internal::Statement;
-using internal::Transaction;
 using internal::StructureWhere;
+using internal::Transaction;
 using namespace internal;  // the shared checks, encodings and decoders
 
 namespace {
@@ -127,8 +127,8 @@ StatusOr<WorkspaceRecord> SqliteStore::CreateWorkspace(const WorkspaceRecord& wo
 // ---- Structures ----
 
 StatusOr<StructureRecord> SqliteStore::CreateStructure(const std::string& workspace_id,
-                                                 const Structure& structure,
-                                                 const std::string& label) {
+                                                       const Structure& structure,
+                                                       const std::string& label) {
   StatusOr<WorkspaceRecord> ws = Workspace(workspace_id);
   if (!ws.ok()) return ws.status();
   RT_RETURN_IF_ERROR(CheckSpec(*ws, structure.spec()));
@@ -163,8 +163,8 @@ StatusOr<PageResult<StructureRecord>> SqliteStore::ListStructures(const Structur
   Sql select(kStructureColumns);
   select += where;
   return internal::ReadPage<StructureRecord>(
-      reader->conn(), count, "count structures", std::move(select), "s.id", page,
-      "list structures", [&](const Statement& row) { return DecodeStructure(row, ws->spec); },
+      reader->conn(), count, "count structures", std::move(select), "s.id", page, "list structures",
+      [&](const Statement& row) { return DecodeStructure(row, ws->spec); },
       [](const StructureRecord& r) { return r.id; });
 }
 

@@ -128,13 +128,15 @@ struct SubmitResult {
 };
 
 struct StoreOptions {
-  // Idle connections kept open for reuse (SQLite: read-only ones; PostgreSQL: all). More are opened on demand when all are busy
-  // (reads never wait for each other); the surplus is closed when returned.
+  // Idle connections kept open for reuse (SQLite: read-only ones; PostgreSQL: all). More are opened
+  // on demand when all are busy (reads never wait for each other); the surplus is closed when
+  // returned.
   int max_idle_readers = 4;
   // Unix ms for create and promote times; the system clock when empty. For tests.
   std::function<int64_t()> clock;
   // SQLite only: the database file may grow to about this many bytes (SQLite's
-  // max_page_count); 0 means no limit but the volume's. A write beyond it fails as on a full disk: RESOURCE_EXHAUSTED
+  // max_page_count); 0 means no limit but the volume's. A write beyond it fails as on a full disk:
+  // RESOURCE_EXHAUSTED
   // "...: database or disk is full (database /p)", and reads go on.
   int64_t max_db_bytes = 0;
 };
@@ -188,12 +190,13 @@ class Store {
   // when structure.spec() is not the workspace's spec; INVALID_ARGUMENT "structure: <reason>"
   // from Structure::Validate ("structure: the structure has no blocks").
   virtual StatusOr<StructureRecord> CreateStructure(const std::string& workspace_id,
-                                            const Structure& structure, const std::string& label) = 0;
+                                                    const Structure& structure,
+                                                    const std::string& label) = 0;
   // NOT_FOUND "structure 4 not found".
   virtual StatusOr<StructureRecord> GetStructure(int64_t id) = 0;
   // Matching structures, ascending id, a page at a time. NOT_FOUND for the workspace.
   virtual StatusOr<PageResult<StructureRecord>> ListStructures(const StructureFilter& filter,
-                                                       const Page& page) = 0;
+                                                               const Page& page) = 0;
   // Deletes a structure. With demonstrations referencing it: FAILED_PRECONDITION "structure 4 has
   // 12 demonstrations; delete them first or force", unless `force`, which deletes them too (in
   // the same transaction). NOT_FOUND "structure 4 not found".
@@ -217,8 +220,8 @@ class Store {
   // demonstration is durable, and a failure of one never stores or fails another, except a
   // failed commit, which all in the group report.
   virtual StatusOr<SubmitResult> SubmitDemonstration(const std::string& workspace_id,
-                                             const Demonstration& demo,
-                                             const std::string& client_request_id) = 0;
+                                                     const Demonstration& demo,
+                                                     const std::string& client_request_id) = 0;
 
   struct BatchItem {
     Demonstration demo;
@@ -241,13 +244,14 @@ class Store {
   // `errors` and the valid ones stored. Either way a SQLite failure fails the whole batch and
   // stores nothing. NOT_FOUND for the workspace.
   virtual StatusOr<BatchOutcome> SubmitBatch(const std::string& workspace_id,
-                                     const std::vector<BatchItem>& items, bool all_or_nothing) = 0;
+                                             const std::vector<BatchItem>& items,
+                                             bool all_or_nothing) = 0;
   // NOT_FOUND "demonstration 5 not found".
   virtual StatusOr<DemonstrationRecord> GetDemonstration(int64_t id) = 0;
   // Matching demonstrations, ascending id, a page at a time. INVALID_ARGUMENT for a filter with
   // too many values; NOT_FOUND for the workspace.
   virtual StatusOr<PageResult<DemonstrationRecord>> ListDemonstrations(const DemoFilter& filter,
-                                                               const Page& page) = 0;
+                                                                       const Page& page) = 0;
   // NOT_FOUND "demonstration 5 not found". Its structure stays.
   virtual Status DeleteDemonstration(int64_t id) = 0;
   // Calls visit for every matching demonstration in ascending id order, stepping one statement
@@ -255,8 +259,8 @@ class Store {
   // are not seen. visit returning false stops early (OK). visit may call this Store (it runs on
   // its own read connection), but a long visit keeps the snapshot open, which holds back WAL
   // checkpoints. Errors as ListDemonstrations, or DATA_LOSS for an undecodable row.
-  virtual Status ForEachDemonstration(const DemoFilter& filter,
-                              const std::function<bool(const DemonstrationRecord&)>& visit) = 0;
+  virtual Status ForEachDemonstration(
+      const DemoFilter& filter, const std::function<bool(const DemonstrationRecord&)>& visit) = 0;
   // How many demonstrations match. Errors as ListDemonstrations.
   virtual StatusOr<int64_t> CountDemonstrations(const DemoFilter& filter) = 0;
 
@@ -272,7 +276,7 @@ class Store {
   // new and returns the earlier version (promoted if asked), so a trainer may retry an upload
   // whose answer it lost.
   virtual StatusOr<ModelRecord> PutModel(const ModelRecord& meta, const std::string& artifact,
-                                 bool promote) = 0;
+                                         bool promote) = 0;
   // NOT_FOUND "model version 7 not found".
   virtual StatusOr<ModelRecord> GetModel(int64_t version) = 0;
   // NOT_FOUND "no production model for workspace \"default\"" (or for the workspace itself).

@@ -221,14 +221,12 @@ const std::string_view kStatisticsColumns =
     "SELECT d.id, d.structure_id, d.demonstrator, d.source, d.actions, s.block_count, s.label "
     "FROM demonstrations d JOIN structures s ON s.id = d.structure_id";
 
-StatusOr<WorkspaceRecord> MakeWorkspace(std::string id, int64_t levels, int64_t rows,
-                                        int64_t cols, std::string_view block_types,
-                                        std::string display_name) {
+StatusOr<WorkspaceRecord> MakeWorkspace(std::string id, int64_t levels, int64_t rows, int64_t cols,
+                                        std::string_view block_types, std::string display_name) {
   StatusOr<std::vector<BlockType>> types = DecodeBlockTypes(block_types);
   if (!types.ok()) return types.status().WithContext("workspace " + Quoted(id));
-  StatusOr<WorkspaceSpec> spec =
-      WorkspaceSpec::Create(static_cast<int>(levels), static_cast<int>(rows),
-                            static_cast<int>(cols), std::move(*types));
+  StatusOr<WorkspaceSpec> spec = WorkspaceSpec::Create(
+      static_cast<int>(levels), static_cast<int>(rows), static_cast<int>(cols), std::move(*types));
   if (!spec.ok()) {
     return Status::DataLoss("workspace " + Quoted(id) +
                             ": stored spec is invalid: " + spec.status().message());
@@ -261,9 +259,8 @@ void WorkspaceCache::Put(const WorkspaceRecord& r) {
 
 // ---- Statistics ----
 
-Status StatisticsBuilder::Add(int64_t demo_id, int64_t structure_id,
-                              std::string_view demonstrator, int64_t source,
-                              std::string_view actions, int64_t block_count,
+Status StatisticsBuilder::Add(int64_t demo_id, int64_t structure_id, std::string_view demonstrator,
+                              int64_t source, std::string_view actions, int64_t block_count,
                               std::string_view label) {
   if (stats_.per_structure.empty() || stats_.per_structure.back().structure_id != structure_id) {
     FinishStructure();

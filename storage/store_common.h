@@ -112,18 +112,17 @@ Sql StructureWhere(const StructureFilter& f);
 
 // ---- Row decoding. The SELECTs give the columns the decoders read, in order.
 
-extern const std::string_view kWorkspaceColumns;  // FROM workspaces
-extern const std::string_view kStructureColumns;  // FROM structures s, with its demo count
-extern const std::string_view kDemoColumns;       // FROM demonstrations d JOIN structures s
-extern const std::string_view kModelColumns;      // FROM models (no artifact)
+extern const std::string_view kWorkspaceColumns;   // FROM workspaces
+extern const std::string_view kStructureColumns;   // FROM structures s, with its demo count
+extern const std::string_view kDemoColumns;        // FROM demonstrations d JOIN structures s
+extern const std::string_view kModelColumns;       // FROM models (no artifact)
 extern const std::string_view kStatisticsColumns;  // FROM demonstrations d JOIN structures s
 
 // Parsed structures by id, for the length of one call that decodes many rows.
 using StructureCache = std::unordered_map<int64_t, Structure>;
 
-StatusOr<WorkspaceRecord> MakeWorkspace(std::string id, int64_t levels, int64_t rows,
-                                        int64_t cols, std::string_view block_types,
-                                        std::string display_name);
+StatusOr<WorkspaceRecord> MakeWorkspace(std::string id, int64_t levels, int64_t rows, int64_t cols,
+                                        std::string_view block_types, std::string display_name);
 StatusOr<Structure> ParseStoredGrid(const WorkspaceSpec& spec, std::string_view grid,
                                     const std::string& where);
 

@@ -8,10 +8,16 @@ target_link_libraries(bootstrap_tests PRIVATE rt_server rt_test_util GTest::gmoc
 robotteam_warnings(bootstrap_tests)
 gtest_discover_tests(bootstrap_tests DISCOVERY_TIMEOUT 60)
 
+# On SQLite and on PostgreSQL: the run's cluster is tests/storage's CTest fixture.
+find_package(PostgreSQL REQUIRED)
 add_executable(demostore_tests demostore_test.cc)
-target_link_libraries(demostore_tests PRIVATE rt_demostore rt_test_util GTest::gmock GTest::gtest_main)
+target_link_libraries(demostore_tests PRIVATE rt_demostore rt_test_util PostgreSQL::PostgreSQL
+  GTest::gmock GTest::gtest_main)
+target_compile_definitions(demostore_tests PRIVATE
+  ROBOTTEAM_POSTGRES_CLUSTER_SCRIPT="${PROJECT_SOURCE_DIR}/tests/storage/postgres_cluster.sh")
 robotteam_warnings(demostore_tests)
-gtest_discover_tests(demostore_tests DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(demostore_tests DISCOVERY_TIMEOUT 60
+  PROPERTIES FIXTURES_REQUIRED robotteam_postgres ENVIRONMENT "${ROBOTTEAM_POSTGRES_TEST_ENV}")
 
 add_executable(demostore_crash_tests demostore_crash_test.cc)
 target_link_libraries(demostore_crash_tests PRIVATE rt_storage rt_server rt_test_util GTest::gmock GTest::gtest_main)

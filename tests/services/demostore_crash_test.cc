@@ -22,6 +22,7 @@
 #include "storage/sqlite_store.h"
 #include "storage/store.h"
 #include "tests/services/grpc_test_util.h"
+#include "tests/util/service_process.h"
 
 namespace robotteam {
 namespace {
@@ -133,6 +134,23 @@ TEST(DemostoreCrashTest, AcknowledgedDemonstrationsSurviveSigkill) {
   ASSERT_TRUE(store.ok()) << store.status().ToString();
   Status integrity = (*store)->IntegrityCheck();
   EXPECT_TRUE(integrity.ok()) << integrity.ToString();
+}
+
+// A --db URL that cannot connect stops the start before anything serves, naming the host and
+// libpq's reason; the password in it is not logged.
+TEST(DemostoreStartTest, AnUnreachablePostgresUrlFailsTheStartNamingHostAndReason) {
+  testing::TempDir dir;
+  testing::ServiceProcess store(
+      DEMOSTORE_BINARY, {"--db", "postgresql://robotteam:secret@127.0.0.1:1/robotteam"},
+      dir.File("store.log"));
+  EXPECT_FALSE(store.Start(std::chrono::seconds(20)));
+  const std::string log = store.Log();
+  EXPECT_THAT(log, ::testing::HasSubstr(
+                       "cannot open the database: UNAVAILABLE: connect to "
+                       "postgresql://robotteam:***@127.0.0.1:1/robotteam: connection to server at "
+                       "\"127.0.0.1\", port 1 failed: Connection refused"));
+  EXPECT_THAT(log, ::testing::Not(::testing::HasSubstr("serving on")));
+  EXPECT_THAT(log, ::testing::Not(::testing::HasSubstr("secret")));
 }
 
 }  // namespace

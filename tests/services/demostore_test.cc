@@ -14,6 +14,7 @@
 #include "services/demostore/demostore_service.h"
 #include "storage/store.h"
 #include "tests/services/grpc_test_util.h"
+#include "tests/util/postgres_cluster.h"
 
 namespace robotteam {
 namespace {
@@ -52,10 +53,28 @@ v1::Demonstration Random(std::mt19937_64& rng, const std::string& person) {
   return out;
 }
 
-class DemostoreTest : public ::testing::Test {
+// Which database the store under test uses: every DemostoreTest runs on both.
+enum class Backend { kSqlite, kPostgres };
+
+void PrintTo(Backend b, std::ostream* os) {
+  *os << (b == Backend::kSqlite ? "SQLite" : "PostgreSQL");
+}
+std::string BackendName(const ::testing::TestParamInfo<Backend>& info) {
+  return info.param == Backend::kSqlite ? "Sqlite" : "Postgres";
+}
+
+class DemostoreTest : public ::testing::TestWithParam<Backend> {
  protected:
   void SetUp() override {
-    auto store = storage::Store::Open(dir_.File("store.db"));
+    if (GetParam() == Backend::kPostgres) {
+      std::string skip;
+      cluster_ = testing::PostgresCluster::Shared(&skip);
+      if (cluster_ == nullptr) GTEST_SKIP() << "PostgreSQL: " << skip;
+      db_ = cluster_->CreateDatabase();
+    } else {
+      db_ = dir_.File("store.db");
+    }
+    auto store = storage::Store::Open(db_);
     ASSERT_TRUE(store.ok()) << store.status().ToString();
     store_ = std::move(*store);
     server::ServerOptions options;
@@ -69,8 +88,11 @@ class DemostoreTest : public ::testing::Test {
     stub_ = v1::DemonstrationStore::NewStub(channel_);
   }
   void TearDown() override {
-    host_->Shutdown();
+    if (host_ != nullptr) host_->Shutdown();
     host_.reset();
+    service_.reset();
+    store_.reset();
+    if (cluster_ != nullptr) cluster_->DropDatabase(db_);
   }
 
   grpc::Status Submit(const v1::Demonstration& d, v1::Demonstration* out = nullptr,
@@ -113,6 +135,8 @@ class DemostoreTest : public ::testing::Test {
   }
 
   testing::TempDir dir_;
+  testing::PostgresCluster* cluster_ = nullptr;
+  std::string db_;  // the SQLite file or the PostgreSQL URI
   std::unique_ptr<storage::Store> store_;
   std::unique_ptr<server::ServiceHost> host_;
   std::unique_ptr<demostore::DemostoreService> service_;
@@ -120,7 +144,7 @@ class DemostoreTest : public ::testing::Test {
   std::unique_ptr<v1::DemonstrationStore::Stub> stub_;
 };
 
-TEST_F(DemostoreTest, SubmitThenGetReturnsTheSameDemonstration) {
+TEST_P(DemostoreTest, SubmitThenGetReturnsTheSameDemonstration) {
   v1::Demonstration stored;
   ASSERT_TRUE(Submit(Tower(), &stored).ok());
   EXPECT_THAT(stored.name(), ::testing::StartsWith("demonstrations/"));
@@ -139,7 +163,7 @@ TEST_F(DemostoreTest, SubmitThenGetReturnsTheSameDemonstration) {
 }
 
 // Each bad input is INVALID_ARGUMENT saying what and where, and nothing changes.
-TEST_F(DemostoreTest, BadInputIsRefusedWithWhatAndWhereAndNothingStored) {
+TEST_P(DemostoreTest, BadInputIsRefusedWithWhatAndWhereAndNothingStored) {
   ASSERT_TRUE(Submit(Tower()).ok());
   struct Case {
     std::string name;
@@ -218,7 +242,7 @@ TEST_F(DemostoreTest, BadInputIsRefusedWithWhatAndWhereAndNothingStored) {
   EXPECT_EQ(StructureCount(), structures);
 }
 
-TEST_F(DemostoreTest, OversizeMessageIsRefusedAndNothingStored) {
+TEST_P(DemostoreTest, OversizeMessageIsRefusedAndNothingStored) {
   auto d = Tower();
   d.set_demonstrator(std::string(2 << 20, 'p'));
   grpc::Status s = Submit(d);
@@ -226,7 +250,7 @@ TEST_F(DemostoreTest, OversizeMessageIsRefusedAndNothingStored) {
   EXPECT_EQ(Count(), 0);
 }
 
-TEST_F(DemostoreTest, RetryWithTheSameRequestIdStoresOnce) {
+TEST_P(DemostoreTest, RetryWithTheSameRequestIdStoresOnce) {
   v1::Demonstration first, second;
   ASSERT_TRUE(Submit(Tower(), &first, "tablet-7-42").ok());
   ASSERT_TRUE(Submit(Tower(), &second, "tablet-7-42").ok());
@@ -234,7 +258,7 @@ TEST_F(DemostoreTest, RetryWithTheSameRequestIdStoresOnce) {
   EXPECT_EQ(Count(), 1);
 }
 
-TEST_F(DemostoreTest, AllOrNothingBatchWithOneBadItemStoresNothingAndNamesItsLine) {
+TEST_P(DemostoreTest, AllOrNothingBatchWithOneBadItemStoresNothingAndNamesItsLine) {
   std::mt19937_64 rng(1);
   std::vector<v1::Demonstration> items;
   for (int i = 0; i < 10; ++i) items.push_back(Random(rng, "p01"));
@@ -247,7 +271,7 @@ TEST_F(DemostoreTest, AllOrNothingBatchWithOneBadItemStoresNothingAndNamesItsLin
   EXPECT_EQ(StructureCount(), 0);
 }
 
-TEST_F(DemostoreTest, EachItemBatchStoresTheGoodItemsAndReportsTheBad) {
+TEST_P(DemostoreTest, EachItemBatchStoresTheGoodItemsAndReportsTheBad) {
   std::mt19937_64 rng(2);
   std::vector<v1::Demonstration> items;
   for (int i = 0; i < 5; ++i) items.push_back(Random(rng, "p02"));
@@ -263,7 +287,7 @@ TEST_F(DemostoreTest, EachItemBatchStoresTheGoodItemsAndReportsTheBad) {
   EXPECT_EQ(Count(), 3);
 }
 
-TEST_F(DemostoreTest, CancelledBatchStoresNothing) {
+TEST_P(DemostoreTest, CancelledBatchStoresNothing) {
   std::mt19937_64 rng(3);
   grpc::ClientContext ctx;
   v1::BatchSubmitDemonstrationsResponse response;
@@ -279,7 +303,7 @@ TEST_F(DemostoreTest, CancelledBatchStoresNothing) {
   EXPECT_EQ(Count(), 0);
 }
 
-TEST_F(DemostoreTest, ConcurrentWritersLoseAndDoubleNothing) {
+TEST_P(DemostoreTest, ConcurrentWritersLoseAndDoubleNothing) {
   constexpr int kWriters = 8, kEach = 500;
   std::atomic<int> failures{0};
   std::vector<std::thread> threads;
@@ -312,7 +336,7 @@ TEST_F(DemostoreTest, ConcurrentWritersLoseAndDoubleNothing) {
   EXPECT_EQ(distinct.size(), static_cast<size_t>(kWriters * kEach));
 }
 
-TEST_F(DemostoreTest, ListPagesThroughEveryDemonstrationOnce) {
+TEST_P(DemostoreTest, ListPagesThroughEveryDemonstrationOnce) {
   std::mt19937_64 rng(4);
   std::vector<v1::Demonstration> items;
   for (int i = 0; i < 120; ++i) items.push_back(Random(rng, i % 2 ? "odd" : "even"));
@@ -338,7 +362,7 @@ TEST_F(DemostoreTest, ListPagesThroughEveryDemonstrationOnce) {
   EXPECT_EQ(pages, 3);
 }
 
-TEST_F(DemostoreTest, BadPageTokenAndPageSizeAreInvalid) {
+TEST_P(DemostoreTest, BadPageTokenAndPageSizeAreInvalid) {
   grpc::ClientContext ctx;
   v1::ListDemonstrationsRequest request;
   request.set_page_token("garbage");
@@ -353,7 +377,7 @@ TEST_F(DemostoreTest, BadPageTokenAndPageSizeAreInvalid) {
   EXPECT_THAT(s.error_message(), HasSubstr("page_size: 5000 is over the limit of 1000"));
 }
 
-TEST_F(DemostoreTest, CreateStructureIsIdempotentAndDeleteNeedsForce) {
+TEST_P(DemostoreTest, CreateStructureIsIdempotentAndDeleteNeedsForce) {
   v1::CreateStructureRequest create;
   create.mutable_structure()->set_grid("xxxxx/x...x/xxxxx");
   v1::Structure a, b;
@@ -391,7 +415,7 @@ TEST_F(DemostoreTest, CreateStructureIsIdempotentAndDeleteNeedsForce) {
   EXPECT_EQ(Count(), 0);
 }
 
-TEST_F(DemostoreTest, InvalidStructureIsRefusedWithTheCell) {
+TEST_P(DemostoreTest, InvalidStructureIsRefusedWithTheCell) {
   grpc::ClientContext ctx;
   v1::CreateStructureRequest create;
   create.mutable_structure()->set_grid("...../...../.....|..o../...../.....");
@@ -401,7 +425,7 @@ TEST_F(DemostoreTest, InvalidStructureIsRefusedWithTheCell) {
   EXPECT_THAT(s.error_message(), HasSubstr("CYLINDER at (level 1, row 0, col 2) has nothing beneath it"));
 }
 
-TEST_F(DemostoreTest, ReplayStreamsTheHeaderThenEveryPairInOrder) {
+TEST_P(DemostoreTest, ReplayStreamsTheHeaderThenEveryPairInOrder) {
   std::mt19937_64 rng(5);
   std::vector<v1::Demonstration> items;
   int64_t actions = 0;
@@ -482,7 +506,7 @@ class ModelRegistryTest : public DemostoreTest {
   }
 };
 
-TEST_F(ModelRegistryTest, UploadInChunksThenDownloadGivesTheSameBytes) {
+TEST_P(ModelRegistryTest, UploadInChunksThenDownloadGivesTheSameBytes) {
   std::string artifact(2'500'000, '\0');  // over the 1 MiB message limit of this server
   for (size_t i = 0; i < artifact.size(); ++i) artifact[i] = static_cast<char>(i * 7);
   v1::Model model;
@@ -504,14 +528,14 @@ TEST_F(ModelRegistryTest, UploadInChunksThenDownloadGivesTheSameBytes) {
   EXPECT_EQ(bytes, artifact);
 }
 
-TEST_F(ModelRegistryTest, ChecksumMismatchIsRefused) {
+TEST_P(ModelRegistryTest, ChecksumMismatchIsRefused) {
   v1::Model model;
   grpc::Status s = Upload("weights", Sha256Hex("other"), false, &model);
   EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(s.error_message(), HasSubstr("artifact checksum mismatch"));
 }
 
-TEST_F(ModelRegistryTest, ProductionIsNotFoundUntilPromoted) {
+TEST_P(ModelRegistryTest, ProductionIsNotFoundUntilPromoted) {
   grpc::ClientContext ctx;
   v1::GetModelRequest request;
   request.set_name("models/production");
@@ -519,7 +543,7 @@ TEST_F(ModelRegistryTest, ProductionIsNotFoundUntilPromoted) {
   EXPECT_EQ(stub_->GetModel(&ctx, request, &model).error_code(), grpc::StatusCode::NOT_FOUND);
 }
 
-TEST_F(ModelRegistryTest, WatchSeesEachPromotionAtOnce) {
+TEST_P(ModelRegistryTest, WatchSeesEachPromotionAtOnce) {
   v1::Model m1, m2;
   ASSERT_TRUE(Upload("one", Sha256Hex("one"), true, &m1).ok());
   ASSERT_TRUE(Upload("two", Sha256Hex("two"), false, &m2).ok());
@@ -555,7 +579,7 @@ TEST_F(ModelRegistryTest, WatchSeesEachPromotionAtOnce) {
   EXPECT_FALSE(old.production());
 }
 
-TEST_F(ModelRegistryTest, ShutdownEndsWatchStreams) {
+TEST_P(ModelRegistryTest, ShutdownEndsWatchStreams) {
   grpc::ClientContext watch_ctx;
   auto reader = stub_->WatchProductionModel(&watch_ctx, {});
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
@@ -567,7 +591,7 @@ TEST_F(ModelRegistryTest, ShutdownEndsWatchStreams) {
   EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(5));
 }
 
-TEST_F(DemostoreTest, StatisticsCountAndMeasureAgreement) {
+TEST_P(DemostoreTest, StatisticsCountAndMeasureAgreement) {
   // Three people build the same tower the only way it can be built; two others a wall in
   // opposite orders.
   for (const char* p : {"a", "b", "c"}) ASSERT_TRUE(Submit(Tower(p)).ok());
@@ -599,10 +623,102 @@ TEST_F(DemostoreTest, StatisticsCountAndMeasureAgreement) {
   EXPECT_DOUBLE_EQ(stats.mean_pairwise_order_agreement(), 0.5);
 }
 
-TEST_F(DemostoreTest, ReflectionListsTheStoreAndHealth) {
+TEST_P(DemostoreTest, ReflectionListsTheStoreAndHealth) {
   EXPECT_THAT(testing::ReflectionListServices(channel_),
               ::testing::IsSupersetOf({"robotteam.v1.DemonstrationStore", "grpc.health.v1.Health"}));
 }
+
+// Two store processes' worth of service on one PostgreSQL database, as replicas behind a
+// balancer: what one stores the other reads, and a promotion through one reaches a watch open on
+// the other (each watch polls the registry every 200 ms: the bound is generous for a loaded
+// machine).
+TEST(DemostoreReplicasTest, TwoServicesOnOnePostgresDatabaseShareSubmitsAndPromotions) {
+  std::string skip;
+  testing::PostgresCluster* cluster = testing::PostgresCluster::Shared(&skip);
+  if (cluster == nullptr) GTEST_SKIP() << "PostgreSQL: " << skip;
+  const std::string db = cluster->CreateDatabase();
+  struct Replica {
+    std::unique_ptr<storage::Store> store;
+    std::unique_ptr<server::ServiceHost> host;
+    std::unique_ptr<demostore::DemostoreService> service;
+    std::unique_ptr<v1::DemonstrationStore::Stub> stub;
+  };
+  auto start = [&](Replica* r) {
+    auto store = storage::Store::Open(db);
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    r->store = std::move(*store);
+    r->host = std::make_unique<server::ServiceHost>("demostore", server::ServerOptions{});
+    r->service = std::make_unique<demostore::DemostoreService>(*r->store, r->host->authorizer());
+    r->host->AddService(r->service.get(), v1::DemonstrationStore::service_full_name());
+    r->host->OnShutdown([r] { r->service->Shutdown(); });
+    ASSERT_TRUE(r->host->Start().ok());
+    r->stub = v1::DemonstrationStore::NewStub(
+        grpc::CreateChannel(r->host->address(), grpc::InsecureChannelCredentials()));
+  };
+  Replica a, b;
+  start(&a);
+  start(&b);
+
+  {
+    grpc::ClientContext ctx;
+    v1::SubmitDemonstrationRequest request;
+    *request.mutable_demonstration() = Tower();
+    request.set_client_request_id("tablet-1");
+    v1::Demonstration stored;
+    ASSERT_TRUE(a.stub->SubmitDemonstration(&ctx, request, &stored).ok());
+    grpc::ClientContext again;
+    v1::Demonstration retried;
+    ASSERT_TRUE(b.stub->SubmitDemonstration(&again, request, &retried).ok());
+    EXPECT_EQ(retried.name(), stored.name());  // the retry through the other replica stored nothing
+    grpc::ClientContext get;
+    v1::GetDemonstrationRequest get_request;
+    get_request.set_name(stored.name());
+    v1::Demonstration back;
+    ASSERT_TRUE(b.stub->GetDemonstration(&get, get_request, &back).ok());
+    EXPECT_EQ(back.demonstrator(), Tower().demonstrator());
+  }
+
+  storage::ModelRecord meta;
+  meta.artifact_sha256 = Sha256Hex("one");
+  ASSERT_TRUE(a.store->PutModel(meta, "one", /*promote=*/true).ok());
+  meta.artifact_sha256 = Sha256Hex("two");
+  ASSERT_TRUE(a.store->PutModel(meta, "two", /*promote=*/false).ok());
+
+  grpc::ClientContext watch_ctx;
+  auto reader = b.stub->WatchProductionModel(&watch_ctx, {});
+  v1::Model seen;
+  ASSERT_TRUE(reader->Read(&seen));
+  EXPECT_EQ(seen.name(), "models/1");
+  const auto promoted = std::chrono::steady_clock::now();
+  {
+    grpc::ClientContext ctx;
+    v1::PromoteModelRequest promote;
+    promote.set_name("models/2");
+    v1::Model out;
+    ASSERT_TRUE(a.stub->PromoteModel(&ctx, promote, &out).ok());
+  }
+  ASSERT_TRUE(reader->Read(&seen));
+  EXPECT_EQ(seen.name(), "models/2");
+  const auto latency = std::chrono::steady_clock::now() - promoted;
+  EXPECT_LT(latency, std::chrono::seconds(2));
+  std::printf("promotion through one replica seen by the other's watch after %lld ms\n",
+              static_cast<long long>(
+                  std::chrono::duration_cast<std::chrono::milliseconds>(latency).count()));
+  watch_ctx.TryCancel();
+  reader->Finish().ok();
+  for (Replica* r : {&a, &b}) {
+    r->host->Shutdown();
+    r->host.reset();
+    r->service.reset();
+    r->store.reset();
+  }
+  cluster->DropDatabase(db);
+}
+
+INSTANTIATE_TEST_SUITE_P(Backends, DemostoreTest,
+                         ::testing::Values(Backend::kSqlite, Backend::kPostgres), BackendName);
+INSTANTIATE_TEST_SUITE_P(Backends, ModelRegistryTest,
+                         ::testing::Values(Backend::kSqlite, Backend::kPostgres), BackendName);
 
 }  // namespace
 }  // namespace robotteam

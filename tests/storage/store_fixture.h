@@ -159,9 +159,9 @@ class StoreTest : public StoreFixture, public ::testing::WithParamInterface<Back
   Backend backend() const override { return GetParam(); }
 };
 
-#define INSTANTIATE_ROBOTTEAM_STORE_TEST(fixture)                                         \
-  INSTANTIATE_TEST_SUITE_P(Backends, fixture,                                             \
-                           ::testing::Values(::robotteam::storage::testing::Backend::kSqlite, \
+#define INSTANTIATE_ROBOTTEAM_STORE_TEST(fixture)                                                \
+  INSTANTIATE_TEST_SUITE_P(Backends, fixture,                                                    \
+                           ::testing::Values(::robotteam::storage::testing::Backend::kSqlite,    \
                                              ::robotteam::storage::testing::Backend::kPostgres), \
                            ::robotteam::storage::testing::BackendName)
 

@@ -36,7 +36,8 @@ TEST_F(SqliteStoreTest, MaxDbBytesFailsWritesAsAFullDiskNamingTheFileAndReadsGoO
   ASSERT_TRUE(n.ok()) << n.status().ToString();
   EXPECT_EQ(*n, stored);
   EXPECT_TRUE((*small)->IntegrityCheck().ok());
-  EXPECT_EQ(Store::Open(location_, {.max_db_bytes = -1}).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(Store::Open(location_, {.max_db_bytes = -1}).status().code(),
+            StatusCode::kInvalidArgument);
 }
 
 TEST_P(StoreTest, NewDatabaseHasTheBuiltInWorkspaces) {

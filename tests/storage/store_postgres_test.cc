@@ -23,7 +23,8 @@ class PostgresStoreTest : public StoreFixture {
 
 TEST(PostgresConnectTest, AnUnreachableServerFailsAtOpenNamingTheHostAndTheReason) {
   // Nothing listens on port 1.
-  StatusOr<std::unique_ptr<Store>> tcp = Store::Open("postgresql://robotteam@127.0.0.1:1/robotteam");
+  StatusOr<std::unique_ptr<Store>> tcp =
+      Store::Open("postgresql://robotteam@127.0.0.1:1/robotteam");
   EXPECT_EQ(tcp.status().code(), StatusCode::kUnavailable);
   EXPECT_THAT(tcp.status().message(),
               HasSubstr("connect to postgresql://robotteam@127.0.0.1:1/robotteam: connection to "
@@ -117,8 +118,8 @@ TEST_F(PostgresStoreTest, TwoStoresOnOneDatabaseActAsOne) {
   std::atomic<int> fresh_count{0};
   auto submit_all = [&](Store* store, std::vector<int64_t>* ids) {
     for (int i = 0; i < kRequests; ++i) {
-      StatusOr<SubmitResult> r = store->SubmitDemonstration(
-          "default", MakeDemo(NthGrid(i % 7)), "race-" + std::to_string(i));
+      StatusOr<SubmitResult> r = store->SubmitDemonstration("default", MakeDemo(NthGrid(i % 7)),
+                                                            "race-" + std::to_string(i));
       ASSERT_TRUE(r.ok()) << r.status().ToString();
       (*ids)[i] = r->record.id;
       fresh_count += !r->duplicate;

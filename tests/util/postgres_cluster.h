@@ -31,7 +31,8 @@
 #include "tests/util/temp_dir.h"
 
 #ifndef ROBOTTEAM_POSTGRES_CLUSTER_SCRIPT
-#error "define ROBOTTEAM_POSTGRES_CLUSTER_SCRIPT (tests/storage/postgres_cluster.sh) for this target"
+#error \
+    "define ROBOTTEAM_POSTGRES_CLUSTER_SCRIPT (tests/storage/postgres_cluster.sh) for this target"
 #endif
 
 namespace robotteam::testing {
@@ -48,7 +49,8 @@ class PostgresCluster {
     if (rc != 0) {
       *error = Trim(ReadAll(log));
       if (error->rfind("postgres_cluster: ", 0) == 0) *error = error->substr(18);
-      if (error->empty()) *error = "postgres_cluster.sh start failed (exit " + std::to_string(rc) + ")";
+      if (error->empty())
+        *error = "postgres_cluster.sh start failed (exit " + std::to_string(rc) + ")";
       return nullptr;
     }
     auto cluster = std::unique_ptr<PostgresCluster>(new PostgresCluster(Trim(ReadAll(uri_file))));
