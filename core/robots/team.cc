@@ -32,6 +32,22 @@ enum Phase {
   kPuttingDown,
 };
 
+// The material area's driving lanes: 0 between rows 0 and 1, 1 between rows 1 and 2; the row
+// between them lies on the area's middle line.
+double MiddleRowY() { return MaterialArea().centre().y; }
+// The lane a robot gripping the block at `p` facing `heading` stands in.
+int LaneOf(Vec2 p, double heading) {
+  return PreGripPose(p, heading).y < MiddleRowY() ? 0 : 1;
+}
+// The lane's extent: from the table's west edge to just past the area's east end (a robot whose
+// body is clear of it is out of the lane's mouth), across the rows' centre lines.
+Obb LaneBox(int lane) {
+  const Rect area = MaterialArea();
+  const double mid = MiddleRowY();
+  return Obb::FromRect(Rect{0.0, lane == 0 ? area.y_min : mid, area.x_max + 0.02,
+                            lane == 0 ? mid : area.y_max});
+}
+
 }  // namespace
 
 const char* BlockAreaName(BlockArea a) {
@@ -598,6 +614,7 @@ void TeamExecutor::Tick() {
   time_ = static_cast<double>(ticks_) * config_.step;
   for (auto& r : robots_) r->Advance(config_.step);
   sim_arm_->Advance(config_.step);
+  ReleaseLanes();
   if (run_ == RunState::kRunning || manual_) {
     ResolveDeadlock();
     for (int r = 0; r < kRobotCount; ++r) TickRobot(r);
@@ -661,7 +678,23 @@ bool TeamExecutor::Obstructed(int robot, const BlockState& b) const {
   return false;
 }
 
-int TeamExecutor::ChooseBlock(int robot, int type, int preferred) const {
+void TeamExecutor::ReleaseLanes() {
+  for (int r = 0; r < kRobotCount; ++r) {
+    RobotRun& run = rr_[static_cast<size_t>(r)];
+    if (run.lane < 0) continue;
+    // Held from the fetch's start until it has gripped and left (a robot moved aside before it
+    // gripped comes back, so it keeps the lane meanwhile).
+    if (run.task >= 0 && run.phase <= kGripping) continue;
+    const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(r)],
+                                  world_->robot_carrying[static_cast<size_t>(r)]);
+    bool inside = false;
+    for (int k = 0; k < body.count; ++k) inside = inside || Intersects(LaneBox(run.lane), body.parts[k]);
+    if (!inside) run.lane = -1;
+  }
+}
+
+int TeamExecutor::ChooseBlock(int robot, int type, int preferred, double* heading,
+                              bool lanes) const {
   auto targeted = [&](int id) {
     for (int o = 0; o < kRobotCount; ++o) {
       const RobotRun& run = rr_[static_cast<size_t>(o)];
@@ -671,18 +704,44 @@ int TeamExecutor::ChooseBlock(int robot, int type, int preferred) const {
   };
   // A block whose approach a failed robot blocks is skipped.
   auto obstructed = [&](const BlockState& b) { return Obstructed(robot, b); };
+  const Vec2 at = robots_[static_cast<size_t>(robot)]->Feedback().pose.position();
+  const int other = 1 - robot;
+  const int held = rr_[static_cast<size_t>(other)].state == RobotState::kFault
+                       ? -1 : rr_[static_cast<size_t>(other)].lane;
+  // The grip heading (nearest pre-grip pose), or the middle row's other side when that lane is
+  // held; nullopt when the block is only gripped from the held lane.
+  auto grip_heading = [&](const BlockState& b) -> std::optional<double> {
+    const Vec2 p = b.pose.position();
+    const double h = GripHeadingFor(p, at);
+    if (!lanes || held < 0 || LaneOf(p, h) != held) return h;
+    const bool middle = std::abs(p.y - MiddleRowY()) < 0.1;
+    if (middle) return WrapAngle(h + kPi);
+    return std::nullopt;
+  };
+  auto choose = [&](const BlockState& b) {
+    const std::optional<double> h = grip_heading(b);
+    if (!h) return false;
+    if (heading) *heading = *h;
+    return true;
+  };
   for (const BlockState& b : world_->blocks) {
-    if (b.id == preferred && b.area == BlockArea::kMaterial && !targeted(b.id) && !obstructed(b)) {
+    if (b.id == preferred && b.area == BlockArea::kMaterial && !targeted(b.id) && !obstructed(b) &&
+        choose(b)) {
       return b.id;
     }
   }
-  const Vec2 at = robots_[static_cast<size_t>(robot)]->Feedback().pose.position();
   int best = -1;
   double best_d = std::numeric_limits<double>::infinity();
   for (const BlockState& b : world_->blocks) {
     if (b.type != type || b.area != BlockArea::kMaterial || targeted(b.id) || obstructed(b)) continue;
+    if (!grip_heading(b)) continue;
     const double d = Distance(b.pose.position(), at);
     if (d < best_d) best_d = d, best = b.id;
+  }
+  if (best >= 0) {
+    for (const BlockState& b : world_->blocks) {
+      if (b.id == best) choose(b);
+    }
   }
   return best;
 }
@@ -713,6 +772,41 @@ bool TeamExecutor::SlotUsable(int slot, int robot) const {
   return true;
 }
 
+bool TeamExecutor::ApproachClear(int slot, int robot) const {
+  const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
+  const Pose2 pre = PreGripPose(ds.position, ds.approach_heading);
+  const Vec2 ahead = Heading(pre.theta);
+  const Obb chassis{pre.position() + (kDockDistance / 2) * ahead, pre.theta,
+                    kRobotLength / 2 + kDockDistance / 2 + 0.005, kRobotWidth / 2 + 0.005};
+  const Obb block{ds.position - (kDockDistance / 2) * ahead, pre.theta,
+                  kBlockSize / 2 + kDockDistance / 2 + 0.005, kBlockSize / 2 + 0.005};
+  for (int o = 0; o < kRobotCount; ++o) {
+    if (o == robot) continue;
+    for (const Obb& part : world_->reservation[static_cast<size_t>(o)]) {
+      if (Intersects(chassis, part) || Intersects(block, part)) return false;
+    }
+  }
+  return true;
+}
+
+bool TeamExecutor::SwitchSlot(int r) {
+  RobotRun& run = rr_[static_cast<size_t>(r)];
+  const int n = static_cast<int>(UnloadingSlots().size());
+  if (run.task < 0 || run.slot < 0 || ApproachClear(run.slot, r)) return false;
+  for (int k = 1; k < n; ++k) {
+    const int s = (run.slot + k) % n;
+    if (!SlotUsable(s, r) || !ApproachClear(s, r)) continue;
+    run.slot = s;
+    tasks_[static_cast<size_t>(run.task)].slot = s;
+    run.dock_wait = false;
+    robots_[static_cast<size_t>(r)]->Stop();
+    const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(s)];
+    (void)Navigate(r, PreGripPose(ds.position, ds.approach_heading));
+    return true;
+  }
+  return false;
+}
+
 bool TeamExecutor::StartFetch(int r, size_t task) {
   RobotRun& run = rr_[static_cast<size_t>(r)];
   if (run.fault_pending) {
@@ -721,7 +815,8 @@ bool TeamExecutor::StartFetch(int r, size_t task) {
     return false;
   }
   const Task& t = tasks_[task];
-  const int block = ChooseBlock(r, t.action.block, t.block_id);
+  double heading = 0.0;
+  const int block = ChooseBlock(r, t.action.block, t.block_id, &heading);
   if (block < 0) {
     TeamEvent e;
     e.kind = EventKind::kTaskFailed;
@@ -743,7 +838,8 @@ bool TeamExecutor::StartFetch(int r, size_t task) {
   run.dock_wait = false;
   run.state = RobotState::kBusy;
   BlockState* b = world_->Find(block);
-  run.heading = GripHeadingFor(b->pose.position(), robots_[static_cast<size_t>(r)]->Feedback().pose.position());
+  run.heading = heading;
+  run.lane = LaneOf(b->pose.position(), heading);
   run.phase = kToPreGrip;
   task_state_[task] = kRunning;
   TeamEvent e;
@@ -787,8 +883,11 @@ void TeamExecutor::TickRobot(int r) {
                                           tasks_[run.queue.front()].block_id) >= 0);
     if (run.phase == kGoingHome) {
       const MobileFeedback fb = d.Feedback();
-      // Material arrived while it drove home to wait: it goes for it at once.
-      if (fb.activity == DriverActivity::kRunning && !(run.material_wait >= 0 && can_fetch)) return;
+      // Material arrived (or the lane came free) while it drove home to wait: it goes at once.
+      if (fb.activity == DriverActivity::kRunning &&
+          !((run.material_wait >= 0 || run.lane_wait) && can_fetch)) {
+        return;
+      }
       // Home found unreachable: park near it instead (else it would retry, and fail, every tick).
       if (fb.activity == DriverActivity::kFailed && fb.error.code() == StatusCode::kNotFound) {
         run.home_wait = run.home_wait ? fb.pose : HomeFallback(r);
@@ -797,14 +896,18 @@ void TeamExecutor::TickRobot(int r) {
     }
     if (can_fetch) {
       SetMaterialWait(r, -1);
+      run.lane_wait = false;
       const size_t next = run.queue.front();
       run.queue.pop_front();
       StartFetch(r, next);
       return;
     }
+    // Its blocks lie only in the lane the other robot holds: wait (at home) until it has left.
     // No block of the type in the material area: wait (at home) for the supply or a restock.
     if (run_ == RunState::kRunning && !run.queue.empty()) {
-      SetMaterialWait(r, tasks_[run.queue.front()].action.block);
+      const Task& next = tasks_[run.queue.front()];
+      run.lane_wait = ChooseBlock(r, next.action.block, next.block_id, nullptr, false) >= 0;
+      if (!run.lane_wait) SetMaterialWait(r, next.action.block);
     }
     // Nothing to do: park at home so the unloading area stays clear; after a run, a few tries.
     const Pose2 home = HomeFor(r);
@@ -819,7 +922,11 @@ void TeamExecutor::TickRobot(int r) {
     return;
   }
   const MobileFeedback fb = d.Feedback();
-  if (fb.activity == DriverActivity::kRunning) return;
+  if (fb.activity == DriverActivity::kRunning) {
+    // Held up on the way to its slot by the other robot standing in that slot's approach.
+    if (run.phase == kToPreDrop && run.navigating && run.waited > 1.0) (void)SwitchSlot(r);
+    return;
+  }
   Task& t = tasks_[static_cast<size_t>(run.task)];
   auto fail_task = [&](const std::string& why) {
     TeamEvent e;
@@ -920,9 +1027,12 @@ void TeamExecutor::TickRobot(int r) {
         empty += used ? 0 : 1;
       }
       const bool in_window = manual_ || t.step <= next_place_ + n - 1 || empty >= 2;
-      for (int k = 0; k < n && slot < 0 && in_window; ++k) {
-        const int s = manual_ ? k : (t.slot + k) % n;
-        if (SlotUsable(s, r)) slot = s;
+      // A slot whose approach the other robot stands in comes last.
+      for (bool clear : {true, false}) {
+        for (int k = 0; k < n && slot < 0 && in_window; ++k) {
+          const int s = manual_ ? k : (t.slot + k) % n;
+          if (SlotUsable(s, r) && (!clear || ApproachClear(s, r))) slot = s;
+        }
       }
       const bool own_earlier = std::any_of(run.queue.begin(), run.queue.end(), [&](size_t q) {
         return task_state_[q] == kQueued && tasks_[q].step < t.step;
@@ -987,11 +1097,34 @@ void TeamExecutor::TickRobot(int r) {
       run.state = RobotState::kIdle;
       break;
     }
-    case kToPreDrop:
+    case kToPreDrop: {
+      // The other robot (its body, its carried block, its reservation) in the docking run: wait
+      // at the pre-drop pose until it has gone. Meanwhile ResolveDeadlock may move this robot
+      // aside (dock_wait), as while it drives: a robot stuck near its home may only get out past
+      // here (mobile-2 at its home, carrying, turned into slot 2's docking run).
+      const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(run.slot)];
+      const Vec2 ahead = Heading(fb.pose.theta);
+      const Obb chassis{fb.pose.position() + (kDockDistance / 2) * ahead, fb.pose.theta,
+                        kRobotLength / 2 + kDockDistance / 2 + 0.005, kRobotWidth / 2 + 0.005};
+      const Obb block{ds.position - (kDockDistance / 2) * ahead, fb.pose.theta,
+                      kBlockSize / 2 + kDockDistance / 2 + 0.005, kBlockSize / 2 + 0.005};
+      bool covered = false;
+      for (int o = 0; o < kRobotCount; ++o) {
+        if (o == r) continue;
+        for (const Obb& part : world_->reservation[static_cast<size_t>(o)]) {
+          covered = covered || Intersects(chassis, part) || Intersects(block, part);
+        }
+      }
+      run.dock_wait = covered;
+      if (covered) {
+        (void)SwitchSlot(r);
+        break;
+      }
       run.phase = kDockInDrop;
       run.navigating = false;
       start(d.DriveStraight(kDockDistance, -1));
       break;
+    }
     case kDockInDrop:
       run.phase = kReleasing;
       start(d.Release());

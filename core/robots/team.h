@@ -464,7 +464,25 @@ class TeamExecutor {
   // both robots stand still it would find nothing again, and each costs many lattice searches.
   static constexpr double kParkingSearchPeriod = 1.0;
   bool SlotUsable(int slot, int robot) const;
-  int ChooseBlock(int robot, int type, int preferred) const;
+  // Whether slot `slot`'s approach (the chassis at the pre-drop pose, along the docking run, and
+  // the carried block's way into the slot) is clear of what the other robot stands on or has
+  // reserved. A robot picks a usable slot with a clear approach first, and switches to one when
+  // the other robot stands in the approach of its own (one stuck near its home, typically).
+  bool ApproachClear(int slot, int robot) const;
+  // Robot r (carrying, on its way to slot run.slot or waiting at its pre-drop pose) takes another
+  // usable slot with a clear approach, if there is one; returns whether it did.
+  bool SwitchSlot(int r);
+  // The block robot `robot` fetches next for `type` (`preferred` when it can), and the heading it
+  // grips it from (`heading`, if given). With `lanes`, a block only gripped from a material lane
+  // the other robot holds is skipped (see ReleaseLanes); -1 when there is none.
+  int ChooseBlock(int robot, int type, int preferred, double* heading = nullptr,
+                  bool lanes = true) const;
+  // The traffic rule in the material area: a robot holds the driving lane of its fetch (between
+  // rows 0 and 1: lane 0; rows 1 and 2: lane 1) from the start of the fetch until its body has
+  // left the lane after gripping, and the other robot does not drive into a held lane. Two
+  // robots never meet in a lane, where neither could turn past the other. Releases the lanes of
+  // robots that are out of them.
+  void ReleaseLanes();
   // Whether a failed robot's body fences in the approach to `b` for robot `robot`.
   bool Obstructed(int robot, const BlockState& b) const;
   Status RunManual(const std::function<bool()>& done, const char* what);
@@ -518,6 +536,8 @@ class TeamExecutor {
     double slot_wait = 0.0;    // seconds waiting for an unloading slot
     std::optional<Pose2> home_wait;  // HomeFallback's pose, used instead of home (until next task)
     int material_wait = -1;    // block type it waits for, -1 none
+    int lane = -1;             // material lane it holds (ReleaseLanes), -1 none
+    bool lane_wait = false;    // waiting for the lane its next block lies in
     bool dock_wait = false;    // at the pre-grip pose, waiting for the other robot's body to clear
                                // the block (a lifted block must not meet it)
     int home_trips = 0;        // drives home since the run ended (bounded: home may be blocked)

@@ -393,5 +393,32 @@ TEST(RobotsTeamTest, TheTrafficRuleDoesNotSendHomeARobotAlreadyDrivingHome) {
   ExpectBuilds(251, plan, target);
 }
 
+// robots_benchmark's random builds 184 at fill 0.3 and 1 at fill 0.7 used to fail "blocked by
+// the other robot for 60 s on the way to (1.400, 0.186, 0.0 deg)": both robots in one material
+// lane, 20-30 cm apart along it, each facing along y, neither able to turn in place past the
+// other. Now a robot holds the lane of its fetch until it has gripped and left it, and the other
+// takes a block from the other lane or waits at home.
+TEST(RobotsTeamTest, TwoRobotsNeverMeetInAMaterialLane) {
+  for (const auto& [seed, fill] : {std::pair<uint64_t, double>{184, 0.3}, {1, 0.7}}) {
+    SCOPED_TRACE(seed);
+    std::mt19937_64 rng(seed);  // exactly as robots_benchmark's builds
+    const Structure target = RandomValidStructure(WorkspaceSpec::Default(), rng, fill);
+    const std::vector<Action> plan = RandomValidOrder(target, rng);
+    ExpectBuilds(seed, plan, target);
+  }
+}
+
+// robots_benchmark's random build 3 at fill 0.45, with the lane rule, used to fail "FETCH step 3
+// (mobile-2): blocked by the other robot for 60 s on the way to (1.400, 1.014, 0.0 deg)": mobile-2,
+// carrying and driving home to wait for a slot, stopped near home in slot 2's approach, and
+// mobile-1 kept driving to slot 2, the only way mobile-2 could get out. Now a robot held up by the
+// other robot standing in its slot's approach switches to a usable slot whose approach is clear.
+TEST(RobotsTeamTest, ACarryingRobotSwitchesToASlotWhoseApproachIsClear) {
+  std::mt19937_64 rng(3);
+  const Structure target = RandomValidStructure(WorkspaceSpec::Default(), rng, 0.45);
+  const std::vector<Action> plan = RandomValidOrder(target, rng);
+  ExpectBuilds(3, plan, target);
+}
+
 }  // namespace
 }  // namespace robotteam::robots
