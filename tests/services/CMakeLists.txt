@@ -33,6 +33,15 @@ add_test(NAME RtctlStore.ImportExportRoundTripAndBadLine
     $<TARGET_FILE:demostore> $<TARGET_FILE:rtctl>)
 set_tests_properties(RtctlStore.ImportExportRoundTripAndBadLine PROPERTIES TIMEOUT 300)
 
+# rtctl export from a demostore on SQLite and import into one on PostgreSQL (the run's cluster)
+# round-trips; skipped (77) without a PostgreSQL server.
+add_test(NAME RtctlStore.ExportFromSqliteImportIntoPostgresRoundTrips
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/rtctl_store_backends_test.sh
+    $<TARGET_FILE:demostore> $<TARGET_FILE:rtctl> ${PROJECT_SOURCE_DIR}/tests/storage/postgres_cluster.sh)
+set_tests_properties(RtctlStore.ExportFromSqliteImportIntoPostgresRoundTrips PROPERTIES TIMEOUT 300
+  SKIP_RETURN_CODE 77 FIXTURES_REQUIRED robotteam_postgres
+  ENVIRONMENT "${ROBOTTEAM_POSTGRES_TEST_ENV}")
+
 add_executable(model_artifact_tests model_artifact_test.cc)
 target_link_libraries(model_artifact_tests PRIVATE rt_model_artifact GTest::gmock GTest::gtest_main)
 robotteam_warnings(model_artifact_tests)
