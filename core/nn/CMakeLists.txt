@@ -1,6 +1,9 @@
 # core/nn: the 3D CNN of the paper on Eigen (layers, model, optimizers). No RPC, no protobuf: the
 # trainer and predictor services convert NamedTensors to and from the artifact at their edge.
 add_library(rt_nn STATIC
+  conv_kernels_avx2.cc
+  conv_kernels_avx512.cc
+  kernels.cc
   layers.cc
   model.cc
   optimizer.cc
@@ -15,6 +18,11 @@ robotteam_warnings(rt_nn)
 # kernels use explicit FMA instructions, so this costs nothing where the time goes. The same
 # concern is why layers.cc sums columns itself instead of calling colwise().sum().)
 target_compile_options(rt_nn PRIVATE -ffp-contract=off)
+# The AVX-512 kernels, and only they, are compiled for AVX-512F; kernels.cc runs them only on a
+# CPU that has it, so the same binary runs everywhere (x86-64-v3 is the build's baseline). GCC 12
+# warns falsely about its own AVX-512 intrinsics (as below).
+set_source_files_properties(conv_kernels_avx512.cc PROPERTIES
+  COMPILE_OPTIONS "-mavx512f;-Wno-maybe-uninitialized")
 if(ROBOTTEAM_NATIVE)
   # GCC 12 with AVX-512 reports false -Wmaybe-uninitialized warnings in its own intrinsics
   # header when inlined into Eigen's kernels.

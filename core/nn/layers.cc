@@ -6,9 +6,13 @@
 #include <cstring>
 #include <cstdint>
 #include <limits>
+#include <map>
 #include <type_traits>
 
 #include <Eigen/Core>
+
+#include "core/nn/internal/conv_kernels.h"
+#include "core/nn/internal/kernel_choice.h"
 
 // Gemm below drives Eigen's GEMM through its internal entry point, whose signature is Eigen 3.4's
 // (the version the top-level CMakeLists requires).
@@ -240,6 +244,63 @@ Conv3d<T>::Conv3d(const Conv3dShape& shape) : shape_(shape) {
       }
     }
   }
+  // Group the positions by which offsets stay inside (a bit per offset).
+  const int P = shape_.positions();
+  std::map<uint32_t, std::vector<int>> by_offsets;
+  for (int p = 0; p < P; ++p) {
+    uint32_t mask = 0;
+    for (int k = 0; k < 27; ++k) {
+      if (neighbours_[static_cast<size_t>(p) * 27 + static_cast<size_t>(k)] >= 0) mask |= 1u << k;
+    }
+    by_offsets[mask].push_back(p);
+  }
+  class_position_begin_.push_back(0);
+  class_offset_begin_.push_back(0);
+  for (const auto& [mask, positions] : by_offsets) {
+    class_positions_.insert(class_positions_.end(), positions.begin(), positions.end());
+    class_position_begin_.push_back(static_cast<int>(class_positions_.size()));
+    for (int k = 0; k < 27; ++k) {
+      if (mask & (1u << k)) class_offsets_.push_back(k);
+    }
+    class_offset_begin_.push_back(static_cast<int>(class_offsets_.size()));
+  }
+  offset_position_begin_.push_back(0);
+  for (int k = 0; k < 27; ++k) {
+    for (int p = 0; p < P; ++p) {
+      if (neighbours_[static_cast<size_t>(p) * 27 + static_cast<size_t>(k)] >= 0) {
+        offset_positions_.push_back(p);
+      }
+    }
+    offset_position_begin_.push_back(static_cast<int>(offset_positions_.size()));
+  }
+}
+
+template <typename T>
+internal::ConvPlan Conv3d<T>::Plan() const {
+  internal::ConvPlan plan;
+  plan.in_channels = shape_.in_channels;
+  plan.out_channels = shape_.out_channels;
+  plan.positions = shape_.positions();
+  plan.neighbour = neighbours_.data();
+  plan.classes = static_cast<int>(class_position_begin_.size()) - 1;
+  plan.class_position_begin = class_position_begin_.data();
+  plan.class_positions = class_positions_.data();
+  plan.class_offset_begin = class_offset_begin_.data();
+  plan.class_offsets = class_offsets_.data();
+  plan.offset_position_begin = offset_position_begin_.data();
+  plan.offset_positions = offset_positions_.data();
+  return plan;
+}
+
+// The SIMD kernels for float on the process's path, or null (the portable path, and always for
+// double).
+template <typename T>
+const internal::ConvKernelTable* FastConvKernels() {
+  if constexpr (std::is_same_v<T, float>) {
+    return internal::ActiveConvKernels();
+  } else {
+    return nullptr;
+  }
 }
 
 template <typename T>
@@ -249,8 +310,11 @@ int Conv3d<T>::ChunkSamples(int batch) const {
 
 template <typename T>
 int64_t Conv3d<T>::ScratchSize(int batch) const {
-  // One chunk of im2col rows and, for Backward, one chunk of their gradients.
-  return 2 * int64_t{ChunkSamples(std::max(batch, 1))} * shape_.positions() * shape_.patch_size();
+  // One chunk of im2col rows and, for Backward, one chunk of their gradients; on the SIMD path,
+  // the flipped, transposed kernel.
+  return std::max(
+      2 * int64_t{ChunkSamples(std::max(batch, 1))} * shape_.positions() * shape_.patch_size(),
+      shape_.kernel_size());
 }
 
 template <typename T>
@@ -298,6 +362,12 @@ void Conv3d<T>::Forward(const T* input, int batch, const T* kernel, const T* bia
   const int P = shape_.positions();
   const int K = shape_.patch_size();
   const int co = shape_.out_channels;
+  if (const internal::ConvKernelTable* fast = FastConvKernels<T>()) {
+    if constexpr (std::is_same_v<T, float>) {
+      fast->forward(Plan(), shape_.in_channels, co, input, batch, kernel, bias, false, output);
+      return;
+    }
+  }
   const int chunk = ChunkSamples(batch);
   ConstRowMap<T> b(bias, co);
   for (int s0 = 0; s0 < batch; s0 += chunk) {
@@ -357,10 +427,30 @@ void Conv3d<T>::Backward(const T* input, const T* grad_output, int batch, const 
   const int K = shape_.patch_size();
   const int ci = shape_.in_channels;
   const int co = shape_.out_channels;
+  ColumnSums(grad_output, int64_t{batch} * P, co, grad_bias);
+  if (const internal::ConvKernelTable* fast = FastConvKernels<T>()) {
+    if constexpr (std::is_same_v<T, float>) {
+      const internal::ConvPlan plan = Plan();
+      fast->kernel_gradient(plan, input, grad_output, batch, grad_kernel);
+      if (grad_input == nullptr) return;
+      // dL/d(input at q) sums over the outputs that read q: those at the mirrored offset
+      // 26 - k, through kernel[k] transposed. So it is a forward pass over grad_output with
+      // flipped[26 - k][o][i] = kernel[k][i][o].
+      T* flipped = scratch;
+      for (int k = 0; k < 27; ++k) {
+        const T* from = kernel + int64_t{k} * ci * co;
+        T* to = flipped + int64_t{26 - k} * co * ci;
+        for (int i = 0; i < ci; ++i) {
+          for (int o = 0; o < co; ++o) to[int64_t{o} * ci + i] = from[int64_t{i} * co + o];
+        }
+      }
+      fast->forward(plan, co, ci, grad_output, batch, flipped, nullptr, false, grad_input);
+      return;
+    }
+  }
   const int chunk = ChunkSamples(batch);
   T* cols_buf = scratch;
   T* dcols_buf = scratch + int64_t{chunk} * P * K;
-  ColumnSums(grad_output, int64_t{batch} * P, co, grad_bias);
   for (int s0 = 0; s0 < batch; s0 += chunk) {
     const int n = std::min(chunk, batch - s0);
     Im2col(input + int64_t{s0} * P * ci, n, cols_buf);

@@ -34,6 +34,9 @@
 #include <vector>
 
 namespace robotteam::nn {
+namespace internal {
+struct ConvPlan;
+}  // namespace internal
 
 // The geometry of a 3x3x3 convolution with zero "same" padding and stride 1: the output has the
 // input's levels x rows x cols.
@@ -50,6 +53,12 @@ struct Conv3dShape {
   // Multiply-adds x 2 for one sample, counting the products with the zero padding, which is what
   // the GEMM performs.
   double Flops() const { return 2.0 * positions() * patch_size() * out_channels; }
+  // The same without the products with the padding: along a dimension of n cells, 3n - 2
+  // (cell, neighbour) pairs are inside. 4.22 of the paper's 6.66 MFLOP a sample.
+  double InBoundsFlops() const {
+    auto pairs = [](int n) { return 3.0 * n - 2; };
+    return 2.0 * pairs(levels) * pairs(rows) * pairs(cols) * in_channels * out_channels;
+  }
 };
 
 // Cross-correlation, as in every deep-learning framework:
@@ -57,9 +66,14 @@ struct Conv3dShape {
 // where positions outside the volume read 0. The kernel K is stored [3][3][3][in][out] (the
 // "DHWIO" layout), which is also the matrix [27*in][out] that multiplies an im2col row.
 //
-// Implementation: im2col (one row of 27*in values per output position) and one GEMM per chunk of
-// samples, the chunk sized so that the im2col buffer stays in the L2 cache. Backward recomputes
-// the im2col rows instead of keeping them, for the same reason.
+// Implementation, in float, on the SIMD path kernels.h chooses (AVX-512 or AVX2): each output
+// position sums over its in-bounds neighbours only, in register tiles (internal/conv_kernels.h),
+// so nothing multiplies the zero padding (6.66 MFLOP a sample on the paper's network with it,
+// 4.22 without); the input gradient runs the same kernel over the flipped, transposed kernel,
+// and the kernel gradient sums over the in-bounds pairs of each offset. On the portable path
+// (and in double): im2col (one row of 27*in values per output position) and one GEMM per chunk
+// of samples, the chunk sized so that the im2col buffer stays in the L2 cache; Backward
+// recomputes the im2col rows instead of keeping them, for the same reason.
 template <typename T>
 class Conv3d {
  public:
@@ -104,9 +118,16 @@ class Conv3d {
 
   Conv3dShape shape_;
   int chunk_samples_ = 1;
+  // The SIMD kernels' view of the tables below (internal/conv_kernels.h).
+  internal::ConvPlan Plan() const;
+
   // For output position p and kernel offset k (= (dl+1)*9 + (dr+1)*3 + dc+1): the input position
   // it reads, or -1 for padding. positions x 27 entries.
   std::vector<int> neighbours_;
+  // Positions grouped by their set of in-bounds offsets, and each group's offsets; for each
+  // offset, the positions that read an input through it (ConvPlan's fields of those names).
+  std::vector<int> class_position_begin_, class_positions_, class_offset_begin_, class_offsets_;
+  std::vector<int> offset_position_begin_, offset_positions_;
 };
 
 // y[batch][out] = x[batch][in] * W[in][out] + b. W is row-major [in][out].

@@ -36,6 +36,9 @@
 #include <Eigen/Core>
 
 #include "core/generate.h"
+#include "core/nn/internal/conv_kernels.h"
+#include "core/nn/internal/kernel_choice.h"
+#include "core/nn/kernels.h"
 #include "core/nn/model.h"
 #include "core/nn/thread_pool.h"
 #include "core/state.h"
@@ -69,6 +72,7 @@ struct Options {
   int pairs = 5000;
   int epochs = 0;
   int forwards = 20000;
+  int layers = 0;  // 1: only compare the kernel paths layer by layer
 };
 
 Options Parse(int argc, char** argv) {
@@ -84,6 +88,7 @@ Options Parse(int argc, char** argv) {
     else if (flag == "--pairs") o.pairs = std::max(1, v);
     else if (flag == "--epochs") o.epochs = std::max(0, v);
     else if (flag == "--forwards") o.forwards = std::max(100, v);
+    else if (flag == "--layers") o.layers = v;
     else {
       std::fprintf(stderr, "unknown flag %s\n", flag.c_str());
       std::exit(2);
@@ -150,8 +155,97 @@ double EigenGemm(int n, int threads, ThreadPool& pool) {
   return Median(rates);
 }
 
+// The FMA peak of one kernel path on `threads` threads, in GFLOP/s.
+double FmaPeak(const internal::ConvKernelTable& table, int threads, ThreadPool& pool) {
+  constexpr int64_t kIterations = 20'000'000;
+  std::vector<double> rates;
+  for (int rep = 0; rep < 5; ++rep) {
+    double flops[2] = {0, 0};
+    const auto t0 = Clock::now();
+    pool.Run(threads, [&](int t) { flops[t] = table.fma_peak_loop(kIterations); });
+    rates.push_back((flops[0] + flops[1]) / Seconds(t0, Clock::now()) / 1e9);
+  }
+  return Median(rates);
+}
+
+// Each path's convolutions on the shapes that matter, timed in turns (so that a change in the
+// machine's load hits every path alike), on one thread, as each training thread runs them: the
+// in-bounds GFLOP/s and its share of the path's FMA peak on one thread.
+void CompareKernelPaths(ThreadPool& pool) {
+  const CpuFeatures cpu = CpuFeatures::Detect();
+  std::vector<KernelPath> paths = {KernelPath::kPortable};
+  for (KernelPath p : {KernelPath::kAvx2, KernelPath::kAvx512}) {
+    if (ChooseKernelPath(KernelPathName(p), cpu).ok()) paths.push_back(p);
+  }
+  std::printf("cpu: %s; active kernels: %s\n", cpu.ToString().c_str(),
+              KernelPathName(ActiveKernelPath()).data());
+  for (KernelPath p : paths) {
+    if (p == KernelPath::kPortable) continue;
+    const auto& table = p == KernelPath::kAvx2 ? internal::Avx2ConvKernels()
+                                               : internal::Avx512ConvKernels();
+    std::printf("FMA peak, %s: %.1f GFLOP/s on 1 thread, %.1f on 2\n",
+                KernelPathName(p).data(), FmaPeak(table, 1, pool), FmaPeak(table, 2, pool));
+  }
+  struct Layer {
+    const char* name;
+    Conv3dShape shape;
+  };
+  const Layer layers[] = {{"paper conv1 32->64", {32, 64, 3, 3, 5}},
+                          {"per-cell conv 64->32", {64, 32, 3, 3, 5}},
+                          {"paper conv0 2->32", {2, 32, 3, 3, 5}}};
+  const int batch = 64;
+  std::mt19937_64 rng(5);
+  for (const Layer& layer : layers) {
+    Conv3d<float> conv(layer.shape);
+    std::vector<float> x(static_cast<size_t>(batch * conv.input_size()));
+    std::vector<float> w(static_cast<size_t>(layer.shape.kernel_size()));
+    std::vector<float> b(static_cast<size_t>(layer.shape.out_channels));
+    std::vector<float> y(static_cast<size_t>(batch * conv.output_size()));
+    std::vector<float> dy(y.size()), dw(w.size()), db(b.size()), dx(x.size());
+    std::vector<float> scratch(static_cast<size_t>(conv.ScratchSize(batch)));
+    for (auto* v : {&x, &w, &dy}) {
+      for (float& e : *v) e = static_cast<float>(UniformDouble(rng) - 0.5);
+    }
+    const bool first = layer.shape.in_channels <= 2;  // the first layer needs no input gradient
+    std::vector<std::vector<double>> fwd(paths.size()), bwd(paths.size());
+    for (int rep = 0; rep < 15; ++rep) {
+      for (size_t i = 0; i < paths.size(); ++i) {
+        internal::OverrideKernelPathForTesting(paths[i]);
+        auto t0 = Clock::now();
+        for (int j = 0; j < 5; ++j) conv.Forward(x.data(), batch, w.data(), b.data(), y.data(), scratch.data());
+        auto t1 = Clock::now();
+        for (int j = 0; j < 5; ++j) {
+          conv.Backward(x.data(), dy.data(), batch, w.data(), dw.data(), db.data(),
+                        first ? nullptr : dx.data(), scratch.data());
+        }
+        auto t2 = Clock::now();
+        fwd[i].push_back(Seconds(t0, t1) / 5);
+        bwd[i].push_back(Seconds(t1, t2) / 5);
+      }
+    }
+    internal::OverrideKernelPathForTesting(std::nullopt);
+    const double in_bounds = layer.shape.InBoundsFlops() * batch;
+    for (size_t i = 0; i < paths.size(); ++i) {
+      const double f = Median(fwd[i]), g = Median(bwd[i]);
+      std::printf("%s, batch %d, %s: forward %.0f us (%.1f GFLOP/s in bounds), backward %.0f us "
+                  "(%.1f)\n",
+                  layer.name, batch, KernelPathName(paths[i]).data(), f * 1e6, in_bounds / f / 1e9,
+                  g * 1e6, (first ? 1 : 2) * in_bounds / g / 1e9);
+    }
+  }
+}
+
 int Main(int argc, char** argv) {
   const Options o = Parse(argc, argv);
+  if (Status s = ConfigureKernels(); !s.ok()) {
+    std::fprintf(stderr, "%s\n", s.ToString().c_str());
+    return 2;
+  }
+  if (o.layers) {
+    ThreadPool pool(2);
+    CompareKernelPaths(pool);
+    return 0;
+  }
   const bool per_cell = o.network == "per-cell";
   const int extra = per_cell ? 15 : 0;
   Architecture arch = Architecture::ForWorkspace(WorkspaceSpec::Default(), extra);

@@ -1,5 +1,6 @@
 add_executable(nn_tests
   conv3d_test.cc
+  kernels_test.cc
   layers_test.cc
   model_test.cc
   optimizer_test.cc
