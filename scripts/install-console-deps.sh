@@ -3,13 +3,16 @@
 # headless browser), Debian's nodejs and npm when no node is installed, and the console's npm
 # packages from clients/web/package-lock.json (npm ci into clients/web/node_modules, skipped while
 # it matches the lock file). Idempotent: apt is not touched when nothing is missing.
-# scripts/test.sh runs it, so CI runs the browser tests; the main job (scripts/run.sh) does not
-# need chromium and installs only the npm packages, through clients/web/build.sh.
+# scripts/test.sh runs it, so CI runs the browser tests; the main job (scripts/run.sh with
+# ROBOTTEAM_CONSOLE=1) runs it with --no-browser: it needs no chromium.
+#
+#   scripts/install-console-deps.sh [--no-browser]
 set -eu
 cd "$(dirname "$0")/.."
 
 missing=""
-if ! dpkg-query -W -f='${Status}' chromium 2>/dev/null | grep -q "install ok installed"; then
+if [ "${1:-}" != --no-browser ] &&
+   ! dpkg-query -W -f='${Status}' chromium 2>/dev/null | grep -q "install ok installed"; then
   missing="chromium"
 fi
 # A node that is already there (Debian's 18 or a newer one) is used as it is.
@@ -27,7 +30,7 @@ if [ -n "$missing" ]; then
   # shellcheck disable=SC2086
   apt-get install -y -qq --no-install-recommends $missing >/dev/null
 else
-  echo "install-console-deps: chromium, node and npm present"
+  echo "install-console-deps: nothing to install from Debian"
 fi
 
 bash clients/web/build.sh --install-only

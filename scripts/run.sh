@@ -20,7 +20,10 @@
 #
 # Environment: ROBOTTEAM_OUT (output folder, default out/run-TIMESTAMP), ROBOTTEAM_PORT_BASE
 # (default 50051: store, trainer +1, predictor +2, gateway +3), ROBOTTEAM_EPOCHS (epochs of every
-# candidate; default: each candidate's own).
+# candidate; default: each candidate's own). ROBOTTEAM_CONSOLE=1 also builds and starts the browser
+# console (docs/console.md) on ROBOTTEAM_CONSOLE_LISTEN (default 127.0.0.1:8080) right after the
+# services, so the story can be watched there, and keeps everything running at the end until
+# Ctrl-C.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/build.sh --main  # only the services and rtctl: no tests or benchmarks
@@ -68,6 +71,18 @@ start predictor "$ROBOTTEAM_PREDICTOR" build/services/predictor/predictor --stor
 start gateway "$ROBOTTEAM_GATEWAY" build/services/gateway/gateway --store "$ROBOTTEAM_STORE" \
   --predictor "$ROBOTTEAM_PREDICTOR" --data-dir "$OUT/gateway" --speed 200
 "$RTCTL" health store trainer gateway
+CONSOLE=""
+if [ "${ROBOTTEAM_CONSOLE:-0}" = 1 ]; then
+  ./scripts/install-console-deps.sh --no-browser  # node, npm and the console's npm packages
+  bash clients/web/build.sh >/dev/null
+  CONSOLE=${ROBOTTEAM_CONSOLE_LISTEN:-127.0.0.1:8080}
+  # It reads the services' addresses from the ROBOTTEAM_* variables above.
+  node clients/web/dist/server.mjs --listen "$CONSOLE" 2>"$OUT/console.log" &
+  PIDS+=($!)
+  for _ in $(seq 1 100); do grep -q "console serving on" "$OUT/console.log" && break; sleep 0.1; done
+  grep -q "console serving on" "$OUT/console.log" || { echo "error: the console did not start:" >&2; cat "$OUT/console.log" >&2; exit 1; }
+  echo "console: http://$CONSOLE (open it to watch the rest)"
+fi
 
 echo
 echo "== 2. demonstrations of 300 structures by 50 synthetic people"
@@ -136,3 +151,7 @@ echo "pictures:          $OUT/plan.png"
 echo "                   $OUT/training-curve.png"
 echo "                   $OUT/workspace-camera.png"
 echo "logs:              $OUT/*.log"
+if [ -n "$CONSOLE" ]; then
+  echo "console:           http://$CONSOLE (the services and the console keep running; Ctrl-C stops them)"
+  wait
+fi

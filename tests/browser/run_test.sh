@@ -111,8 +111,9 @@ start trainer "serving on" "${BIN[trainer]}" --listen 127.0.0.1:0 --store "$STOR
 TRAINER=$ADDR
 start predictor "serving on" "${BIN[predictor]}" --listen 127.0.0.1:0 --store "$STORE" "${AUTH[@]}" "${STORE_TOKEN[@]}"
 PREDICTOR=$ADDR
+# --speed 50: a 16-block build runs about 3 s, long enough to pause it and to stop it mid-way.
 start gateway "serving on" "${BIN[gateway]}" --listen 127.0.0.1:0 --store "$STORE" --predictor "$PREDICTOR" \
-  --data-dir "$TMP/gateway" --speed 200 "${AUTH[@]}" "${STORE_TOKEN[@]}" "${PRED_TOKEN[@]}"
+  --data-dir "$TMP/gateway" --speed 50 "${AUTH[@]}" "${STORE_TOKEN[@]}" "${PRED_TOKEN[@]}"
 GATEWAY=$ADDR
 start console "console serving on" node "$WEB/dist/server.mjs" --listen 127.0.0.1:0 \
   --store "$STORE" --trainer "$TRAINER" --predictor "$PREDICTOR" --gateway "$GATEWAY"

@@ -55,11 +55,11 @@ async function waitText(page: Page, sel: string, want: RegExp, timeoutMs = 15000
   }
   throw new Error(`${sel}: waited ${timeoutMs} ms for ${want}, last "${last}"`);
 }
-async function shot(page: Page, name: string): Promise<void> {
+async function shot(page: Page, name: string, fullPage = false): Promise<void> {
   if (!SHOTS) return;
   fs.mkdirSync(SHOTS, { recursive: true });
   await page.evaluate(() => window.scrollTo(0, 0));
-  await page.screenshot({ path: path.join(SHOTS, `console-${name}.png`) as `${string}.png`, fullPage: true });
+  await page.screenshot({ path: path.join(SHOTS, `console-${name}.png`) as `${string}.png`, fullPage });
 }
 async function go(page: Page, hash: string): Promise<void> {
   await page.goto(`${URL_}/#${hash}`, { waitUntil: "load" });
@@ -68,8 +68,21 @@ async function go(page: Page, hash: string): Promise<void> {
 async function setToken(page: Page, token: string): Promise<void> {
   await go(page, "auth");
   await page.$eval("#auth-token", (e, t) => { (e as HTMLInputElement).value = t as string; }, token);
-  await page.click("#auth-save");
+  await press(page, "#auth-save");
   await waitText(page, "#auth-message", /./);
+}
+// A click in the page itself: immune to the layout moving under the mouse (the Robots page
+// re-renders its tables every second and an image may load above the buttons).
+async function press(page: Page, sel: string): Promise<void> {
+  await page.waitForSelector(sel);
+  await page.$eval(sel, (e) => (e as HTMLElement).click());
+}
+// Presses a button and waits for its message: the message is cleared first, so that one left
+// from an earlier press cannot satisfy the wait.
+async function pressFor(page: Page, sel: string, messageSel: string, want: RegExp, timeoutMs = 15000): Promise<string> {
+  await page.$eval(messageSel, (e) => { e.textContent = ""; });
+  await press(page, sel);
+  return waitText(page, messageSel, want, timeoutMs);
 }
 async function cellClick(page: Page, prefix: string, l: number, r: number, c: number): Promise<void> {
   await page.click(`#${prefix}-${l}-${r}-${c}`);
@@ -217,12 +230,12 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   console.log("== Auth: a demonstrator's token is refused where an operator is needed");
   await setToken(page, env("CONSOLE_TEST_DEMONSTRATOR"));
   equal(await text(page, "#auth-message"), "The store accepts this token (demonstrator or above). Actions that need more say so when refused.", "the demonstrator's token is accepted for reading");
-  await page.click("#estop");
+  await press(page, "#estop");
   const denied = await waitText(page, "#estop-message", /not allowed/);
   check(denied.startsWith("not allowed: RobotGateway.EmergencyStop needs the operator role (the token on the Auth page does not have it"), `e-stop with a demonstrator's token: "${denied}"`);
   await setToken(page, "wrong-token");
   await go(page, "train");
-  await page.click("#train-start");
+  await press(page, "#train-start");
   const wrong = await waitText(page, "#train-message", /not allowed/);
   check(wrong.startsWith("not allowed: Trainer.CreateTrainingJob needs the admin role"), `training with a wrong token: "${wrong}"`);
   await setToken(page, ADMIN);
@@ -234,7 +247,7 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   await page.type("#train-conv", "8");
   await page.type("#train-dense", "32");
   await page.type("#train-epochs", "4");
-  await page.click("#train-start");
+  await press(page, "#train-start");
   await waitText(page, "#train-message", /^Training job trainingJobs\/\S+ queued$/);
   await waitText(page, "#train-status", /TRAINING|EVALUATING|PUBLISHING|SUCCEEDED/, 60000);
   await waitText(page, "#train-status", /SUCCEEDED, published as models\/1/, 90000);
@@ -242,7 +255,7 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   check(points >= 4, `the curve has a point per epoch (${points})`);
   await page.waitForSelector('tr[data-model="models/1"] .promote-button');
   await shot(page, "train");
-  await page.click('tr[data-model="models/1"] .promote-button');
+  await press(page, 'tr[data-model="models/1"] .promote-button');
   await waitText(page, "#train-message", /models\/1 is production/);
   equal((await store.getModel({ name: "models/production" }, { headers: auth })).name, "models/1", "models/1 is production in the store");
 
@@ -251,15 +264,14 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   await page.type("#build-grid", TARGET);
   // The predictor loads the promoted model within a moment.
   for (let i = 0; i < 50; i++) {
-    await page.click("#plan-button");
+    await press(page, "#plan-button");
     const info = await waitText(page, "#plan-info", /./);
     if (info.startsWith("Plan by")) break;
     await new Promise((r) => setTimeout(r, 200));
   }
   check((await text(page, "#plan-info")).startsWith("Plan by models/1: 4 steps"), `the plan: "${await text(page, "#plan-info")}"`);
   equal(await page.$$eval("#plan-view .plan-step", (els) => els.map((e) => e.textContent).sort()), ["1", "2", "3", "4"], "the plan is shown as grids, numbered");
-  await page.click("#build-button");
-  await waitText(page, "#robots-message", /^Build queued as jobs\//);
+  await pressFor(page, "#build-button", "#robots-message", /^Build queued as jobs\//);
   const job = (await text(page, "#robots-message")).replace("Build queued as ", "");
   // The same stream straight from the gateway, for the latency the console adds.
   const direct: number[] = [];
@@ -283,18 +295,62 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   const stat = (xs: number[]) => { const v = [...xs].sort((a, b) => a - b); return `median ${v[Math.floor(v.length / 2)]} ms, 95th percentile ${v[Math.floor(v.length * 0.95)]} ms, max ${v[v.length - 1]} ms over ${v.length} events`; };
   console.log(`  event latency, gateway to the page on screen: ${stat(lat)}`);
   console.log(`  event latency, gateway to a direct gRPC client: ${stat(direct)}`);
-  await shot(page, "robots");
+  await shot(page, "robots", true);
 
-  // A second, larger build; the e-stop while it runs.
-  await page.click("#reset-workspace");
-  await waitText(page, "#robots-message", /Workspace reset/);
+  await press(page, "#camera-button");
+  await page.waitForFunction(() => { const i = document.getElementById("camera-frame") as HTMLImageElement; return !i.hidden && i.complete && i.naturalWidth > 0; }, { timeout: 5000 });
+  check(true, "the camera frame is shown (GetCameraFrame)");
+
+  console.log("== Manual mode: fetch and place by taps, stored as AR_TABLET");
+  await pressFor(page, "#reset-workspace", "#robots-message", /Workspace reset/);
+  await press(page, "#manual-start");
+  await waitText(page, "#manual-info", /ACTIVE/);
+  for (const [l, r, c, block] of [[0, 0, 1, "CYLINDER"], [0, 0, 0, "CUBE"], [0, 0, 2, "CUBE"], [1, 0, 1, "CUBE"]] as const) {
+    const before = await text(page, "#manual-info");
+    await press(page, `.manual-fetch[data-block="${block}"]`);
+    await page.waitForFunction((b) => document.getElementById("manual-info")?.textContent !== b, { timeout: 10000 }, before);
+    const fetched = await text(page, "#manual-info");
+    await press(page, `#manual-${l}-${r}-${c}`);
+    await page.waitForFunction((b) => document.getElementById("manual-info")?.textContent !== b, { timeout: 10000 }, fetched);
+  }
+  const manual = await waitText(page, "#manual-info", /SUBMITTED/);
+  const manualDemo = /stored as (demonstrations\/\d+)/.exec(manual)?.[1] ?? "";
+  check(manualDemo !== "", `the finished session is submitted: "${manual.slice(0, 80)}"`);
+  if (manualDemo) {
+    const md = await store.getDemonstration({ name: manualDemo }, { headers: auth });
+    equal([DemoSource[md.source], md.actions.map((a) => `${a.block}@${a.level}${a.row}${a.col}`)], ["AR_TABLET", ["CYLINDER@001", "CUBE@000", "CUBE@002", "CUBE@101"]], `${manualDemo} (GetDemonstration)`);
+  }
+
+  console.log("== Pause, resume, cancel; faults for drills");
+  await pressFor(page, "#reset-workspace", "#robots-message", /Workspace reset/);
   const big = "xxxxx/x...x/xxxxx|o...o/...../o...o";
   await page.$eval("#build-grid", (e, g) => { (e as HTMLInputElement).value = g as string; }, big);
-  await page.click("#build-button");
-  await waitText(page, "#robots-message", /^Build queued as jobs\//);
+  await pressFor(page, "#build-button", "#robots-message", /^Build queued as jobs\//);
+  const job3 = (await text(page, "#robots-message")).replace("Build queued as ", "");
+  await waitJob(job3, [Job_State.RUNNING], 20000);
+  await press(page, "#pause-button");
+  await waitText(page, "#job-info", /PAUSED/, 5000);
+  equal(Job_State[(await gateway.getJob({ name: job3 }, { headers: auth })).state], "PAUSED", `${job3} paused from the page`);
+  await press(page, "#resume-button");
+  await waitText(page, "#job-info", /RUNNING/, 5000);
+  equal(Job_State[(await gateway.getJob({ name: job3 }, { headers: auth })).state], "RUNNING", `${job3} resumed`);
+  await press(page, "#cancel-button");
+  equal(Job_State[(await waitJob(job3, [Job_State.CANCELLED, Job_State.SUCCEEDED, Job_State.FAILED], 10000)).state], "CANCELLED", `${job3} cancelled from the page`);
+  await waitJob(job3, [Job_State.CANCELLED], 1000);
+  await page.waitForFunction(() => !(document.querySelector("#robots-rows") as HTMLElement)?.textContent?.includes("BUSY"), { timeout: 20000 });
+  await press(page, 'tr[data-robot="robots/mobile-1"] .fault-button');
+  await waitText(page, "#robots-message", /robots\/mobile-1: fault injected/);
+  equal(Robot_State[(await gateway.getStatus({}, { headers: auth })).robots.find((r) => r.name === "robots/mobile-1")!.state], "FAULT", "robots/mobile-1 is in FAULT (InjectFault)");
+  await pressFor(page, "#reset-workspace", "#robots-message", /Workspace reset/);
+  check(Robot_State[(await gateway.getStatus({}, { headers: auth })).robots.find((r) => r.name === "robots/mobile-1")!.state] !== "FAULT", "a reset clears the fault");
+
+  // A second, larger build; the e-stop while it runs.
+  await pressFor(page, "#reset-workspace", "#robots-message", /Workspace reset/);
+  await page.$eval("#build-grid", (e, g) => { (e as HTMLInputElement).value = g as string; }, big);
+  await pressFor(page, "#build-button", "#robots-message", /^Build queued as jobs\//);
   const job2 = (await text(page, "#robots-message")).replace("Build queued as ", "");
   await waitJob(job2, [Job_State.RUNNING], 20000);
-  await page.click("#estop");
+  await press(page, "#estop");
   await page.waitForSelector("#estop-banner:not([hidden])", { timeout: 3000 });
   check(true, "the latched e-stop banner shows");
   const st = await gateway.getStatus({}, { headers: auth });
@@ -303,10 +359,10 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   equal(Job_State[(await waitJob(job2, [Job_State.ABORTED, Job_State.SUCCEEDED, Job_State.FAILED], 5000)).state], "ABORTED", `${job2} is aborted`);
   await page.waitForFunction(() => [...document.querySelectorAll("#robots-rows tr td:nth-child(3)")].every((e) => e.textContent === "STOPPED"), { timeout: 5000 });
   check(true, "the page shows every robot STOPPED");
+  await shot(page, "estop");
   await go(page, "data");
   check(await page.$eval("#estop-banner", (e) => !(e as HTMLElement).hidden), "the stop stays visible on another page (latched)");
-  await shot(page, "estop");
-  await page.click("#estop-clear");
+  await press(page, "#estop-clear");
   await page.waitForSelector("#estop-banner[hidden]", { timeout: 3000 });
   equal((await gateway.getStatus({}, { headers: auth })).emergencyStopped, false, "cleared from the page");
   await page.close();

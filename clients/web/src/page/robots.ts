@@ -50,7 +50,7 @@ export const robotsPage: Page = (root) => {
   const planView = h("div", { id: "plan-view", class: "compact" });
   const planInfo = h("div", { id: "plan-info" });
   const jobInfo = h("div", { id: "job-info" });
-  const events = h("ol", { id: "job-events", class: "events" });
+  const events = h("ul", { id: "job-events", class: "events" });
   const camera = h("img", { id: "camera-frame", alt: "overhead camera frame", hidden: true });
   const manualInfo = h("div", { id: "manual-info" });
   const manualLevels = h("div", { id: "manual-levels" });
@@ -119,8 +119,7 @@ export const robotsPage: Page = (root) => {
     robots.replaceChildren(...s.robots.map((r) => h("tr", { "data-robot": r.name },
       h("td", {}, r.name), h("td", {}, Robot_Kind[r.kind]), h("td", { class: `state state-${Robot_State[r.state].toLowerCase()}` }, Robot_State[r.state]),
       h("td", {}, `${Math.round(r.battery * 100)} %`), h("td", {}, r.currentTask), h("td", {}, r.fault),
-      h("td", {}, h("button", { class: "fault-button", onclick: () => fault(r.name, false) }, "Fault now"),
-        h("button", { class: "clear-fault-button", onclick: () => fault(r.name, true) }, "Clear fault")))));
+      h("td", {}, h("button", { class: "fault-button", onclick: () => fault(r.name) }, "Fault now")))));
     drawConstruction(s.constructionGrid);
     const m = s.material;
     materialInfo.textContent = m ? `Material area: ${Object.entries(m.available).map(([k, v]) => `${v} ${k}`).join(", ") || "empty"}; ${m.freePlaces} free places${m.waitingFor ? `; ${m.waitingFor}` : ""}` : "";
@@ -131,10 +130,10 @@ export const robotsPage: Page = (root) => {
     try { onStatus(await gateway.getStatus({})); } catch (e) { setMessage(message, explain(e, "RobotGateway.GetStatus"), "error"); }
   }
 
-  async function fault(robot: string, clear: boolean) {
+  async function fault(robot: string) {
     try {
-      onStatus(await gateway.injectFault({ robot, when: InjectFaultRequest_When.NOW, clear }));
-      setMessage(message, clear ? `${robot}: fault cleared` : `${robot}: fault injected`, "ok");
+      onStatus(await gateway.injectFault({ robot, when: InjectFaultRequest_When.NOW }));
+      setMessage(message, `${robot}: fault injected (Reset workspace brings every robot home healthy)`, "ok");
     } catch (e) { setMessage(message, explain(e, "RobotGateway.InjectFault"), "error"); }
   }
 
@@ -277,7 +276,7 @@ export const robotsPage: Page = (root) => {
       planInfo, planView, jobInfo, h("h3", {}, "Events"), events),
     h("section", {}, h("h3", {}, "Manual mode (as on the tablet)"),
       h("div", { class: "row" }, h("button", { id: "manual-start", onclick: manualStart }, "Start session for the structure above"),
-        ...spec.blockTypes.map((b) => h("button", { class: "manual-fetch", onclick: () => manual({ case: "fetch", value: { block: b.name } }) }, `Fetch ${b.name}`)),
+        ...spec.blockTypes.map((b) => h("button", { class: "manual-fetch", "data-block": b.name, onclick: () => manual({ case: "fetch", value: { block: b.name } }) }, `Fetch ${b.name}`)),
         h("button", { id: "manual-end", onclick: manualEnd }, "End session")),
       h("p", { class: "hint" }, "Fetch a block, then tap the cell the arm should put it on. A finished session is stored as a demonstration with source AR_TABLET."),
       manualInfo, manualLevels),
@@ -289,7 +288,8 @@ export const robotsPage: Page = (root) => {
     try {
       const r = await gateway.listJobs({ pageSize: 1 });
       const j = r.jobs[0];
-      if (j && !job && !followed) { job = j; drawJob(); }
+      // The last job, ended or not, with its events (an ended job's stream replays its log).
+      if (j && !job && !followed) { job = j; drawJob(); if (!gridInput.value) gridInput.value = j.grid; void follow(j.name); }
     } catch { /* shown by refresh */ }
   });
   void countBlocks;
