@@ -3,8 +3,9 @@
 #
 #   run_test.sh SCENARIO WORK_DIR RTCTL demostore=BIN trainer=BIN predictor=BIN gateway=BIN
 #
-# SCENARIO is record-data (open mode) or train-build-estop (every service with a token file,
-# the page using an admin's and a demonstrator's token). Builds the console (clients/web/build.sh),
+# SCENARIO is record-data (open mode; then a store serving TLS, reached through the console
+# with --tls-ca), train-build-estop (every service with a token file, the page using an admin's
+# and a demonstrator's token) or measure (docs/console.md, "Performance"). Builds the console (clients/web/build.sh),
 # starts the four services on free loopback ports with their own temporary folders, then the
 # console server, and runs clients/web/dist/browser_test.mjs, which drives Debian's chromium
 # (headless, --no-sandbox: it runs as root here) through puppeteer-core and checks what the page
@@ -122,5 +123,30 @@ CONSOLE=http://$ADDR
 export CONSOLE_TEST_URL=$CONSOLE CONSOLE_TEST_STORE=$STORE CONSOLE_TEST_GATEWAY=$GATEWAY \
   CONSOLE_TEST_TRAINER=$TRAINER CONSOLE_TEST_CHROMIUM=$CHROMIUM CONSOLE_TEST_TMP=$TMP CONSOLE_TEST_RTCTL=$RTCTL
 node "$WEB/dist/browser_test.mjs" "$SCENARIO" || fail "the browser test found a failure (see above)"
+
+if [ "$SCENARIO" = record-data ]; then
+  echo "== TLS: the console reaches a store that serves TLS with --tls-ca, and not without"
+  openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=127.0.0.1 \
+    -addext subjectAltName=IP:127.0.0.1 -keyout "$TMP/key.pem" -out "$TMP/cert.pem" >/dev/null 2>&1 \
+    || fail "openssl could not make a certificate"
+  start demostore-tls "serving on" "${BIN[demostore]}" --listen 127.0.0.1:0 --db "$TMP/tls.db" \
+    --tls-cert "$TMP/cert.pem" --tls-key "$TMP/key.pem"
+  TLS_STORE=$ADDR
+  # call CONSOLE_URL: GetWorkspace through the console, printing the reply (or the error).
+  call() {
+    node -e 'fetch(process.argv[1] + "/rpc/robotteam.v1.DemonstrationStore/GetWorkspace", {method: "POST",
+      headers: {"content-type": "application/json"}, body: JSON.stringify({name: "workspaces/default"})})
+      .then((r) => r.text()).then((t) => console.log(t), (e) => console.log(String(e)))' "$1"
+  }
+  start console-tls "console serving on" node "$WEB/dist/server.mjs" --listen 127.0.0.1:0 \
+    --store "$TLS_STORE" --tls-ca "$TMP/cert.pem"
+  reply=$(call "http://$ADDR")
+  case "$reply" in *'"name":"workspaces/default"'*) echo "  PASS GetWorkspace over TLS: ${reply:0:80}..." ;;
+    *) fail "GetWorkspace through the console over TLS: $reply" ;; esac
+  start console-plain "console serving on" node "$WEB/dist/server.mjs" --listen 127.0.0.1:0 --store "$TLS_STORE"
+  reply=$(call "http://$ADDR")
+  case "$reply" in *'"code":"unavailable"'*"store ($TLS_STORE)"*) echo "  PASS without --tls-ca the store is named unreachable: $reply" ;;
+    *) fail "a plaintext console to a TLS store: $reply" ;; esac
+fi
 stop_all
 echo "browser console ($SCENARIO): all checks passed"

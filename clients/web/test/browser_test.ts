@@ -84,8 +84,17 @@ async function pressFor(page: Page, sel: string, messageSel: string, want: RegEx
   await press(page, sel);
   return waitText(page, messageSel, want, timeoutMs);
 }
+// A mouse click on a cell (cells are rendered anew after each placement, so one may be replaced
+// between finding it and clicking it: then it is found again).
 async function cellClick(page: Page, prefix: string, l: number, r: number, c: number): Promise<void> {
-  await page.click(`#${prefix}-${l}-${r}-${c}`);
+  for (let attempt = 0; ; attempt++) {
+    try {
+      await page.click(`#${prefix}-${l}-${r}-${c}`);
+      return;
+    } catch (e) {
+      if (attempt >= 3 || !/detached|not clickable/i.test(String(e))) throw e;
+    }
+  }
 }
 
 const TARGET = "xox../...../.....|.x.../...../.....";

@@ -120,8 +120,13 @@ function forwardHeaders(ctx: HandlerContext): Record<string, string> {
 // Names the service that could not be reached, so that the page can say which one is down.
 // The upstream's metadata is dropped: its gRPC headers (content-type: application/grpc,
 // grpc-status) would be copied onto the Connect response and hide the error from the page.
-function upstreamError(e: unknown, key: ServiceKey): ConnectError {
+// A call cancelled although the page did not cancel it was cut by the connection (a plaintext
+// call to a TLS service ends so): that is the service being unreachable.
+function upstreamError(e: unknown, key: ServiceKey, callerCancelled = false): ConnectError {
   const err = ConnectError.from(e);
+  if (err.code === Code.Canceled && !callerCancelled) {
+    return new ConnectError(`${key} (${addresses[key]}): ${err.rawMessage}${tlsCa ? "" : " (does it serve TLS? see --tls-ca)"}`, Code.Unavailable);
+  }
   if (err.code === Code.Unavailable || err.code === Code.DeadlineExceeded) {
     return new ConnectError(`${key} (${addresses[key]}): ${err.rawMessage}`, err.code);
   }
@@ -160,7 +165,7 @@ function forwarder(desc: DescService, key: ServiceKey) {
         try {
           return await (call(req, { headers: forwardHeaders(ctx), signal: ctx.signal, timeoutMs: timeoutS * 1000 }) as Promise<unknown>);
         } catch (e) {
-          throw upstreamError(e, key);
+          throw upstreamError(e, key, ctx.signal.aborted);
         }
       };
     } else if (method.methodKind === "server_streaming") {
@@ -169,7 +174,7 @@ function forwarder(desc: DescService, key: ServiceKey) {
         try {
           yield* thin(call(req, { headers: forwardHeaders(ctx), signal: ctx.signal }) as AsyncIterable<unknown>);
         } catch (e) {
-          throw upstreamError(e, key);
+          throw upstreamError(e, key, ctx.signal.aborted);
         }
       };
     }
