@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "core/nn/kernels.h"
 #include "core/replay.h"
 #include "core/synth/dataset.h"
 #include "core/synth/reference.h"
@@ -61,6 +62,10 @@ void Row(const std::string& name, const training::EvaluationResult& r) {
 }
 
 int Run(int argc, char** argv) {
+  if (Status s = nn::ConfigureKernels(); !s.ok()) {
+    std::fprintf(stderr, "%s\n", s.ToString().c_str());
+    return 2;
+  }
   synth::SynthConfig config;
   training::TrainingOptions options;
   options.threads = 2;

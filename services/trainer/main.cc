@@ -6,6 +6,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "core/nn/kernels.h"
 #include "services/common/server.h"
 #include "services/common/store_client.h"
 #include "services/trainer/job_manager.h"
@@ -48,6 +49,12 @@ int main(int argc, char** argv) {
     fprintf(stderr, "trainer: %s\n", s.ToString().c_str());
     return 2;
   }
+  // A forced kernel path this CPU lacks fails here, not in the middle of a job.
+  if (Status s = nn::ConfigureKernels(); !s.ok()) {
+    spdlog::error("{}", s.ToString());
+    return 2;
+  }
+  spdlog::info("network kernels: {}", nn::KernelPathName(nn::ActiveKernelPath()));
   server::StoreClient store(store_options);
   trainer::JobManager jobs(job_options, store);
   if (Status s = jobs.Start(); !s.ok()) {

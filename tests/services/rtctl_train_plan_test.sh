@@ -31,7 +31,26 @@ start() {
 }
 start store "$DEMOSTORE" --db "$DIR/store.db"
 export ROBOTTEAM_STORE=127.0.0.1:$PORT
-start trainer "$TRAINER" --store "$ROBOTTEAM_STORE" --data-dir "$DIR/trainer"
+
+# A kernel path that does not exist, or that this CPU lacks, stops a service at start.
+if ROBOTTEAM_NN_KERNELS=sse "$TRAINER" --store "$ROBOTTEAM_STORE" --data-dir "$DIR/bad" \
+  --listen 127.0.0.1:0 2>"$DIR/bad.log"; then
+  fail "the trainer started with ROBOTTEAM_NN_KERNELS=sse"
+fi
+grep -q "ROBOTTEAM_NN_KERNELS=sse: not one of auto, avx512, avx2, portable" "$DIR/bad.log" ||
+  fail "no reason for a bad ROBOTTEAM_NN_KERNELS: $(cat "$DIR/bad.log")"
+if ! grep -qw avx512f /proc/cpuinfo; then
+  if ROBOTTEAM_NN_KERNELS=avx512 "$PREDICTOR" --store "$ROBOTTEAM_STORE" --listen 127.0.0.1:0 \
+    2>"$DIR/bad.log"; then
+    fail "the predictor started on AVX-512 kernels without AVX-512"
+  fi
+  grep -q "this CPU lacks AVX-512F" "$DIR/bad.log" || fail "no reason: $(cat "$DIR/bad.log")"
+fi
+
+# This trainer runs the AVX2 kernels (the other services' tests take the widest the CPU has).
+ROBOTTEAM_NN_KERNELS=avx2 start trainer "$TRAINER" --store "$ROBOTTEAM_STORE" \
+  --data-dir "$DIR/trainer"
+grep -q "network kernels: avx2" "$DIR/trainer.log" || fail "the trainer does not say its kernels"
 export ROBOTTEAM_TRAINER=127.0.0.1:$PORT
 start predictor "$PREDICTOR" --store "$ROBOTTEAM_STORE"
 export ROBOTTEAM_PREDICTOR=127.0.0.1:$PORT
