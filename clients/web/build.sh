@@ -36,6 +36,13 @@ if [ "${1:-}" = --install-only ]; then
   exit 0
 fi
 
+# Up to date: nothing that goes into dist/ is newer than its last build.
+if [ -f dist/.built ] && [ -z "$(find src test "$ROOT/proto" package-lock.json tsconfig.json build.sh \
+     -newer dist/.built -print -quit)" ]; then
+  echo "console: up to date in $HERE/dist"
+  exit 0
+fi
+
 echo "== console: protoc-gen-es"
 rm -rf gen && mkdir -p gen
 PROTOS=$(cd "$ROOT/proto" && find . -name '*.proto' | sed 's|^\./||' | sort)
@@ -57,4 +64,5 @@ node_modules/.bin/esbuild src/server/main.ts --bundle --platform=node --format=e
 node_modules/.bin/esbuild test/browser_test.ts --bundle --platform=node --format=esm --target=node18 \
   --outfile=dist/browser_test.mjs --log-level=warning --packages=external
 cp src/page/index.html src/page/app.css dist/
+touch dist/.built
 echo "console built: node $HERE/dist/server.mjs (--help for its flags)"

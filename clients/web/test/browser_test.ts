@@ -17,6 +17,7 @@ import puppeteer, { type Browser, type Page } from "puppeteer-core";
 import { DemoSource } from "../gen/robotteam/v1/common_pb";
 import { DemonstrationStore } from "../gen/robotteam/v1/demostore_pb";
 import { Job_State, Robot_State, RobotGateway } from "../gen/robotteam/v1/gateway_pb";
+import { Trainer, TrainingJob_State } from "../gen/robotteam/v1/trainer_pb";
 
 const env = (k: string) => {
   const v = process.env[k];
@@ -30,6 +31,7 @@ const ADMIN = process.env.CONSOLE_TEST_ADMIN ?? "";
 const auth = ADMIN ? { authorization: `Bearer ${ADMIN}` } : undefined;
 const store = createClient(DemonstrationStore, createGrpcTransport({ baseUrl: `http://${env("CONSOLE_TEST_STORE")}` }));
 const gateway = createClient(RobotGateway, createGrpcTransport({ baseUrl: `http://${env("CONSOLE_TEST_GATEWAY")}` }));
+const trainer = createClient(Trainer, createGrpcTransport({ baseUrl: `http://${env("CONSOLE_TEST_TRAINER")}` }));
 
 let passes = 0;
 let failures = 0;
@@ -267,6 +269,18 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   await press(page, 'tr[data-model="models/1"] .promote-button');
   await waitText(page, "#train-message", /models\/1 is production/);
   equal((await store.getModel({ name: "models/production" }, { headers: auth })).name, "models/1", "models/1 is production in the store");
+  // A second job, the default search, cancelled from the jobs list.
+  await page.select("#train-network", "search");
+  await page.$eval("#train-epochs", (e) => { (e as HTMLInputElement).value = "50"; });
+  const queued = await pressFor(page, "#train-start", "#train-message", /^Training job trainingJobs\/\S+ queued$/);
+  const second = queued.split(" ")[2];
+  await pressFor(page, `.cancel-training[data-job="${second}"]`, "#train-message", new RegExp(`^${second}: `));
+  let cancelled = TrainingJob_State.RUNNING;
+  for (let i = 0; i < 100 && cancelled !== TrainingJob_State.CANCELLED; i++) {
+    cancelled = (await trainer.getTrainingJob({ name: second }, { headers: auth })).state;
+    await new Promise((r) => setTimeout(r, 100));
+  }
+  equal(TrainingJob_State[cancelled], "CANCELLED", `${second} cancelled from the jobs list (GetTrainingJob)`);
 
   console.log("== Robots: plan, build with live events, e-stop stops every robot");
   await go(page, "robots");
@@ -374,6 +388,17 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   await press(page, "#estop-clear");
   await page.waitForSelector("#estop-banner[hidden]", { timeout: 3000 });
   equal((await gateway.getStatus({}, { headers: auth })).emergencyStopped, false, "cleared from the page");
+
+  console.log("== Restock: more blocks than free places is refused with the gateway's reason");
+  await go(page, "robots");
+  const free = (await gateway.getStatus({}, { headers: auth })).material?.freePlaces ?? 0;
+  await page.$eval("#restock-CUBE", (e, n) => { (e as HTMLInputElement).value = String(n); }, free + 1);
+  const refusedRestock = await pressFor(page, "#restock-button", "#robots-message", /./);
+  check(/^INVALID_ARGUMENT: .*material/.test(refusedRestock), `restocking ${free + 1} CUBE into ${free} free places: "${refusedRestock}"`);
+  if (free > 0) {
+    await page.$eval("#restock-CUBE", (e) => { (e as HTMLInputElement).value = "1"; });
+    equal(await pressFor(page, "#restock-button", "#robots-message", /./), "Restocked 1 CUBE", "restocking one CUBE");
+  }
   await page.close();
 }
 

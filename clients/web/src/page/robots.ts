@@ -53,6 +53,7 @@ export const robotsPage: Page = (root) => {
   const events = h("ul", { id: "job-events", class: "events" });
   const camera = h("img", { id: "camera-frame", alt: "overhead camera frame", hidden: true });
   const manualInfo = h("div", { id: "manual-info" });
+  const restockInputs = spec.blockTypes.map((b) => h("input", { id: `restock-${b.name}`, type: "number", min: 0, value: "0", "data-block": b.name }));
   const manualLevels = h("div", { id: "manual-levels" });
   let job: Job | null = null;
   let poses = new Map<string, { x: number; y: number }>();
@@ -221,6 +222,15 @@ export const robotsPage: Page = (root) => {
     catch (e) { setMessage(message, explain(e, "RobotGateway.ResetWorkspace"), "error"); }
   }
 
+  async function restock() {
+    const material: Record<string, number> = {};
+    for (const el of restockInputs) if (Number(el.value)) material[el.dataset.block!] = Number(el.value);
+    try {
+      onStatus(await gateway.restock({ material }));
+      setMessage(message, `Restocked ${Object.entries(material).map(([k, v]) => `${v} ${k}`).join(", ") || "nothing"}`, "ok");
+    } catch (e) { setMessage(message, explain(e, "RobotGateway.Restock"), "error"); }
+  }
+
   async function showCamera() {
     try {
       const f = await gateway.getCameraFrame({ annotate: true });
@@ -263,7 +273,9 @@ export const robotsPage: Page = (root) => {
       h("section", {}, h("h3", {}, "Workspace map"), map, materialInfo,
         h("h3", {}, "Construction area"), construction,
         h("div", { class: "row" }, h("button", { id: "reset-workspace", onclick: resetWorkspace }, "Reset workspace"),
-          h("button", { id: "camera-button", onclick: showCamera }, "Camera frame")), camera),
+          h("button", { id: "camera-button", onclick: showCamera }, "Camera frame")),
+        h("div", { class: "row" }, ...restockInputs.map((el) => field(el.dataset.block!, el)),
+          h("button", { id: "restock-button", onclick: restock }, "Restock the material area")), camera),
       h("section", {}, h("h3", {}, "Team"),
         h("table", { class: "table" }, h("thead", {}, h("tr", {}, h("th", {}, "robot"), h("th", {}, "kind"), h("th", {}, "state"), h("th", {}, "battery"), h("th", {}, "task"), h("th", {}, "fault"), h("th", {}, "drills"))), robots))),
     h("section", {}, h("h3", {}, "Plan and build"),

@@ -101,8 +101,18 @@ export const trainPage: Page = (root) => {
       const r = await trainer.listTrainingJobs({ pageSize: 20 });
       jobs.replaceChildren(...r.jobs.map((j) => h("tr", {},
         h("td", {}, h("a", { href: "#", onclick: (ev: Event) => { ev.preventDefault(); void follow(j.name); } }, j.name)),
-        h("td", {}, TrainingJob_State[j.state]), h("td", {}, j.model), h("td", {}, j.metrics ? pct(j.metrics.topKAccuracy[0]) : ""), h("td", {}, j.error))));
+        h("td", {}, TrainingJob_State[j.state]), h("td", {}, j.model), h("td", {}, j.metrics ? pct(j.metrics.topKAccuracy[0]) : ""), h("td", {}, j.error),
+        h("td", {}, j.state === TrainingJob_State.QUEUED || j.state === TrainingJob_State.RUNNING
+          ? h("button", { class: "cancel-training", "data-job": j.name, onclick: () => cancel(j.name) }, "Cancel") : ""))));
     } catch (e) { setMessage(jobsMessage, explain(e, "Trainer.ListTrainingJobs"), "error"); }
+  }
+
+  async function cancel(name: string) {
+    try {
+      const j = await trainer.cancelTrainingJob({ name });
+      setMessage(message, `${name}: ${TrainingJob_State[j.state]}`, "ok");
+      void loadJobs();
+    } catch (e) { setMessage(message, explain(e, "Trainer.CancelTrainingJob"), "error"); }
   }
 
   async function loadModels() {
@@ -132,7 +142,7 @@ export const trainPage: Page = (root) => {
       h("div", { class: "row" }, field("Masked loss", masked), field("Input", input), field("Person embedding", embedding), field("Test fraction", testFraction), field("Search budget (s)", budget), field("Promote when done", promote),
         h("button", { id: "train-start", class: "primary", onclick: start }, "Start training"))),
     h("section", {}, h("h3", {}, "Progress"), status, canvas),
-    h("section", {}, h("h3", {}, "Jobs"), jobsMessage, h("table", { class: "table" }, h("thead", {}, h("tr", {}, h("th", {}, "job"), h("th", {}, "state"), h("th", {}, "model"), h("th", {}, "top-1"), h("th", {}, "error"))), jobs)),
+    h("section", {}, h("h3", {}, "Jobs"), jobsMessage, h("table", { class: "table" }, h("thead", {}, h("tr", {}, h("th", {}, "job"), h("th", {}, "state"), h("th", {}, "model"), h("th", {}, "top-1"), h("th", {}, "error"), h("th", {}))), jobs)),
     h("section", {}, h("h3", {}, "Model registry"), modelsMessage,
       h("table", { class: "table" }, h("thead", {}, h("tr", {}, h("th", {}, "model"), h("th", {}), h("th", {}, "top-1"), h("th", {}, "best rule top-1"), h("th", {}, "row-major top-1"), h("th", {}, "uniform valid top-1"), h("th", {}, "states"), h("th", {}, "best rule"), h("th", {}, "job"), h("th", {}))), models)),
   );
