@@ -344,6 +344,12 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
     equal([DemoSource[md.source], md.actions.map((a) => `${a.block}@${a.level}${a.row}${a.col}`)], ["AR_TABLET", ["CYLINDER@001", "CUBE@000", "CUBE@002", "CUBE@101"]], `${manualDemo} (GetDemonstration)`);
   }
 
+  await pressFor(page, "#reset-workspace", "#robots-message", /Workspace reset/);
+  await press(page, "#manual-start");
+  await waitText(page, "#manual-info", /^manualSessions\/2 \(ACTIVE\)/);
+  await press(page, "#manual-end");
+  check(/^manualSessions\/2 \(DRAFT\): 0 placed/.test(await waitText(page, "#manual-info", /DRAFT/)), "a session ended unfinished stays a draft (EndManualSession)");
+
   console.log("== Pause, resume, cancel; faults for drills");
   await pressFor(page, "#reset-workspace", "#robots-message", /Workspace reset/);
   const big = "xxxxx/x...x/xxxxx|o...o/...../o...o";
