@@ -283,7 +283,8 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   await go(page, "robots");
   await page.type("#build-grid", TARGET);
   // The predictor loads the promoted model within a moment.
-  for (let i = 0; i < 50; i++) {
+  for (const t0 = Date.now(); Date.now() - t0 < 30000;) {
+    await page.$eval("#plan-info", (e) => { e.textContent = ""; });
     await press(page, "#plan-button");
     const info = await waitText(page, "#plan-info", /./);
     if (info.startsWith("Plan by")) break;
