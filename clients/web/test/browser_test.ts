@@ -41,7 +41,8 @@ function check(ok: boolean, what: string): void {
 const show = (v: unknown) => JSON.stringify(v, (_k, x) => (typeof x === "bigint" ? `${x}n` : x));
 function equal<T>(got: T, want: T, what: string): void {
   const ok = show(got) === show(want);
-  check(ok, ok ? `${what}: ${show(got)}` : `${what}: got ${show(got)}, want ${show(want)}`);
+  const g = show(got);
+  check(ok, ok ? `${what}: ${g.length > 200 ? `${g.slice(0, 200)}... (${g.length} characters)` : g}` : `${what}: got ${g}, want ${show(want)}`);
 }
 
 async function text(page: Page, sel: string): Promise<string> {
@@ -198,6 +199,10 @@ async function recordData(browser: Browser): Promise<void> {
   await page.click("#export-button");
   await waitText(page, "#import-result", /^Exported/);
   equal(await page.$eval("#export-link", (e) => (e as HTMLElement).dataset.lines), String(lines.length + 1), "export writes every demonstration");
+  const exported = await page.$eval("#export-link", (e) => fetch((e as HTMLAnchorElement).href).then((r) => r.text()));
+  const byRtctl = execFileSync(env("CONSOLE_TEST_RTCTL"), ["--store", env("CONSOLE_TEST_STORE"), "export"], { encoding: "utf8" });
+  const sorted = (t: string) => t.trim().split("\n").sort();
+  equal(sorted(exported), sorted(byRtctl), "the exported file is line for line what rtctl export writes");
   await shot(page, "data");
 
   console.log("== A service that is down is named; a failed submit loses nothing");
