@@ -6,11 +6,13 @@
 #include <limits>
 #include <map>
 #include <numbers>
+#include <type_traits>
 #include <utility>
 
 #include <Eigen/Core>
 
 #include "core/generate.h"
+#include "core/nn/internal/kernel_choice.h"
 #include "core/nn/thread_pool.h"
 
 namespace robotteam::nn {
@@ -25,11 +27,21 @@ constexpr int64_t kMaxParameters = int64_t{1} << 28;
 // Inference runs in chunks of this many samples: big enough for efficient GEMMs, small enough
 // that a thread's scratch stays a few MB whatever batch a caller passes.
 constexpr int kInferenceChunk = 64;
-// Inference uses the convolutions' sparse path at every batch size (1.7 times the GEMM's speed
-// on the paper-sized net with half its activations zero) and the dense layers' up to this batch
-// size (the measured crossover). Training always uses the GEMMs, whose speed does not depend on
-// the data.
+// Inference uses the convolutions' sparse path (1.7 times the GEMM's speed on the paper-sized
+// net with half its activations zero) on the portable path, and on the SIMD paths up to this
+// batch size: in smaller batches, the SIMD kernels' tiles of output rows (which group the
+// positions of a border class across samples) are mostly empty; at 256 they run 1.2 to 1.9
+// times as fast as the sparse path. The dense layers' sparse path serves up to
+// kSparseDenseMaxBatch (the measured crossover). Training always uses the dense paths, whose
+// speed does not depend on the data.
+constexpr int kSparseConvMaxBatch = 8;
 constexpr int kSparseDenseMaxBatch = 4;
+
+// Whether Conv3d<T>::Forward runs on the SIMD kernels (kernels.h).
+template <typename T>
+bool SimdConvolutions() {
+  return std::is_same_v<T, float> && internal::ActiveConvKernels() != nullptr;
+}
 
 Status CheckRange(const std::string& field, double value, double lo, double hi) {
   if (value >= lo && value <= hi) return Status::Ok();
@@ -372,7 +384,7 @@ const T* BasicModel<T>::HeadInput(const Buffers& buf) const {
 template <typename T>
 void BasicModel<T>::ForwardPass(const T* inputs, const int* persons, int n, Buffers& buf,
                                 bool training, const uint8_t* const* keep, T* logits) const {
-  const bool sparse_conv = !training;
+  const bool sparse_conv = !training && (n <= kSparseConvMaxBatch || !SimdConvolutions<T>());
   const int rows = n * rows_per_sample_;  // the dense layers' batch
   const bool sparse_dense = !training && rows <= kSparseDenseMaxBatch;
   // [channels][positions] -> [positions][channels], per sample, then the sample's embedding

@@ -31,10 +31,11 @@
 // read as row 0, so a caller's bad index cannot read out of bounds). The model computes in T: BasicModel<float> (Model) trains and
 // serves; BasicModel<double> exists for the finite-difference gradient checks.
 //
-// Speed: training runs the convolutions as im2col + Eigen GEMM; inference uses the layers'
-// sparse paths instead (the dense ones for batches of up to 4), which skip zero padding and zero
-// activations (see layers.h). So a state's logits alone and in a large batch, or in training,
-// differ in the last bits. Buffers are allocated
+// Speed: the convolutions run on the SIMD kernels that kernels.h chooses for the CPU (AVX-512 or
+// AVX2; im2col + Eigen GEMM on the portable path); inference on small batches (and on the
+// portable path at any size) uses the layers' sparse paths instead, which skip zero padding and
+// zero activations (see layers.h). So a state's logits alone and in a large batch, or in
+// training, differ in the last bits. Buffers are allocated
 // for the largest batch seen and then reused, so after warm-up neither a training step nor a
 // forward pass allocates (glibc would otherwise hand out fresh, page-faulting mappings for the
 // large ones).
