@@ -4,7 +4,7 @@
 import { DemoSource } from "../../gen/robotteam/v1/common_pb";
 import { explain, store } from "./api";
 import { type Act, applyAll, countBlocks, DEFAULT_SPEC, parseGrid, placeable, refusal, renderLevels, type Spec, symbolOf } from "./grid";
-import { $, field, h, newRequestId, type Page, setMessage } from "./ui";
+import { field, h, newRequestId, type Page, setMessage } from "./ui";
 
 const DRAFT_KEY = "robotteam.record.draft";
 const NAME_KEY = "robotteam.demonstrator";
@@ -198,4 +198,3 @@ export const recordPage: Page = (root) => {
   return () => {};
 };
 
-export { $ };

@@ -5,7 +5,7 @@
 import { type JobEvent, Job_State, type Job, MapBlock_Area, Robot_State, type TeamStatus, InjectFaultRequest_When, Robot_Kind, BlockEvent_Kind, Task_Kind, Task_State, MaterialEvent_Kind, ManualSession_State, type ManualSession } from "../../gen/robotteam/v1/gateway_pb";
 import { timestampMs } from "@bufbuild/protobuf/wkt";
 import { explain, gateway, predictor } from "./api";
-import { countBlocks, parseGrid, renderLevels, symbolOf } from "./grid";
+import { parseGrid, renderLevels, symbolOf } from "./grid";
 import { loadSpec, spec } from "./record";
 import { field, h, type Page, setMessage } from "./ui";
 
@@ -14,7 +14,6 @@ import { field, h, type Page, setMessage } from "./ui";
 declare global { interface Window { __console: { eventLatencies: number[]; events: number } } }
 window.__console = window.__console ?? { eventLatencies: [], events: 0 };
 
-const ENDED = new Set([Job_State.SUCCEEDED, Job_State.FAILED, Job_State.CANCELLED, Job_State.ABORTED]);
 
 function describeEvent(ev: JobEvent): string {
   const k = ev.kind;
@@ -304,7 +303,6 @@ export const robotsPage: Page = (root) => {
       if (j && !job && !followed) { job = j; drawJob(); if (!gridInput.value) gridInput.value = j.grid; void follow(j.name); }
     } catch { /* shown by refresh */ }
   });
-  void countBlocks;
   const timer = setInterval(refresh, 1000);
   return () => { clearInterval(timer); abort.abort(); };
 };
