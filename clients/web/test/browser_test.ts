@@ -5,7 +5,7 @@
 //   node dist/browser_test.mjs record-data|train-build-estop|measure
 //
 // Environment (set by run_test.sh): CONSOLE_TEST_URL, CONSOLE_TEST_STORE, CONSOLE_TEST_GATEWAY,
-// CONSOLE_TEST_TRAINER, CONSOLE_TEST_CHROMIUM, CONSOLE_TEST_TMP, CONSOLE_TEST_RTCTL, and for
+// CONSOLE_TEST_TRAINER, CONSOLE_TEST_PREDICTOR, CONSOLE_TEST_CHROMIUM, CONSOLE_TEST_TMP, CONSOLE_TEST_RTCTL, and for
 // train-build-estop the tokens CONSOLE_TEST_ADMIN, CONSOLE_TEST_DEMONSTRATOR. Optional:
 // CONSOLE_TEST_SCREENSHOTS=DIR writes a PNG of each page there (docs/images come from it).
 import { execFileSync } from "node:child_process";
@@ -17,6 +17,7 @@ import puppeteer, { type Browser, type Page } from "puppeteer-core";
 import { DemoSource } from "../gen/robotteam/v1/common_pb";
 import { DemonstrationStore } from "../gen/robotteam/v1/demostore_pb";
 import { Job_State, Robot_State, RobotGateway } from "../gen/robotteam/v1/gateway_pb";
+import { Predictor } from "../gen/robotteam/v1/predictor_pb";
 import { Trainer, TrainingJob_State } from "../gen/robotteam/v1/trainer_pb";
 
 const env = (k: string) => {
@@ -31,6 +32,7 @@ const ADMIN = process.env.CONSOLE_TEST_ADMIN ?? "";
 const auth = ADMIN ? { authorization: `Bearer ${ADMIN}` } : undefined;
 const store = createClient(DemonstrationStore, createGrpcTransport({ baseUrl: `http://${env("CONSOLE_TEST_STORE")}` }));
 const gateway = createClient(RobotGateway, createGrpcTransport({ baseUrl: `http://${env("CONSOLE_TEST_GATEWAY")}` }));
+const predictor = createClient(Predictor, createGrpcTransport({ baseUrl: `http://${env("CONSOLE_TEST_PREDICTOR")}` }));
 const trainer = createClient(Trainer, createGrpcTransport({ baseUrl: `http://${env("CONSOLE_TEST_TRAINER")}` }));
 
 let passes = 0;
@@ -331,6 +333,13 @@ async function trainBuildEstop(browser: Browser): Promise<void> {
   await pressFor(page, "#reset-workspace", "#robots-message", /Workspace reset/);
   await press(page, "#manual-start");
   await waitText(page, "#manual-info", /ACTIVE/);
+  await press(page, "#ar-button");
+  const ar = await waitText(page, "#ar-info", /^next: |No next|not allowed|UNAVAILABLE|_/);
+  const top = (await predictor.predictNext({ grid: TARGET, topK: 1 }, { headers: auth })).actions[0].action!;
+  equal(ar, `next: ${top.block} at (level ${top.level}, row ${top.row}, col ${top.col}), the model's first choice (models/1)`, "the AR view names the model's next block (PredictNext)");
+  const [u, v] = await page.$eval("#ar-view", (e) => [Number((e as HTMLElement).dataset.u), Number((e as HTMLElement).dataset.v)]);
+  check(u > 640 && u < 1280 && v > 0 && v < 720, `the next block is drawn over the construction area, right of the image centre: (${u}, ${v}) px`);
+  if (SHOTS) await (await page.$("#ar-view"))!.screenshot({ path: path.join(SHOTS, "console-ar.png") as `${string}.png` });
   for (const [l, r, c, block] of [[0, 0, 1, "CYLINDER"], [0, 0, 0, "CUBE"], [0, 0, 2, "CUBE"], [1, 0, 1, "CUBE"]] as const) {
     const before = await text(page, "#manual-info");
     await press(page, `.manual-fetch[data-block="${block}"]`);

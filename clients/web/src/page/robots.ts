@@ -51,6 +51,8 @@ export const robotsPage: Page = (root) => {
   const jobInfo = h("div", { id: "job-info" });
   const events = h("ul", { id: "job-events", class: "events" });
   const camera = h("img", { id: "camera-frame", alt: "overhead camera frame", hidden: true });
+  const arCanvas = h("canvas", { id: "ar-view", hidden: true });
+  const arInfo = h("div", { id: "ar-info" });
   const manualInfo = h("div", { id: "manual-info" });
   const restockInputs = spec.blockTypes.map((b) => h("input", { id: `restock-${b.name}`, type: "number", min: 0, value: "0", "data-block": b.name }));
   const manualLevels = h("div", { id: "manual-levels" });
@@ -230,6 +232,60 @@ export const robotsPage: Page = (root) => {
     } catch (e) { setMessage(message, explain(e, "RobotGateway.Restock"), "error"); }
   }
 
+  // The AR view: the camera frame with the next block drawn where it goes. The next block is the
+  // followed build's first plan step not yet placed, or, in a manual session, the model's first
+  // choice for the session's state (PredictNext). Cells are projected with the simulated camera's
+  // default pose (docs/vision.md: 1280 x 720, fx = fy = 1000 px, 2.1 m above the table's centre,
+  // looking straight down) and the grid's geometry (docs/robots.md: cell (row 0, col 0) at
+  // (1.78, 0.49) m, pitch 5.5 cm, 5 cm blocks); a real camera's pose is not known to the page.
+  function project(x: number, y: number, z: number, w: number, hgt: number): [number, number] {
+    const f = 1000 * (w / 1280), zc = 2.1 - z;
+    return [f * (x - 1.0) / zc + (w - 1) / 2, f * -(y - 0.6) / zc + (hgt - 1) / 2];
+  }
+  async function nextBlock(): Promise<{ level: number; row: number; col: number; block: string; why: string } | null> {
+    if (session && session.state === ManualSession_State.ACTIVE) {
+      const r = await predictor.predictNext({ grid: session.grid, actionsSoFar: session.actions, topK: 1 });
+      const a = r.actions[0]?.action;
+      return a ? { ...a, why: `the model's first choice (${r.model})` } : null;
+    }
+    if (job?.plan && lastStatus) {
+      const built = parseGrid(spec, lastStatus.constructionGrid || "...../...../.....");
+      const step = job.plan.steps.find((st) => st.action && !built[st.action.level][st.action.row][st.action.col]);
+      if (step?.action) return { ...step.action, why: `the next step of ${job.name}'s plan` };
+    }
+    return null;
+  }
+  async function showAr() {
+    try {
+      const f = await gateway.getCameraFrame({ annotate: false });
+      const img = new Image();
+      img.src = URL.createObjectURL(new Blob([f.png as BlobPart], { type: "image/png" }));
+      await img.decode();
+      arCanvas.width = img.naturalWidth;
+      arCanvas.height = img.naturalHeight;
+      const ctx = arCanvas.getContext("2d")!;
+      ctx.drawImage(img, 0, 0);
+      arCanvas.hidden = false;
+      const next = await nextBlock();
+      if (!next) { arInfo.textContent = "No next block: start a build or a manual session."; return; }
+      const cx = 1.78 + 0.055 * next.row, cy = 0.49 + 0.055 * next.col, top = 0.05 * (next.level + 1);
+      const corners = [[-1, -1], [1, -1], [1, 1], [-1, 1]].map(([dx, dy]) => project(cx + 0.025 * dx, cy + 0.025 * dy, top, img.naturalWidth, img.naturalHeight));
+      ctx.strokeStyle = "#00e676";
+      ctx.lineWidth = 3;
+      ctx.beginPath();
+      corners.forEach(([u, v], i) => (i === 0 ? ctx.moveTo(u, v) : ctx.lineTo(u, v)));
+      ctx.closePath();
+      ctx.stroke();
+      const [u, v] = project(cx, cy, top, img.naturalWidth, img.naturalHeight);
+      ctx.fillStyle = "#00e676";
+      ctx.font = "bold 16px sans-serif";
+      ctx.fillText(`next: ${next.block}`, u + 20, v - 10);
+      arCanvas.dataset.u = String(Math.round(u));
+      arCanvas.dataset.v = String(Math.round(v));
+      arInfo.textContent = `next: ${next.block} at (level ${next.level}, row ${next.row}, col ${next.col}), ${next.why}`;
+    } catch (e) { arInfo.textContent = explain(e, "RobotGateway.GetCameraFrame"); }
+  }
+
   async function showCamera() {
     try {
       const f = await gateway.getCameraFrame({ annotate: true });
@@ -272,9 +328,10 @@ export const robotsPage: Page = (root) => {
       h("section", {}, h("h3", {}, "Workspace map"), map, materialInfo,
         h("h3", {}, "Construction area"), construction,
         h("div", { class: "row" }, h("button", { id: "reset-workspace", onclick: resetWorkspace }, "Reset workspace"),
-          h("button", { id: "camera-button", onclick: showCamera }, "Camera frame")),
+          h("button", { id: "camera-button", onclick: showCamera }, "Camera frame"),
+          h("button", { id: "ar-button", onclick: showAr }, "AR view: the next block")),
         h("div", { class: "row" }, ...restockInputs.map((el) => field(el.dataset.block!, el)),
-          h("button", { id: "restock-button", onclick: restock }, "Restock the material area")), camera),
+          h("button", { id: "restock-button", onclick: restock }, "Restock the material area")), camera, arInfo, arCanvas),
       h("section", {}, h("h3", {}, "Team"),
         h("table", { class: "table" }, h("thead", {}, h("tr", {}, h("th", {}, "robot"), h("th", {}, "kind"), h("th", {}, "state"), h("th", {}, "battery"), h("th", {}, "task"), h("th", {}, "fault"), h("th", {}, "drills"))), robots))),
     h("section", {}, h("h3", {}, "Plan and build"),
