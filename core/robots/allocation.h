@@ -51,7 +51,7 @@ struct ScheduleEstimate {
   double makespan = 0.0;     // the last placement's end
   double arm_busy = 0.0;     // sum of the arm's placement motions
   double arm_idle = 0.0;     // makespan - arm_busy: waiting for blocks (before the first too)
-  double lower_bound = 0.0;  // max(first delivery + arm_busy, robots' fetch work / 2 + last place)
+  double lower_bound = 0.0;  // MakespanLowerBound over the allocation's material
   double first_delivery = 0.0;
 };
 
@@ -80,6 +80,47 @@ double EstimateFetchTime(const Pose2& from, Vec2 block, double heading, const Dr
                                                const std::array<Pose2, kRobotCount>& robots,
                                                const ArmKinematics& arm,
                                                const AllocationTimes& times = {});
+
+// ---------------------------------------------------------------------------------------------
+// A proven lower bound on the makespan (run start to the last block placed) of every execution
+// of a plan by the team, whatever the allocation, the order of fetches, the traffic or the
+// supply (the argument: docs/robots.md, "A lower bound on the makespan"). It rests on the cell's
+// rules: a robot either turns in place (at most limits.max_angular) or drives straight (at most
+// limits.max_linear), never both at once (the navigator's segments); it ends each drive within
+// nav.goal_tolerance and nav.heading_tolerance of its goal; it grips facing +-y (GripHeadingFor)
+// and drops facing the slot's approach heading, docking the last kDockDistance straight in and
+// back out, in grip_time and release_time; the arm places in plan order by PlanPlacement's legs,
+// each taking at least its slowest joint's time (wrist roll aside) plus the settle time, a magnet
+// switch magnet_time.
+
+// Least seconds a robot spends from `from` (its pose; or, with from_slot >= 0, docked in at that
+// slot after a release, backing out first) until it has released a block gripped at `block` in
+// slot `slot`: path length over max_linear, turning over max_angular, grip and release.
+double FetchLowerBound(const Pose2& from, int from_slot, Vec2 block, int slot,
+                       const AllocationTimes& times, const NavParams& nav = {});
+
+// The arm's part of placing a block from slot `slot` into `cell`, the arm coming from `from`
+// (the previous placement's retreat pose, or where it stands at the start).
+struct PlacementBound {
+  double approach = 0.0;        // to above the slot and down to the grip pose, magnet still off
+  double after_delivery = 0.0;  // magnet on, lift, over to the cell, down, magnet off (placed)
+  double retreat = 0.0;         // up again from the cell
+  JointAngles retreat_pose;     // where the next placement comes from
+};
+[[nodiscard]] StatusOr<PlacementBound> PlacementLowerBound(const ArmKinematics& arm,
+                                                           const JointAngles& from,
+                                                           const DropSlot& slot, const Cell& cell);
+
+// The bound for `plan`: `sources[t]` are the positions a block of type t may be gripped from
+// during the run (its blocks in the area, and the places the supply may put one); `robots` the
+// robots' poses and `arm_start` the arm's joints at the start. INVALID_ARGUMENT for a plan whose
+// cell the arm cannot reach; FAILED_PRECONDITION when a step's type has no source.
+[[nodiscard]] StatusOr<double> MakespanLowerBound(const std::vector<Action>& plan,
+                                                  const std::vector<std::vector<Vec2>>& sources,
+                                                  const std::array<Pose2, kRobotCount>& robots,
+                                                  const ArmKinematics& arm,
+                                                  const JointAngles& arm_start,
+                                                  const AllocationTimes& times = {});
 
 // The structure a plan builds (every action's block in its cell). INVALID_ARGUMENT when the plan
 // is not a valid complete build order of that structure, naming the step.

@@ -147,6 +147,8 @@ void Builds(int small_n, int full_n, uint64_t seed) {
       const Status start = team->StartPlan(plan);
       if (start.code() == StatusCode::kFailedPrecondition) {
         ++rejected;
+        failures.push_back(std::string(row.name) + " seed " + std::to_string(s) + ": refused: " +
+                           start.ToString());
         continue;
       }
       const double t0 = Now();
@@ -162,10 +164,17 @@ void Builds(int small_n, int full_n, uint64_t seed) {
       sup.wait += r.material_wait;
       if (!end.ok()) {
         ++failed;
-        failures.push_back(std::string(row.name) + " seed " + std::to_string(s) + ": " + end.ToString());
+        failures.push_back(std::string(row.name) + " seed " + std::to_string(s) + ": failed: " +
+                           end.ToString());
         continue;
       }
       ++ok;
+      // The bound is proven (allocation.h): a run shorter than it is a defect.
+      if (r.makespan < r.estimate.lower_bound) {
+        failures.push_back(std::string(row.name) + " seed " + std::to_string(s) + ": makespan " +
+                           std::to_string(r.makespan) + " s below the lower bound " +
+                           std::to_string(r.estimate.lower_bound) + " s");
+      }
       makespan += r.makespan;
       bound += r.estimate.lower_bound;
       ratio += r.makespan / r.estimate.lower_bound;
@@ -187,7 +196,7 @@ void Builds(int small_n, int full_n, uint64_t seed) {
                 sup.removals / b, sup.wait / b);
   }
   std::printf("\n");
-  for (const std::string& f : failures) std::printf("- failed: %s\n", f.c_str());
+  for (const std::string& f : failures) std::printf("- %s\n", f.c_str());
   if (!failures.empty()) std::printf("\n");
 }
 
@@ -206,7 +215,7 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  Navigation(layouts, seed);
+  if (layouts > 0) Navigation(layouts, seed);
   Kinematics();
   Builds(builds, full_builds >= 0 ? full_builds : builds, seed);
   return 0;

@@ -547,6 +547,25 @@ Status TeamExecutor::StartPlan(const std::vector<Action>& plan) {
   delivered_block_.assign(plan.size(), -1);
   report_ = RunReport{};
   report_.estimate = tp->estimate;
+  {
+    // The proven bound (allocation.h): a block of a type is gripped where one lies now, or, for
+    // a type the supply refills (short at the start, or any type an operator may restock), at
+    // any place.
+    std::vector<std::vector<Vec2>> sources(static_cast<size_t>(config_.spec->type_count()));
+    for (const BlockState& b : world_->blocks) {
+      if (b.area == BlockArea::kMaterial) sources[static_cast<size_t>(b.type)].push_back(b.pose.position());
+    }
+    for (size_t t = 0; t < sources.size(); ++t) {
+      const bool refilled = config_.supply.mode == SupplyMode::kOperator ||
+                            std::any_of(shortages.begin(), shortages.end(),
+                                        [&](const Shortage& sh) { return sh.type == static_cast<int>(t); });
+      if (!refilled) continue;
+      for (const Place& p : places_) sources[t].push_back(p.pose.position());
+    }
+    StatusOr<double> bound = MakespanLowerBound(plan, sources, poses, arm_, sim_arm_->Feedback().joints, times);
+    if (!bound.ok()) return bound.status();
+    report_.estimate.lower_bound = *bound;
+  }
   for (int r = 0; r < kRobotCount; ++r) {
     RobotRun& run = rr_[static_cast<size_t>(r)];
     run.queue.clear();

@@ -319,7 +319,8 @@ struct RunReport {
   double material_wait = 0.0; // seconds some robot waited for material
   double arm_busy = 0.0;      // seconds the arm was moving
   double arm_idle = 0.0;      // makespan - arm_busy
-  ScheduleEstimate estimate;  // the allocation's estimate, lower bound included
+  ScheduleEstimate estimate;  // the allocation's estimate; lower_bound: MakespanLowerBound of
+                              // the run (its blocks and the places the supply may refill)
   int reassigned_tasks = 0;
   int astar_fallbacks = 0;
   double distance_driven = 0.0;

@@ -88,6 +88,9 @@ TEST(RobotsTeamTest, RandomPlansBuildTheirStructure) {
     EXPECT_GT(r.makespan, 0);
     EXPECT_GE(r.makespan + 1e-6, r.arm_busy);
     EXPECT_NEAR(r.arm_idle, r.makespan - r.arm_busy, 1e-6);
+    // The proven bound (allocation.h) holds for the real run.
+    EXPECT_GT(r.estimate.lower_bound, 0.4 * r.makespan);
+    EXPECT_LE(r.estimate.lower_bound, r.makespan);
     const TeamStatus st = team->Snapshot();
     EXPECT_EQ(st.placed, static_cast<int>(plan.size()));
     for (const RobotStatus& rs : st.robots) EXPECT_LT(rs.battery, 1.0);
