@@ -32,7 +32,7 @@ struct Avx2 {
 
 const ConvKernelTable& Avx2ConvKernels() {
   static constexpr ConvKernelTable kTable{&Forward<Avx2>, &KernelGradient<Avx2>,
-                                                &FmaPeakLoop<Avx2>};
+                                                /*dense_forward=*/false, &FmaPeakLoop<Avx2>};
   return kTable;
 }
 

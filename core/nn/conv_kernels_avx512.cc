@@ -32,7 +32,7 @@ struct Avx512 {
 
 const ConvKernelTable& Avx512ConvKernels() {
   static constexpr ConvKernelTable kTable{&Forward<Avx512>, &KernelGradient<Avx512>,
-                                                &FmaPeakLoop<Avx512>};
+                                                /*dense_forward=*/true, &FmaPeakLoop<Avx512>};
   return kTable;
 }
 

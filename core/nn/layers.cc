@@ -275,6 +275,37 @@ Conv3d<T>::Conv3d(const Conv3dShape& shape) : shape_(shape) {
   }
 }
 
+// weight_block for a convolution (all 27 blocks) and a dense layer's 1x1x1 plan, which is the
+// same for every dense layer (ConvPlan's channel counts aside).
+constexpr int kAllBlocks[27] = {0,  1,  2,  3,  4,  5,  6,  7,  8,  9,  10, 11, 12, 13,
+                                14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26};
+constexpr int kCentreOnly[27] = {-1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, 0,
+                                 -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1};
+constexpr int kZeroPosition[1] = {0};
+constexpr int kOneClass[2] = {0, 1};
+constexpr int kCentreOffset[1] = {13};
+// offset_position_begin: only offset 13 has a position.
+constexpr int kCentrePositions[28] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                                      1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1};
+
+// A dense layer y = x W as a convolution over one position that reads only itself.
+internal::ConvPlan DensePlan(int in, int out) {
+  internal::ConvPlan plan;
+  plan.in_channels = in;
+  plan.out_channels = out;
+  plan.positions = 1;
+  plan.neighbour = kCentreOnly;
+  plan.classes = 1;
+  plan.class_position_begin = kOneClass;
+  plan.class_positions = kZeroPosition;
+  plan.class_offset_begin = kOneClass;
+  plan.class_offsets = kCentreOffset;
+  plan.offset_position_begin = kCentrePositions;
+  plan.offset_positions = kZeroPosition;
+  plan.weight_block = kCentreOnly;
+  return plan;
+}
+
 template <typename T>
 internal::ConvPlan Conv3d<T>::Plan() const {
   internal::ConvPlan plan;
@@ -289,6 +320,7 @@ internal::ConvPlan Conv3d<T>::Plan() const {
   plan.class_offsets = class_offsets_.data();
   plan.offset_position_begin = offset_position_begin_.data();
   plan.offset_positions = offset_positions_.data();
+  plan.weight_block = kAllBlocks;
   return plan;
 }
 
@@ -467,6 +499,12 @@ void Conv3d<T>::Backward(const T* input, const T* grad_output, int batch, const 
 template <typename T>
 void Dense<T>::Forward(const T* input, int batch, const T* kernel, const T* bias,
                        T* output) const {
+  if (const internal::ConvKernelTable* fast = FastConvKernels<T>(); fast && fast->dense_forward) {
+    if constexpr (std::is_same_v<T, float>) {
+      fast->forward(DensePlan(in_, out_), in_, out_, input, batch, kernel, bias, false, output);
+      return;
+    }
+  }
   MatrixMap<T>(output, batch, out_).rowwise() = ConstRowMap<T>(bias, out_);
   Gemm(true, batch, out_, in_, input, in_, false, kernel, out_, false, output, out_);
 }

@@ -168,6 +168,8 @@ double FmaPeak(const internal::ConvKernelTable& table, int threads, ThreadPool& 
   return Median(rates);
 }
 
+void CompareDensePaths(const std::vector<KernelPath>& paths);
+
 // Each path's convolutions on the shapes that matter, timed in turns (so that a change in the
 // machine's load hits every path alike), on one thread, as each training thread runs them: the
 // in-bounds GFLOP/s and its share of the path's FMA peak on one thread.
@@ -231,6 +233,54 @@ void CompareKernelPaths(ThreadPool& pool) {
                   "(%.1f)\n",
                   layer.name, batch, KernelPathName(paths[i]).data(), f * 1e6, in_bounds / f / 1e9,
                   g * 1e6, (first ? 1 : 2) * in_bounds / g / 1e9);
+    }
+  }
+  CompareDensePaths(paths);
+}
+
+// The paper's dense layers on each path, timed in turns as the convolutions are.
+void CompareDensePaths(const std::vector<KernelPath>& paths) {
+  struct Layer {
+    const char* name;
+    int in, out, rows;
+  };
+  const Layer layers[] = {{"paper dense 2880->256", 2880, 256, 64},
+                          {"paper logits 256->90", 256, 90, 64},
+                          {"per-cell dense 64->32", 64, 32, 64 * 45}};
+  std::mt19937_64 rng(6);
+  for (const Layer& layer : layers) {
+    Dense<float> dense(layer.in, layer.out);
+    auto random = [&](int64_t n) {
+      std::vector<float> v(static_cast<size_t>(n));
+      for (float& e : v) e = static_cast<float>(UniformDouble(rng) - 0.5);
+      return v;
+    };
+    const std::vector<float> x = random(int64_t{layer.rows} * layer.in);
+    const std::vector<float> w = random(int64_t{layer.in} * layer.out);
+    const std::vector<float> b = random(layer.out), dy = random(int64_t{layer.rows} * layer.out);
+    std::vector<float> y(dy.size()), dw(w.size()), db(b.size()), dx(x.size());
+    std::vector<std::vector<double>> fwd(paths.size()), bwd(paths.size());
+    for (int rep = 0; rep < 15; ++rep) {
+      for (size_t i = 0; i < paths.size(); ++i) {
+        internal::OverrideKernelPathForTesting(paths[i]);
+        auto t0 = Clock::now();
+        for (int j = 0; j < 5; ++j) dense.Forward(x.data(), layer.rows, w.data(), b.data(), y.data());
+        auto t1 = Clock::now();
+        for (int j = 0; j < 5; ++j) {
+          dense.Backward(x.data(), dy.data(), layer.rows, w.data(), dw.data(), db.data(), dx.data());
+        }
+        auto t2 = Clock::now();
+        fwd[i].push_back(Seconds(t0, t1) / 5);
+        bwd[i].push_back(Seconds(t1, t2) / 5);
+      }
+    }
+    internal::OverrideKernelPathForTesting(std::nullopt);
+    const double flops = dense.Flops() * layer.rows;
+    for (size_t i = 0; i < paths.size(); ++i) {
+      const double f = Median(fwd[i]), g = Median(bwd[i]);
+      std::printf("%s, %d rows, %s: forward %.0f us (%.1f GFLOP/s), backward %.0f us (%.1f)\n",
+                  layer.name, layer.rows, KernelPathName(paths[i]).data(), f * 1e6,
+                  flops / f / 1e9, g * 1e6, 2 * flops / g / 1e9);
     }
   }
 }

@@ -36,11 +36,15 @@ struct ConvPlan {
   // offset_positions[offset_position_begin[k] .. [k+1]).
   const int* offset_position_begin = nullptr;
   const int* offset_positions = nullptr;
+  // Offset k's [ci][co] block of the weights is block weight_block[k] (-1: the weights have
+  // none). A convolution has all 27 (weight_block[k] = k); a dense layer, which runs through
+  // these kernels as a 1x1x1 convolution, has only the centre's (weight_block[13] = 0).
+  const int* weight_block = nullptr;
 };
 
 struct ConvKernelTable {
   // out[s][p][0..co) = bias + sum over in-bounds k, i of in[s][neighbour(p,k)][i] * w[k][i][o],
-  // for `batch` samples; `w` is [27][ci][co] (layers.h's DHWIO layout) and `co` its last
+  // for `batch` samples; `w` is [blocks][ci][co] (layers.h's DHWIO layout) and `co` its last
   // dimension; bias may be null (zero); relu applies max(0, .) on the way out. The plan's
   // in_channels is `ci`, but the output width is the `co` given, so that the input gradient
   // can run through the same kernel with in/out swapped.
@@ -50,6 +54,11 @@ struct ConvKernelTable {
   // in[s][neighbour(p,k)][i] * grad_out[s][p][o] (overwritten, not accumulated).
   void (*kernel_gradient)(const ConvPlan& plan, const float* in, const float* grad_out,
                           int batch, float* grad_w);
+  // Whether dense layers' forward passes run on `forward` too (as 1x1x1 convolutions) rather
+  // than on Eigen's GEMM: only where that measured faster (nn_benchmark --layers 1: AVX-512
+  // 162 against Eigen's 86 GFLOP/s on the paper's 2880 -> 256 layer; AVX2 71 against 86). Their
+  // backward passes stay on Eigen everywhere (no faster here).
+  bool dense_forward;
   // The machine's FMA peak for benchmarks: runs `iterations` rounds of independent FMAs on
   // every accumulator register and returns the FLOPs done (2 per lane and FMA).
   double (*fma_peak_loop)(int64_t iterations);

@@ -23,8 +23,9 @@ inline int Min(int a, int b) { return a < b ? a : b; }
 // only `last_lanes` of them when kMasked.
 template <class A, int MR, int NV, bool kMasked>
 void ForwardTile(const float* const* in_rows, const int* const* nb_rows, int mr,
-                 const int* offsets, int noffsets, int ci, int co, const float* w, int n0,
-                 int last_lanes, const float* bias, bool relu, float* const* out_rows) {
+                 const int* offsets, int noffsets, const int* weight_block, int ci, int co,
+                 const float* w, int n0, int last_lanes, const float* bias, bool relu,
+                 float* const* out_rows) {
   using V = typename A::V;
   constexpr int L = A::kLanes;
   V acc[MR][NV];
@@ -43,7 +44,7 @@ void ForwardTile(const float* const* in_rows, const int* const* nb_rows, int mr,
     const float* a[MR];
     #pragma GCC unroll 32
     for (int r = 0; r < MR; ++r) a[r] = in_rows[r] + nb_rows[r][k] * ci;
-    const float* b = w + (int64_t{k} * ci) * co + n0;
+    const float* b = w + (int64_t{weight_block[k]} * ci) * co + n0;
     for (int c = 0; c < ci; ++c, b += co) {
       V bv[NV];
       #pragma GCC unroll 32
@@ -71,31 +72,13 @@ void ForwardTile(const float* const* in_rows, const int* const* nb_rows, int mr,
   }
 }
 
-// All channel tiles of one row tile: full tiles of NV vectors, then single vectors, the last
-// one masked.
-template <class A, int MR, int NV>
-void ForwardRows(const float* const* in_rows, const int* const* nb_rows, int mr,
-                 const int* offsets, int noffsets, int ci, int co, const float* w,
-                 const float* bias, bool relu, float* const* out_rows) {
-  constexpr int L = A::kLanes;
-  int n0 = 0;
-  for (; n0 + NV * L <= co; n0 += NV * L) {
-    ForwardTile<A, MR, NV, false>(in_rows, nb_rows, mr, offsets, noffsets, ci, co, w, n0, L,
-                                  bias, relu, out_rows);
-  }
-  for (; n0 + L <= co; n0 += L) {
-    ForwardTile<A, MR, 1, false>(in_rows, nb_rows, mr, offsets, noffsets, ci, co, w, n0, L,
-                                 bias, relu, out_rows);
-  }
-  if (n0 < co) {
-    ForwardTile<A, MR, 1, true>(in_rows, nb_rows, mr, offsets, noffsets, ci, co, w, n0, co - n0,
-                                bias, relu, out_rows);
-  }
-}
-
-template <class A, int MR, int NV>
-void ForwardWith(const robotteam::nn::internal::ConvPlan& plan, int ci, int co, const float* in,
-                 int batch, const float* w, const float* bias, bool relu, float* out) {
+// Channel tiles [n0, n0 + NV * kLanes) (the last vector holding only last_lanes of them when
+// kMasked) for every output row: the channel tile outermost, so that its slab of the weights
+// (ci x NV * kLanes per offset) stays in cache while every row tile reads it.
+template <class A, int MR, int NV, bool kMasked>
+void ForwardChannelTile(const robotteam::nn::internal::ConvPlan& plan, int ci, int co,
+                        const float* in, int batch, const float* w, int n0, int last_lanes,
+                        const float* bias, bool relu, float* out) {
   const int P = plan.positions;
   for (int c = 0; c < plan.classes; ++c) {
     const int* positions = plan.class_positions + plan.class_position_begin[c];
@@ -108,7 +91,7 @@ void ForwardWith(const robotteam::nn::internal::ConvPlan& plan, int ci, int co, 
       const float* in_rows[MR];
       const int* nb_rows[MR];
       float* out_rows[MR];
-      #pragma GCC unroll 32
+#pragma GCC unroll 32
       for (int r = 0; r < MR; ++r) {
         const int row = r0 + Min(r, mr - 1);
         const int s = row / np;
@@ -117,9 +100,26 @@ void ForwardWith(const robotteam::nn::internal::ConvPlan& plan, int ci, int co, 
         nb_rows[r] = plan.neighbour + p * 27;
         out_rows[r] = out + (int64_t{s} * P + p) * co;
       }
-      ForwardRows<A, MR, NV>(in_rows, nb_rows, mr, offsets, noffsets, ci, co, w, bias, relu,
-                             out_rows);
+      ForwardTile<A, MR, NV, kMasked>(in_rows, nb_rows, mr, offsets, noffsets, plan.weight_block,
+                                      ci, co, w, n0, last_lanes, bias, relu, out_rows);
     }
+  }
+}
+
+// All channel tiles: full tiles of NV vectors, then single vectors, the last one masked.
+template <class A, int MR, int NV>
+void ForwardWith(const robotteam::nn::internal::ConvPlan& plan, int ci, int co, const float* in,
+                 int batch, const float* w, const float* bias, bool relu, float* out) {
+  constexpr int L = A::kLanes;
+  int n0 = 0;
+  for (; n0 + NV * L <= co; n0 += NV * L) {
+    ForwardChannelTile<A, MR, NV, false>(plan, ci, co, in, batch, w, n0, L, bias, relu, out);
+  }
+  for (; n0 + L <= co; n0 += L) {
+    ForwardChannelTile<A, MR, 1, false>(plan, ci, co, in, batch, w, n0, L, bias, relu, out);
+  }
+  if (n0 < co) {
+    ForwardChannelTile<A, MR, 1, true>(plan, ci, co, in, batch, w, n0, co - n0, bias, relu, out);
   }
 }
 
@@ -157,7 +157,7 @@ void KernelGradientTile(const robotteam::nn::internal::ConvPlan& plan, int k, co
   float* dst[MR];
   #pragma GCC unroll 32
   for (int r = 0; r < MR; ++r) {
-    dst[r] = grad_w + (int64_t{k} * ci + i0 + roff[r]) * co + n0;
+    dst[r] = grad_w + (int64_t{plan.weight_block[k]} * ci + i0 + roff[r]) * co + n0;
     #pragma GCC unroll 32
     for (int v = 0; v < NV; ++v) {
       if (!accumulate) {
@@ -209,14 +209,22 @@ void KernelGradientWith(const robotteam::nn::internal::ConvPlan& plan, const flo
   // tile passes over them.
   const int64_t bytes_per_sample = int64_t{P} * (ci + co) * 4;
   const int chunk = static_cast<int>(bytes_per_sample >= 512 * 1024 ? 1 : 512 * 1024 / bytes_per_sample);
-  if (batch == 0) {
-    for (int64_t i = 0; i < int64_t{27} * ci * co; ++i) grad_w[i] = 0;
-    return;
+  for (int k = 0; k < 27; ++k) {
+    // A block that no pair reads (or an empty batch) has gradient 0.
+    const int block = plan.weight_block[k];
+    if (block < 0) continue;
+    if (batch == 0 || plan.offset_position_begin[k + 1] == plan.offset_position_begin[k]) {
+      for (int64_t i = 0; i < int64_t{ci} * co; ++i) grad_w[int64_t{block} * ci * co + i] = 0;
+    }
   }
   for (int s0 = 0; s0 < batch; s0 += chunk) {
     const int s1 = Min(batch, s0 + chunk);
     const bool accumulate = s0 > 0;
     for (int k = 0; k < 27; ++k) {
+      if (plan.weight_block[k] < 0 ||
+          plan.offset_position_begin[k + 1] == plan.offset_position_begin[k]) {
+        continue;
+      }
       for (int i0 = 0; i0 < ci; i0 += MR) {
         const int mr = Min(MR, ci - i0);
         int n0 = 0;

@@ -170,6 +170,47 @@ TEST_P(KernelPathTest, ForwardAndBackwardMatchDoublePrecision) {
   }
 }
 
+TEST_P(KernelPathTest, DenseLayersMatchDoublePrecision) {
+  std::mt19937_64 rng(9);
+  struct DenseCase {
+    int in, out, batch;
+  };
+  // The paper's hidden and output layers, a per-cell head's (rows = cells x samples), widths
+  // around a vector, an empty batch.
+  for (const DenseCase& c : {DenseCase{2880, 256, 9}, DenseCase{256, 90, 33}, DenseCase{64, 32, 90},
+                             DenseCase{32, 2, 45}, DenseCase{7, 13, 5}, DenseCase{17, 16, 1},
+                             DenseCase{5, 3, 0}}) {
+    SCOPED_TRACE("dense " + std::to_string(c.in) + "->" + std::to_string(c.out) + ", batch " +
+                 std::to_string(c.batch));
+    Dense<float> f(c.in, c.out);
+    Dense<double> d(c.in, c.out);
+    const auto x = Random<double>(static_cast<size_t>(c.batch) * c.in, rng, 0.5);
+    const auto w = Random<double>(static_cast<size_t>(c.in) * c.out, rng);
+    const auto b = Random<double>(static_cast<size_t>(c.out), rng);
+    const auto dy = Random<double>(static_cast<size_t>(c.batch) * c.out, rng);
+    auto reference = [&](const std::vector<double>& x, const std::vector<double>& w,
+                         const std::vector<double>& b, const std::vector<double>& dy,
+                         std::vector<double>* y, std::vector<double>* dw, std::vector<double>* dx) {
+      y->resize(dy.size());
+      dw->resize(w.size());
+      dx->resize(x.size());
+      std::vector<double> db(b.size());
+      d.Forward(x.data(), c.batch, w.data(), b.data(), y->data());
+      d.Backward(x.data(), dy.data(), c.batch, w.data(), dw->data(), db.data(), dx->data());
+    };
+    std::vector<double> y, dw, dx, my, mdw, mdx;
+    reference(x, w, b, dy, &y, &dw, &dx);
+    reference(Abs(x), Abs(w), Abs(b), Abs(dy), &my, &mdw, &mdx);
+    const auto xf = Cast<float>(x), wf = Cast<float>(w), bf = Cast<float>(b), dyf = Cast<float>(dy);
+    std::vector<float> yf(y.size(), NAN), dwf(w.size(), NAN), dbf(b.size(), NAN), dxf(x.size(), NAN);
+    f.Forward(xf.data(), c.batch, wf.data(), bf.data(), yf.data());
+    f.Backward(xf.data(), dyf.data(), c.batch, wf.data(), dwf.data(), dbf.data(), dxf.data());
+    EXPECT_LT(WorstError(yf, y, my), 1e-5);
+    EXPECT_LT(WorstError(dwf, dw, mdw), 1e-5);
+    EXPECT_LT(WorstError(dxf, dx, mdx), 1e-5);
+  }
+}
+
 TEST_P(KernelPathTest, BackwardWithoutInputGradientStillWritesTheKernelGradient) {
   std::mt19937_64 rng(3);
   const Conv3dShape shape{2, 32, 3, 3, 5};
