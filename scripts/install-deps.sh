@@ -2,13 +2,17 @@
 # Installs the Debian 12 packages robotteam builds and tests with. Idempotent: a package already
 # present is left alone, and apt is not touched at all when nothing is missing. clang and
 # libclang-rt-14-dev (libFuzzer's runtime, libclang_rt.fuzzer) build the sanitizer and fuzz stage.
+# libpq-dev is the store's PostgreSQL client; postgresql is the server the store tests start a
+# throwaway cluster of (they skip without it); prometheus-cpp-dev makes every service's metrics,
+# and prometheus is the real server a test scrapes them with (it skips without it).
 set -eu
 
 PACKAGES="build-essential cmake pkg-config \
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler \
   libeigen3-dev libopencv-dev libopencv-contrib-dev \
   libspdlog-dev libsqlite3-dev libgtest-dev libgmock-dev libbenchmark-dev \
-  nlohmann-json3-dev libcli11-dev libssl-dev openssl sqlite3 libpq-dev postgresql python3 \
+  nlohmann-json3-dev libcli11-dev libssl-dev openssl sqlite3 libpq-dev postgresql \
+  prometheus-cpp-dev prometheus python3 \
   python3-grpcio python3-protobuf docker-compose xvfb xauth xdotool \
   clang libclang-rt-14-dev"
 

@@ -132,10 +132,11 @@ StatusOr<std::unique_ptr<PgConnection>> PgConnection::Connect(const std::string&
   return c;
 }
 
-Status PgConnection::Error(const PGresult* res, std::string_view op) const {
+Status PgConnection::Error(const PGresult* res, std::string_view op) {
   std::string message(op);
   message += ": ";
   const char* state = res != nullptr ? PQresultErrorField(res, PG_DIAG_SQLSTATE) : nullptr;
+  last_sqlstate_ = state != nullptr ? state : "";
   const char* primary = res != nullptr ? PQresultErrorField(res, PG_DIAG_MESSAGE_PRIMARY) : nullptr;
   if (primary != nullptr) {
     message += primary;

@@ -107,14 +107,18 @@ class PgConnection {
 
   // The connection is usable (not lost) and outside any transaction.
   bool Reusable() const;
+  // The SQLSTATE of the last statement that failed ("" when it had none).
+  const std::string& last_sqlstate() const { return last_sqlstate_; }
+
   // The connection was lost (the server went away or closed it).
   bool Lost() const { return PQstatus(conn_) != CONNECTION_OK; }
 
  private:
   explicit PgConnection(PGconn* conn) : conn_(conn) {}
-  Status Error(const PGresult* res, std::string_view op) const;
+  Status Error(const PGresult* res, std::string_view op);
 
   PGconn* conn_;
+  std::string last_sqlstate_;
 };
 
 // BEGIN ... COMMIT, rolled back on destruction unless committed.

@@ -84,6 +84,60 @@ StatusOr<SubmitResult> InsertDemo(PgConnection& conn, const WorkspaceOf& workspa
   return result;
 }
 
+// One statement, one round trip: the structure found or inserted and the demonstration inserted
+// together (a submit that runs alone commits with it). nullopt when the statement cannot decide
+// (another transaction inserted the same new grid after this statement's snapshot, so it sees
+// neither its own insert nor that row: NOT NULL fails on structure_id), and nothing was stored:
+// the caller then takes InsertDemo's path. A duplicate client_request_id stores nothing and
+// returns the earlier demonstration.
+StatusOr<std::optional<SubmitResult>> InsertDemoAtOnce(PgConnection& conn,
+                                                       const WorkspaceOf& workspace_of,
+                                                       const WorkspaceRecord& workspace,
+                                                       const Demonstration& demo,
+                                                       const std::string& client_request_id,
+                                                       int64_t now_ms) {
+  const std::string grid = demo.structure.ToText();
+  const std::string actions = EncodeActions(workspace.spec, demo.actions);
+  StatusOr<PgResult> r = conn.Query(
+      "WITH new_structure AS ("
+      "  INSERT INTO structures (workspace_id, grid, label, block_count, create_time_ms) "
+      "  VALUES ($1, $2, $3, $4, $8) ON CONFLICT (workspace_id, grid) DO NOTHING RETURNING id), "
+      "structure AS ("
+      "  SELECT id FROM new_structure UNION ALL "
+      "  SELECT id FROM structures WHERE workspace_id = $1 AND grid = $2) "
+      "INSERT INTO demonstrations (workspace_id, structure_id, structure_label, demonstrator, "
+      "source, actions, action_count, create_time_ms, client_request_id) "
+      "SELECT $1, (SELECT id FROM structure LIMIT 1), $3, $5, $6, $7, $9, $8, $10 "
+      "ON CONFLICT (client_request_id) DO NOTHING RETURNING id, structure_id",
+      {PgParam::Text(workspace.id), PgParam::Text(grid), PgParam::Text(demo.structure_id),
+       PgParam::Int(demo.structure.block_count()), PgParam::Text(demo.demonstrator),
+       PgParam::Int(static_cast<int64_t>(demo.source)), PgParam::Bytes(actions),
+       PgParam::Int(now_ms), PgParam::Int(static_cast<int64_t>(demo.actions.size())),
+       client_request_id.empty() ? PgParam::Null() : PgParam::Text(client_request_id)},
+      "insert demonstration");
+  if (!r.ok()) {
+    if (conn.last_sqlstate() == "23502") return std::optional<SubmitResult>();  // not_null
+    return r.status();
+  }
+  if (r->rows() == 0) {
+    StatusOr<std::optional<DemonstrationRecord>> earlier =
+        FindRequest(conn, workspace_of, client_request_id);
+    if (!earlier.ok()) return earlier.status();
+    if (!earlier->has_value()) {
+      return Status::Unavailable("insert demonstration: lost a race; try again");
+    }
+    return std::optional<SubmitResult>(SubmitResult{std::move(**earlier), true});
+  }
+  SubmitResult result;
+  result.record.id = r->row(0).Int(0);
+  result.record.workspace_id = workspace.id;
+  result.record.structure_id = r->row(0).Int(1);
+  result.record.demo = demo;
+  result.record.create_time_ms = now_ms;
+  result.record.client_request_id = client_request_id;
+  return std::optional<SubmitResult>(std::move(result));
+}
+
 }  // namespace
 
 StatusOr<SubmitResult> PostgresStore::SubmitDemonstration(const std::string& workspace_id,
@@ -95,12 +149,19 @@ StatusOr<SubmitResult> PostgresStore::SubmitDemonstration(const std::string& wor
   StatusOr<Lease> lease = Acquire();
   if (!lease.ok()) return lease.status();
   PgConnection& conn = lease->conn();
+  const WorkspaceOf workspace_of = [this](PgConnection& c, const std::string& w) {
+    return WorkspaceOn(c, w);
+  };
+  const int64_t now = NowMs();
+  StatusOr<std::optional<SubmitResult>> at_once =
+      InsertDemoAtOnce(conn, workspace_of, *ws, demo, client_request_id, now);
+  if (!at_once.ok()) return at_once.status();
+  if (at_once->has_value()) return std::move(**at_once);
   StatusOr<PgTransaction> txn = PgTransaction::Begin(conn, PgTransaction::kWrite);
   if (!txn.ok()) return txn.status();
   bool raced = false;
-  StatusOr<SubmitResult> r = InsertDemo(
-      conn, [this](PgConnection& c, const std::string& w) { return WorkspaceOn(c, w); }, *ws, demo,
-      client_request_id, NowMs(), &raced);
+  StatusOr<SubmitResult> r =
+      InsertDemo(conn, workspace_of, *ws, demo, client_request_id, now, &raced);
   if (!r.ok() || r->duplicate) return r;  // the transaction rolls back: nothing of it stays
   RT_RETURN_IF_ERROR(txn->Commit());
   return r;
@@ -135,12 +196,18 @@ StatusOr<Store::BatchOutcome> PostgresStore::SubmitBatch(const std::string& work
       outcome.errors.emplace_back(items[i].line, checks[i]);
       continue;
     }
-    bool raced = false;
-    StatusOr<SubmitResult> r =
-        InsertDemo(conn, workspace_of, *ws, items[i].demo, items[i].client_request_id, now, &raced);
+    // Inside the batch's transaction a failed statement cannot be taken back, so the rare race
+    // InsertDemoAtOnce cannot decide fails the batch, which stores nothing, as UNAVAILABLE.
+    StatusOr<std::optional<SubmitResult>> r = InsertDemoAtOnce(
+        conn, workspace_of, *ws, items[i].demo, items[i].client_request_id, now);
     if (!r.ok()) return r.status().WithContext(line_of(items[i]));
-    outcome.ids[i] = r->record.id;
-    ++(r->duplicate ? outcome.duplicates : outcome.stored);
+    if (!r->has_value()) {
+      return Status::Unavailable(line_of(items[i]) +
+                                 ": insert demonstration: another store inserted its structure "
+                                 "at the same time; try again");
+    }
+    outcome.ids[i] = (**r).record.id;
+    ++((**r).duplicate ? outcome.duplicates : outcome.stored);
   }
   RT_RETURN_IF_ERROR(txn->Commit());
   return outcome;

@@ -10,10 +10,12 @@ target_link_libraries(rt_model_artifact PUBLIC rt_nn rt_training rt_convert rt_p
 robotteam_warnings(rt_model_artifact)
 
 if(NOT ROBOTTEAM_UNIT_ONLY)
-  # The bootstrap every service runs on.
-  add_library(rt_server STATIC server.cc client.cc auth.cc store_client.cc files.cc limits.cc)
+  # The bootstrap every service runs on, with its Prometheus metrics (Debian's prometheus-cpp).
+  find_package(prometheus-cpp CONFIG REQUIRED)
+  add_library(rt_server STATIC server.cc client.cc auth.cc store_client.cc files.cc limits.cc
+    service_metrics.cc)
   target_link_libraries(rt_server
-    PUBLIC rt_core rt_convert rt_proto gRPC::grpc++ spdlog::spdlog
+    PUBLIC rt_core rt_convert rt_proto gRPC::grpc++ spdlog::spdlog prometheus-cpp::core
     PRIVATE gRPC::grpc++_reflection CLI11::CLI11)
   robotteam_warnings(rt_server)
 endif()

@@ -118,6 +118,9 @@ void AddServerFlags(CLI::App& app, std::string_view prefix, ServerOptions* o) {
       ->envname(env("max-streams-per-client"))
       ->check(CLI::Range(1, 100000))
       ->capture_default_str();
+  app.add_option("--metrics-listen", o->metrics_listen,
+                 "HOST:PORT to serve Prometheus metrics on (/metrics); off when empty")
+      ->envname(env("metrics-listen"));
 }
 
 void AddPeerFlags(CLI::App& app, std::string_view prefix, const std::string& peer,
@@ -206,7 +209,8 @@ StatusOr<StreamLimiter::Slot> Authorizer::AdmitStream(const grpc::ServerContextB
 ServiceHost::ServiceHost(std::string name, ServerOptions options)
     : name_(std::move(name)),
       options_(std::move(options)),
-      streams_(std::make_unique<StreamLimiter>(options_.max_streams_per_client)) {
+      streams_(std::make_unique<StreamLimiter>(options_.max_streams_per_client)),
+      metrics_(std::make_unique<ServiceMetrics>(name_)) {
   authorizer_.streams_ = streams_.get();
 }
 
@@ -304,8 +308,19 @@ Status ServiceHost::Start() {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
 
+  // Metrics first: a taken metrics port fails the start before anything serves.
+  if (!options_.metrics_listen.empty()) {
+    RT_RETURN_IF_ERROR(metrics_->Serve(options_.metrics_listen));
+    spdlog::info("{} metrics on http://{}:{}/metrics", name_,
+                 options_.metrics_listen.substr(0, options_.metrics_listen.rfind(':')),
+                 metrics_->port());
+  }
+
   grpc::ServerBuilder builder;
   builder.AddListeningPort(listen, credentials, &port_);
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> counting;
+  counting.push_back(metrics_->InterceptorFactory());
+  builder.experimental().SetInterceptorCreators(std::move(counting));
   builder.SetMaxReceiveMessageSize(options_.max_message_bytes);
   builder.SetMaxSendMessageSize(options_.max_message_bytes);
   // gRPC sets SO_REUSEPORT by default, which lets a second server silently share a port.

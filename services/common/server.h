@@ -36,6 +36,7 @@
 #include "services/common/auth.h"
 #include "services/common/client.h"
 #include "services/common/limits.h"
+#include "services/common/service_metrics.h"
 
 namespace CLI {
 class App;
@@ -62,14 +63,16 @@ struct ServerOptions {
   double shutdown_grace_seconds = 10;
   // Streaming calls one client (one connection) may have open at once; see StreamLimiter.
   int max_streams_per_client = 16;
+  // HOST:PORT of the Prometheus /metrics endpoint (service_metrics.h); empty: none.
+  std::string metrics_listen;
 };
 
 // The environment variable that overrides a flag: EnvName("DEMOSTORE", "db") == "ROBOTTEAM_DEMOSTORE_DB".
 std::string EnvName(std::string_view service_prefix, std::string_view flag);
 
 // Registers --listen, --token-file, --tls-cert, --tls-key, --tls-client-ca, --max-message-bytes,
-// --log-format, --log-level, --shutdown-grace and --max-streams-per-client, each overridable by
-// EnvName(prefix, flag).
+// --log-format, --log-level, --shutdown-grace, --max-streams-per-client and --metrics-listen,
+// each overridable by EnvName(prefix, flag).
 void AddServerFlags(CLI::App& app, std::string_view service_prefix, ServerOptions* options);
 
 // Registers --PEER (the address of a service this one calls, default `peer_options->address`)
@@ -157,6 +160,9 @@ class ServiceHost {
   // "host:port" with the bound port.
   std::string address() const;
   const Authorizer& authorizer() const { return authorizer_; }
+  // The service's Prometheus metrics: every RPC is counted; add gauges before Start. Served
+  // only with ServerOptions::metrics_listen.
+  ServiceMetrics& metrics() { return *metrics_; }
   // The open streaming calls per client (RT_ADMIT_STREAM counts them here).
   const StreamLimiter& streams() const { return *streams_; }
   // Health status of one service (its full name) and of the server as a whole ("").
@@ -173,6 +179,7 @@ class ServiceHost {
   std::string name_;
   ServerOptions options_;
   std::unique_ptr<StreamLimiter> streams_;
+  std::unique_ptr<ServiceMetrics> metrics_;
   Authorizer authorizer_;
   std::vector<std::pair<grpc::Service*, std::string>> services_;
   std::vector<std::function<void()>> shutdown_hooks_;

@@ -1,7 +1,11 @@
-// Ingest and replay rates of the DemonstrationStore through gRPC on loopback, against a real
-// SQLite file in a temporary folder. Prints medians over repetitions (the machine is shared).
+// Ingest and replay rates of the DemonstrationStore through gRPC on loopback: in-process against
+// a real SQLite file in a temporary folder, a fresh one per repetition, or (--address) against a
+// store already running, e.g. a demostore on PostgreSQL or replicas behind a balancer (its data
+// then accumulates over the repetitions, and the replay reads all of it). Prints medians over
+// repetitions (the machine is shared).
 //
 //   build/services/demostore/demostore_benchmark [--reps 5] [--batch 1000] [--demos 20000]
+//   build/services/demostore/demostore_benchmark --address 127.0.0.1:50051
 #include <grpcpp/grpcpp.h>
 #include <stdlib.h>
 
@@ -50,6 +54,13 @@ std::vector<v1::Demonstration> Generate(int n, uint64_t seed) {
 }
 
 struct Server {
+  // A store running elsewhere.
+  explicit Server(const std::string& address, bool) {
+    grpc::ChannelArguments args;
+    args.SetMaxReceiveMessageSize(64 << 20);
+    stub = v1::DemonstrationStore::NewStub(
+        grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
+  }
   explicit Server(const std::string& db) {
     store = std::move(*storage::Store::Open(db));
     server::ServerOptions options;
@@ -64,7 +75,9 @@ struct Server {
     stub = v1::DemonstrationStore::NewStub(
         grpc::CreateCustomChannel(host->address(), grpc::InsecureChannelCredentials(), args));
   }
-  ~Server() { host->Shutdown(); }
+  ~Server() {
+    if (host != nullptr) host->Shutdown();
+  }
   std::unique_ptr<storage::Store> store;
   std::unique_ptr<server::ServiceHost> host;
   std::unique_ptr<demostore::DemostoreService> service;
@@ -73,7 +86,10 @@ struct Server {
 
 int Run(int argc, char** argv) {
   int reps = 5, batch = 1000, demos = 20000, singles = 1000, threads = 4, chunk = 1024;
+  std::string address;
   CLI::App app{"demostore ingest and replay benchmark"};
+  app.add_option("--address", address,
+                 "Load a store running at HOST:PORT instead of an in-process one on SQLite");
   app.add_option("--reps", reps)->capture_default_str();
   app.add_option("--batch", batch, "Demonstrations per batch")->capture_default_str();
   app.add_option("--demos", demos, "Demonstrations ingested batched per repetition")
@@ -90,7 +106,10 @@ int Run(int argc, char** argv) {
     char pattern[] = "/tmp/rt-bench-XXXXXX";
     std::string dir = mkdtemp(pattern);
     {
-      Server s(dir + "/store.db");
+      std::unique_ptr<Server> server = address.empty()
+                                           ? std::make_unique<Server>(dir + "/store.db")
+                                           : std::make_unique<Server>(address, true);
+      Server& s = *server;
       auto data = Generate(demos, 1000 + rep);
 
       // Batched: client streams of `batch` items, one transaction each.
@@ -105,7 +124,10 @@ int Run(int argc, char** argv) {
           writer->Write(r);
         }
         writer->WritesDone();
-        if (!writer->Finish().ok()) abort();
+        if (grpc::Status st = writer->Finish(); !st.ok()) {
+          fprintf(stderr, "batch: %s\n", st.error_message().c_str());
+          abort();
+        }
       }
       batched_rate.push_back(demos / Seconds(start));
 
@@ -144,11 +166,12 @@ int Run(int argc, char** argv) {
     }
     std::filesystem::remove_all(dir);
   }
-  printf("machine: %u hardware threads; %d repetitions; medians\n",
-         std::thread::hardware_concurrency(), reps);
+  printf("machine: %u hardware threads; %d repetitions; medians; store: %s\n",
+         std::thread::hardware_concurrency(), reps,
+         address.empty() ? "in-process, SQLite" : address.c_str());
   printf("batched ingest   %8.0f demonstrations/s  (%d per batch, %d per repetition)\n",
          Median(batched_rate), batch, demos);
-  printf("single submits   %8.0f demonstrations/s  (%d clients, synchronous=FULL commit each)\n",
+  printf("single submits   %8.0f demonstrations/s  (%d clients, a durable commit each)\n",
          Median(single_rate), threads);
   printf("replay stream    %8.0f pairs/s           (%lld pairs per repetition, chunks of %d)\n",
          Median(replay_rate), static_cast<long long>(pairs_streamed), chunk);

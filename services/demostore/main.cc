@@ -53,6 +53,12 @@ int main(int argc, char** argv) {
   server::ServiceHost host("demostore", options);
   demostore::DemostoreService service(**store, host.authorizer());
   host.AddService(&service, v1::DemonstrationStore::service_full_name());
+  storage::Store* store_ptr = store->get();
+  host.metrics().AddGauge("robotteam_store_database_bytes", "Size of the database in bytes",
+                          [store_ptr] {
+                            StatusOr<int64_t> bytes = store_ptr->DatabaseBytes();
+                            return bytes.ok() ? static_cast<double>(*bytes) : -1.0;
+                          });
   host.OnShutdown([&service] { service.Shutdown(); });
   if (Status s = host.Start(); !s.ok()) {
     spdlog::error("cannot start: {}", s.ToString());

@@ -56,6 +56,13 @@ int main(int argc, char** argv) {
     host.SetServing(v1::Predictor::service_full_name(), true);
     host.SetServing("", true);
   });
+  host.metrics().AddGauge("robotteam_predictor_model_version",
+                          "Version of the model served (models/N), 0 before one has loaded",
+                          [&models] {
+                            std::shared_ptr<const predictor::ServedModel> m = models.Serving();
+                            if (m == nullptr) return 0.0;
+                            return std::stod(m->name.substr(m->name.rfind('/') + 1));
+                          });
   host.OnShutdown([&models] { models.Shutdown(); });
   if (Status s = host.Start(); !s.ok()) {
     spdlog::error("cannot start: {}", s.ToString());

@@ -5,6 +5,7 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <map>
 
 #include "core/nn/kernels.h"
 #include "services/common/server.h"
@@ -65,6 +66,18 @@ int main(int argc, char** argv) {
   trainer::TrainerService service(jobs, store, host.authorizer());
   host.AddService(&service, v1::Trainer::service_full_name());
   // Progress streams end when the manager shuts down; the running job goes back to the queue.
+  host.metrics().AddGauges("robotteam_trainer_jobs", "Training jobs kept, by state", "state",
+                           [&jobs] {
+                             std::map<std::string, double> by_state;
+                             int64_t after = 0, next = 0;
+                             do {
+                               for (const v1::TrainingJob& j : jobs.List(after, 1000, &next)) {
+                                 ++by_state[v1::TrainingJob::State_Name(j.state())];
+                               }
+                               after = next;
+                             } while (next != 0);
+                             return by_state;
+                           });
   host.OnShutdown([&jobs] { jobs.Shutdown(); });
   if (Status s = host.Start(); !s.ok()) {
     spdlog::error("cannot start: {}", s.ToString());

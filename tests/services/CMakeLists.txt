@@ -19,6 +19,22 @@ robotteam_warnings(demostore_tests)
 gtest_discover_tests(demostore_tests DISCOVERY_TIMEOUT 60
   PROPERTIES FIXTURES_REQUIRED robotteam_postgres ENVIRONMENT "${ROBOTTEAM_POSTGRES_TEST_ENV}")
 
+# Prometheus metrics scraped over HTTP, in-process and from the demostore binary.
+add_executable(metrics_tests metrics_test.cc)
+target_link_libraries(metrics_tests PRIVATE rt_demostore rt_test_util GTest::gmock GTest::gtest_main)
+target_compile_definitions(metrics_tests PRIVATE DEMOSTORE_BINARY="$<TARGET_FILE:demostore>")
+add_dependencies(metrics_tests demostore)
+robotteam_warnings(metrics_tests)
+gtest_discover_tests(metrics_tests DISCOVERY_TIMEOUT 60)
+
+# Debian's Prometheus scrapes the four services during a short story (skipped, 77, without it).
+add_test(NAME Metrics.PrometheusScrapesTheFourServices
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/prometheus_scrape_test.sh
+    $<TARGET_FILE:demostore> $<TARGET_FILE:trainer> $<TARGET_FILE:predictor>
+    $<TARGET_FILE:gateway> $<TARGET_FILE:rtctl>)
+set_tests_properties(Metrics.PrometheusScrapesTheFourServices PROPERTIES TIMEOUT 120
+  SKIP_RETURN_CODE 77)
+
 add_executable(demostore_crash_tests demostore_crash_test.cc)
 target_link_libraries(demostore_crash_tests PRIVATE rt_storage rt_server rt_test_util GTest::gmock GTest::gtest_main)
 target_compile_definitions(demostore_crash_tests PRIVATE DEMOSTORE_BINARY="$<TARGET_FILE:demostore>")
