@@ -21,8 +21,8 @@ target_compile_options(rt_nn PRIVATE -ffp-contract=off)
 # The AVX-512 kernels, and only they, are compiled for AVX-512F; kernels.cc runs them only on a
 # CPU that has it, so the same binary runs everywhere (x86-64-v3 is the build's baseline). GCC 12
 # warns falsely about its own AVX-512 intrinsics (as below).
-set_source_files_properties(conv_kernels_avx512.cc PROPERTIES
-  COMPILE_OPTIONS "-mavx512f;-Wno-maybe-uninitialized")
+set_source_files_properties(conv_kernels_avx512.cc PROPERTIES COMPILE_OPTIONS
+  "-mavx512f;$<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>")
 if(ROBOTTEAM_NATIVE)
   # GCC 12 with AVX-512 reports false -Wmaybe-uninitialized warnings in its own intrinsics
   # header when inlined into Eigen's kernels.
