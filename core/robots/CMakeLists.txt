@@ -5,6 +5,7 @@ add_library(rt_robots STATIC
   arm.cc
   geometry.cc
   navigation.cc
+  sim_drivers.cc
   team.cc
 )
 target_link_libraries(rt_robots PUBLIC rt_core Eigen3::Eigen)

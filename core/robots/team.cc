@@ -17,21 +17,6 @@ std::string F(double v, int digits = 2) {
 
 enum TaskStateCode { kQueued = 0, kRunning = 1, kDone = 2, kFailedTask = 3, kCancelledTask = 4 };
 
-// Fetch phases.
-enum Phase {
-  kToPreGrip = 0,
-  kDockIn,
-  kGripping,
-  kDockOut,
-  kChooseSlot,
-  kToPreDrop,
-  kDockInDrop,
-  kReleasing,
-  kDockOutDrop,
-  kGoingHome,  // no task: parking
-  kPuttingDown,
-};
-
 // The material area's driving lanes: 0 between rows 0 and 1, 1 between rows 1 and 2; the row
 // between them lies on the area's middle line.
 double MiddleRowY() { return MaterialArea().centre().y; }
@@ -49,16 +34,6 @@ Obb LaneBox(int lane) {
 }
 
 }  // namespace
-
-const char* BlockAreaName(BlockArea a) {
-  switch (a) {
-    case BlockArea::kMaterial: return "material";
-    case BlockArea::kUnloading: return "unloading";
-    case BlockArea::kCarried: return "carried";
-    case BlockArea::kConstruction: return "construction";
-  }
-  return "?";
-}
 
 const char* EventKindName(EventKind k) {
   switch (k) {
@@ -124,257 +99,6 @@ std::string Describe(const TeamEvent& e) {
   }
   if (!e.message.empty()) s += ": " + e.message;
   return s;
-}
-
-BlockState* SimWorld::Find(int id) {
-  for (BlockState& b : blocks) {
-    if (b.id == id) return &b;
-  }
-  return nullptr;
-}
-
-// ---------------------------------------------------------------------------------------------
-SimMobileRobot::SimMobileRobot(int index, SimWorld* world, SimTiming timing)
-    : index_(index), world_(world), timing_(timing), nav_(timing.limits, timing.nav) {
-  Teleport(RobotHome(index));
-}
-
-void SimMobileRobot::Teleport(const Pose2& p) {
-  fb_ = MobileFeedback{};
-  fb_.pose = p;
-  action_ = Action::kNone;
-  nav_.Stop();
-  world_->robot_pose[static_cast<size_t>(index_)] = p;
-  world_->robot_carrying[static_cast<size_t>(index_)] = false;
-  const RobotBody b = BodyAt(p, false);
-  world_->reservation[static_cast<size_t>(index_)] = {b.parts[0]};
-}
-
-NavContext SimMobileRobot::Context() const {
-  NavContext ctx;
-  ctx.map = &world_->map;
-  ctx.carrying = fb_.held_block >= 0;
-  ctx.ignore_block = touch_block_;
-  ctx.low_priority = index_ == kRobotCount - 1;  // mobile-2 backs off when both wait
-  for (int o = 0; o < kRobotCount; ++o) {
-    if (o == index_) continue;
-    ctx.other_waiting = ctx.other_waiting || world_->waiting[static_cast<size_t>(o)];
-    const auto& res = world_->reservation[static_cast<size_t>(o)];
-    ctx.others.insert(ctx.others.end(), res.begin(), res.end());
-  }
-  return ctx;
-}
-
-Status SimMobileRobot::NavigateTo(const Pose2& goal) {
-  if (fb_.battery <= 0.0) return Status::FailedPrecondition(RobotName(index_) + ": battery empty");
-  touch_block_ = -1;
-  docking_in_ = false;
-  astar_done_ += nav_.stats().astar_runs;
-  nav_.Start(fb_.pose, goal);
-  action_ = Action::kNavigate;
-  fb_.activity = DriverActivity::kRunning;
-  fb_.error = Status::Ok();
-  return Status::Ok();
-}
-
-Status SimMobileRobot::DriveStraight(double metres, int touch_block) {
-  touch_block_ = touch_block;
-  docking_in_ = metres > 0 && touch_block >= 0 && fb_.held_block < 0;
-  astar_done_ += nav_.stats().astar_runs;
-  nav_.StartStraight(fb_.pose, metres);
-  action_ = Action::kNavigate;
-  fb_.activity = DriverActivity::kRunning;
-  fb_.error = Status::Ok();
-  return Status::Ok();
-}
-
-Status SimMobileRobot::Grip(int block_id) {
-  if (fb_.held_block >= 0) {
-    return Status::FailedPrecondition(RobotName(index_) + " already holds block " +
-                                      std::to_string(fb_.held_block));
-  }
-  action_ = Action::kGrip;
-  action_block_ = block_id;
-  action_left_ = timing_.grip_time;
-  fb_.activity = DriverActivity::kRunning;
-  fb_.error = Status::Ok();
-  return Status::Ok();
-}
-
-Status SimMobileRobot::Release() {
-  if (fb_.held_block < 0) return Status::FailedPrecondition(RobotName(index_) + " holds no block");
-  action_ = Action::kRelease;
-  action_left_ = timing_.release_time;
-  fb_.activity = DriverActivity::kRunning;
-  fb_.error = Status::Ok();
-  return Status::Ok();
-}
-
-MobileFeedback SimMobileRobot::Feedback() const {
-  MobileFeedback f = fb_;
-  f.waiting = action_ == Action::kNavigate && nav_.waiting();
-  return f;
-}
-
-void SimMobileRobot::Stop() {
-  nav_.Stop();
-  action_ = Action::kNone;
-  if (fb_.activity == DriverActivity::kRunning) fb_.activity = DriverActivity::kIdle;
-  const RobotBody b = BodyAt(fb_.pose, fb_.held_block >= 0);
-  world_->reservation[static_cast<size_t>(index_)].assign(b.parts, b.parts + b.count);
-}
-
-void SimMobileRobot::Advance(double dt) {
-  const size_t me = static_cast<size_t>(index_);
-  switch (action_) {
-    case Action::kNone: break;
-    case Action::kNavigate: {
-      const Pose2 before = fb_.pose;
-      nav_.Step(dt, fb_.pose, Context());
-      const double moved = Distance(before.position(), fb_.pose.position());
-      fb_.odometer += moved;
-      fb_.battery = std::max(0.0, fb_.battery - moved * timing_.battery_per_metre);
-      if (nav_.state() == NavState::kArrived) {
-        action_ = Action::kNone;
-        fb_.activity = DriverActivity::kSucceeded;
-      } else if (nav_.state() != NavState::kRunning) {
-        action_ = Action::kNone;
-        fb_.activity = DriverActivity::kFailed;
-        fb_.error = nav_.error().ok() ? Status::Aborted("navigation stopped") : nav_.error();
-      }
-      break;
-    }
-    case Action::kGrip: {
-      action_left_ -= dt;
-      if (action_left_ > 1e-9) break;
-      action_ = Action::kNone;
-      BlockState* b = world_->Find(action_block_);
-      const Vec2 jaw = GrippedBlockPosition(fb_.pose);
-      const double off = b ? Distance(b->pose.position(), jaw) : 1e9;
-      if (b == nullptr || b->area == BlockArea::kCarried || b->area == BlockArea::kConstruction ||
-          off > 0.015) {
-        fb_.activity = DriverActivity::kFailed;
-        fb_.error = Status::FailedPrecondition(
-            RobotName(index_) + ": block " + std::to_string(action_block_) +
-            (b ? " is " + F(off * 100, 1) + " cm from the gripper" : " does not exist"));
-        break;
-      }
-      b->area = BlockArea::kCarried;
-      b->carrier = index_;
-      b->slot = -1;
-      b->z = 0.06;
-      world_->map.RemoveBlock(b->id);
-      fb_.held_block = b->id;
-      world_->robot_carrying[me] = true;
-      fb_.activity = DriverActivity::kSucceeded;
-      break;
-    }
-    case Action::kRelease: {
-      action_left_ -= dt;
-      if (action_left_ > 1e-9) break;
-      action_ = Action::kNone;
-      BlockState* b = world_->Find(fb_.held_block);
-      const Vec2 p = GrippedBlockPosition(fb_.pose);
-      b->pose = {p.x, p.y, b->pose.theta};
-      b->z = 0.0;
-      b->carrier = -1;
-      b->area = BlockArea::kMaterial;
-      const std::span<const DropSlot> slots = UnloadingSlots();
-      for (size_t s = 0; s < slots.size(); ++s) {
-        if (Distance(slots[s].position, p) < 0.01) {
-          b->area = BlockArea::kUnloading;
-          b->slot = static_cast<int>(s);
-          b->drop_seq = world_->drops++;
-        }
-      }
-      world_->map.SetBlock(b->id, BlockFootprint(b->pose));
-      fb_.held_block = -1;
-      world_->robot_carrying[me] = false;
-      fb_.activity = DriverActivity::kSucceeded;
-      break;
-    }
-  }
-  if (fb_.held_block >= 0) {
-    BlockState* b = world_->Find(fb_.held_block);
-    const Vec2 p = GrippedBlockPosition(fb_.pose);
-    b->pose = {p.x, p.y, WrapAngle(b->pose.theta)};
-  }
-  world_->robot_pose[me] = fb_.pose;
-  world_->waiting[me] = action_ == Action::kNavigate && nav_.waiting();
-  world_->reservation[me] = action_ == Action::kNavigate
-                                ? nav_.Reservation(fb_.pose, fb_.held_block >= 0)
-                                : [&] {
-                                    const RobotBody b = BodyAt(fb_.pose, fb_.held_block >= 0);
-                                    return std::vector<Obb>(b.parts, b.parts + b.count);
-                                  }();
-  // Docking in to grip a block, and gripping it: the block is about to be lifted into this
-  // robot's body, so its footprint is reserved too. (A lifted block clears lying blocks; the
-  // other robot's lifted block hovering over this one would meet it as it rises.)
-  const bool gripping = action_ == Action::kGrip || (action_ == Action::kNavigate && docking_in_);
-  if (fb_.held_block < 0 && gripping) {
-    const BlockState* b = world_->Find(action_ == Action::kGrip ? action_block_ : touch_block_);
-    if (b != nullptr && b->area == BlockArea::kMaterial) {
-      world_->reservation[me].push_back(BlockFootprint(b->pose));
-    }
-  }
-}
-
-// ---------------------------------------------------------------------------------------------
-SimArm::SimArm(const ArmKinematics* arm, SimWorld* world) : arm_(arm), world_(world) {
-  Teleport(arm->Ready());
-}
-
-void SimArm::Teleport(const JointAngles& q) {
-  fb_ = ArmFeedback{};
-  fb_.joints = from_ = to_ = q;
-  move_total_ = move_done_ = magnet_left_ = 0.0;
-}
-
-Status SimArm::MoveTo(const JointAngles& target, double seconds) {
-  RT_RETURN_IF_ERROR(arm_->CheckLimits(target));
-  from_ = fb_.joints;
-  to_ = target;
-  move_total_ = std::max(seconds, 1e-9);
-  move_done_ = 0.0;
-  fb_.activity = DriverActivity::kRunning;
-  return Status::Ok();
-}
-
-Status SimArm::SetMagnet(bool on, double seconds) {
-  magnet_target_ = on;
-  magnet_left_ = std::max(seconds, 1e-9);
-  fb_.activity = DriverActivity::kRunning;
-  return Status::Ok();
-}
-
-void SimArm::Stop() {
-  move_total_ = move_done_ = 0.0;
-  magnet_left_ = 0.0;
-  if (fb_.activity == DriverActivity::kRunning) fb_.activity = DriverActivity::kIdle;
-}
-
-void SimArm::Advance(double dt) {
-  (void)world_;
-  if (fb_.activity != DriverActivity::kRunning) return;
-  if (move_total_ > 0) {
-    move_done_ = std::min(move_total_, move_done_ + dt);
-    const double f = move_done_ / move_total_;
-    for (size_t j = 0; j < static_cast<size_t>(kArmJoints); ++j) {
-      fb_.joints.q[j] = from_.q[j] + f * (to_.q[j] - from_.q[j]);
-    }
-    if (move_done_ >= move_total_) {
-      fb_.joints = to_;
-      move_total_ = 0.0;
-      fb_.activity = DriverActivity::kSucceeded;
-    }
-  } else if (magnet_left_ > 0) {
-    magnet_left_ -= dt;
-    if (magnet_left_ <= 1e-9) {
-      magnet_left_ = 0.0;
-      fb_.magnet_on = magnet_target_;
-      fb_.activity = DriverActivity::kSucceeded;
-    }
-  }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -649,7 +373,7 @@ void TeamExecutor::Tick() {
       if (run.task >= 0 || run.state == RobotState::kFault || run.state == RobotState::kStopped) continue;
       TickRobot(r);
       const bool driving = robots_[static_cast<size_t>(r)]->Feedback().activity == DriverActivity::kRunning;
-      homing_ = homing_ || driving || run.phase == kGoingHome || run.yielding;
+      homing_ = homing_ || driving || run.phase == Phase::kGoingHome || run.yielding;
     }
   }
   if (ticks_ % pose_every_ == 0) EmitPoses();
@@ -703,7 +427,7 @@ void TeamExecutor::ReleaseLanes() {
     if (run.lane < 0) continue;
     // Held from the fetch's start until it has gripped and left (a robot moved aside before it
     // gripped comes back, so it keeps the lane meanwhile).
-    if (run.task >= 0 && run.phase <= kGripping) continue;
+    if (run.task >= 0 && run.phase <= Phase::kGripping) continue;
     const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(r)],
                                   world_->robot_carrying[static_cast<size_t>(r)]);
     bool inside = false;
@@ -859,7 +583,7 @@ bool TeamExecutor::StartFetch(int r, size_t task) {
   BlockState* b = world_->Find(block);
   run.heading = heading;
   run.lane = LaneOf(b->pose.position(), heading);
-  run.phase = kToPreGrip;
+  run.phase = Phase::kToPreGrip;
   task_state_[task] = kRunning;
   TeamEvent e;
   e.kind = EventKind::kTaskStarted;
@@ -900,7 +624,7 @@ void TeamExecutor::TickRobot(int r) {
         run_ == RunState::kRunning && !run.queue.empty() &&
         (run.fault_pending || ChooseBlock(r, tasks_[run.queue.front()].action.block,
                                           tasks_[run.queue.front()].block_id) >= 0);
-    if (run.phase == kGoingHome) {
+    if (run.phase == Phase::kGoingHome) {
       const MobileFeedback fb = d.Feedback();
       // Material arrived (or the lane came free) while it drove home to wait: it goes at once.
       if (fb.activity == DriverActivity::kRunning &&
@@ -911,7 +635,7 @@ void TeamExecutor::TickRobot(int r) {
       if (fb.activity == DriverActivity::kFailed && fb.error.code() == StatusCode::kNotFound) {
         run.home_wait = run.home_wait ? fb.pose : HomeFallback(r);
       }
-      run.phase = 0;
+      run.phase = Phase::kToPreGrip;
     }
     if (can_fetch) {
       SetMaterialWait(r, -1);
@@ -934,7 +658,7 @@ void TeamExecutor::TickRobot(int r) {
     const bool park = run_ == RunState::kRunning || (homing_ && run.home_trips < 3);
     if (park && Distance(at.position(), home.position()) > 0.02) {
       if (run_ != RunState::kRunning) ++run.home_trips;
-      run.phase = kGoingHome;
+      run.phase = Phase::kGoingHome;
       run.state = RobotState::kIdle;
       (void)Navigate(r, home);
     }
@@ -943,7 +667,7 @@ void TeamExecutor::TickRobot(int r) {
   const MobileFeedback fb = d.Feedback();
   if (fb.activity == DriverActivity::kRunning) {
     // Held up on the way to its slot by the other robot standing in that slot's approach.
-    if (run.phase == kToPreDrop && run.navigating && run.waited > 1.0) (void)SwitchSlot(r);
+    if (run.phase == Phase::kToPreDrop && run.navigating && run.waited > 1.0) (void)SwitchSlot(r);
     return;
   }
   Task& t = tasks_[static_cast<size_t>(run.task)];
@@ -974,7 +698,7 @@ void TeamExecutor::TickRobot(int r) {
                                   "): " + why);
   };
   if (fb.activity == DriverActivity::kFailed) {
-    if (run.phase != kChooseSlot || fb.error.code() != StatusCode::kNotFound) {
+    if (run.phase != Phase::kChooseSlot || fb.error.code() != StatusCode::kNotFound) {
       fail_task(fb.error.message());
       return;
     }
@@ -989,7 +713,7 @@ void TeamExecutor::TickRobot(int r) {
     if (!s.ok()) fail_task(s.message());
   };
   switch (run.phase) {
-    case kToPreGrip: {
+    case Phase::kToPreGrip: {
       // The other robot (its lifted block, typically) over the block: wait until it has gone.
       // ResolveDeadlock may move this robot aside meanwhile (dock_wait), as while it drives.
       const Obb lift = BlockFootprint(b->pose).Inflated(0.005);
@@ -1002,16 +726,16 @@ void TeamExecutor::TickRobot(int r) {
       }
       run.dock_wait = covered;
       if (covered) break;
-      run.phase = kDockIn;
+      run.phase = Phase::kDockIn;
       run.navigating = false;
       start(d.DriveStraight(kDockDistance, run.block));
       break;
     }
-    case kDockIn:
-      run.phase = kGripping;
+    case Phase::kDockIn:
+      run.phase = Phase::kGripping;
       start(d.Grip(run.block));
       break;
-    case kGripping: {
+    case Phase::kGripping: {
       OnGripped(run.block);
       TeamEvent e;
       e.kind = EventKind::kBlockPicked;
@@ -1021,14 +745,14 @@ void TeamExecutor::TickRobot(int r) {
       e.robot = r;
       e.block_id = run.block;
       Emit(e);
-      run.phase = kDockOut;
+      run.phase = Phase::kDockOut;
       start(d.DriveStraight(-kDockDistance, run.block));
       break;
     }
-    case kDockOut:
-      run.phase = kChooseSlot;
+    case Phase::kDockOut:
+      run.phase = Phase::kChooseSlot;
       [[fallthrough]];
-    case kChooseSlot: {
+    case Phase::kChooseSlot: {
       // Slot window: a block may only take a slot when it will be placed within the next three
       // placements, so the slots never fill up with blocks that must wait for a missing one.
       int slot = -1;
@@ -1059,7 +783,7 @@ void TeamExecutor::TickRobot(int r) {
       if (slot < 0 && !in_window && own_earlier) {
         // It holds a later block while an earlier step is its own to fetch (after a fault moved
         // it here): set this block down where it stands and fetch the earlier one first.
-        run.phase = kPuttingDown;
+        run.phase = Phase::kPuttingDown;
         start(d.Release());
         break;
       }
@@ -1085,12 +809,12 @@ void TeamExecutor::TickRobot(int r) {
       run.home_wait.reset();
       t.slot = slot;
       if (!manual_) tasks_[static_cast<size_t>(t.index) + 0].slot = slot;
-      run.phase = kToPreDrop;
+      run.phase = Phase::kToPreDrop;
       const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
       start(Navigate(r, PreGripPose(ds.position, ds.approach_heading)));
       break;
     }
-    case kPuttingDown: {
+    case Phase::kPuttingDown: {
       // The block lies on the table again (area material): the step is fetched anew later.
       task_state_[static_cast<size_t>(t.index)] = kCancelledTask;
       TeamEvent e;
@@ -1116,7 +840,7 @@ void TeamExecutor::TickRobot(int r) {
       run.state = RobotState::kIdle;
       break;
     }
-    case kToPreDrop: {
+    case Phase::kToPreDrop: {
       // The other robot (its body, its carried block, its reservation) in the docking run: wait
       // at the pre-drop pose until it has gone. Meanwhile ResolveDeadlock may move this robot
       // aside (dock_wait), as while it drives: a robot stuck near its home may only get out past
@@ -1139,16 +863,16 @@ void TeamExecutor::TickRobot(int r) {
         (void)SwitchSlot(r);
         break;
       }
-      run.phase = kDockInDrop;
+      run.phase = Phase::kDockInDrop;
       run.navigating = false;
       start(d.DriveStraight(kDockDistance, -1));
       break;
     }
-    case kDockInDrop:
-      run.phase = kReleasing;
+    case Phase::kDockInDrop:
+      run.phase = Phase::kReleasing;
       start(d.Release());
       break;
-    case kReleasing: {
+    case Phase::kReleasing: {
       TeamEvent e;
       e.kind = EventKind::kBlockDelivered;
       e.task = t.index;
@@ -1158,11 +882,11 @@ void TeamExecutor::TickRobot(int r) {
       e.block_id = run.block;
       e.message = "slot " + std::to_string(run.slot);
       Emit(e);
-      run.phase = kDockOutDrop;
+      run.phase = Phase::kDockOutDrop;
       start(d.DriveStraight(-kDockDistance, run.block));
       break;
     }
-    case kDockOutDrop: {
+    case Phase::kDockOutDrop: {
       if (b != nullptr && b->area == BlockArea::kUnloading && t.step >= 0 &&
           static_cast<size_t>(t.step) < delivered_block_.size()) {
         delivered_block_[static_cast<size_t>(t.step)] = run.block;
@@ -1275,7 +999,7 @@ void TeamExecutor::ResolveDeadlock() {
     if (run.state == RobotState::kFault || run.yields >= kMaxYields) return false;
     // Only while driving somewhere (resumed afterwards), idle, or waiting for a slot: a robot
     // between the steps of a grip or a drop stays put.
-    return driving(r) || run.task < 0 || run.phase == kChooseSlot || run.dock_wait;
+    return driving(r) || run.task < 0 || run.phase == Phase::kChooseSlot || run.dock_wait;
   };
   auto can_go_home = [&](int r) {
     const RobotRun& run = rr_[static_cast<size_t>(r)];
@@ -1535,7 +1259,7 @@ void TeamExecutor::FailRobot(int r, const std::string& why) {
     e.action = t.action;
     e.robot = r;
     e.block_id = run.block;
-    if (run.phase == kDockOutDrop) {
+    if (run.phase == Phase::kDockOutDrop) {
       // Already dropped in its slot: the delivery stands; only the robot is stuck there.
       delivered_block_[static_cast<size_t>(t.step)] = run.block;
       task_state_[static_cast<size_t>(t.index)] = kDone;

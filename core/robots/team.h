@@ -1,5 +1,5 @@
-// The robot team: the driver seam for real hardware, its simulated implementation, and the
-// executor that runs a plan's tasks in simulated time.
+// The robot team: the executor that runs a plan's tasks in simulated time on the drivers of
+// drivers.h (the simulated ones of sim_drivers.h).
 //
 //   StatusOr<std::unique_ptr<TeamExecutor>> team = TeamExecutor::Create(TeamConfig{.seed = 7});
 //   (*team)->SetEventSink([](const TeamEvent& e) { std::cout << Describe(e) << "\n"; });
@@ -7,15 +7,9 @@
 //   while ((*team)->run_state() == RunState::kRunning) (*team)->Step(0.1);   // sim seconds
 //   TeamStatus st = (*team)->Snapshot();   // poses, tasks, batteries, blocks, construction
 //
-// ## The driver seam (for a ROS 2 / Nav2 or serial driver)
-// MobileRobotDriver and ArmDriver are what the executor asks of hardware. Commands are
-// asynchronous (they start an action and return at once; an error return means it could not
-// start), and the executor polls Feedback() every step to learn when an action has succeeded or
-// failed, like a Nav2 action client. Stop() must halt the hardware at once (an emergency stop)
-// and leave it idle. Advance(dt) is for simulations only: a real driver ignores it, its hardware
-// moves in real time. A real team also needs a world model (the overhead camera's block poses
-// instead of SimWorld) and a traffic rule between its robots equivalent to navigation.h's
-// reservations.
+// ## The driver seam
+// drivers.h: MobileRobotDriver and ArmDriver, what the executor asks of hardware; sim_drivers.h:
+// the simulated implementation over SimWorld.
 //
 // ## Material
 // The material area has places (those of the layout for kMaterialCapacity blocks, or more when
@@ -50,163 +44,16 @@
 
 #include "core/robots/allocation.h"
 #include "core/robots/arm.h"
+#include "core/robots/drivers.h"
 #include "core/robots/geometry.h"
 #include "core/robots/navigation.h"
+#include "core/robots/sim_drivers.h"
 #include "core/state.h"
 #include "core/status.h"
 #include "core/structure.h"
 #include "core/workspace.h"
 
 namespace robotteam::robots {
-
-// ---------------------------------------------------------------------------------------------
-// The driver seam.
-
-// The state of a driver's current action.
-enum class DriverActivity { kIdle, kRunning, kSucceeded, kFailed };
-
-struct MobileFeedback {
-  Pose2 pose;
-  double battery = 1.0;            // 0..1
-  DriverActivity activity = DriverActivity::kIdle;
-  Status error;                    // why the last action failed
-  int held_block = -1;             // block id in the gripper, -1 none
-  double odometer = 0.0;           // metres driven in total
-  bool waiting = false;            // held up by the other robot
-};
-
-class MobileRobotDriver {
- public:
-  virtual ~MobileRobotDriver() = default;
-  // Drive to `goal` (Nav2 NavigateToPose): position, then heading; avoiding obstacles and other
-  // robots. Succeeds on arrival; fails when the goal is unreachable or the way stays blocked.
-  virtual Status NavigateTo(const Pose2& goal) = 0;
-  // Drive `metres` straight along the current heading (negative: backward): the docking run into
-  // a grip or drop pose and back out. `touch_block` may be touched (the one being docked to).
-  virtual Status DriveStraight(double metres, int touch_block) = 0;
-  // Close the gripper on block `block_id`, which must be in front of it, and lift it.
-  virtual Status Grip(int block_id) = 0;
-  // Set the held block down in front of the robot and open the gripper.
-  virtual Status Release() = 0;
-  // Pose, battery, the current action's state, the held block.
-  virtual MobileFeedback Feedback() const = 0;
-  // Stop now (emergency stop, cancellation, fault): motion halts, a held block stays held.
-  virtual void Stop() = 0;
-  // Simulation only: advance the simulated hardware by dt seconds.
-  virtual void Advance(double dt) { (void)dt; }
-};
-
-struct ArmFeedback {
-  JointAngles joints;
-  bool magnet_on = false;
-  DriverActivity activity = DriverActivity::kIdle;
-  Status error;
-};
-
-class ArmDriver {
- public:
-  virtual ~ArmDriver() = default;
-  // Joint-space move to `target` in `seconds` (all joints arrive together). Limits are the
-  // driver's to enforce too: a target outside them is INVALID_ARGUMENT and nothing moves.
-  virtual Status MoveTo(const JointAngles& target, double seconds) = 0;
-  // Switch the electromagnet; completes after its switching time.
-  virtual Status SetMagnet(bool on, double seconds) = 0;
-  virtual ArmFeedback Feedback() const = 0;
-  // Stop now: joints hold where they are, the magnet keeps its state (a held block stays held).
-  virtual void Stop() = 0;
-  virtual void Advance(double dt) { (void)dt; }
-};
-
-// ---------------------------------------------------------------------------------------------
-// The simulated world and drivers.
-
-enum class BlockArea { kMaterial, kUnloading, kCarried, kConstruction };
-const char* BlockAreaName(BlockArea a);  // "material", "unloading", "carried", "construction"
-
-struct BlockState {
-  int id = 0;
-  int type = 0;
-  Pose2 pose;                 // on the table (the carrier's gripper position while carried)
-  double z = 0.0;             // bottom face height
-  BlockArea area = BlockArea::kMaterial;
-  int carrier = -1;           // robot index, kArmRobot for the arm, -1 none
-  int slot = -1;              // unloading slot
-  std::optional<Cell> cell;   // construction cell
-  int64_t drop_seq = -1;      // order of arrival in the unloading area (oldest: smallest)
-};
-
-// The physical truth the simulated drivers act on: blocks, robots' poses and reservations.
-struct SimWorld {
-  ObstacleMap map;
-  std::vector<BlockState> blocks;
-  std::array<Pose2, kRobotCount> robot_pose{};
-  std::array<bool, kRobotCount> robot_carrying{};
-  std::array<std::vector<Obb>, kRobotCount> reservation{};
-  std::array<bool, kRobotCount> waiting{};  // held up by the other robot
-  int64_t drops = 0;
-  BlockState* Find(int id);
-};
-
-struct SimTiming {
-  RobotLimits limits;
-  NavParams nav;
-  double grip_time = 1.0;
-  double release_time = 0.5;
-  double battery_per_metre = 0.0025;  // 1 % per 4 m: a charge lasts 400 m
-};
-
-// Simulated mobile robot `index` in `world` (not owned; must outlive it).
-class SimMobileRobot : public MobileRobotDriver {
- public:
-  SimMobileRobot(int index, SimWorld* world, SimTiming timing);
-  Status NavigateTo(const Pose2& goal) override;
-  Status DriveStraight(double metres, int touch_block) override;
-  Status Grip(int block_id) override;
-  Status Release() override;
-  MobileFeedback Feedback() const override;
-  void Stop() override;
-  void Advance(double dt) override;
-  const NavStats& nav_stats() const { return nav_.stats(); }
-  // Lattice (A*) fallbacks over the robot's whole life.
-  int astar_total() const { return astar_done_ + nav_.stats().astar_runs; }
-  // Puts the robot at `p`, idle, battery full (Reset).
-  void Teleport(const Pose2& p);
-
- private:
-  enum class Action { kNone, kNavigate, kGrip, kRelease };
-  NavContext Context() const;
-  int index_;
-  SimWorld* world_;
-  SimTiming timing_;
-  Navigator nav_;
-  Action action_ = Action::kNone;
-  double action_left_ = 0.0;
-  int action_block_ = -1;
-  int touch_block_ = -1;
-  bool docking_in_ = false;  // a straight drive into a grip pose (touch_block_ is its block)
-  int astar_done_ = 0;
-  MobileFeedback fb_;
-};
-
-class SimArm : public ArmDriver {
- public:
-  SimArm(const ArmKinematics* arm, SimWorld* world);
-  Status MoveTo(const JointAngles& target, double seconds) override;
-  Status SetMagnet(bool on, double seconds) override;
-  ArmFeedback Feedback() const override { return fb_; }
-  void Stop() override;
-  void Advance(double dt) override;
-  void Teleport(const JointAngles& q);
-
- private:
-  const ArmKinematics* arm_;
-  SimWorld* world_;
-  JointAngles from_, to_;
-  double move_total_ = 0.0, move_done_ = 0.0;
-  double magnet_left_ = 0.0;
-  bool magnet_target_ = false;
-  ArmFeedback fb_;
-};
 
 // ---------------------------------------------------------------------------------------------
 // Events.
@@ -516,13 +363,29 @@ class TeamExecutor {
   int steps_ = 0;
   std::vector<int> delivered_block_;  // per step: block id waiting in its slot, -1 not yet
 
+  // A mobile robot's place in its fetch: drive to the pre-grip pose, dock in, grip, back out,
+  // choose a slot (or wait for one), drive to the pre-drop pose, dock in, release, back out; or,
+  // without a task, drive home; or set a later step's block down to fetch an earlier one first.
+  enum class Phase {
+    kToPreGrip,
+    kDockIn,
+    kGripping,
+    kDockOut,
+    kChooseSlot,
+    kToPreDrop,
+    kDockInDrop,
+    kReleasing,
+    kDockOutDrop,
+    kGoingHome,
+    kPuttingDown,
+  };
   // Per mobile robot.
   struct RobotRun {
     RobotState state = RobotState::kIdle;
     bool fault_pending = false;
     std::string fault_reason;
     int task = -1;
-    int phase = 0;
+    Phase phase = Phase::kToPreGrip;
     int block = -1;
     double heading = 0.0;
     int slot = -1;
