@@ -390,13 +390,13 @@ void Conv3d<T>::Col2im(const T* cols, int n, T* grad_input) const {
 
 template <typename T>
 void Conv3d<T>::Forward(const T* input, int batch, const T* kernel, const T* bias, T* output,
-                        T* scratch) const {
+                        T* scratch, bool relu) const {
   const int P = shape_.positions();
   const int K = shape_.patch_size();
   const int co = shape_.out_channels;
   if (const internal::ConvKernelTable* fast = FastConvKernels<T>()) {
     if constexpr (std::is_same_v<T, float>) {
-      fast->forward(Plan(), shape_.in_channels, co, input, batch, kernel, bias, false, output);
+      fast->forward(Plan(), shape_.in_channels, co, input, batch, kernel, bias, relu, output);
       return;
     }
   }
@@ -410,6 +410,7 @@ void Conv3d<T>::Forward(const T* input, int batch, const T* kernel, const T* bia
     MatrixMap<T>(out, int64_t{n} * P, co).rowwise() = b;
     Gemm(true, int64_t{n} * P, co, K, scratch, K, false, kernel, co, false, out, co);
   }
+  if (relu) ReluForward(output, int64_t{batch} * P * co);
 }
 
 template <typename T>

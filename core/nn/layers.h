@@ -5,8 +5,7 @@
 //   nn::Conv3d<float> conv({.in_channels = 2, .out_channels = 32, .levels = 3, .rows = 3,
 //                           .cols = 5});
 //   std::vector<float> scratch(conv.ScratchSize(batch));
-//   conv.Forward(x, batch, kernel, bias, y, scratch.data());
-//   nn::ReluForward(y, batch * conv.output_size());
+//   conv.Forward(x, batch, kernel, bias, y, scratch.data(), /*relu=*/true);
 //   ...
 //   nn::ReluBackward(y, dy, batch * conv.output_size());
 //   conv.Backward(x, dy, batch, kernel, dkernel, dbias, dx, scratch.data());
@@ -87,10 +86,11 @@ class Conv3d {
   // batch: one chunk of im2col rows and their gradients).
   int64_t ScratchSize(int batch) const;
 
-  // output[batch][positions][out] from input[batch][positions][in]. Preconditions: batch >= 0,
-  // scratch holds ScratchSize(batch) elements, no buffer overlaps another.
-  void Forward(const T* input, int batch, const T* kernel, const T* bias, T* output,
-               T* scratch) const;
+  // output[batch][positions][out] from input[batch][positions][in]; with `relu`, max(0, .) of it
+  // (fused into the SIMD kernels' stores). Preconditions: batch >= 0, scratch holds
+  // ScratchSize(batch) elements, no buffer overlaps another.
+  void Forward(const T* input, int batch, const T* kernel, const T* bias, T* output, T* scratch,
+               bool relu = false) const;
 
   // The same result as Forward (up to rounding) computed directly, per output position, from the
   // non-zero inputs only: it skips the zero padding (half the products on a 3x3x5 volume) and the

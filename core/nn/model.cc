@@ -411,9 +411,9 @@ void BasicModel<T>::ForwardPass(const T* inputs, const int* persons, int n, Buff
     if (sparse_conv) {
       convs_[i].ForwardSparse(a, n, Kernel(layer), Bias(layer), y, buf.index_scratch.data());
     } else {
-      convs_[i].Forward(a, n, Kernel(layer), Bias(layer), y, buf.scratch.data());
+      convs_[i].Forward(a, n, Kernel(layer), Bias(layer), y, buf.scratch.data(), /*relu=*/true);
     }
-    ReluForward(y, n * convs_[i].output_size());
+    if (sparse_conv) ReluForward(y, n * convs_[i].output_size());
     a = y;
     if (arch_.global_context) {
       AppendContext(y, n, P, convs_[i].shape().out_channels, buf.context_out[i].data());

@@ -163,10 +163,14 @@ TEST_P(KernelPathTest, ForwardAndBackwardMatchDoublePrecision) {
     EXPECT_LT(WorstError(dkf, dk, mdk), 1e-5);
     EXPECT_LT(WorstError(dbf, db, mdb), 1e-5);
 
-    // The same inputs give bit-equal outputs.
-    std::vector<float> again(yf.size());
+    // The same inputs give bit-equal outputs; the fused ReLU is max(0, output) exactly.
+    std::vector<float> again(yf.size()), rectified(yf.size(), NAN);
     f.Forward(inf.data(), c.batch, kf.data(), bf.data(), again.data(), scratch.data());
     EXPECT_EQ(again, yf);
+    f.Forward(inf.data(), c.batch, kf.data(), bf.data(), rectified.data(), scratch.data(),
+              /*relu=*/true);
+    for (float& v : again) v = std::max(v, 0.0f);
+    EXPECT_EQ(rectified, again);
   }
 }
 
