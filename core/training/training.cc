@@ -62,9 +62,59 @@ struct Batch {
   std::vector<uint8_t> masks;
 };
 
+// Every example as the network sees it, encoded once, so that an epoch copies rows instead of
+// recomputing them (the cell features' sweeps cost more than a per-cell model's training step).
+// Kept only while it fits in kMaxBytes; past that, batches encode their examples as they go.
+class EncodedExamples {
+ public:
+  static constexpr size_t kMaxBytes = size_t{512} << 20;
+
+  EncodedExamples(const WorkspaceSpec& spec, const ModelInput& input)
+      : spec_(spec), input_(input), in_(static_cast<size_t>(input.input_size(spec))),
+        actions_(static_cast<size_t>(spec.action_count())) {}
+
+  // Encodes data[size() ..] (examples appended since the last call).
+  void Extend(const std::vector<TrainingExample>& data) {
+    if (!enabled_) return;
+    if (data.size() * (in_ * sizeof(float) + actions_) > kMaxBytes) {
+      enabled_ = false;
+      inputs_ = {};
+      masks_ = {};
+      return;
+    }
+    const size_t from = inputs_.size() / in_;
+    inputs_.resize(data.size() * in_);
+    masks_.resize(data.size() * actions_);
+    for (size_t i = from; i < data.size(); ++i) {
+      input_.Encode(spec_, data[i].state, data[i].history, inputs_.data() + i * in_);
+      FillValidActionMask(spec_, data[i].state, masks_.data() + i * actions_);
+    }
+  }
+
+  // Writes example i's input and valid-action mask.
+  void Fill(const std::vector<TrainingExample>& data, size_t i, float* input,
+            uint8_t* mask) const {
+    if (enabled_) {
+      std::copy_n(inputs_.data() + i * in_, in_, input);
+      std::copy_n(masks_.data() + i * actions_, actions_, mask);
+      return;
+    }
+    input_.Encode(spec_, data[i].state, data[i].history, input);
+    FillValidActionMask(spec_, data[i].state, mask);
+  }
+
+ private:
+  const WorkspaceSpec& spec_;
+  const ModelInput& input_;
+  size_t in_, actions_;
+  bool enabled_ = true;
+  std::vector<float> inputs_;
+  std::vector<uint8_t> masks_;
+};
+
 void FillBatch(const WorkspaceSpec& spec, const ModelInput& input,
-               const std::vector<TrainingExample>& data, const std::vector<int>& rows,
-               std::span<const size_t> indices, Batch& b) {
+               const std::vector<TrainingExample>& data, const EncodedExamples& encoded,
+               const std::vector<int>& rows, std::span<const size_t> indices, Batch& b) {
   const size_t in = static_cast<size_t>(input.input_size(spec));
   const size_t actions = static_cast<size_t>(spec.action_count());
   b.inputs.resize(indices.size() * in);
@@ -72,11 +122,9 @@ void FillBatch(const WorkspaceSpec& spec, const ModelInput& input,
   b.persons.resize(indices.size());
   b.masks.resize(indices.size() * actions);
   for (size_t i = 0; i < indices.size(); ++i) {
-    const TrainingExample& e = data[indices[i]];
-    input.Encode(spec, e.state, e.history, b.inputs.data() + i * in);
-    b.targets[i] = e.action;
+    encoded.Fill(data, indices[i], b.inputs.data() + i * in, b.masks.data() + i * actions);
+    b.targets[i] = data[indices[i]].action;
     b.persons[i] = rows[indices[i]];
-    FillValidActionMask(spec, e.state, b.masks.data() + i * actions);
   }
 }
 
@@ -84,24 +132,25 @@ void FillBatch(const WorkspaceSpec& spec, const ModelInput& input,
 // examples[indices] (inference, no dropout).
 std::pair<double, double> Score(const WorkspaceSpec& spec, const ModelInput& input,
                                 const nn::Model& model, const std::vector<TrainingExample>& data,
-                                const std::vector<int>& rows, const std::vector<size_t>& indices,
-                                bool masked_loss) {
+                                const EncodedExamples& encoded, const std::vector<int>& rows,
+                                const std::vector<size_t>& indices, bool masked_loss) {
   if (indices.empty()) return {0, 0};
   constexpr size_t kChunk = 256;
   const int out = model.output_size();
-  std::vector<float> logits(kChunk * out);
+  std::vector<float> logits(kChunk * out), probs(kChunk * out);
   Batch b;
   double loss_sum = 0;
   int64_t correct = 0;
   for (size_t start = 0; start < indices.size(); start += kChunk) {
     const size_t count = std::min(kChunk, indices.size() - start);
-    FillBatch(spec, input, data, rows, std::span(indices).subspan(start, count), b);
+    FillBatch(spec, input, data, encoded, rows, std::span(indices).subspan(start, count), b);
     const int n = static_cast<int>(count);
     const std::vector<int>& targets = b.targets;
-    loss_sum += model.Loss(b.inputs.data(), targets.data(), n,
-                           masked_loss ? b.masks.data() : nullptr, b.persons.data()) *
-                n;
+    // One forward pass gives both figures.
     model.Forward(b.inputs.data(), n, logits.data(), b.persons.data());
+    loss_sum += nn::SoftmaxCrossEntropyForward(logits.data(), n, out, targets.data(),
+                                               masked_loss ? b.masks.data() : nullptr,
+                                               probs.data());
     for (int i = 0; i < n; ++i) {
       const float* row = logits.data() + static_cast<size_t>(i) * out;
       const uint8_t* valid = b.masks.data() + static_cast<size_t>(i) * out;
@@ -248,6 +297,8 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
 
   const int batch = options.batch_size;
   Batch b;
+  EncodedExamples encoded(spec, input);
+  encoded.Extend(data);
   const int total_epochs = options.epochs * (options.self_training_rounds + 1);
   int epochs_done = 0;
   const auto start = Clock::now();
@@ -267,6 +318,7 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
           rows.push_back(0);
         }
       }
+      encoded.Extend(data);
     }
     double best = -1;
     std::vector<float> best_params(model.flat_parameters().begin(), model.flat_parameters().end());
@@ -276,7 +328,7 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
       double loss_sum = 0;
       for (size_t begin = 0; begin < train_idx.size(); begin += batch) {
         const size_t count = std::min<size_t>(batch, train_idx.size() - begin);
-        FillBatch(spec, input, data, rows, std::span(train_idx).subspan(begin, count), b);
+        FillBatch(spec, input, data, encoded, rows, std::span(train_idx).subspan(begin, count), b);
         if (input.uses_person()) {
           for (int& row : b.persons) {
             if (UniformDouble(rng) < options.unknown_person_rate) row = 0;
@@ -299,9 +351,10 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
       // Training accuracy on (at most) 2,000 of the training examples, in inference mode.
       std::vector<size_t> sample(train_idx.begin(),
                                  train_idx.begin() + std::min<size_t>(2000, train_idx.size()));
-      report.train_top1 = Score(spec, input, model, data, rows, sample, options.masked_loss).second;
+      report.train_top1 =
+          Score(spec, input, model, data, encoded, rows, sample, options.masked_loss).second;
       std::tie(report.validation_loss, report.validation_top1) =
-          Score(spec, input, model, data, rows, val_idx, options.masked_loss);
+          Score(spec, input, model, data, encoded, rows, val_idx, options.masked_loss);
       const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
       report.samples_per_second = elapsed > 0 ? static_cast<double>(samples_done) / elapsed : 0;
       report.eta_seconds = elapsed / epochs_done * (total_epochs - epochs_done);
