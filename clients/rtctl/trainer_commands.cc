@@ -159,6 +159,7 @@ Result Train(const Client& client, const TrainFlags& f) {
         f.embedding_dim)[0];
     v1::TrainingConfig given = *config;
     *config = trainer::ConfigFromOptions(candidate);
+    config->set_threads(0);  // all cores, as the search trains it (the options' own is 1)
     given.clear_architecture();
     config->MergeFrom(given);  // proto3 merges only the fields the flags set (non-zero)
     v1::ModelArchitecture* a = config->mutable_architecture();
