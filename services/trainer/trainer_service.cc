@@ -62,21 +62,17 @@ grpc::Status TrainerService::StreamTrainingProgress(
   if (StatusOr<v1::TrainingJob> job = jobs_.Get(request->name()); !job.ok()) {
     return ToGrpc(job.status());
   }
-  // The latest record at once (if any), then every later one.
+  // Every record so far at once (so that a client that comes late still draws the whole
+  // curve), then every later one.
   std::vector<v1::TrainingProgress> records;
-  size_t next = 0;
   const StatusOr<bool> any =
       jobs_.WaitForProgress(request->name(), 0, &records, std::chrono::steady_clock::now());
   if (!any.ok()) return ToGrpc(any.status());
-  if (!records.empty()) {
-    next = records.size() - 1;
+  for (const auto& r : records) {
+    if (!writer->Write(r)) return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
   }
-  if (!*any) {  // an ended job: the latest record is all there is to send
-    if (!records.empty() && !writer->Write(records.back())) {
-      return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
-    }
-    return grpc::Status::OK;
-  }
+  size_t next = records.size();
+  if (!*any) return grpc::Status::OK;  // an ended job: that was all of it
   while (true) {
     // Wake at least every 200 ms to notice a client that went away.
     StatusOr<bool> more = jobs_.WaitForProgress(

@@ -3,6 +3,7 @@
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <thread>
@@ -374,10 +375,16 @@ TEST_F(TrainerTest, AnEndedJobsProgressIsServedFromItsFileAcrossARestart) {
     ASSERT_EQ(trainer.Get(name).state(), v1::TrainingJob::SUCCEEDED);
   }
   TrainerServer restarted(store_.address(), dir_.path());
-  // A stream of an ended job starts at its latest record: DONE, read back from the file.
+  // A stream of an ended job sends its every record, read back from the file: the whole
+  // curve (two epochs), ending with DONE.
   std::vector<v1::TrainingProgress> records = restarted.Follow(name);
-  ASSERT_EQ(records.size(), 1u);
-  EXPECT_EQ(records[0].phase(), v1::TrainingProgress::DONE);
+  ASSERT_GE(records.size(), 3u);
+  EXPECT_EQ(records.back().phase(), v1::TrainingProgress::DONE);
+  EXPECT_EQ(std::count_if(records.begin(), records.end(),
+                          [](const v1::TrainingProgress& p) {
+                            return p.phase() == v1::TrainingProgress::TRAINING;
+                          }),
+            2);
 
   // A damaged file: the stream fails naming it.
   const std::string file = dir_.File("jobs/1.progress");
