@@ -5,11 +5,13 @@
 # libpq-dev is the store's PostgreSQL client; postgresql is the server the store tests start a
 # throwaway cluster of (they skip without it); prometheus-cpp-dev makes every service's metrics,
 # and prometheus is the real server a test scrapes them with (it skips without it).
+# libpng-dev and libjpeg-dev: image files are read and written on them directly, not through
+# OpenCV's imgcodecs, whose ~120 shared libraries slowed every rtctl start.
 set -eu
 
 PACKAGES="build-essential cmake pkg-config \
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler \
-  libeigen3-dev libopencv-dev libopencv-contrib-dev \
+  libeigen3-dev libopencv-dev libopencv-contrib-dev libpng-dev libjpeg-dev \
   libspdlog-dev libsqlite3-dev libgtest-dev libgmock-dev libbenchmark-dev \
   nlohmann-json3-dev libcli11-dev libssl-dev openssl sqlite3 libpq-dev postgresql \
   prometheus-cpp-dev prometheus python3 \

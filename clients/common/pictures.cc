@@ -3,8 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+
+#include "core/vision/image.h"
 
 namespace robotteam::pictures {
 namespace {
@@ -16,13 +17,11 @@ const cv::Scalar kWhite(255, 255, 255), kGrey(200, 200, 200), kLight(235, 235, 2
 const cv::Scalar kBlockColours[] = {{180, 130, 70}, {70, 160, 230}, {90, 180, 90},
                                     {160, 90, 160}, {80, 80, 200},  {150, 150, 60}};
 
+// Through vision's PNG/JPEG writer, not imgcodecs (whose libraries slow every rtctl start).
 Status Write(const cv::Mat& image, const std::string& path) {
-  try {
-    if (!cv::imwrite(path, image)) return Status::Internal("cannot write " + path);
-  } catch (const cv::Exception& e) {
-    return Status::Internal("cannot write " + path + ": " + e.what());
-  }
-  return Status::Ok();
+  vision::Image out(image.cols, image.rows);
+  image.copyTo(cv::Mat(out.height(), out.width(), CV_8UC3, out.data()));
+  return vision::SaveImage(out, path);
 }
 
 void Text(cv::Mat& m, const std::string& s, cv::Point at, double scale = 0.45,

@@ -1,6 +1,6 @@
 // An 8-bit BGR image (OpenCV's channel order), row-major and contiguous, owned by value.
 //
-//   StatusOr<Image> img = LoadImage("frame.png");       // any format imgcodecs reads
+//   StatusOr<Image> img = LoadImage("frame.png");       // PNG or JPEG
 //   Image frame(1280, 720);                              // black
 //   RT_RETURN_IF_ERROR(SaveImage(frame, "out.png"));
 //
@@ -38,12 +38,20 @@ class Image {
   std::vector<std::uint8_t> pixels_;
 };
 
-// Reads an image file (PNG, JPEG, ...; grey images are converted to BGR). NOT_FOUND when the file
-// does not exist, INVALID_ARGUMENT naming the path when it cannot be decoded.
+// Reads a PNG or JPEG file, recognised by its content, not its name, as OpenCV's imread reads it
+// in colour: grey and palette images become BGR, 16-bit samples keep their high byte, alpha is
+// dropped, an Exif orientation is applied. NOT_FOUND when the file does not exist,
+// INVALID_ARGUMENT naming the path when it is not PNG or JPEG or cannot be decoded (truncated,
+// corrupt), with the decoder's reason.
 StatusOr<Image> LoadImage(const std::string& path);
-// Writes by extension (.png recommended). INVALID_ARGUMENT / INTERNAL naming the path on failure.
+// LoadImage on bytes already in memory; `name` stands for the path in error messages.
+StatusOr<Image> DecodeImage(const std::string& bytes, const std::string& name);
+// Writes by extension: .png (lossless) or .jpg/.jpeg (quality 95), case-insensitive; any other
+// name is INVALID_ARGUMENT. INVALID_ARGUMENT / INTERNAL naming the path on failure.
 Status SaveImage(const Image& image, const std::string& path);
 // The image as PNG bytes (for a CameraFrame message). INVALID_ARGUMENT for an empty image.
 StatusOr<std::string> EncodePng(const Image& image);
+// The image as JPEG bytes, quality 95. INVALID_ARGUMENT for an empty image.
+StatusOr<std::string> EncodeJpeg(const Image& image);
 
 }  // namespace robotteam::vision

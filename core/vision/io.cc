@@ -1,9 +1,8 @@
-// Image files, calibration files and the camera model (the OpenCV core/imgcodecs part of the
-// public API).
+// Calibration files, the camera model and Mat conversion (the OpenCV core part of the public
+// API). Image files are image_files.cc, on libpng and libjpeg without OpenCV.
 #include <cmath>
 #include <filesystem>
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
@@ -28,48 +27,6 @@ Image FromMat(const cv::Mat& mat) {
   Image out(bgr.cols, bgr.rows);
   bgr.copyTo(AsMat(out));
   return out;
-}
-
-StatusOr<Image> LoadImage(const std::string& path) {
-  std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) {
-    return Status::NotFound("image '" + path + "' does not exist");
-  }
-  cv::Mat mat;
-  try {
-    mat = cv::imread(path, cv::IMREAD_COLOR);
-  } catch (const cv::Exception& e) {
-    return Status::InvalidArgument("image '" + path + "' cannot be read: " + e.what());
-  }
-  if (mat.empty()) {
-    return Status::InvalidArgument("image '" + path +
-                                   "' cannot be decoded (not an image, or a format imgcodecs "
-                                   "does not read)");
-  }
-  return FromMat(mat);
-}
-
-Status SaveImage(const Image& image, const std::string& path) {
-  if (image.empty()) return Status::InvalidArgument("cannot write an empty image to '" + path + "'");
-  try {
-    if (!cv::imwrite(path, AsMat(image))) {
-      return Status::Internal("cannot write image '" + path + "'");
-    }
-  } catch (const cv::Exception& e) {
-    return Status::InvalidArgument("cannot write image '" + path + "': " + e.what());
-  }
-  return Status::Ok();
-}
-
-StatusOr<std::string> EncodePng(const Image& image) {
-  if (image.empty()) return Status::InvalidArgument("cannot encode an empty image");
-  std::vector<std::uint8_t> bytes;
-  try {
-    if (!cv::imencode(".png", AsMat(image), bytes)) return Status::Internal("PNG encoding failed");
-  } catch (const cv::Exception& e) {
-    return Status::Internal(std::string("PNG encoding failed: ") + e.what());
-  }
-  return std::string(bytes.begin(), bytes.end());
 }
 
 CameraIntrinsics DefaultIntrinsics() { return CameraIntrinsics{}; }
