@@ -18,4 +18,9 @@ if(NOT ROBOTTEAM_UNIT_ONLY)
     PUBLIC rt_core rt_convert rt_proto gRPC::grpc++ spdlog::spdlog prometheus-cpp::core
     PRIVATE gRPC::grpc++_reflection CLI11::CLI11)
   robotteam_warnings(rt_server)
+
+  # The entry point of the services' mains (service_main.h): rt_nn for the kernel check.
+  add_library(rt_service_main STATIC service_main.cc)
+  target_link_libraries(rt_service_main PUBLIC rt_server PRIVATE rt_nn CLI11::CLI11)
+  robotteam_warnings(rt_service_main)
 endif()

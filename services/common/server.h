@@ -1,18 +1,13 @@
 // The bootstrap every robotteam service runs on: flags with environment overrides, logging,
 // health, reflection, bearer-token roles, optional TLS, message limits and graceful shutdown.
+// A service's main goes through service_main.h (RunService), which puts these pieces together
+// in their order; tests use ServiceHost directly:
 //
-//   int main(int argc, char** argv) {
-//     server::BlockTerminationSignals();            // first, before any thread starts
-//     CLI::App app{"demostore"};
-//     server::ServerOptions options{.listen = "127.0.0.1:50051"};
-//     server::AddServerFlags(app, "DEMOSTORE", &options);
-//     CLI11_PARSE(app, argc, argv);
-//     server::ServiceHost host("demostore", options);
-//     MyService service(host.authorizer());         // handlers call RT_AUTHORIZE first
-//     host.AddService(&service, MyService::service_full_name());
-//     if (Status s = host.Start(); !s.ok()) { ... exit 1 ... }
-//     server::WaitForTerminationSignal(host);       // SIGTERM: drain, then return
-//   }
+//   server::ServiceHost host("demostore", options);
+//   MyService service(host.authorizer());         // handlers call RT_AUTHORIZE first
+//   host.AddService(&service, MyService::service_full_name());
+//   if (Status s = host.Start(); !s.ok()) { ... }
+//   host.Shutdown();                              // or WaitForTerminationSignal(host)
 //
 // Access rules live in the protos: every method declares `option (robotteam.v1.min_role)`, and
 // the host refuses to start a service with a method that does not. gRPC C++ 1.51's server

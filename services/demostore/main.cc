@@ -6,64 +6,68 @@
 
 #include <CLI/CLI.hpp>
 
-#include "services/common/server.h"
+#include "services/common/service_main.h"
 #include "services/demostore/demostore_service.h"
 #include "storage/store.h"
 
+namespace robotteam {
+namespace {
+
+class Demostore : public server::Service {
+ public:
+  void AddFlags(CLI::App& app) override {
+    app.add_option(
+           "--db", db_,
+           "SQLite database file (created if missing), or a postgresql:// URI (libpq's form)")
+        ->envname(server::EnvName("DEMOSTORE", "db"))
+        ->capture_default_str();
+    app.add_option(
+           "--max-db-bytes", store_options_.max_db_bytes,
+           "SQLite only: largest size of the database file in bytes (0: as large as the volume "
+           "allows); writes beyond it fail as on a full disk")
+        ->envname(server::EnvName("DEMOSTORE", "max_db_bytes"))
+        ->check(CLI::NonNegativeNumber)
+        ->capture_default_str();
+  }
+
+  server::StartResult Setup(server::ServiceHost& host) override {
+    StatusOr<std::unique_ptr<storage::Store>> store = storage::Store::Open(db_, store_options_);
+    if (!store.ok()) return server::StartError{"cannot open the database", store.status()};
+    store_ = std::move(*store);
+    spdlog::info("database {} (schema version {}{})", store_->Describe(),
+                 storage::Store::kSchemaVersion,
+                 store_options_.max_db_bytes > 0
+                     ? ", at most " + std::to_string(store_options_.max_db_bytes) + " bytes"
+                     : "");
+    service_ = std::make_unique<demostore::DemostoreService>(*store_, host.authorizer());
+    host.AddService(service_.get(), v1::DemonstrationStore::service_full_name());
+    host.metrics().AddGauge("robotteam_store_database_bytes", "Size of the database in bytes",
+                            [store = store_.get()] {
+                              StatusOr<int64_t> bytes = store->DatabaseBytes();
+                              return bytes.ok() ? static_cast<double>(*bytes) : -1.0;
+                            });
+    host.OnShutdown([service = service_.get()] { service->Shutdown(); });
+    return std::nullopt;
+  }
+
+ private:
+  std::string db_ = "demostore.db";
+  storage::StoreOptions store_options_;
+  std::unique_ptr<storage::Store> store_;
+  std::unique_ptr<demostore::DemostoreService> service_;
+};
+
+}  // namespace
+}  // namespace robotteam
+
 int main(int argc, char** argv) {
-  using namespace robotteam;
-  server::BlockTerminationSignals();
-  server::LimitMallocArenas();
-
-  CLI::App app{
-      "demostore: demonstrations, structures and the model registry, on SQLite or PostgreSQL"};
-  server::ServerOptions options;
-  options.listen = "127.0.0.1:50051";
-  server::AddServerFlags(app, "DEMOSTORE", &options);
-  std::string db = "demostore.db";
-  app.add_option("--db", db,
-                 "SQLite database file (created if missing), or a postgresql:// URI (libpq's form)")
-      ->envname(server::EnvName("DEMOSTORE", "db"))
-      ->capture_default_str();
-  storage::StoreOptions store_options;
-  app.add_option(
-         "--max-db-bytes", store_options.max_db_bytes,
-         "SQLite only: largest size of the database file in bytes (0: as large as the volume "
-         "allows); writes beyond it fail as on a full disk")
-      ->envname(server::EnvName("DEMOSTORE", "max_db_bytes"))
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
-  CLI11_PARSE(app, argc, argv);
-
-  if (Status s = server::InitLogging("demostore", options.log_format, options.log_level); !s.ok()) {
-    fprintf(stderr, "demostore: %s\n", s.ToString().c_str());
-    return 2;
-  }
-  StatusOr<std::unique_ptr<storage::Store>> store = storage::Store::Open(db, store_options);
-  if (!store.ok()) {
-    spdlog::error("cannot open the database: {}", store.status().ToString());
-    return 1;
-  }
-  spdlog::info("database {} (schema version {}{})", (*store)->Describe(),
-               storage::Store::kSchemaVersion,
-               store_options.max_db_bytes > 0
-                   ? ", at most " + std::to_string(store_options.max_db_bytes) + " bytes"
-                   : "");
-
-  server::ServiceHost host("demostore", options);
-  demostore::DemostoreService service(**store, host.authorizer());
-  host.AddService(&service, v1::DemonstrationStore::service_full_name());
-  storage::Store* store_ptr = store->get();
-  host.metrics().AddGauge("robotteam_store_database_bytes", "Size of the database in bytes",
-                          [store_ptr] {
-                            StatusOr<int64_t> bytes = store_ptr->DatabaseBytes();
-                            return bytes.ok() ? static_cast<double>(*bytes) : -1.0;
-                          });
-  host.OnShutdown([&service] { service.Shutdown(); });
-  if (Status s = host.Start(); !s.ok()) {
-    spdlog::error("cannot start: {}", s.ToString());
-    return 1;
-  }
-  server::WaitForTerminationSignal(host);
-  return 0;
+  robotteam::Demostore service;
+  return robotteam::server::RunService(
+      argc, argv,
+      {.name = "demostore",
+       .env_prefix = "DEMOSTORE",
+       .description =
+           "demostore: demonstrations, structures and the model registry, on SQLite or PostgreSQL",
+       .default_listen = "127.0.0.1:50051"},
+      service);
 }

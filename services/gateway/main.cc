@@ -6,109 +6,125 @@
 
 #include <CLI/CLI.hpp>
 
-#include "services/common/server.h"
+#include "services/common/service_main.h"
 #include "services/common/store_client.h"
 #include "services/gateway/camera_map.h"
 #include "services/gateway/gateway_service.h"
 #include "services/gateway/team_control.h"
 
+namespace robotteam {
+namespace {
+
+std::string Env(std::string_view flag) { return server::EnvName("GATEWAY", flag); }
+
+class Gateway : public server::Service {
+ public:
+  void AddFlags(CLI::App& app) override {
+    server::AddPeerFlags(app, "GATEWAY", "store", "Demonstration store", &store_options_);
+    server::AddPeerFlags(app, "GATEWAY", "predictor", "Predictor", &predictor_options_);
+    app.add_option("--tls-ca-out", store_options_.tls_ca_file,
+                   "CA bundle to verify the store and predictor (TLS)")
+        ->envname(Env("tls_ca_out"));
+    app.add_option("--speed", team_options_.speed, "Simulated seconds per wall-clock second")
+        ->envname(Env("speed"))
+        ->check(CLI::Range(0.1, 100000.0))
+        ->capture_default_str();
+    app.add_option("--seed", team_options_.layout_seed, "Seed of the material layout")
+        ->envname(Env("seed"))
+        ->capture_default_str();
+    app.add_option("--data-dir", team_options_.data_dir, "Manual sessions (created if missing)")
+        ->envname(Env("data_dir"))
+        ->capture_default_str();
+    app.add_option("--fault", faults_,
+                   "Fail this mobile robot at its first task (mobile-1, mobile-2); for drills")
+        ->envname(Env("fault"));
+    app.add_option("--camera", camera_,
+                   "Where the map comes from: sim (frames rendered from the simulation), none "
+                   "(the simulation's ground truth), or an OpenCV VideoCapture device, file or URL")
+        ->envname(Env("camera"))
+        ->capture_default_str();
+    app.add_option("--calibration", camera_options_.calibration,
+                   "OpenCV YAML calibration of a real camera")
+        ->envname(Env("calibration"));
+    app.add_option("--supply", supply_,
+                   "Who refills the material area during a build: automatic (the simulated "
+                   "supply) or operator (rtctl restock, as in a real cell)")
+        ->envname(Env("supply"))
+        ->check(CLI::IsMember({"automatic", "operator"}))
+        ->capture_default_str();
+  }
+
+  server::StartResult Setup(server::ServiceHost& host) override {
+    predictor_options_.tls_ca_file = store_options_.tls_ca_file;
+    StatusOr<std::unique_ptr<robots::TeamExecutor>> executor = MakeTeam();
+    if (!executor.ok()) return server::StartError{"cannot set up the robot team", executor.status()};
+    for (const std::string& robot : faults_) {
+      const int index = robot == "mobile-1" || robot == "robots/mobile-1"   ? 0
+                        : robot == "mobile-2" || robot == "robots/mobile-2" ? 1
+                                                                            : -1;
+      if (Status s = (*executor)->InjectFault(index, robots::FaultTiming::kAtNextTask); !s.ok()) {
+        return server::StartError{"--fault " + robot, s, 2};
+      }
+    }
+    if (camera_ != "none") {
+      if (camera_ != "sim") camera_options_.device = camera_;
+      StatusOr<std::unique_ptr<gateway::CameraMap>> created =
+          gateway::CameraMap::Create(WorkspaceSpec::Default(), camera_options_);
+      if (!created.ok()) return server::StartError{"--camera " + camera_, created.status()};
+      camera_map_ = std::move(*created);
+    }
+    store_ = std::make_unique<server::StoreClient>(store_options_);
+    sink_ = std::make_unique<gateway::StoreSink>(*store_);
+    planner_ = std::make_unique<gateway::PredictorPlanSource>(predictor_options_);
+    team_ = std::make_unique<gateway::TeamControl>(team_options_, std::move(*executor),
+                                                   planner_.get(), sink_.get(), camera_map_.get());
+    if (Status s = team_->Start(); !s.ok()) return server::StartError{"cannot start", s};
+    service_ = std::make_unique<gateway::GatewayService>(*team_, host.authorizer());
+    host.AddService(service_.get(), v1::RobotGateway::service_full_name());
+    host.OnShutdown([team = team_.get()] { team->Shutdown(); });
+    return std::nullopt;
+  }
+
+  void Serving(server::ServiceHost&) override {
+    spdlog::info("store {}, predictor {}, simulated at {}x", store_options_.address,
+                 predictor_options_.address, team_options_.speed);
+  }
+
+ private:
+  StatusOr<std::unique_ptr<robots::TeamExecutor>> MakeTeam() const {
+    robots::TeamConfig config;
+    config.seed = team_options_.layout_seed;
+    config.supply.mode =
+        supply_ == "operator" ? robots::SupplyMode::kOperator : robots::SupplyMode::kAutomatic;
+    return robots::TeamExecutor::Create(config);
+  }
+
+  server::ChannelOptions store_options_{.address = "127.0.0.1:50051"};
+  server::ChannelOptions predictor_options_{.address = "127.0.0.1:50053"};
+  gateway::TeamControlOptions team_options_;
+  std::vector<std::string> faults_;
+  std::string camera_ = "sim";
+  std::string supply_ = "automatic";
+  gateway::CameraMapOptions camera_options_;
+  std::unique_ptr<gateway::CameraMap> camera_map_;
+  std::unique_ptr<server::StoreClient> store_;
+  std::unique_ptr<gateway::StoreSink> sink_;
+  std::unique_ptr<gateway::PredictorPlanSource> planner_;
+  std::unique_ptr<gateway::TeamControl> team_;
+  std::unique_ptr<gateway::GatewayService> service_;
+};
+
+}  // namespace
+}  // namespace robotteam
+
 int main(int argc, char** argv) {
-  using namespace robotteam;
-  server::BlockTerminationSignals();
-  server::LimitMallocArenas();
-
-  CLI::App app{"gateway: the robot team (simulated), its jobs, manual mode and the workspace map"};
-  server::ServerOptions options;
-  options.listen = "127.0.0.1:50054";
-  server::AddServerFlags(app, "GATEWAY", &options);
-  server::ChannelOptions store_options{.address = "127.0.0.1:50051"};
-  server::ChannelOptions predictor_options{.address = "127.0.0.1:50053"};
-  gateway::TeamControlOptions team_options;
-  std::vector<std::string> faults;
-  std::string camera = "sim";
-  gateway::CameraMapOptions camera_options;
-  server::AddPeerFlags(app, "GATEWAY", "store", "Demonstration store", &store_options);
-  server::AddPeerFlags(app, "GATEWAY", "predictor", "Predictor", &predictor_options);
-  app.add_option("--tls-ca-out", store_options.tls_ca_file,
-                 "CA bundle to verify the store and predictor (TLS)")
-      ->envname(server::EnvName("GATEWAY", "tls_ca_out"));
-  app.add_option("--speed", team_options.speed, "Simulated seconds per wall-clock second")
-      ->envname(server::EnvName("GATEWAY", "speed"))->check(CLI::Range(0.1, 100000.0))
-      ->capture_default_str();
-  app.add_option("--seed", team_options.layout_seed, "Seed of the material layout")
-      ->envname(server::EnvName("GATEWAY", "seed"))->capture_default_str();
-  app.add_option("--data-dir", team_options.data_dir, "Manual sessions (created if missing)")
-      ->envname(server::EnvName("GATEWAY", "data_dir"))->capture_default_str();
-  app.add_option("--fault", faults,
-                 "Fail this mobile robot at its first task (mobile-1, mobile-2); for drills")
-      ->envname(server::EnvName("GATEWAY", "fault"));
-  app.add_option("--camera", camera,
-                 "Where the map comes from: sim (frames rendered from the simulation), none (the "
-                 "simulation's ground truth), or an OpenCV VideoCapture device, file or URL")
-      ->envname(server::EnvName("GATEWAY", "camera"))->capture_default_str();
-  app.add_option("--calibration", camera_options.calibration,
-                 "OpenCV YAML calibration of a real camera")
-      ->envname(server::EnvName("GATEWAY", "calibration"));
-  std::string supply = "automatic";
-  app.add_option("--supply", supply,
-                 "Who refills the material area during a build: automatic (the simulated "
-                 "supply) or operator (rtctl restock, as in a real cell)")
-      ->envname(server::EnvName("GATEWAY", "supply"))
-      ->check(CLI::IsMember({"automatic", "operator"}))
-      ->capture_default_str();
-  CLI11_PARSE(app, argc, argv);
-  predictor_options.tls_ca_file = store_options.tls_ca_file;
-
-  if (Status s = server::InitLogging("gateway", options.log_format, options.log_level); !s.ok()) {
-    fprintf(stderr, "gateway: %s\n", s.ToString().c_str());
-    return 2;
-  }
-  robots::TeamConfig team_config;
-  team_config.seed = team_options.layout_seed;
-  team_config.supply.mode =
-      supply == "operator" ? robots::SupplyMode::kOperator : robots::SupplyMode::kAutomatic;
-  StatusOr<std::unique_ptr<robots::TeamExecutor>> executor = robots::TeamExecutor::Create(team_config);
-  if (!executor.ok()) {
-    spdlog::error("cannot set up the robot team: {}", executor.status().ToString());
-    return 1;
-  }
-  for (const std::string& robot : faults) {
-    const int index = robot == "mobile-1" || robot == "robots/mobile-1" ? 0
-                      : robot == "mobile-2" || robot == "robots/mobile-2" ? 1 : -1;
-    if (Status s = (*executor)->InjectFault(index, robots::FaultTiming::kAtNextTask); !s.ok()) {
-      spdlog::error("--fault {}: {}", robot, s.ToString());
-      return 2;
-    }
-  }
-  server::StoreClient store(store_options);
-  gateway::StoreSink sink(store);
-  gateway::PredictorPlanSource planner(predictor_options);
-  std::unique_ptr<gateway::CameraMap> camera_map;
-  if (camera != "none") {
-    if (camera != "sim") camera_options.device = camera;
-    StatusOr<std::unique_ptr<gateway::CameraMap>> created =
-        gateway::CameraMap::Create(WorkspaceSpec::Default(), camera_options);
-    if (!created.ok()) {
-      spdlog::error("--camera {}: {}", camera, created.status().ToString());
-      return 1;
-    }
-    camera_map = std::move(*created);
-  }
-  gateway::TeamControl team(team_options, std::move(*executor), &planner, &sink, camera_map.get());
-  if (Status s = team.Start(); !s.ok()) {
-    spdlog::error("cannot start: {}", s.ToString());
-    return 1;
-  }
-  server::ServiceHost host("gateway", options);
-  gateway::GatewayService service(team, host.authorizer());
-  host.AddService(&service, v1::RobotGateway::service_full_name());
-  host.OnShutdown([&team] { team.Shutdown(); });
-  if (Status s = host.Start(); !s.ok()) {
-    spdlog::error("cannot start: {}", s.ToString());
-    return 1;
-  }
-  spdlog::info("store {}, predictor {}, simulated at {}x", store_options.address,
-               predictor_options.address, team_options.speed);
-  server::WaitForTerminationSignal(host);
-  return 0;
+  robotteam::Gateway service;
+  return robotteam::server::RunService(
+      argc, argv,
+      {.name = "gateway",
+       .env_prefix = "GATEWAY",
+       .description =
+           "gateway: the robot team (simulated), its jobs, manual mode and the workspace map",
+       .default_listen = "127.0.0.1:50054"},
+      service);
 }

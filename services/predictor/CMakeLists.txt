@@ -3,7 +3,7 @@ target_link_libraries(rt_predictor PUBLIC rt_server rt_model_artifact rt_plannin
 robotteam_warnings(rt_predictor)
 
 add_executable(predictor main.cc)
-target_link_libraries(predictor PRIVATE rt_predictor CLI11::CLI11)
+target_link_libraries(predictor PRIVATE rt_predictor rt_service_main CLI11::CLI11)
 robotteam_warnings(predictor)
 
 # Not a test: figures for docs/benchmarks.md.
