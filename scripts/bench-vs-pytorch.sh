@@ -52,23 +52,13 @@ OUT=$(mktemp -d /tmp/bench-vs-pytorch.XXXXXX)
 RTCTL=build/clients/rtctl/rtctl
 export ROBOTTEAM_STORE=127.0.0.1:$PORT_BASE
 export ROBOTTEAM_TRAINER=127.0.0.1:$((PORT_BASE + 1))
-PIDS=()
-stop_all() {
-  for pid in "${PIDS[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
-  for pid in "${PIDS[@]}"; do wait "$pid" 2>/dev/null || true; done
-}
-trap stop_all EXIT
+source scripts/lib/services.sh
+RT_LOG_DIR=$OUT
+trap rt_stop_all EXIT
+# start NAME ADDRESS BINARY ARGS...: starts a service and waits until it serves.
 start() {
   local name=$1 address=$2; shift 2
-  "$@" --listen "$address" 2>"$OUT/$name.log" &
-  PIDS+=($!)
-  for _ in $(seq 1 100); do
-    if grep -q "serving on" "$OUT/$name.log" 2>/dev/null; then return; fi
-    sleep 0.1
-  done
-  echo "error: $name did not start; its log:" >&2
-  tail -n 20 "$OUT/$name.log" >&2
-  exit 1
+  rt_start "$name" "serving on" "$@" --listen "$address" || exit 1
 }
 start demostore "$ROBOTTEAM_STORE" build/services/demostore/demostore --db "$OUT/store.db"
 start trainer "$ROBOTTEAM_TRAINER" build/services/trainer/trainer --store "$ROBOTTEAM_STORE" \

@@ -39,28 +39,20 @@ export ROBOTTEAM_PREDICTOR=127.0.0.1:$((BASE + 2))
 export ROBOTTEAM_GATEWAY=127.0.0.1:$((BASE + 3))
 START=$(date +%s)
 
-PIDS=()
-stop_all() {
-  for pid in "${PIDS[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
-  for pid in "${PIDS[@]}"; do wait "$pid" 2>/dev/null || true; done
-  PIDS=()
-}
-trap stop_all EXIT
-trap 'stop_all; exit 130' INT TERM
+source scripts/lib/services.sh
+RT_LOG_DIR=$OUT
+trap rt_stop_all EXIT
+trap 'rt_stop_all; exit 130' INT TERM
 
-# start NAME ADDRESS BINARY ARGS...: starts a service and waits until it answers health.
+# start NAME ADDRESS BINARY ARGS...: starts a service and waits until it serves.
 start() {
   local name=$1 address=$2; shift 2
-  "$@" --listen "$address" 2>"$OUT/$name.log" &
-  PIDS+=($!)
-  for _ in $(seq 1 100); do
-    if grep -q "serving on" "$OUT/$name.log" 2>/dev/null; then return; fi
-    if ! kill -0 "${PIDS[-1]}" 2>/dev/null; then break; fi
-    sleep 0.1
-  done
-  echo "error: $name did not start; its log:" >&2
-  tail -n 20 "$OUT/$name.log" >&2
-  exit 1
+  if ! rt_start "$name" "serving on" "$@" --listen "$address"; then
+    if grep -q "cannot listen on $address" "$OUT/$name.log"; then
+      echo "error: $address is taken; ROBOTTEAM_PORT_BASE (now $BASE) moves the four ports" >&2
+    fi
+    exit 1
+  fi
 }
 
 echo "== 1. starting the services (logs in $OUT)"
@@ -77,10 +69,8 @@ if [ "${ROBOTTEAM_CONSOLE:-0}" = 1 ]; then
   bash clients/web/build.sh >/dev/null
   CONSOLE=${ROBOTTEAM_CONSOLE_LISTEN:-127.0.0.1:8080}
   # It reads the services' addresses from the ROBOTTEAM_* variables above.
-  node clients/web/dist/server.mjs --listen "$CONSOLE" 2>"$OUT/console.log" &
-  PIDS+=($!)
-  for _ in $(seq 1 100); do grep -q "console serving on" "$OUT/console.log" && break; sleep 0.1; done
-  grep -q "console serving on" "$OUT/console.log" || { echo "error: the console did not start:" >&2; cat "$OUT/console.log" >&2; exit 1; }
+  rt_start console "console serving on" node clients/web/dist/server.mjs --listen "$CONSOLE" ||
+    exit 1
   echo "console: http://$CONSOLE (open it to watch the rest)"
 fi
 

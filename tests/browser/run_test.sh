@@ -39,27 +39,12 @@ command -v node >/dev/null || skip "node is not installed (bash scripts/install-
 bash "$WEB/build.sh" >/dev/null || fail "the console does not build (bash clients/web/build.sh)"
 
 mkdir -p "$WORK"
+source "$ROOT/scripts/lib/services.sh"
 TMP=$(mktemp -d "$WORK/run.XXXXXX")
-PIDS=()
-NAMES=()
-stop_all() {
-  local i
-  for i in "${!PIDS[@]}"; do kill -TERM "${PIDS[$i]}" 2>/dev/null || true; done
-  for i in "${!PIDS[@]}"; do
-    local pid=${PIDS[$i]} waited=0
-    while kill -0 "$pid" 2>/dev/null && [ $waited -lt 150 ]; do sleep 0.1; waited=$((waited + 1)); done
-    if kill -0 "$pid" 2>/dev/null; then
-      echo "warning: ${NAMES[$i]} did not stop within 15 s of SIGTERM; killing it" >&2
-      kill -KILL "$pid" 2>/dev/null || true
-    fi
-    wait "$pid" 2>/dev/null || true
-  done
-  PIDS=()
-  NAMES=()
-}
+RT_LOG_DIR=$TMP
 cleanup() {
   local code=$?
-  stop_all
+  rt_stop_all
   if [ $code -ne 0 ] && [ $code -ne 77 ]; then
     for log in "$TMP"/*.log; do
       [ -f "$log" ] || continue
@@ -74,21 +59,9 @@ trap 'exit 130' INT TERM
 
 # start LABEL PATTERN BINARY ARGS...: starts it and sets ADDR from the "PATTERN HOST:PORT" it logs.
 start() {
-  local label=$1 pattern=$2 binary=$3
-  shift 3
-  local log=$TMP/$label.log
-  "$binary" "$@" 2>"$log" &
-  PIDS+=($!)
-  NAMES+=("$label")
-  local pid=$! port=""
-  for _ in $(seq 1 200); do
-    port=$(grep -o "$pattern[^0-9]*127.0.0.1:[0-9]*" "$log" | head -n 1 | grep -o '[0-9]*$' || true)
-    [ -n "$port" ] && break
-    kill -0 "$pid" 2>/dev/null || fail "$label exited before serving: $(cat "$log")"
-    sleep 0.05
-  done
-  [ -n "$port" ] || fail "$label did not log '$pattern' within 10 s: $(cat "$log")"
-  ADDR=127.0.0.1:$port
+  local label=$1
+  rt_start "$@" || fail "$label did not start"
+  ADDR=$RT_ADDR
   echo "$label: $ADDR"
 }
 
@@ -107,7 +80,7 @@ mkdir -p "$TMP/trainer" "$TMP/gateway"
 start demostore "serving on" "${BIN[demostore]}" --listen 127.0.0.1:0 --db "$TMP/demostore.db" "${AUTH[@]}"
 STORE=$ADDR
 # The test stops the store itself at its end to see the page name it as down.
-export CONSOLE_TEST_STORE_PID=${PIDS[0]}
+export CONSOLE_TEST_STORE_PID=$RT_PID
 start trainer "serving on" "${BIN[trainer]}" --listen 127.0.0.1:0 --store "$STORE" --data-dir "$TMP/trainer" "${AUTH[@]}" "${TRAINER_STORE_TOKEN[@]}"
 TRAINER=$ADDR
 start predictor "serving on" "${BIN[predictor]}" --listen 127.0.0.1:0 --store "$STORE" "${AUTH[@]}" "${STORE_TOKEN[@]}"
@@ -148,5 +121,5 @@ if [ "$SCENARIO" = record-data ]; then
   case "$reply" in *'"code":"unavailable"'*"store ($TLS_STORE)"*) echo "  PASS without --tls-ca the store is named unreachable: $reply" ;;
     *) fail "a plaintext console to a TLS store: $reply" ;; esac
 fi
-stop_all
+rt_stop_all
 echo "browser console ($SCENARIO): all checks passed"

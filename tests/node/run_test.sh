@@ -50,27 +50,12 @@ else
 fi
 
 # ---- the services
+source "$HERE/../../scripts/lib/services.sh"
 TMP=$(mktemp -d)
-PIDS=()
-NAMES=()
-stop_all() {
-  local i
-  for i in "${!PIDS[@]}"; do kill -TERM "${PIDS[$i]}" 2>/dev/null || true; done
-  for i in "${!PIDS[@]}"; do
-    local pid=${PIDS[$i]} waited=0
-    while kill -0 "$pid" 2>/dev/null && [ $waited -lt 150 ]; do sleep 0.1; waited=$((waited + 1)); done
-    if kill -0 "$pid" 2>/dev/null; then
-      echo "warning: ${NAMES[$i]} did not stop within 15 s of SIGTERM; killing it" >&2
-      kill -KILL "$pid" 2>/dev/null || true
-    fi
-    wait "$pid" 2>/dev/null || echo "warning: ${NAMES[$i]} exited with status $? after SIGTERM" >&2
-  done
-  PIDS=()
-  NAMES=()
-}
+RT_LOG_DIR=$TMP
 cleanup() {
   local code=$?
-  stop_all
+  rt_stop_all
   if [ $code -ne 0 ]; then
     for log in "$TMP"/*.log; do
       [ -f "$log" ] || continue
@@ -88,20 +73,9 @@ trap 'exit 130' INT TERM
 start_service() {
   local label=$1 binary=$2
   shift 2
-  local log=$TMP/$label.log
-  "$binary" --listen 127.0.0.1:0 "$@" 2>"$log" &
-  PIDS+=($!)
-  NAMES+=("$label")
-  local pid=$! port=""
-  for _ in $(seq 1 200); do
-    port=$(grep -o 'serving on 127.0.0.1:[0-9]*' "$log" | head -n 1 | grep -o '[0-9]*$' || true)
-    [ -n "$port" ] && break
-    kill -0 "$pid" 2>/dev/null || fail "$label exited before serving: $(cat "$log")"
-    sleep 0.05
-  done
-  [ -n "$port" ] || fail "$label did not log 'serving on' within 10 s: $(cat "$log")"
-  ADDR=127.0.0.1:$port
-  echo "$label: serving on $ADDR (log $log)"
+  rt_start "$label" "serving on" "$binary" --listen 127.0.0.1:0 "$@" || fail "$label did not start"
+  ADDR=$RT_ADDR
+  echo "$label: serving on $ADDR (log $TMP/$label.log)"
 }
 
 TARGETS=()
@@ -145,5 +119,5 @@ start_service demostore-auth "${BIN[demostore]}" --db "$TMP/demostore-auth/demos
 (cd "$WORK" && node reflect_call.mjs --timeout 10 --token "$TOKEN" "DemonstrationStore=$ADDR") \
   || fail "the Node client with a token found a failure (see above)"
 
-stop_all
+rt_stop_all
 echo "node client: all checks passed"

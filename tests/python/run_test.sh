@@ -20,14 +20,12 @@ PY=/usr/bin/python3
 command -v protoc >/dev/null || fail "protoc not found (Debian package protobuf-compiler)"
 [ -x /usr/bin/grpc_python_plugin ] || fail "/usr/bin/grpc_python_plugin not found (Debian package protobuf-compiler-grpc)"
 
+source "$HERE/../../scripts/lib/services.sh"
 TMP=$(mktemp -d)
-PID=
+RT_LOG_DIR=$TMP
 cleanup() {
   local code=$?
-  if [ -n "$PID" ]; then
-    kill -TERM "$PID" 2>/dev/null || true
-    wait "$PID" 2>/dev/null || echo "warning: demostore exited with status $? after SIGTERM" >&2
-  fi
+  rt_stop_all
   if [ $code -ne 0 ] && [ -f "$TMP/demostore.log" ]; then
     echo "---- demostore.log (last 30 lines)" >&2
     tail -n 30 "$TMP/demostore.log" >&2
@@ -39,18 +37,9 @@ trap 'exit 130' INT TERM
 
 TOKEN=tablet-$RANDOM$RANDOM
 printf '# TOKEN ROLE\n%s demonstrator\n' "$TOKEN" > "$TMP/tokens"
-"$DEMOSTORE" --listen 127.0.0.1:0 --db "$TMP/demostore.db" --token-file "$TMP/tokens" \
-  2>"$TMP/demostore.log" &
-PID=$!
-PORT=
-for _ in $(seq 1 200); do
-  PORT=$(grep -o 'serving on 127.0.0.1:[0-9]*' "$TMP/demostore.log" | head -n 1 | grep -o '[0-9]*$' || true)
-  [ -n "$PORT" ] && break
-  kill -0 "$PID" 2>/dev/null || fail "demostore exited before serving"
-  sleep 0.05
-done
-[ -n "$PORT" ] || fail "demostore did not log 'serving on' within 10 s"
-echo "demostore: serving on 127.0.0.1:$PORT"
+rt_start demostore "serving on" "$DEMOSTORE" --listen 127.0.0.1:0 --db "$TMP/demostore.db" \
+  --token-file "$TMP/tokens" || fail "demostore did not start"
+echo "demostore: serving on $RT_ADDR"
 
-"$PY" "$HERE/tablet_client.py" --store "127.0.0.1:$PORT" --token "$TOKEN" --gen-dir "$TMP/stubs" \
+"$PY" "$HERE/tablet_client.py" --store "$RT_ADDR" --token "$TOKEN" --gen-dir "$TMP/stubs" \
   --grpc-python-plugin /usr/bin/grpc_python_plugin

@@ -8,10 +8,11 @@ DEMOSTORE=$1 TRAINER=$2 PREDICTOR=$3 GATEWAY=$4 RTCTL=$5
 for tool in prometheus promtool; do
   command -v "$tool" >/dev/null || { echo "SKIP: $tool not installed (apt-get install prometheus)"; exit 77; }
 done
+source "$(dirname "$0")/../../scripts/lib/services.sh"
 DIR=$(mktemp -d)
-PIDS=()
+RT_LOG_DIR=$DIR
 cleanup() {
-  for p in "${PIDS[@]}"; do kill "$p" 2>/dev/null && wait "$p" 2>/dev/null || true; done
+  rt_stop_all
   rm -rf "$DIR"
 }
 trap cleanup EXIT
@@ -28,13 +29,7 @@ print(" ".join(str(s.getsockname()[1]) for s in socks))')
 # start NAME BINARY ARGS...: waits for its "serving on" line.
 start() {
   local name=$1; shift
-  "$@" 2>"$DIR/$name.log" &
-  PIDS+=($!)
-  for _ in $(seq 1 200); do
-    grep -q "serving on" "$DIR/$name.log" && return 0
-    sleep 0.05
-  done
-  fail "$name did not start: $(tail -5 "$DIR/$name.log")"
+  rt_start "$name" "serving on" "$@" || fail "$name did not start"
 }
 start demostore "$DEMOSTORE" --db "$DIR/store.db" --listen 127.0.0.1:$P_STORE \
   --metrics-listen 127.0.0.1:$M_STORE
@@ -56,7 +51,7 @@ scrape_configs:
 YML
 prometheus --config.file="$DIR/prometheus.yml" --storage.tsdb.path="$DIR/tsdb" \
   --web.listen-address=127.0.0.1:$P_PROM >"$DIR/prometheus.log" 2>&1 &
-PIDS+=($!)
+rt_track prometheus $!
 
 # The story: data in, read back, statistics, each service asked once.
 export ROBOTTEAM_STORE=127.0.0.1:$P_STORE ROBOTTEAM_TRAINER=127.0.0.1:$P_TRAINER

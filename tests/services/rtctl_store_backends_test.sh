@@ -8,11 +8,12 @@ set -euo pipefail
 DEMOSTORE=$1
 RTCTL=$2
 CLUSTER=$3
+source "$(dirname "$0")/../../scripts/lib/services.sh"
 DIR=$(mktemp -d)
-PIDS=()
+RT_LOG_DIR=$DIR
 OWN_CLUSTER=
 cleanup() {
-  for p in "${PIDS[@]}"; do kill "$p" 2>/dev/null && wait "$p" 2>/dev/null || true; done
+  rt_stop_all
   if [ -n "$OWN_CLUSTER" ]; then sh "$CLUSTER" stop "$DIR/uri" || true; fi
   rm -rf "$DIR"
 }
@@ -35,22 +36,15 @@ db="rt_roundtrip_$$"
 psql -q "$base" -c "CREATE DATABASE $db" >/dev/null
 pg_uri=${base/@\/postgres\?/@\/$db?}
 
-# start NAME DB: a demostore on a free port; sets PORT.
+# start NAME DB: a demostore on a free port; sets RT_ADDR.
 start() {
-  "$DEMOSTORE" --db "$2" --listen 127.0.0.1:0 2>"$DIR/$1.log" &
-  PIDS+=($!)
-  PORT=
-  for _ in $(seq 1 100); do
-    PORT=$(grep -o 'serving on 127.0.0.1:[0-9]*' "$DIR/$1.log" | grep -o '[0-9]*$' || true)
-    [ -n "$PORT" ] && break
-    sleep 0.05
-  done
-  [ -n "$PORT" ] || fail "demostore $1 did not start: $(cat "$DIR/$1.log")"
+  rt_start "$1" "serving on" "$DEMOSTORE" --db "$2" --listen 127.0.0.1:0 ||
+    fail "demostore $1 did not start"
 }
 start sqlite "$DIR/store.db"
-SQLITE=127.0.0.1:$PORT
+SQLITE=$RT_ADDR
 start postgres "$pg_uri"
-POSTGRES=127.0.0.1:$PORT
+POSTGRES=$RT_ADDR
 grep -q "database postgresql://postgres@/$db" "$DIR/postgres.log" || fail "log: $(cat "$DIR/postgres.log")"
 
 "$RTCTL" synth --out "$DIR/in.jsonl" --structures 100 --per-structure 2 --seed 4 2>/dev/null

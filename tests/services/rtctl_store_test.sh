@@ -3,24 +3,19 @@
 set -euo pipefail
 DEMOSTORE=$1
 RTCTL=$2
+source "$(dirname "$0")/../../scripts/lib/services.sh"
 DIR=$(mktemp -d)
-PID=
+RT_LOG_DIR=$DIR
 cleanup() {
-  [ -n "$PID" ] && kill "$PID" 2>/dev/null && wait "$PID" 2>/dev/null || true
+  rt_stop_all
   rm -rf "$DIR"
 }
 trap cleanup EXIT
 fail() { echo "FAIL: $*" >&2; exit 1; }
 
-"$DEMOSTORE" --db "$DIR/store.db" --listen 127.0.0.1:0 2>"$DIR/log" &
-PID=$!
-for _ in $(seq 1 100); do
-  PORT=$(grep -o 'serving on 127.0.0.1:[0-9]*' "$DIR/log" | grep -o '[0-9]*$' || true)
-  [ -n "$PORT" ] && break
-  sleep 0.05
-done
-[ -n "$PORT" ] || fail "demostore did not start: $(cat "$DIR/log")"
-export ROBOTTEAM_STORE=127.0.0.1:$PORT
+rt_start demostore "serving on" "$DEMOSTORE" --db "$DIR/store.db" --listen 127.0.0.1:0 ||
+  fail "demostore did not start"
+export ROBOTTEAM_STORE=$RT_ADDR
 
 "$RTCTL" synth --out "$DIR/in.jsonl" --structures 300 --per-structure 2 --seed 3 2>/dev/null
 out=$("$RTCTL" import "$DIR/in.jsonl")

@@ -7,30 +7,23 @@
 # Usage: rtctl_train_plan_test.sh DEMOSTORE TRAINER PREDICTOR GATEWAY RTCTL TABLET
 set -euo pipefail
 DEMOSTORE=$1 TRAINER=$2 PREDICTOR=$3 GATEWAY=$4 RTCTL=$5 TABLET=$6
+source "$(dirname "$0")/../../scripts/lib/services.sh"
 DIR=$(mktemp -d)
-PIDS=()
+RT_LOG_DIR=$DIR
 cleanup() {
-  for p in "${PIDS[@]}"; do kill "$p" 2>/dev/null || true; done
-  for p in "${PIDS[@]}"; do wait "$p" 2>/dev/null || true; done
+  rt_stop_all
   rm -rf "$DIR"
 }
 trap cleanup EXIT
 fail() { echo "FAIL: $*" >&2; for l in "$DIR"/*.log; do echo "== $l"; tail -20 "$l"; done >&2; exit 1; }
 
-# Starts a service on an ephemeral port; sets PORT.
+# Starts a service on an ephemeral port; sets RT_ADDR.
 start() {
   local name=$1; shift
-  "$@" --listen 127.0.0.1:0 2>"$DIR/$name.log" &
-  PIDS+=($!)
-  for _ in $(seq 1 200); do
-    PORT=$(grep -o 'serving on 127.0.0.1:[0-9]*' "$DIR/$name.log" | grep -o '[0-9]*$' || true)
-    [ -n "$PORT" ] && return
-    sleep 0.05
-  done
-  fail "$name did not start"
+  rt_start "$name" "serving on" "$@" --listen 127.0.0.1:0 || fail "$name did not start"
 }
 start store "$DEMOSTORE" --db "$DIR/store.db"
-export ROBOTTEAM_STORE=127.0.0.1:$PORT
+export ROBOTTEAM_STORE=$RT_ADDR
 
 # A kernel path that does not exist, or that this CPU lacks, stops a service at start.
 if ROBOTTEAM_NN_KERNELS=sse "$TRAINER" --store "$ROBOTTEAM_STORE" --data-dir "$DIR/bad" \
@@ -51,12 +44,12 @@ fi
 ROBOTTEAM_NN_KERNELS=avx2 start trainer "$TRAINER" --store "$ROBOTTEAM_STORE" \
   --data-dir "$DIR/trainer"
 grep -q "network kernels: avx2" "$DIR/trainer.log" || fail "the trainer does not say its kernels"
-export ROBOTTEAM_TRAINER=127.0.0.1:$PORT
+export ROBOTTEAM_TRAINER=$RT_ADDR
 start predictor "$PREDICTOR" --store "$ROBOTTEAM_STORE"
-export ROBOTTEAM_PREDICTOR=127.0.0.1:$PORT
+export ROBOTTEAM_PREDICTOR=$RT_ADDR
 start gateway "$GATEWAY" --store "$ROBOTTEAM_STORE" --predictor "$ROBOTTEAM_PREDICTOR" \
   --data-dir "$DIR/gateway" --speed 2000
-export ROBOTTEAM_GATEWAY=127.0.0.1:$PORT
+export ROBOTTEAM_GATEWAY=$RT_ADDR
 
 "$RTCTL" synth --out "$DIR/train.jsonl" --test-out "$DIR/test.jsonl" --structures 40 \
   --test-structures 5 --demonstrators 8 --per-structure 2 --seed 5 2>/dev/null

@@ -20,12 +20,13 @@ if [ -z "${SIMULATOR_UNDER_XVFB:-}" ]; then
     bash "$0" "$@"
 fi
 
+source "$(dirname "$0")/../../scripts/lib/services.sh"
 DIR=$(mktemp -d)
-PID=
+RT_LOG_DIR=$DIR
 SIM_PID=
 cleanup() {
   [ -n "$SIM_PID" ] && kill "$SIM_PID" 2>/dev/null && wait "$SIM_PID" 2>/dev/null || true
-  [ -n "$PID" ] && kill "$PID" 2>/dev/null && wait "$PID" 2>/dev/null || true
+  rt_stop_all
   rm -rf "$DIR"
 }
 trap cleanup EXIT
@@ -34,16 +35,9 @@ fail() { echo "FAIL: $*" >&2; exit 1; }
 export XDG_RUNTIME_DIR=$DIR/xdg
 mkdir -m 700 "$XDG_RUNTIME_DIR"
 
-"$DEMOSTORE" --db "$DIR/x.db" --listen 127.0.0.1:0 2>"$DIR/store.log" &
-PID=$!
-PORT=
-for _ in $(seq 1 100); do
-  PORT=$(grep -o 'serving on 127.0.0.1:[0-9]*' "$DIR/store.log" | grep -o '[0-9]*$' || true)
-  [ -n "$PORT" ] && break
-  sleep 0.05
-done
-[ -n "$PORT" ] || fail "demostore did not start: $(cat "$DIR/store.log")"
-STORE=127.0.0.1:$PORT
+rt_start store "serving on" "$DEMOSTORE" --db "$DIR/x.db" --listen 127.0.0.1:0 ||
+  fail "demostore did not start"
+STORE=$RT_ADDR
 export ROBOTTEAM_STORE=$STORE
 
 # ---- 1. An input script through the window's own handlers: choose the second structure, get
