@@ -2,7 +2,10 @@
 // detection rate under noise and blur, and time per 1280x720 frame (one thread).
 //
 //   vision_benchmark [--frames N] [--grid-frames N] [--timing-frames N] [--level-frames N]
-//                    [--seed S] [--levels-only]
+//                    [--seed S] [--levels-only] [--timing-only] [--write-frame PATH]
+//
+// --write-frame renders the timing section's first frame (seed S) to PATH (PNG or JPEG) and exits:
+// a real 1280x720 image for timing `rtctl camera locate` as a whole process.
 //
 // Prints Markdown tables (docs/benchmarks.md holds a run). Errors are against the scene's
 // ground truth; only markers the scene shows (not covered by a block above) count.
@@ -278,7 +281,8 @@ int main(int argc, char** argv) {
     if (std::strcmp(argv[i], "--help") == 0) {
       std::printf(
           "vision_benchmark [--frames N=200] [--grid-frames N=20] [--timing-frames N=100] "
-          "[--level-frames N=100] [--seed S=1] [--levels-only]\n");
+          "[--level-frames N=100] [--seed S=1] [--levels-only] [--timing-only] "
+          "[--write-frame PATH]\n");
       return 0;
     }
   }
@@ -288,8 +292,27 @@ int main(int argc, char** argv) {
   const std::uint64_t seed = static_cast<std::uint64_t>(Arg(argc, argv, "--seed", 1));
   const long level_frames = Arg(argc, argv, "--level-frames", 100);
   cv::setNumThreads(1);
-  bool levels_only = false;
-  for (int i = 1; i < argc; ++i) levels_only = levels_only || std::strcmp(argv[i], "--levels-only") == 0;
+  bool levels_only = false, timing_only = false;
+  std::string write_frame;
+  for (int i = 1; i < argc; ++i) {
+    levels_only = levels_only || std::strcmp(argv[i], "--levels-only") == 0;
+    timing_only = timing_only || std::strcmp(argv[i], "--timing-only") == 0;
+    if (std::strcmp(argv[i], "--write-frame") == 0 && i + 1 < argc) write_frame = argv[i + 1];
+  }
+  if (!write_frame.empty()) {
+    const std::uint64_t s = seed * 55555ULL;
+    rv::RenderOptions opt;
+    opt.pose = rv::RandomCameraPose(s);
+    opt.noise_sigma = 2;
+    opt.blur_sigma = 0.6;
+    opt.seed = s;
+    robotteam::Status w = rv::SaveImage(rv::Renderer().Render(rv::RandomScene(s), opt), write_frame);
+    if (!w.ok()) {
+      std::fprintf(stderr, "%s\n", w.ToString().c_str());
+      return 1;
+    }
+    return 0;
+  }
   if (levels_only) {
     RunLevels(level_frames, seed);
     return 0;
@@ -307,82 +330,85 @@ int main(int argc, char** argv) {
     return 1;
   }
 
-  std::printf("## Accuracy: %ld random layouts and camera poses (seed %llu)\n\n", frames,
-              static_cast<unsigned long long>(seed));
-  std::printf(
-      "Each frame: a random layout (2 robots, 12 blocks in stacks of 1-3, cubes and cylinders), "
-      "a random camera pose (2.1 +- 0.05 m high, +-3 cm, pitch/roll +-2 deg, yaw +-2 deg or "
-      "reversed), noise sigma 2, blur sigma 0.6, random brightness/contrast/gradient. Heights: "
-      "the block's true level is given per frame (LocateOptions), as the gateway does.\n\n");
-  struct Case {
-    const char* name;
-    const rv::Locator* locator;
-    const rv::CameraIntrinsics* k;
-    bool heights;
-  };
-  const Case cases[] = {{"pnp, no distortion", &*pnp, &k, true},
-                        {"pnp, distorted lens (k1 = -0.25) + calibration", &*pnp_d, &kd, true},
-                        {"pnp, block heights from the default config (level 0)", &*pnp, &k, false},
-                        {"homography (no intrinsics, plane z = 0)", &*homo, &k, false}};
-  for (const Case& c : cases) {
-    Tally all;
-    std::map<std::string, Tally> by_kind;
-    for (long f = 0; f < frames; ++f) {
-      const std::uint64_t s = seed * 1000003ULL + static_cast<std::uint64_t>(f);
-      rv::Scene scene = rv::RandomScene(s);
-      rv::RenderOptions opt;
-      opt.intrinsics = *c.k;
-      opt.pose = rv::RandomCameraPose(s, {}, *c.k);
-      opt.noise_sigma = 2;
-      opt.blur_sigma = 0.6;
-      opt.contrast = 0.85 + 0.3 * ((s * 7919) % 100) / 100.0;
-      opt.brightness = -15 + 30 * ((s * 104729) % 100) / 100.0;
-      opt.gradient = 0.3 * ((s * 31) % 100) / 100.0;
-      opt.gradient_angle_deg = static_cast<double>((s * 37) % 360);
-      opt.seed = s;
-      RunFrame(renderer, scene, opt, *c.locator, &all, &by_kind, c.heights);
-    }
-    std::printf("### %s (%d frames rejected)\n\n", c.name, all.rejected);
-    AccuracyHeader();
-    PrintAccuracyRow("all", all);
-    for (const char* kind : {"reference", "robot", "cube", "cylinder"}) {
-      PrintAccuracyRow(kind, by_kind[kind]);
-    }
-    std::printf("\n");
-  }
-
-  RunLevels(level_frames, seed);
-
-  std::printf("## Detection rate under noise and blur (pnp, %ld frames per cell)\n\n", grid_frames);
-  std::printf(
-      "Cell: detected / shown markers (all kinds), then p95 position error (mm) of the detected "
-      "ones; rejected frames (fewer than 3 references) count as nothing detected.\n\n");
-  const double noises[] = {0, 3, 6, 10, 16};
-  const double blurs[] = {0, 0.8, 1.2, 1.6, 2.0};
-  std::printf("| noise sigma \\ blur sigma |");
-  for (double b : blurs) std::printf(" %.1f px |", b);
-  std::printf("\n|---|");
-  for (std::size_t i = 0; i < std::size(blurs); ++i) std::printf("---|");
-  std::printf("\n");
-  for (double n : noises) {
-    std::printf("| %.0f |", n);
-    for (double b : blurs) {
-      Tally t;
-      for (long f = 0; f < grid_frames; ++f) {
-        const std::uint64_t s = seed * 7777777ULL + static_cast<std::uint64_t>(f);
+  if (!timing_only) {
+    std::printf("## Accuracy: %ld random layouts and camera poses (seed %llu)\n\n", frames,
+                static_cast<unsigned long long>(seed));
+    std::printf(
+        "Each frame: a random layout (2 robots, 12 blocks in stacks of 1-3, cubes and cylinders), "
+        "a random camera pose (2.1 +- 0.05 m high, +-3 cm, pitch/roll +-2 deg, yaw +-2 deg or "
+        "reversed), noise sigma 2, blur sigma 0.6, random brightness/contrast/gradient. Heights: "
+        "the block's true level is given per frame (LocateOptions), as the gateway does.\n\n");
+    struct Case {
+      const char* name;
+      const rv::Locator* locator;
+      const rv::CameraIntrinsics* k;
+      bool heights;
+    };
+    const Case cases[] = {{"pnp, no distortion", &*pnp, &k, true},
+                          {"pnp, distorted lens (k1 = -0.25) + calibration", &*pnp_d, &kd, true},
+                          {"pnp, block heights from the default config (level 0)", &*pnp, &k, false},
+                          {"homography (no intrinsics, plane z = 0)", &*homo, &k, false}};
+    for (const Case& c : cases) {
+      Tally all;
+      std::map<std::string, Tally> by_kind;
+      for (long f = 0; f < frames; ++f) {
+        const std::uint64_t s = seed * 1000003ULL + static_cast<std::uint64_t>(f);
         rv::Scene scene = rv::RandomScene(s);
         rv::RenderOptions opt;
-        opt.pose = rv::RandomCameraPose(s);
-        opt.noise_sigma = n;
-        opt.blur_sigma = b;
+        opt.intrinsics = *c.k;
+        opt.pose = rv::RandomCameraPose(s, {}, *c.k);
+        opt.noise_sigma = 2;
+        opt.blur_sigma = 0.6;
+        opt.contrast = 0.85 + 0.3 * ((s * 7919) % 100) / 100.0;
+        opt.brightness = -15 + 30 * ((s * 104729) % 100) / 100.0;
+        opt.gradient = 0.3 * ((s * 31) % 100) / 100.0;
+        opt.gradient_angle_deg = static_cast<double>((s * 37) % 360);
         opt.seed = s;
-        RunFrame(renderer, scene, opt, *pnp, &t, nullptr, true);
+        RunFrame(renderer, scene, opt, *c.locator, &all, &by_kind, c.heights);
       }
-      std::printf(" %.1f %% / %.2f mm |", 100.0 * t.found / std::max(1, t.expected),
-                  t.pos_mm.Pct(0.95));
+      std::printf("### %s (%d frames rejected)\n\n", c.name, all.rejected);
+      AccuracyHeader();
+      PrintAccuracyRow("all", all);
+      for (const char* kind : {"reference", "robot", "cube", "cylinder"}) {
+        PrintAccuracyRow(kind, by_kind[kind]);
+      }
+      std::printf("\n");
     }
+
+    RunLevels(level_frames, seed);
+
+    std::printf("## Detection rate under noise and blur (pnp, %ld frames per cell)\n\n", grid_frames);
+    std::printf(
+        "Cell: detected / shown markers (all kinds), then p95 position error (mm) of the detected "
+        "ones; rejected frames (fewer than 3 references) count as nothing detected.\n\n");
+    const double noises[] = {0, 3, 6, 10, 16};
+    const double blurs[] = {0, 0.8, 1.2, 1.6, 2.0};
+    std::printf("| noise sigma \\ blur sigma |");
+    for (double b : blurs) std::printf(" %.1f px |", b);
+    std::printf("\n|---|");
+    for (std::size_t i = 0; i < std::size(blurs); ++i) std::printf("---|");
     std::printf("\n");
-  }
+    for (double n : noises) {
+      std::printf("| %.0f |", n);
+      for (double b : blurs) {
+        Tally t;
+        for (long f = 0; f < grid_frames; ++f) {
+          const std::uint64_t s = seed * 7777777ULL + static_cast<std::uint64_t>(f);
+          rv::Scene scene = rv::RandomScene(s);
+          rv::RenderOptions opt;
+          opt.pose = rv::RandomCameraPose(s);
+          opt.noise_sigma = n;
+          opt.blur_sigma = b;
+          opt.seed = s;
+          RunFrame(renderer, scene, opt, *pnp, &t, nullptr, true);
+        }
+        std::printf(" %.1f %% / %.2f mm |", 100.0 * t.found / std::max(1, t.expected),
+                    t.pos_mm.Pct(0.95));
+      }
+      std::printf("\n");
+    }
+
+  }  // !timing_only
 
   std::printf("\n## Time per 1280x720 frame, one thread (cv::setNumThreads(1)), %ld frames\n\n",
               timing_frames);
@@ -437,5 +463,26 @@ int main(int argc, char** argv) {
   row("locate, pnp with lens distortion", locate_d_ms);
   row("locate, homography (with the lens estimate)", locate_h_ms);
   row("locate, pnp, blur 1.5 (the sharpened passes run)", locate_b_ms);
+  // The image files `rtctl camera locate` reads (libpng / libjpeg-turbo), on the last frame.
+  Stats png_dec, jpeg_dec, png_enc;
+  robotteam::StatusOr<std::string> png = rv::EncodePng(frame), jpeg = rv::EncodeJpeg(frame);
+  for (long f = 0; f < timing_frames && png.ok() && jpeg.ok(); ++f) {
+    auto t0 = std::chrono::steady_clock::now();
+    auto a = rv::DecodeImage(*png, "png");
+    auto t1 = std::chrono::steady_clock::now();
+    auto b = rv::DecodeImage(*jpeg, "jpeg");
+    auto t2 = std::chrono::steady_clock::now();
+    auto c = rv::EncodePng(frame);
+    auto t3 = std::chrono::steady_clock::now();
+    (void)a;
+    (void)b;
+    (void)c;
+    png_dec.Add(std::chrono::duration<double, std::milli>(t1 - t0).count());
+    jpeg_dec.Add(std::chrono::duration<double, std::milli>(t2 - t1).count());
+    png_enc.Add(std::chrono::duration<double, std::milli>(t3 - t2).count());
+  }
+  row("decode PNG (DecodeImage)", png_dec);
+  row("decode JPEG, quality 95", jpeg_dec);
+  row("encode PNG (EncodePng)", png_enc);
   return 0;
 }
