@@ -30,6 +30,7 @@ Failure Fail(const Status& s, std::string_view what) {
 Failure Fail(const grpc::Status& s, std::string_view what) {
   return Fail(server::FromGrpc(s), what);
 }
+Status FromGrpcStatus(const grpc::Status& s) { return server::FromGrpc(s); }
 
 std::string ToJson(const google::protobuf::Message& message) {
   google::protobuf::util::JsonPrintOptions options;
@@ -72,13 +73,10 @@ void Client::Prepare(grpc::ClientContext* ctx, const std::string& address, doubl
                              1000 * (timeout_s > 0 ? timeout_s : g_.timeout_s))));
 }
 StatusOr<WorkspaceSpec> Client::Spec(const std::string& workspace) const {
-  grpc::ClientContext ctx;
-  Prepare(&ctx, g_.store);
   v1::GetWorkspaceRequest request;
   request.set_name(workspace);
   v1::Workspace w;
-  grpc::Status s = Store()->GetWorkspace(&ctx, request, &w);
-  if (!s.ok()) return server::FromGrpc(s);
+  RT_RETURN_IF_ERROR(CallStatus(&v1::DemonstrationStore::Stub::GetWorkspace, request, &w));
   return convert::SpecFromProto(w.spec());
 }
 

@@ -50,13 +50,13 @@ Result FollowJob(const Client& client, const std::string& name, v1::Job* final_j
   Progress progress("build " + name, 1);
   v1::JobEvent e;
   int placed = 0, steps = 0;
+  v1::GetJobRequest get;
+  get.set_name(name);
   {
-    grpc::ClientContext get_ctx;
-    client.Prepare(&get_ctx, client.globals().gateway);
-    v1::GetJobRequest get;
-    get.set_name(name);
     v1::Job job;
-    if (client.Gateway()->GetJob(&get_ctx, get, &job).ok()) steps = job.plan().steps_size();
+    if (!client.Call(&v1::RobotGateway::Stub::GetJob, get, &job, name)) {
+      steps = job.plan().steps_size();
+    }
   }
   while (reader->Read(&e)) {
     char text[200] = "";
@@ -81,13 +81,7 @@ Result FollowJob(const Client& client, const std::string& name, v1::Job* final_j
   progress.Done();
   grpc::Status s = reader->Finish();
   if (!s.ok()) return Fail(s, "events of " + name);
-  grpc::ClientContext get_ctx;
-  client.Prepare(&get_ctx, client.globals().gateway);
-  v1::GetJobRequest get;
-  get.set_name(name);
-  s = client.Gateway()->GetJob(&get_ctx, get, final_job);
-  if (!s.ok()) return Fail(s, name);
-  return std::nullopt;
+  return client.Call(&v1::RobotGateway::Stub::GetJob, get, final_job, name);
 }
 
 // Prints a started job, or follows it to its end with --wait (non-zero unless the construction
@@ -120,6 +114,35 @@ struct BuildFlags {
   bool wait = false;
 };
 
+struct ExecuteFlags {
+  std::string plan_file;
+  bool wait = false;
+};
+
+struct EstopFlags {
+  std::string reason;
+  bool clear = false;
+};
+
+struct ResetFlags {
+  uint64_t seed = 0;
+  int cubes = -1;  // -1: the default layout's count
+  int cylinders = -1;
+};
+
+// A count not given (a negative one goes to the gateway, which names it).
+constexpr int kNotGiven = std::numeric_limits<int>::min();
+
+struct RestockFlags {
+  int cubes = kNotGiven;
+  int cylinders = kNotGiven;
+};
+
+struct FaultFlags {
+  std::string robot;
+  bool next_task = false;
+};
+
 Result Build(const Client& client, const BuildFlags& f) {
   if (!f.watch.empty()) {
     v1::Job job;
@@ -127,8 +150,6 @@ Result Build(const Client& client, const BuildFlags& f) {
     return Started(client, job, true);
   }
   if (f.grid.empty()) return Failure{kUsage, "build: give a GRID (or --watch JOB)"};
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().gateway);
   v1::BuildRequest request;
   request.set_grid(f.grid);
   if (!f.model.empty()) request.set_model(ModelName(f.model));
@@ -139,13 +160,13 @@ Result Build(const Client& client, const BuildFlags& f) {
   }
   request.set_client_request_id(f.request_id);
   v1::Job job;
-  grpc::Status s = client.Gateway()->Build(&ctx, request, &job);
-  if (!s.ok()) return Fail(s, "build");
+  if (Result r = client.Call(&v1::RobotGateway::Stub::Build, request, &job, "build")) return r;
   return Started(client, job, f.wait);
 }
 
 // A plan from a file: proto3 JSON of robotteam.v1.Plan (what `rtctl --json plan` prints).
-Result Execute(const Client& client, const std::string& path, bool wait) {
+Result Execute(const Client& client, const ExecuteFlags& f) {
+  const std::string& path = f.plan_file;
   std::ifstream in(path);
   if (!in) return Failure{kInvalid, "cannot read " + path};
   std::stringstream text;
@@ -155,50 +176,39 @@ Result Execute(const Client& client, const std::string& path, bool wait) {
   if (!parsed.ok()) {
     return Failure{kInvalid, path + ": not a robotteam.v1.Plan in JSON: " + parsed.ToString()};
   }
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().gateway);
   v1::Job job;
-  grpc::Status s = client.Gateway()->ExecutePlan(&ctx, request, &job);
-  if (!s.ok()) return Fail(s, "execute " + path);
-  return Started(client, job, wait);
+  if (Result r = client.Call(&v1::RobotGateway::Stub::ExecutePlan, request, &job,
+                             "execute " + path)) {
+    return r;
+  }
+  return Started(client, job, f.wait);
 }
 
 enum class JobVerb { kCancel, kPause, kResume, kGet };
 
+// The call of a job verb: each request holds just the job's name.
+template <typename Request>
+Result JobCall(const Client& client,
+               grpc::Status (v1::RobotGateway::Stub::*method)(grpc::ClientContext*,
+                                                              const Request&, v1::Job*),
+               const std::string& name, v1::Job* job) {
+  Request request;
+  request.set_name(name);
+  return client.Call(method, request, job, name);
+}
+
 Result JobCommand(const Client& client, const std::string& id, JobVerb verb) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().gateway);
-  auto stub = client.Gateway();
-  v1::Job job;
-  grpc::Status s;
+  using Stub = v1::RobotGateway::Stub;
   const std::string name = JobName(id);
+  v1::Job job;
+  Result failed;
   switch (verb) {
-    case JobVerb::kCancel: {
-      v1::CancelJobRequest r;
-      r.set_name(name);
-      s = stub->CancelJob(&ctx, r, &job);
-      break;
-    }
-    case JobVerb::kPause: {
-      v1::PauseJobRequest r;
-      r.set_name(name);
-      s = stub->PauseJob(&ctx, r, &job);
-      break;
-    }
-    case JobVerb::kResume: {
-      v1::ResumeJobRequest r;
-      r.set_name(name);
-      s = stub->ResumeJob(&ctx, r, &job);
-      break;
-    }
-    case JobVerb::kGet: {
-      v1::GetJobRequest r;
-      r.set_name(name);
-      s = stub->GetJob(&ctx, r, &job);
-      break;
-    }
+    case JobVerb::kCancel: failed = JobCall(client, &Stub::CancelJob, name, &job); break;
+    case JobVerb::kPause: failed = JobCall(client, &Stub::PauseJob, name, &job); break;
+    case JobVerb::kResume: failed = JobCall(client, &Stub::ResumeJob, name, &job); break;
+    case JobVerb::kGet: failed = JobCall(client, &Stub::GetJob, name, &job); break;
   }
-  if (!s.ok()) return Fail(s, name);
+  if (failed) return failed;
   if (!PrintedAsJson(client, job)) PrintJob(job);
   return std::nullopt;
 }
@@ -238,77 +248,68 @@ void PrintStatus(const v1::TeamStatus& st, bool robots_only) {
 }
 
 Result StatusCommand(const Client& client, bool robots_only) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().gateway);
   v1::TeamStatus st;
-  grpc::Status s = client.Gateway()->GetStatus(&ctx, {}, &st);
-  if (!s.ok()) return Fail(s, "status");
+  if (Result r = client.Call(&v1::RobotGateway::Stub::GetStatus, {}, &st, "status")) return r;
   if (!PrintedAsJson(client, st)) PrintStatus(st, robots_only);
   return std::nullopt;
 }
 
-Result Estop(const Client& client, const std::string& reason, bool clear) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().gateway);
+Result Estop(const Client& client, const EstopFlags& f) {
   v1::TeamStatus st;
-  grpc::Status s;
-  if (clear) {
-    s = client.Gateway()->ClearEmergencyStop(&ctx, {}, &st);
+  Result failed;
+  if (f.clear) {
+    failed = client.Call(&v1::RobotGateway::Stub::ClearEmergencyStop, {}, &st,
+                         "clear emergency stop");
   } else {
     v1::EmergencyStopRequest request;
-    request.set_reason(reason);
-    s = client.Gateway()->EmergencyStop(&ctx, request, &st);
+    request.set_reason(f.reason);
+    failed = client.Call(&v1::RobotGateway::Stub::EmergencyStop, request, &st, "emergency stop");
   }
-  if (!s.ok()) return Fail(s, clear ? "clear emergency stop" : "emergency stop");
+  if (failed) return failed;
   if (!PrintedAsJson(client, st)) {
     printf(st.emergency_stopped() ? "emergency stop latched\n" : "emergency stop cleared\n");
   }
   return std::nullopt;
 }
 
-Result Reset(const Client& client, uint64_t seed, int cubes, int cylinders) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().gateway);
+Result Reset(const Client& client, const ResetFlags& f) {
   v1::ResetWorkspaceRequest request;
-  request.set_seed(seed);
-  if (cubes >= 0) (*request.mutable_material())["CUBE"] = cubes;
-  if (cylinders >= 0) (*request.mutable_material())["CYLINDER"] = cylinders;
+  request.set_seed(f.seed);
+  if (f.cubes >= 0) (*request.mutable_material())["CUBE"] = f.cubes;
+  if (f.cylinders >= 0) (*request.mutable_material())["CYLINDER"] = f.cylinders;
   v1::TeamStatus st;
-  grpc::Status s = client.Gateway()->ResetWorkspace(&ctx, request, &st);
-  if (!s.ok()) return Fail(s, "reset");
+  if (Result r = client.Call(&v1::RobotGateway::Stub::ResetWorkspace, request, &st, "reset")) {
+    return r;
+  }
   if (!PrintedAsJson(client, st)) PrintStatus(st, false);
   return std::nullopt;
 }
 
-// A count not given (a negative one goes to the gateway, which names it).
-constexpr int kNotGiven = std::numeric_limits<int>::min();
-
-Result Restock(const Client& client, int cubes, int cylinders) {
-  if (cubes == kNotGiven && cylinders == kNotGiven) {
+Result Restock(const Client& client, const RestockFlags& f) {
+  if (f.cubes == kNotGiven && f.cylinders == kNotGiven) {
     return Failure{kUsage, "restock: give --cubes N and/or --cylinders N"};
   }
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().gateway);
   v1::RestockRequest request;
-  if (cubes != kNotGiven) (*request.mutable_material())["CUBE"] = cubes;
-  if (cylinders != kNotGiven) (*request.mutable_material())["CYLINDER"] = cylinders;
+  if (f.cubes != kNotGiven) (*request.mutable_material())["CUBE"] = f.cubes;
+  if (f.cylinders != kNotGiven) (*request.mutable_material())["CYLINDER"] = f.cylinders;
   v1::TeamStatus st;
-  grpc::Status s = client.Gateway()->Restock(&ctx, request, &st);
-  if (!s.ok()) return Fail(s, "restock");
+  if (Result r = client.Call(&v1::RobotGateway::Stub::Restock, request, &st, "restock")) return r;
   if (!PrintedAsJson(client, st)) PrintStatus(st, false);
   return std::nullopt;
 }
 
-Result Fault(const Client& client, const std::string& robot, bool next_task) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().gateway);
+Result Fault(const Client& client, const FaultFlags& f) {
   v1::InjectFaultRequest request;
-  request.set_robot(robot.rfind("robots/", 0) == 0 ? robot : "robots/" + robot);
-  request.set_when(next_task ? v1::InjectFaultRequest::NEXT_TASK : v1::InjectFaultRequest::NOW);
+  request.set_robot(f.robot.rfind("robots/", 0) == 0 ? f.robot : "robots/" + f.robot);
+  request.set_when(f.next_task ? v1::InjectFaultRequest::NEXT_TASK
+                               : v1::InjectFaultRequest::NOW);
   v1::TeamStatus st;
-  grpc::Status s = client.Gateway()->InjectFault(&ctx, request, &st);
-  if (!s.ok()) return Fail(s, "fault " + robot);
-  printf("fault injected into %s (%s)\n", request.robot().c_str(), next_task ? "at its next task" : "now");
+  if (Result r = client.Call(&v1::RobotGateway::Stub::InjectFault, request, &st,
+                             "fault " + f.robot)) {
+    return r;
+  }
+  printf("fault injected into %s (%s)\n", request.robot().c_str(),
+         f.next_task ? "at its next task" : "now");
   return std::nullopt;
 }
 
@@ -354,7 +355,7 @@ Result Locate(const Client& client, const std::string& image, const std::string&
 }  // namespace
 
 void AddGatewayCommands(CLI::App& app, Runner& run) {
-  static BuildFlags f;
+  BuildFlags& f = run.KeepFlags<BuildFlags>();
   auto* build = app.add_subcommand("build", "Build a structure with the robot team (plans it first)");
   build->add_option("grid", f.grid, "The structure (text form)");
   build->add_option("--model", f.model, "Model version to plan with (default: serving)");
@@ -364,16 +365,18 @@ void AddGatewayCommands(CLI::App& app, Runner& run) {
   build->add_option("--watch", f.watch, "Follow an existing job instead");
   build->add_flag("--wait", f.wait,
                   "Follow the build to its end; exit 0 only if the construction equals the structure");
-  run.Bind(build, [&run] { return Build(run.client, f); });
+  run.Bind(build, [&run, &f] { return Build(run.client, f); });
 
-  static std::string plan_file;
-  static bool execute_wait = false;
-  auto* execute = app.add_subcommand("execute", "Execute a given plan (JSON, as `rtctl --json plan` prints)");
-  execute->add_option("plan", plan_file, "Plan JSON file")->required()->check(CLI::ExistingFile);
-  execute->add_flag("--wait", execute_wait, "Follow the job to its end");
-  run.Bind(execute, [&run] { return Execute(run.client, plan_file, execute_wait); });
+  ExecuteFlags& execute_flags = run.KeepFlags<ExecuteFlags>();
+  auto* execute =
+      app.add_subcommand("execute", "Execute a given plan (JSON, as `rtctl --json plan` prints)");
+  execute->add_option("plan", execute_flags.plan_file, "Plan JSON file")
+      ->required()
+      ->check(CLI::ExistingFile);
+  execute->add_flag("--wait", execute_flags.wait, "Follow the job to its end");
+  run.Bind(execute, [&run, &execute_flags] { return Execute(run.client, execute_flags); });
 
-  static std::string job_id;
+  std::string& job_id = run.KeepFlags<std::string>();
   for (auto [verb_name, verb, help] :
        {std::tuple{"cancel", JobVerb::kCancel, "Cancel a job (answers at once)"},
         std::tuple{"pause", JobVerb::kPause, "Pause a running job"},
@@ -381,42 +384,42 @@ void AddGatewayCommands(CLI::App& app, Runner& run) {
         std::tuple{"job", JobVerb::kGet, "Show a gateway job"}}) {
     auto* cmd = app.add_subcommand(verb_name, help);
     cmd->add_option("job", job_id, "jobs/{id} or {id}")->required();
-    run.Bind(cmd, [&run, verb = verb] { return JobCommand(run.client, job_id, verb); });
+    run.Bind(cmd, [&run, &job_id, verb = verb] { return JobCommand(run.client, job_id, verb); });
   }
 
-  static std::string reason;
-  static bool clear = false;
-  auto* estop = app.add_subcommand("estop", "Emergency stop: every robot stops, jobs abort; latches");
-  estop->add_option("--reason", reason, "Logged with the stop");
-  estop->add_flag("--clear", clear, "Clear a latched stop instead");
-  run.Bind(estop, [&run] { return Estop(run.client, reason, clear); });
+  EstopFlags& estop_flags = run.KeepFlags<EstopFlags>();
+  auto* estop =
+      app.add_subcommand("estop", "Emergency stop: every robot stops, jobs abort; latches");
+  estop->add_option("--reason", estop_flags.reason, "Logged with the stop");
+  estop->add_flag("--clear", estop_flags.clear, "Clear a latched stop instead");
+  run.Bind(estop, [&run, &estop_flags] { return Estop(run.client, estop_flags); });
 
   run.Bind(app.add_subcommand("status", "Robots, the workspace map and the construction state"),
            [&run] { return StatusCommand(run.client, false); });
   run.Bind(app.add_subcommand("robots", "The robots: pose, state, task, battery"),
            [&run] { return StatusCommand(run.client, true); });
 
-  static uint64_t seed = 0;
-  static int cubes = -1, cylinders = -1;
-  auto* reset = app.add_subcommand("reset", "Clear the construction area back into the material area");
-  reset->add_option("--seed", seed, "Seed of the new material layout");
-  reset->add_option("--cubes", cubes, "Cubes in the material area");
-  reset->add_option("--cylinders", cylinders, "Cylinders in the material area");
-  run.Bind(reset, [&run] { return Reset(run.client, seed, cubes, cylinders); });
+  ResetFlags& reset_flags = run.KeepFlags<ResetFlags>();
+  auto* reset =
+      app.add_subcommand("reset", "Clear the construction area back into the material area");
+  reset->add_option("--seed", reset_flags.seed, "Seed of the new material layout");
+  reset->add_option("--cubes", reset_flags.cubes, "Cubes in the material area");
+  reset->add_option("--cylinders", reset_flags.cylinders, "Cylinders in the material area");
+  run.Bind(reset, [&run, &reset_flags] { return Reset(run.client, reset_flags); });
 
-  static int add_cubes = kNotGiven, add_cylinders = kNotGiven;
+  RestockFlags& restock_flags = run.KeepFlags<RestockFlags>();
   auto* restock = app.add_subcommand(
       "restock", "Put blocks into the material area's free places (an operator restocking)");
-  restock->add_option("--cubes", add_cubes, "Cubes to add");
-  restock->add_option("--cylinders", add_cylinders, "Cylinders to add");
-  run.Bind(restock, [&run] { return Restock(run.client, add_cubes, add_cylinders); });
+  restock->add_option("--cubes", restock_flags.cubes, "Cubes to add");
+  restock->add_option("--cylinders", restock_flags.cylinders, "Cylinders to add");
+  run.Bind(restock, [&run, &restock_flags] { return Restock(run.client, restock_flags); });
 
-  static std::string fault_robot;
-  static bool next_task = false;
+  FaultFlags& fault_flags = run.KeepFlags<FaultFlags>();
   auto* fault = app.add_subcommand("fault", "Make a mobile robot fail (drills and tests)");
-  fault->add_option("robot", fault_robot, "mobile-1 or mobile-2")->required();
-  fault->add_flag("--next-task", next_task, "Half-way through its next task instead of now");
-  run.Bind(fault, [&run] { return Fault(run.client, fault_robot, next_task); });
+  fault->add_option("robot", fault_flags.robot, "mobile-1 or mobile-2")->required();
+  fault->add_flag("--next-task", fault_flags.next_task,
+                  "Half-way through its next task instead of now");
+  run.Bind(fault, [&run, &fault_flags] { return Fault(run.client, fault_flags); });
 
   static std::string frame_out;
   static bool annotate = false;

@@ -36,10 +36,8 @@ struct PredictFlags {
 // --model is not looked up).
 void NoteUnknownPerson(const Client& client, const std::string& person, const std::string& model) {
   if (person.empty() || !model.empty()) return;
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().predictor);
   v1::ServingModel serving;
-  if (!client.Predictor()->GetServingModel(&ctx, {}, &serving).ok()) return;
+  if (client.Call(&v1::Predictor::Stub::GetServingModel, {}, &serving, "serving model")) return;
   const v1::ModelArchitecture& a = serving.architecture();
   if (a.demonstrator_embedding_dim() == 0) {
     fprintf(stderr, "note: %s does not know who is building; --as %s changes nothing\n",
@@ -131,8 +129,6 @@ void PrintPlanGrids(const Structure& target, const std::vector<Action>& actions,
 }
 
 Result PlanCommand(const Client& client, const PlanFlags& f) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().predictor);
   v1::PlanRequest request;
   request.set_grid(f.grid);
   if (f.beam > 1) {
@@ -143,8 +139,7 @@ Result PlanCommand(const Client& client, const PlanFlags& f) {
   request.mutable_selector()->set_demonstrator(f.person);
   NoteUnknownPerson(client, f.person, f.model);
   v1::PlanResponse response;
-  grpc::Status s = client.Predictor()->Plan(&ctx, request, &response);
-  if (!s.ok()) return Fail(s, "plan");
+  if (Result r = client.Call(&v1::Predictor::Stub::Plan, request, &response, "plan")) return r;
   const v1::Plan& plan = response.plan();
   StatusOr<Structure> target = Structure::ParseValid(WorkspaceSpec::Default(), plan.grid());
   std::vector<Action> actions;
@@ -198,11 +193,10 @@ Result Predict(const Client& client, const PredictFlags& f) {
   if (!f.model.empty()) request.mutable_selector()->set_model(ModelName(f.model));
   request.mutable_selector()->set_demonstrator(f.person);
   NoteUnknownPerson(client, f.person, f.model);
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().predictor);
   v1::PredictNextResponse response;
-  grpc::Status s = client.Predictor()->PredictNext(&ctx, request, &response);
-  if (!s.ok()) return Fail(s, "predict");
+  if (Result r = client.Call(&v1::Predictor::Stub::PredictNext, request, &response, "predict")) {
+    return r;
+  }
   if (PrintedAsJson(client, response)) return std::nullopt;
   printf("next actions by %s:\n", response.model().c_str());
   for (const auto& a : response.actions()) {
@@ -214,11 +208,10 @@ Result Predict(const Client& client, const PredictFlags& f) {
 }
 
 Result Serving(const Client& client) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().predictor);
   v1::ServingModel model;
-  grpc::Status s = client.Predictor()->GetServingModel(&ctx, {}, &model);
-  if (!s.ok()) return Fail(s, "serving model");
+  if (Result r = client.Call(&v1::Predictor::Stub::GetServingModel, {}, &model, "serving model")) {
+    return r;
+  }
   if (!PrintedAsJson(client, model)) {
     printf("%s%s\n", model.model().empty() ? "(no model loaded yet)" : model.model().c_str(),
            model.pinned() ? " (pinned)" : "");
@@ -229,7 +222,7 @@ Result Serving(const Client& client) {
 }  // namespace
 
 void AddPredictorCommands(CLI::App& app, Runner& run) {
-  static PlanFlags f;
+  PlanFlags& f = run.KeepFlags<PlanFlags>();
   auto* plan = app.add_subcommand("plan", "Plan a structure's whole build as a person would");
   plan->add_option("grid", f.grid, "The structure (text form, levels separated by '|')")->required();
   plan->add_option("--beam", f.beam, "Beam search of this width (default: greedy)")
@@ -238,9 +231,9 @@ void AddPredictorCommands(CLI::App& app, Runner& run) {
   plan->add_option("--as", f.person, "Plan as this person would (personalised models)");
   plan->add_option("--png", f.png, "Also write the plan as a picture");
   plan->add_option("--per-row", f.per_row, "Steps per row of grids")->capture_default_str();
-  run.Bind(plan, [&run] { return PlanCommand(run.client, f); });
+  run.Bind(plan, [&run, &f] { return PlanCommand(run.client, f); });
 
-  static PredictFlags p;
+  PredictFlags& p = run.KeepFlags<PredictFlags>();
   auto* predict = app.add_subcommand("predict", "The next actions a person would take");
   predict->add_option("grid", p.grid, "The structure (text form)")->required();
   predict->add_option("--built", p.built, "What is built so far (text form; state-only models)");
@@ -251,7 +244,7 @@ void AddPredictorCommands(CLI::App& app, Runner& run) {
   predict->add_option("--as", p.person, "Predict for this person (personalised models)");
   predict->add_option("--top-k", p.top_k)->capture_default_str();
   predict->add_flag("--raw", p.raw, "The model's raw distribution, invalid actions included");
-  run.Bind(predict, [&run] { return Predict(run.client, p); });
+  run.Bind(predict, [&run, &p] { return Predict(run.client, p); });
 
   run.Bind(app.add_subcommand("serving", "Which model the predictor serves"),
            [&run] { return Serving(run.client); });

@@ -1,9 +1,19 @@
 // What every rtctl command shares: the global flags, the clients of the four services, failures
 // and their exit codes, JSON output, and progress display.
 //
+//   struct ThingFlags { std::string name; bool wait = false; };
+//   Result DoThing(const Client& client, const ThingFlags& f) {
+//     v1::GetThingRequest request;
+//     request.set_name(f.name);
+//     v1::Thing thing;
+//     if (Result r = client.Call(&v1::Things::Stub::GetThing, request, &thing, f.name)) return r;
+//     ...
+//   }
 //   void AddMyCommands(CLI::App& app, Runner& run) {
+//     ThingFlags& f = run.KeepFlags<ThingFlags>();             // CLI11 writes into it
 //     auto* cmd = app.add_subcommand("thing", "Does the thing");
-//     run.Bind(cmd, [&run] { return DoThing(run.client); });   // std::optional<Failure>
+//     cmd->add_option("name", f.name)->required();
+//     run.Bind(cmd, [&run, &f] { return DoThing(run.client, f); });   // std::optional<Failure>
 //   }
 //
 // Exit codes (also in `rtctl --help`): 0 success; 1 the service refused or failed the request;
@@ -19,6 +29,8 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <type_traits>
+#include <vector>
 
 #include "core/status.h"
 #include "core/workspace.h"
@@ -60,6 +72,8 @@ using Result = std::optional<Failure>;
 int ExitCodeFor(StatusCode code);
 Failure Fail(const Status& s, std::string_view what);
 Failure Fail(const grpc::Status& s, std::string_view what);
+// server::FromGrpc, here so that this header needs only client.h.
+Status FromGrpcStatus(const grpc::Status& s);
 
 // The proto3 JSON mapping with the protos' field names and every field printed.
 std::string ToJson(const google::protobuf::Message& message);
@@ -76,14 +90,64 @@ class Client {
   std::unique_ptr<v1::Trainer::Stub> Trainer() const;
   std::unique_ptr<v1::Predictor::Stub> Predictor() const;
   std::unique_ptr<v1::RobotGateway::Stub> Gateway() const;
-  // Token and deadline (the --timeout unless timeout_s is given) on a call to `address`.
+  // Token and deadline (the --timeout unless timeout_s is given) on a call to `address`; for
+  // streaming calls, whose context lives as long as the stream. Unary calls go through Call.
   void Prepare(grpc::ClientContext* ctx, const std::string& address, double timeout_s = 0) const;
+
+  // One unary call, to the service whose stub `method` belongs to, with the token and the
+  // deadline (--timeout unless timeout_s is given). A failure reads "<what>: CODE: message" and
+  // carries the code's exit status (Fail):
+  //   v1::TrainingJob job;
+  //   if (Result r = client.Call(&v1::Trainer::Stub::GetTrainingJob, request, &job, name)) return r;
+  template <typename Stub, typename Request, typename Response>
+  Result Call(grpc::Status (Stub::*method)(grpc::ClientContext*, const Request&, Response*),
+              const std::type_identity_t<Request>& request, Response* response,
+              std::string_view what, double timeout_s = 0) const;
+  // The same call, returning its status as it came back, for callers that act on the code.
+  template <typename Stub, typename Request, typename Response>
+  Status CallStatus(grpc::Status (Stub::*method)(grpc::ClientContext*, const Request&, Response*),
+                    const std::type_identity_t<Request>& request, Response* response,
+                    double timeout_s = 0) const;
+
   StatusOr<WorkspaceSpec> Spec(const std::string& workspace) const;
   const Globals& globals() const { return g_; }
 
  private:
+  template <typename Stub>
+  const std::string& AddressOf() const {
+    if constexpr (std::is_same_v<Stub, v1::DemonstrationStore::Stub>) {
+      return g_.store;
+    } else if constexpr (std::is_same_v<Stub, v1::Trainer::Stub>) {
+      return g_.trainer;
+    } else if constexpr (std::is_same_v<Stub, v1::Predictor::Stub>) {
+      return g_.predictor;
+    } else {
+      static_assert(std::is_same_v<Stub, v1::RobotGateway::Stub>, "not a robotteam service");
+      return g_.gateway;
+    }
+  }
+
   const Globals& g_;
 };
+
+template <typename Stub, typename Request, typename Response>
+Status Client::CallStatus(
+    grpc::Status (Stub::*method)(grpc::ClientContext*, const Request&, Response*),
+    const std::type_identity_t<Request>& request, Response* response, double timeout_s) const {
+  const std::string& address = AddressOf<Stub>();
+  grpc::ClientContext ctx;
+  Prepare(&ctx, address, timeout_s);
+  Stub stub(server::MakeChannel(Options(address)));
+  return FromGrpcStatus((stub.*method)(&ctx, request, response));
+}
+
+template <typename Stub, typename Request, typename Response>
+Result Client::Call(grpc::Status (Stub::*method)(grpc::ClientContext*, const Request&, Response*),
+                    const std::type_identity_t<Request>& request, Response* response,
+                    std::string_view what, double timeout_s) const {
+  if (Status s = CallStatus(method, request, response, timeout_s); !s.ok()) return Fail(s, what);
+  return std::nullopt;
+}
 
 // Under --json, prints `message` as one line of JSON (ToJson) and returns true; otherwise returns
 // false, for the caller to print it for people.
@@ -114,6 +178,18 @@ struct Runner {
   std::function<void()> action;
   Result failure;
   void Bind(CLI::App* cmd, std::function<Result()> run);
+
+  // A command's flags, kept as long as the runner: CLI11 writes them while it parses, the bound
+  // action reads them after.
+  template <typename Flags>
+  Flags& KeepFlags() {
+    auto flags = std::make_shared<Flags>();
+    kept_flags_.push_back(flags);
+    return *flags;
+  }
+
+ private:
+  std::vector<std::shared_ptr<void>> kept_flags_;
 };
 
 void AddStoreCommands(CLI::App& app, Runner& run);

@@ -23,6 +23,63 @@
 namespace robotteam::rtctl {
 namespace {
 
+struct HealthFlags {
+  std::vector<std::string> services;  // empty: all
+};
+
+struct ImportFlags {
+  std::string path;
+  std::string workspace = "workspaces/default";
+  bool each_item = false;
+};
+
+// --demonstrator, --structure, --workspace: which demonstrations a command reads.
+struct FilterFlags {
+  std::string workspace;
+  std::vector<std::string> demonstrators;
+  std::vector<std::string> structures;
+
+  v1::DemonstrationFilter Filter() const {
+    v1::DemonstrationFilter filter;
+    filter.set_workspace(workspace);
+    for (const auto& d : demonstrators) filter.add_demonstrators(d);
+    for (const auto& s : structures) filter.add_structures(s);
+    return filter;
+  }
+};
+
+struct ExportFlags {
+  FilterFlags filter;
+  std::string out;  // empty: standard output
+};
+
+struct StatsFlags {
+  FilterFlags filter;
+  bool per_structure = false;
+};
+
+struct ListFlags {
+  FilterFlags filter;  // demos list
+  std::string workspace;  // structures list
+  int page_size = 50;
+};
+
+struct SynthFlags {
+  std::string out;
+  std::string test_out;
+  synth::SynthConfig config;
+  std::string population = "classic";
+};
+
+struct EvalFlags {
+  std::string model;
+  std::string file;
+  bool reference = false;
+  uint64_t ceilings_seed = 0;
+  std::string ceilings_population = "classic";
+  const CLI::Option* ceilings = nullptr;  // --ceilings-synth-seed, to ask whether it was given
+};
+
 // ---- health
 
 Result Health(const Client& client, const std::vector<std::string>& services) {
@@ -61,8 +118,10 @@ Result Health(const Client& client, const std::vector<std::string>& services) {
 
 // ---- import
 
-Result Import(const Client& client, const std::string& path,
-                              const std::string& workspace, bool each_item) {
+Result Import(const Client& client, const ImportFlags& f) {
+  const std::string& path = f.path;
+  const std::string& workspace = f.workspace;
+  const bool each_item = f.each_item;
   std::ifstream in(path);
   if (!in) return Failure{kInvalid, "cannot read " + path};
   StatusOr<WorkspaceSpec> spec = client.Spec(workspace);
@@ -115,8 +174,9 @@ Result Import(const Client& client, const std::string& path,
 
 // ---- export
 
-Result Export(const Client& client, const std::string& out_path,
-                              const v1::DemonstrationFilter& filter) {
+Result Export(const Client& client, const ExportFlags& f) {
+  const std::string& out_path = f.out;
+  const v1::DemonstrationFilter filter = f.filter.Filter();
   std::ofstream file;
   if (!out_path.empty()) {
     file.open(out_path, std::ios::trunc);
@@ -126,17 +186,16 @@ Result Export(const Client& client, const std::string& out_path,
   StatusOr<WorkspaceSpec> spec = client.Spec(filter.workspace());
   if (!spec.ok()) return Fail(spec.status(), "workspace");
   JsonlWriter writer(out);
-  auto stub = client.Store();
   v1::ListDemonstrationsRequest request;
   *request.mutable_filter() = filter;
   request.set_page_size(1000);
   int64_t written = 0;
   do {
-    grpc::ClientContext ctx;
-    client.Prepare(&ctx, client.globals().store);
     v1::ListDemonstrationsResponse page;
-    grpc::Status s = stub->ListDemonstrations(&ctx, request, &page);
-    if (!s.ok()) return Fail(s, "list demonstrations");
+    if (Result r = client.Call(&v1::DemonstrationStore::Stub::ListDemonstrations, request, &page,
+                               "list demonstrations")) {
+      return r;
+    }
     for (const auto& d : page.demonstrations()) {
       StatusOr<Demonstration> demo = convert::DemonstrationFromProto(*spec, d);
       if (!demo.ok()) return Fail(demo.status(), d.name());
@@ -155,15 +214,14 @@ Result Export(const Client& client, const std::string& out_path,
 
 // ---- stats
 
-Result Stats(const Client& client, const v1::DemonstrationFilter& filter,
-                             bool per_structure) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().store, 300);
+Result Stats(const Client& client, const StatsFlags& f) {
   v1::GetStatisticsRequest request;
-  *request.mutable_filter() = filter;
+  *request.mutable_filter() = f.filter.Filter();
   v1::Statistics stats;
-  grpc::Status s = client.Store()->GetStatistics(&ctx, request, &stats);
-  if (!s.ok()) return Fail(s, "statistics");
+  if (Result r = client.Call(&v1::DemonstrationStore::Stub::GetStatistics, request, &stats,
+                             "statistics", 300)) {
+    return r;
+  }
   if (PrintedAsJson(client, stats)) return std::nullopt;
   printf("demonstrations      %lld\n", static_cast<long long>(stats.demonstrations()));
   printf("structures          %lld\n", static_cast<long long>(stats.structures()));
@@ -181,7 +239,7 @@ Result Stats(const Client& client, const v1::DemonstrationFilter& filter,
   printf("\norder agreement     %.3f pairwise, %.3f modal share (mean over structures with 2+ "
          "demonstrations)\n",
          stats.mean_pairwise_order_agreement(), stats.mean_modal_order_share());
-  if (per_structure) {
+  if (f.per_structure) {
     printf("\n%-16s %-6s %-8s %-9s %-7s %s\n", "structure", "demos", "orders", "pairwise",
            "modal", "grid");
     for (const auto& p : stats.per_structure()) {
@@ -196,16 +254,15 @@ Result Stats(const Client& client, const v1::DemonstrationFilter& filter,
 
 // ---- structures / demos
 
-Result ListStructures(const Client& client, const std::string& workspace,
-                                      int page_size) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().store);
+Result ListStructures(const Client& client, const ListFlags& f) {
   v1::ListStructuresRequest request;
-  request.set_workspace(workspace);
-  request.set_page_size(page_size);
+  request.set_workspace(f.workspace);
+  request.set_page_size(f.page_size);
   v1::ListStructuresResponse response;
-  grpc::Status s = client.Store()->ListStructures(&ctx, request, &response);
-  if (!s.ok()) return Fail(s, "list structures");
+  if (Result r = client.Call(&v1::DemonstrationStore::Stub::ListStructures, request, &response,
+                             "list structures")) {
+    return r;
+  }
   if (PrintedAsJson(client, response)) return std::nullopt;
   printf("%-16s %-8s %-6s %-6s %s\n", "name", "label", "blocks", "demos", "grid");
   for (const auto& st : response.structures()) {
@@ -216,16 +273,15 @@ Result ListStructures(const Client& client, const std::string& workspace,
   return std::nullopt;
 }
 
-Result ListDemos(const Client& client, const v1::DemonstrationFilter& filter,
-                                 int page_size) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().store);
+Result ListDemos(const Client& client, const ListFlags& f) {
   v1::ListDemonstrationsRequest request;
-  *request.mutable_filter() = filter;
-  request.set_page_size(page_size);
+  *request.mutable_filter() = f.filter.Filter();
+  request.set_page_size(f.page_size);
   v1::ListDemonstrationsResponse response;
-  grpc::Status s = client.Store()->ListDemonstrations(&ctx, request, &response);
-  if (!s.ok()) return Fail(s, "list demonstrations");
+  if (Result r = client.Call(&v1::DemonstrationStore::Stub::ListDemonstrations, request,
+                             &response, "list demonstrations")) {
+    return r;
+  }
   if (PrintedAsJson(client, response)) return std::nullopt;
   printf("%-20s %-16s %-10s %-10s %s\n", "name", "structure", "person", "source", "actions");
   for (const auto& d : response.demonstrations()) {
@@ -242,8 +298,11 @@ Result ListDemos(const Client& client, const v1::DemonstrationFilter& filter,
 // Human-like synthetic demonstrations (core/synth): patterned and patternless structures, people
 // of one of two populations (classic or crowd). Writes the training structures' demonstrations
 // to `out_path` and, when `test_path` is set, the unseen test structures' to it.
-Result Synth(const std::string& out_path, const std::string& test_path,
-                             const synth::SynthConfig& config) {
+Result Synth(const SynthFlags& f) {
+  const std::string& out_path = f.out;
+  const std::string& test_path = f.test_out;
+  synth::SynthConfig config = f.config;
+  config.population = *synth::ParsePopulation(f.population);
   synth::SynthDataset data = synth::GenerateDataset(WorkspaceSpec::Default(), config);
   if (Status w = synth::WriteJsonl(data.train, out_path); !w.ok()) return Fail(w, out_path);
   if (!test_path.empty()) {
@@ -263,7 +322,6 @@ Result Synth(const std::string& out_path, const std::string& test_path,
   return std::nullopt;
 }
 
-// "7", "models/7" or "production" -> "models/7" / "models/production".
 // ---- eval
 
 // Downloads a model version from the store and evaluates it here on a JSONL file (the
@@ -271,8 +329,16 @@ Result Synth(const std::string& out_path, const std::string& test_path,
 // With `ceilings`, the file's demonstrations must come from the synthetic people of that
 // SynthConfig (`rtctl synth` with the same flags): the Bayes ceilings (a) state only, (b) state
 // and history, (c) knowing the person are added to the reference figures.
-Result Eval(const Client& client, const std::string& version, const std::string& path,
-            bool reference, const std::optional<synth::SynthConfig>& ceilings) {
+Result Eval(const Client& client, const EvalFlags& f) {
+  const std::string& version = f.model;
+  const std::string& path = f.file;
+  const bool reference = f.reference;
+  std::optional<synth::SynthConfig> ceilings;
+  if (f.ceilings->count() > 0) {
+    ceilings.emplace();
+    ceilings->seed = f.ceilings_seed;
+    ceilings->population = *synth::ParsePopulation(f.ceilings_population);
+  }
   server::StoreClient store(client.Options(client.globals().store));
   const std::string name = ModelName(version);
   StatusOr<server::StoreClient::DownloadedModel> downloaded = store.DownloadModel(name);
@@ -291,7 +357,7 @@ Result Eval(const Client& client, const std::string& version, const std::string&
     if (!*next) break;
     demos.push_back(demo);
   }
-  training::NetworkPolicy policy(loaded->model, loaded->input);
+  const training::EnsemblePolicy policy = loaded->Policy();
   v1::EvaluationMetrics metrics;
   if (reference) {
     // The rule the trainer fitted on the model's own training data, applied to this file.
@@ -360,13 +426,13 @@ Result Eval(const Client& client, const std::string& version, const std::string&
 // ---- models
 
 Result ListModels(const Client& client) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().store);
   v1::ListModelsRequest request;
   request.set_page_size(1000);
   v1::ListModelsResponse response;
-  grpc::Status s = client.Store()->ListModels(&ctx, request, &response);
-  if (!s.ok()) return Fail(s, "list models");
+  if (Result r = client.Call(&v1::DemonstrationStore::Stub::ListModels, request, &response,
+                             "list models")) {
+    return r;
+  }
   if (PrintedAsJson(client, response)) return std::nullopt;
   printf("%-12s %-10s %-12s %-18s %-8s %s\n", "name", "size", "production", "training job",
          "top-1", "sha256");
@@ -380,157 +446,139 @@ Result ListModels(const Client& client) {
 }
 
 Result PromoteModel(const Client& client, const std::string& version) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().store);
   v1::PromoteModelRequest request;
   request.set_name(ModelName(version));
   v1::Model model;
-  grpc::Status s = client.Store()->PromoteModel(&ctx, request, &model);
-  if (!s.ok()) return Fail(s, "promote " + request.name());
+  if (Result r = client.Call(&v1::DemonstrationStore::Stub::PromoteModel, request, &model,
+                             "promote " + request.name())) {
+    return r;
+  }
   if (!PrintedAsJson(client, model)) printf("%s is production\n", model.name().c_str());
   return std::nullopt;
 }
 
-void AddFilterFlags(CLI::App* cmd, v1::DemonstrationFilter* filter, std::vector<std::string>* demonstrators,
-                    std::vector<std::string>* structures) {
-  cmd->add_option("--demonstrator", *demonstrators, "Only these demonstrators");
-  cmd->add_option("--structure", *structures, "Only these structures (structures/{id})");
-  cmd->add_option_function<std::string>(
-      "--workspace", [filter](const std::string& w) { filter->set_workspace(w); },
-      "Workspace (workspaces/{id}); default workspaces/default");
+void AddFilterFlags(CLI::App* cmd, FilterFlags* f) {
+  cmd->add_option("--demonstrator", f->demonstrators, "Only these demonstrators");
+  cmd->add_option("--structure", f->structures, "Only these structures (structures/{id})");
+  cmd->add_option("--workspace", f->workspace,
+                  "Workspace (workspaces/{id}); default workspaces/default");
 }
 
-
-}  // namespace
-
-void AddStoreCommands(CLI::App& app, Runner& run) {
-  static std::vector<std::string> health_services;
+void AddDataCommands(CLI::App& app, Runner& run) {
+  HealthFlags& health_flags = run.KeepFlags<HealthFlags>();
   auto* health = app.add_subcommand("health", "Health of the services (all by default)");
-  health->add_option("services", health_services, "store, trainer, predictor, gateway");
-  run.Bind(health, [&] { return Health(run.client, health_services); });
+  health->add_option("services", health_flags.services, "store, trainer, predictor, gateway");
+  run.Bind(health, [&run, &health_flags] { return Health(run.client, health_flags.services); });
 
-  static std::string import_path, import_workspace = "workspaces/default";
-  static bool each_item = false;
+  ImportFlags& import_flags = run.KeepFlags<ImportFlags>();
   auto* import = app.add_subcommand(
       "import", "Load an interchange JSONL file; a bad line fails the whole file");
-  import->add_option("file", import_path, "JSONL file")->required()->check(CLI::ExistingFile);
-  import->add_option("--workspace", import_workspace, "Target workspace")->capture_default_str();
-  import->add_flag("--each-item", each_item,
+  import->add_option("file", import_flags.path, "JSONL file")
+      ->required()
+      ->check(CLI::ExistingFile);
+  import->add_option("--workspace", import_flags.workspace, "Target workspace")
+      ->capture_default_str();
+  import->add_flag("--each-item", import_flags.each_item,
                    "Store the good lines and report the bad ones instead of refusing the file");
-  run.Bind(import, [&] { return Import(run.client, import_path, import_workspace, each_item); });
+  run.Bind(import, [&run, &import_flags] { return Import(run.client, import_flags); });
 
-  static v1::DemonstrationFilter filter;
-  static std::vector<std::string> demonstrators, structures;
-  static std::string export_path;
+  ExportFlags& export_flags = run.KeepFlags<ExportFlags>();
   auto* exp = app.add_subcommand("export", "Write demonstrations as interchange JSONL");
-  exp->add_option("--out", export_path, "File (default: standard output)");
-  AddFilterFlags(exp, &filter, &demonstrators, &structures);
-  run.Bind(exp, [&] {
-    for (auto& d : demonstrators) filter.add_demonstrators(d);
-    for (auto& s : structures) filter.add_structures(s);
-    return Export(run.client, export_path, filter);
-  });
+  exp->add_option("--out", export_flags.out, "File (default: standard output)");
+  AddFilterFlags(exp, &export_flags.filter);
+  run.Bind(exp, [&run, &export_flags] { return Export(run.client, export_flags); });
 
-  static bool per_structure = false;
+  StatsFlags& stats_flags = run.KeepFlags<StatsFlags>();
   auto* stats = app.add_subcommand("stats", "Counts and how much demonstrators agree on orders");
-  stats->add_flag("--per-structure", per_structure, "One line per structure");
-  AddFilterFlags(stats, &filter, &demonstrators, &structures);
-  run.Bind(stats, [&] {
-    for (auto& d : demonstrators) filter.add_demonstrators(d);
-    for (auto& s : structures) filter.add_structures(s);
-    return Stats(run.client, filter, per_structure);
-  });
+  stats->add_flag("--per-structure", stats_flags.per_structure, "One line per structure");
+  AddFilterFlags(stats, &stats_flags.filter);
+  run.Bind(stats, [&run, &stats_flags] { return Stats(run.client, stats_flags); });
 
-  static int page_size = 50;
-  static std::string list_workspace;
+  ListFlags& list_flags = run.KeepFlags<ListFlags>();
   auto* structs = app.add_subcommand("structures", "Structures in the store");
   auto* structs_list = structs->add_subcommand("list", "List structures");
   structs->require_subcommand(1);
-  structs_list->add_option("--page-size", page_size)->capture_default_str();
-  structs_list->add_option("--workspace", list_workspace);
-  run.Bind(structs_list, [&] { return ListStructures(run.client, list_workspace, page_size); });
+  structs_list->add_option("--page-size", list_flags.page_size)->capture_default_str();
+  structs_list->add_option("--workspace", list_flags.workspace);
+  run.Bind(structs_list, [&run, &list_flags] { return ListStructures(run.client, list_flags); });
 
   auto* demos = app.add_subcommand("demos", "Demonstrations in the store");
   demos->require_subcommand(1);
   auto* demos_list = demos->add_subcommand("list", "List demonstrations");
-  demos_list->add_option("--page-size", page_size)->capture_default_str();
-  AddFilterFlags(demos_list, &filter, &demonstrators, &structures);
-  run.Bind(demos_list, [&] {
-    for (auto& d : demonstrators) filter.add_demonstrators(d);
-    for (auto& s : structures) filter.add_structures(s);
-    return ListDemos(run.client, filter, page_size);
-  });
+  demos_list->add_option("--page-size", list_flags.page_size)->capture_default_str();
+  AddFilterFlags(demos_list, &list_flags.filter);
+  run.Bind(demos_list, [&run, &list_flags] { return ListDemos(run.client, list_flags); });
+}
 
-  static std::string synth_out, synth_test;
-  static synth::SynthConfig synth_config;
+void AddSynthCommand(CLI::App& app, Runner& run) {
+  SynthFlags& f = run.KeepFlags<SynthFlags>();
   auto* synth = app.add_subcommand(
       "synth", "Write human-like synthetic demonstrations (interchange JSONL)");
-  synth->add_option("--out", synth_out, "JSONL file of the training structures' demonstrations")
+  synth->add_option("--out", f.out, "JSONL file of the training structures' demonstrations")
       ->required();
-  synth->add_option("--test-out", synth_test, "JSONL file of the unseen test structures'");
-  synth->add_option("--structures", synth_config.structures, "Training structures")
+  synth->add_option("--test-out", f.test_out, "JSONL file of the unseen test structures'");
+  synth->add_option("--structures", f.config.structures, "Training structures")
       ->capture_default_str();
-  synth->add_option("--test-structures", synth_config.test_structures,
+  synth->add_option("--test-structures", f.config.test_structures,
                     "Unseen test structures (none equal to a training one), for --test-out")
       ->capture_default_str();
-  synth->add_option("--demonstrators", synth_config.demonstrators,
+  synth->add_option("--demonstrators", f.config.demonstrators,
                     "Synthetic people (p01, p02, ...), each with a strategy of their own")
       ->capture_default_str();
-  synth->add_option("--per-structure", synth_config.demos_per_structure,
+  synth->add_option("--per-structure", f.config.demos_per_structure,
                     "Demonstrations per structure")
       ->capture_default_str();
-  synth->add_option("--patternless", synth_config.patternless_fraction,
+  synth->add_option("--patternless", f.config.patternless_fraction,
                     "Fraction of patternless structures")
-      ->check(CLI::Range(0.0, 1.0))->capture_default_str();
-  synth->add_option("--seed", synth_config.seed,
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  synth->add_option("--seed", f.config.seed,
                     "Seed of every random choice: the same seed writes the same files")
       ->capture_default_str();
-  static std::string synth_population = "classic";
-  synth->add_option("--population", synth_population,
+  synth->add_option("--population", f.population,
                     "Which synthetic people: classic (one fixed order each, uniform slips) or "
                     "crowd (soft strategies that may switch mid-build, local slips in bursts)")
       ->check(CLI::IsMember({"classic", "crowd"}))
       ->capture_default_str();
-  run.Bind(synth, [&] {
-    synth_config.population = *synth::ParsePopulation(synth_population);
-    return Synth(synth_out, synth_test, synth_config);
-  });
+  run.Bind(synth, [&f] { return Synth(f); });
+}
 
+void AddModelCommands(CLI::App& app, Runner& run) {
   auto* models = app.add_subcommand("models", "The model registry");
   models->require_subcommand(1);
-  run.Bind(models->add_subcommand("list", "List model versions"), [&] { return ListModels(run.client); });
-  static std::string promote_version;
+  run.Bind(models->add_subcommand("list", "List model versions"),
+           [&run] { return ListModels(run.client); });
+  std::string& version = run.KeepFlags<std::string>();
   auto* promote = models->add_subcommand("promote", "Make a version the production model");
-  promote->add_option("version", promote_version, "7 or models/7")->required();
-  run.Bind(promote, [&] { return PromoteModel(run.client, promote_version); });
+  promote->add_option("version", version, "7 or models/7")->required();
+  run.Bind(promote, [&run, &version] { return PromoteModel(run.client, version); });
 
-  static std::string eval_model, eval_file;
-  static bool eval_reference = false;
-  auto* eval = app.add_subcommand("eval", "Evaluate a model version on a JSONL file, as the paper reports it");
-  eval->add_option("--model", eval_model, "Version (7, models/7 or production)")->required();
-  eval->add_option("file", eval_file, "JSONL demonstrations")->required()->check(CLI::ExistingFile);
-  eval->add_flag("--reference", eval_reference, "Also the trivial rules' top-1 (row-major, uniform)");
-  static uint64_t ceilings_seed = 0;
-  auto* ceilings = eval->add_option(
-      "--ceilings-synth-seed", ceilings_seed,
+  EvalFlags& f = run.KeepFlags<EvalFlags>();
+  auto* eval = app.add_subcommand(
+      "eval", "Evaluate a model version on a JSONL file, as the paper reports it");
+  eval->add_option("--model", f.model, "Version (7, models/7 or production)")->required();
+  eval->add_option("file", f.file, "JSONL demonstrations")->required()->check(CLI::ExistingFile);
+  eval->add_flag("--reference", f.reference,
+                 "Also the trivial rules' top-1 (row-major, uniform)");
+  CLI::Option* ceilings = eval->add_option(
+      "--ceilings-synth-seed", f.ceilings_seed,
       "The file came from `rtctl synth --seed N` (default sizes): also the ceilings of what any "
       "predictor can reach on it (state only, with the history, knowing the person)");
-  static std::string ceilings_population = "classic";
-  eval->add_option("--ceilings-synth-population", ceilings_population,
+  f.ceilings = ceilings;
+  eval->add_option("--ceilings-synth-population", f.ceilings_population,
                    "With --ceilings-synth-seed: the file came from `rtctl synth --population P`")
       ->check(CLI::IsMember({"classic", "crowd"}))
       ->needs(ceilings)
       ->capture_default_str();
-  run.Bind(eval, [&, ceilings] {
-    std::optional<synth::SynthConfig> config;
-    if (ceilings->count() > 0) {
-      config.emplace();
-      config->seed = ceilings_seed;
-      config->population = *synth::ParsePopulation(ceilings_population);
-    }
-    return Eval(run.client, eval_model, eval_file, eval_reference, config);
-  });
+  run.Bind(eval, [&run, &f] { return Eval(run.client, f); });
+}
 
+}  // namespace
+
+void AddStoreCommands(CLI::App& app, Runner& run) {
+  AddDataCommands(app, run);
+  AddSynthCommand(app, run);
+  AddModelCommands(app, run);
 }
 
 }  // namespace robotteam::rtctl

@@ -174,11 +174,11 @@ Result Train(const Client& client, const TrainFlags& f) {
     if (!grids.ok()) return Fail(grids.status(), "--unlabelled");
     for (auto& g : *grids) job->add_self_training_grids(g);
   }
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().trainer, 60);
   v1::TrainingJob created;
-  grpc::Status s = client.Trainer()->CreateTrainingJob(&ctx, request, &created);
-  if (!s.ok()) return Fail(s, "create training job");
+  if (Result r = client.Call(&v1::Trainer::Stub::CreateTrainingJob, request, &created,
+                             "create training job", 60)) {
+    return r;
+  }
   if (!f.wait) {
     if (!PrintedAsJson(client, created)) {
       printf("%s queued (follow it with: rtctl jobs watch %s)\n", created.name().c_str(),
@@ -188,13 +188,12 @@ Result Train(const Client& client, const TrainFlags& f) {
   }
   std::vector<v1::TrainingProgress> records;
   if (Result r = Follow(client, created.name(), f.self_training_rounds, &records)) return r;
-  grpc::ClientContext get_ctx;
-  client.Prepare(&get_ctx, client.globals().trainer);
   v1::GetTrainingJobRequest get;
   get.set_name(created.name());
   v1::TrainingJob done;
-  s = client.Trainer()->GetTrainingJob(&get_ctx, get, &done);
-  if (!s.ok()) return Fail(s, created.name());
+  if (Result r = client.Call(&v1::Trainer::Stub::GetTrainingJob, get, &done, created.name())) {
+    return r;
+  }
   if (!f.curve.empty()) {
     std::vector<pictures::CurvePoint> points;
     for (const auto& p : records) {
@@ -220,33 +219,31 @@ Result Train(const Client& client, const TrainFlags& f) {
 }
 
 Result ListJobs(const Client& client) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().trainer);
   v1::ListTrainingJobsRequest request;
   request.set_page_size(100);
   v1::ListTrainingJobsResponse response;
-  grpc::Status s = client.Trainer()->ListTrainingJobs(&ctx, request, &response);
-  if (!s.ok()) return Fail(s, "list training jobs");
+  if (Result r = client.Call(&v1::Trainer::Stub::ListTrainingJobs, request, &response,
+                             "list training jobs")) {
+    return r;
+  }
   if (PrintedAsJson(client, response)) return std::nullopt;
   for (const auto& job : response.jobs()) PrintJob(job);
   return std::nullopt;
 }
 
 Result GetJob(const Client& client, const std::string& name, bool cancel) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().trainer);
   v1::TrainingJob job;
-  grpc::Status s;
+  Result failed;
   if (cancel) {
     v1::CancelTrainingJobRequest request;
     request.set_name(name);
-    s = client.Trainer()->CancelTrainingJob(&ctx, request, &job);
+    failed = client.Call(&v1::Trainer::Stub::CancelTrainingJob, request, &job, name);
   } else {
     v1::GetTrainingJobRequest request;
     request.set_name(name);
-    s = client.Trainer()->GetTrainingJob(&ctx, request, &job);
+    failed = client.Call(&v1::Trainer::Stub::GetTrainingJob, request, &job, name);
   }
-  if (!s.ok()) return Fail(s, name);
+  if (failed) return failed;
   if (!PrintedAsJson(client, job)) PrintJob(job);
   return std::nullopt;
 }
@@ -258,7 +255,7 @@ std::string JobName(const std::string& id) {
 }  // namespace
 
 void AddTrainerCommands(CLI::App& app, Runner& run) {
-  static TrainFlags f;
+  TrainFlags& f = run.KeepFlags<TrainFlags>();
   auto* train = app.add_subcommand("train", "Train a model on what the store holds (Algorithm 2)");
   train->add_option("--epochs", f.epochs,
                     "Epochs per round, for every candidate (default: each candidate's own; 30 "
@@ -304,22 +301,22 @@ void AddTrainerCommands(CLI::App& app, Runner& run) {
   train->add_option("--curve", f.curve, "With --wait: write the training curve to this PNG");
   train->add_flag("--wait", f.wait, "Follow the job to its end; exit non-zero if it failed");
   train->add_flag("--promote", f.promote, "Make the model production when the job succeeds");
-  run.Bind(train, [&run] { return Train(run.client, f); });
+  run.Bind(train, [&run, &f] { return Train(run.client, f); });
 
-  static std::string job_name;
+  std::string& job_name = run.KeepFlags<std::string>();
   auto* jobs = app.add_subcommand("jobs", "Training jobs");
   jobs->require_subcommand(1);
   run.Bind(jobs->add_subcommand("list", "List training jobs, newest first"),
            [&run] { return ListJobs(run.client); });
   auto* get = jobs->add_subcommand("get", "Show a training job");
   get->add_option("job", job_name, "trainingJobs/{id} or {id}")->required();
-  run.Bind(get, [&run] { return GetJob(run.client, JobName(job_name), false); });
+  run.Bind(get, [&run, &job_name] { return GetJob(run.client, JobName(job_name), false); });
   auto* cancel = jobs->add_subcommand("cancel", "Cancel a training job (answers at once)");
   cancel->add_option("job", job_name, "trainingJobs/{id} or {id}")->required();
-  run.Bind(cancel, [&run] { return GetJob(run.client, JobName(job_name), true); });
+  run.Bind(cancel, [&run, &job_name] { return GetJob(run.client, JobName(job_name), true); });
   auto* watch = jobs->add_subcommand("watch", "Follow a training job's progress to its end");
   watch->add_option("job", job_name, "trainingJobs/{id} or {id}")->required();
-  run.Bind(watch, [&run] {
+  run.Bind(watch, [&run, &job_name] {
     std::vector<v1::TrainingProgress> records;
     if (Result r = Follow(run.client, JobName(job_name), 0, &records)) return r;
     return GetJob(run.client, JobName(job_name), false);
