@@ -11,6 +11,7 @@
 #pragma once
 
 #include <random>
+#include <utility>
 #include <vector>
 
 #include "core/structure.h"
@@ -35,5 +36,14 @@ std::vector<Action> RandomValidOrder(const Structure& s, std::mt19937_64& rng);
 int UniformInt(std::mt19937_64& rng, int n);
 // A uniformly random double in [0, 1).
 double UniformDouble(std::mt19937_64& rng);
+
+// Fisher-Yates with UniformInt, so a seed gives the same order with any standard library
+// (std::shuffle's does not).
+template <typename T>
+void Shuffle(std::vector<T>& v, std::mt19937_64& rng) {
+  for (size_t i = v.size(); i > 1; --i) {
+    std::swap(v[i - 1], v[static_cast<size_t>(UniformInt(rng, static_cast<int>(i)))]);
+  }
+}
 
 }  // namespace robotteam

@@ -208,7 +208,8 @@ int Run(int argc, char** argv) {
     }
     const auto start = std::chrono::steady_clock::now();
     auto found = training::Search(
-        spec, examples, unlabelled, candidates, {.budget_seconds = budget},
+        spec, examples, unlabelled, candidates,
+        {.budget_seconds = budget, .ensemble = use_defaults},
         [&](int c, const training::EpochReport& r) {
           fprintf(stderr,
                   "%s candidate %d: round %d epoch %2d/%d loss %.3f train %.3f val %.3f %.0f "
@@ -229,7 +230,15 @@ int Run(int argc, char** argv) {
              r.chosen ? " (chosen)" : "");
     }
     const training::TrainingOutcome* trained = &found->best;
-    o = candidates[static_cast<size_t>(found->best_index)];
+    o = found->rows[static_cast<size_t>(found->best_index)].options;
+    std::vector<training::NetworkPolicy> networks;
+    networks.emplace_back(trained->model, trained->input);
+    for (const training::TrainingOutcome& m : found->ensemble) networks.emplace_back(m.model, m.input);
+    if (found->ensemble_validation_top1 > 0) {
+      printf("%s ensemble of every trained candidate: validation top-1 %.3f (%s)\n",
+             kind.name.c_str(), found->ensemble_validation_top1,
+             found->ensemble.empty() ? "not served: the best alone validates better" : "served");
+    }
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     printf("%s model: %s; %zu epochs, batch %d, %d threads, %.1f s, best validation top-1 "
@@ -237,7 +246,7 @@ int Run(int argc, char** argv) {
            kind.name.c_str(), trained->model.architecture().ToString().c_str(),
            trained->history.size(), o.batch_size, o.threads, seconds,
            trained->best_validation_top1);
-    training::NetworkPolicy net(trained->model, trained->input);
+    const training::EnsemblePolicy net(std::move(networks));
     StatusOr<training::EvaluationResult> on_train = training::Evaluate(net, data.train);
     StatusOr<training::EvaluationWithBaselines> on_test =
         training::EvaluateWithBaselines(net, data.test, fitted->rule);

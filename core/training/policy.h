@@ -25,6 +25,13 @@ struct PolicyContext {
   std::string_view person;       // who is building; empty: unknown
 };
 
+// One state of a batch, with what Distribution takes besides it. The state must outlive the call.
+struct PolicyQuery {
+  const State* state = nullptr;
+  PolicyContext context;
+  bool masked = true;
+};
+
 class NextActionPolicy {
  public:
   virtual ~NextActionPolicy() = default;
@@ -33,6 +40,15 @@ class NextActionPolicy {
   // distribution over all actions.
   virtual void Distribution(const State& state, const PolicyContext& context, bool masked,
                             float* probs) const = 0;
+  // Distribution for each query, into probs[i * action_count() ..] (the queries' states share
+  // one workspace). This default asks Distribution in turn; a network runs one forward pass.
+  virtual void Distributions(std::span<const PolicyQuery> queries, float* probs) const;
+};
+
+// A trained network and what it is fed: one member of a model as it is stored and served.
+struct TrainedNetwork {
+  nn::Model model;
+  ModelInput input;
 };
 
 // A trained network, fed as `input` says (the state; the history if it is history-aware; the
@@ -44,11 +60,29 @@ class NetworkPolicy final : public NextActionPolicy {
       : model_(model), input_(std::move(input)) {}
   void Distribution(const State& state, const PolicyContext& context, bool masked,
                     float* probs) const override;
+  void Distributions(std::span<const PolicyQuery> queries, float* probs) const override;
   const ModelInput& input() const { return input_; }
+  const nn::Model& model() const { return model_; }
 
  private:
   const nn::Model& model_;
   const ModelInput input_;
+};
+
+// Several networks' distributions averaged: an ensemble of networks trained on the same data,
+// which carries over to unseen structures better than any one of them (docs/results.md). With
+// one member it is exactly that member. The members' models must outlive the policy; at least
+// one member.
+class EnsemblePolicy final : public NextActionPolicy {
+ public:
+  explicit EnsemblePolicy(std::vector<NetworkPolicy> members) : members_(std::move(members)) {}
+  void Distribution(const State& state, const PolicyContext& context, bool masked,
+                    float* probs) const override;
+  void Distributions(std::span<const PolicyQuery> queries, float* probs) const override;
+  const std::vector<NetworkPolicy>& members() const { return members_; }
+
+ private:
+  const std::vector<NetworkPolicy> members_;
 };
 
 // The simple ordering rules, "bottom-up row by row" among them, are in ordering_rules.h.

@@ -46,7 +46,9 @@ std::vector<TrainingOptions> DefaultCandidates(InputEncoding encoding, int embed
   wide.dense_units = {64};
   wide.dropout = 0.3f;
   wide.learning_rate = 1e-3;
-  return {best, wide};
+  // Each twice: the search (with its ensemble) trains them with four seeds and serves the mean
+  // of all four, 1-2 points above the best of them alone on unseen structures.
+  return {best, wide, best, wide};
 }
 
 TrainingOptions PaperOptions(InputEncoding encoding, int embedding_dim) {
@@ -68,12 +70,17 @@ StatusOr<SearchOutcome> Search(const WorkspaceSpec& spec,
     return Status::InvalidArgument(text);
   }
   std::vector<SearchRow> rows;
-  int best_index = 0;
-  std::optional<TrainingOutcome> best;
+  std::vector<TrainingOutcome> trained_candidates;
+  std::vector<size_t> trained_index;  // each trained candidate's index
+  size_t best = 0;                    // into trained_candidates
   double seconds_so_far = 0, flops_so_far = 0;
   for (size_t c = 0; c < candidates.size(); ++c) {
-    const TrainingOptions& o = candidates[c];
-    SearchRow row;
+    TrainingOptions o = candidates[c];
+    if (options.ensemble) {
+      o.split_seed = candidates[0].split_seed != 0 ? candidates[0].split_seed : candidates[0].seed;
+      o.seed += c;
+    }
+    SearchRow row{.options = o};
     const double flops = EpochFlops(spec, o, examples.size()) * o.epochs *
                          (o.self_training_rounds + 1);
     if (c > 0 && options.budget_seconds > 0 && flops_so_far > 0) {
@@ -101,13 +108,39 @@ StatusOr<SearchOutcome> Search(const WorkspaceSpec& spec,
     // Early stopping ran fewer epochs than planned: count what ran.
     flops_so_far += flops * row.epochs_run / std::max(1, o.epochs * (o.self_training_rounds + 1));
     rows.push_back(row);
-    if (!best || trained->best_validation_top1 > best->best_validation_top1) {
-      best = std::move(*trained);
-      best_index = static_cast<int>(c);
+    if (trained_candidates.empty() ||
+        trained->best_validation_top1 > trained_candidates[best].best_validation_top1) {
+      best = trained_candidates.size();
+    }
+    trained_candidates.push_back(std::move(*trained));
+    trained_index.push_back(c);
+  }
+  const size_t best_candidate = trained_index[best];
+  double validation_top1 = trained_candidates[best].best_validation_top1;
+  double ensemble_validation_top1 = 0;
+  std::vector<TrainingOutcome> ensemble;
+  const bool validated = !trained_candidates[best].validation_groups.empty();
+  if (options.ensemble && validated && trained_candidates.size() > 1) {
+    std::vector<const TrainingOutcome*> members;
+    for (const TrainingOutcome& t : trained_candidates) members.push_back(&t);
+    StatusOr<double> mean = EnsembleValidationTop1(spec, examples, members);
+    if (!mean.ok()) return mean.status().WithContext("the ensemble");
+    ensemble_validation_top1 = *mean;
+    if (*mean >= validation_top1) {
+      validation_top1 = *mean;
+      for (size_t t = 0; t < trained_candidates.size(); ++t) {
+        rows[trained_index[t]].chosen = true;
+        if (t != best) ensemble.push_back(std::move(trained_candidates[t]));
+      }
     }
   }
-  rows[static_cast<size_t>(best_index)].chosen = true;
-  return SearchOutcome{.best = std::move(*best), .best_index = best_index, .rows = std::move(rows)};
+  rows[best_candidate].chosen = true;
+  return SearchOutcome{.best = std::move(trained_candidates[best]),
+                       .best_index = static_cast<int>(best_candidate),
+                       .ensemble = std::move(ensemble),
+                       .validation_top1 = validation_top1,
+                       .ensemble_validation_top1 = ensemble_validation_top1,
+                       .rows = std::move(rows)};
 }
 
 }  // namespace robotteam::training

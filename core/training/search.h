@@ -7,6 +7,7 @@
 //       {.budget_seconds = 120}, [](int candidate, const EpochReport& r) { return true; });
 //   if (!found.ok()) return found.status();
 //   Use(found->best.model);                     // found->rows says what each candidate did
+//   // With {.ensemble = true}, found->ensemble may hold more networks to average with best.
 //
 // Order and budget: candidates are trained in the order given (the defaults put the one
 // measured best first). Before each candidate after the first, its time is estimated from the
@@ -38,19 +39,30 @@ TrainingOptions PaperOptions(InputEncoding encoding, int embedding_dim);
 
 struct SearchOptions {
   double budget_seconds = 0;  // 0: no budget, every candidate runs
+  // Also weigh the mean of every trained candidate's distribution (an ensemble) and serve it
+  // when its validation top-1 is at least the best single candidate's. The candidates are then
+  // trained with seed + their index, all held out on the first one's validation structures
+  // (split_seed), so that they differ and are judged on the same structures.
+  bool ensemble = false;
 };
 
 struct SearchRow {
-  bool trained = false;  // false: skipped by the budget
+  TrainingOptions options;  // the candidate as trained (an ensemble's seeds included)
+  bool trained = false;     // false: skipped by the budget
   double validation_top1 = 0;
   int epochs_run = 0;
   double seconds = 0;            // training time (trained) or the estimate that skipped it
-  bool chosen = false;
+  bool chosen = false;           // a network of the served model
 };
 
 struct SearchOutcome {
-  TrainingOutcome best;
+  TrainingOutcome best;  // the best candidate alone, by validation top-1
   int best_index = 0;
+  // When the ensemble is served: the other trained candidates, in candidate order (the served
+  // model is the mean of best's and their distributions); empty when best alone is served.
+  std::vector<TrainingOutcome> ensemble;
+  double validation_top1 = 0;   // of the served model
+  double ensemble_validation_top1 = 0;  // of the mean of every trained candidate; 0: not weighed
   std::vector<SearchRow> rows;  // one per candidate, in order
 };
 

@@ -48,12 +48,6 @@ Status CheckOptions(const TrainingOptions& o) {
   return Status::Ok();
 }
 
-void Shuffle(std::vector<size_t>& v, std::mt19937_64& rng) {
-  for (size_t i = v.size(); i > 1; --i) {
-    std::swap(v[i - 1], v[static_cast<size_t>(UniformInt(rng, static_cast<int>(i)))]);
-  }
-}
-
 // The examples as the network sees them: inputs, targets, embedding rows and valid actions.
 struct Batch {
   std::vector<float> inputs;
@@ -283,7 +277,15 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
   std::vector<int64_t> groups(group_set.begin(), group_set.end());
   std::vector<size_t> group_order(groups.size());
   for (size_t i = 0; i < groups.size(); ++i) group_order[i] = i;
-  Shuffle(group_order, rng);
+  if (options.split_seed == 0 || options.split_seed == options.seed) {
+    Shuffle(group_order, rng);
+  } else {
+    // The same draws from rng as with the split seed, so the rest of training is the seed's.
+    std::vector<size_t> unused = group_order;
+    Shuffle(unused, rng);
+    std::mt19937_64 split_rng(options.split_seed ^ 0x9e3779b97f4a7c15ULL);
+    Shuffle(group_order, split_rng);
+  }
   size_t held_out = static_cast<size_t>(std::llround(options.validation_fraction * groups.size()));
   if (options.validation_fraction > 0 && held_out == 0 && groups.size() >= 2) held_out = 1;
   std::set<int64_t> validation;
@@ -377,6 +379,62 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
     outcome.best_validation_top1 = val_idx.empty() ? 0 : best;
   }
   return outcome;
+}
+
+StatusOr<double> EnsembleValidationTop1(const WorkspaceSpec& spec,
+                                        const std::vector<TrainingExample>& examples,
+                                        std::span<const TrainingOutcome* const> members) {
+  if (members.empty()) return Status::InvalidArgument("an ensemble needs at least one member");
+  const std::vector<int64_t>& groups = members[0]->validation_groups;
+  for (size_t m = 1; m < members.size(); ++m) {
+    if (members[m]->validation_groups != groups) {
+      return Status::InvalidArgument("ensemble member " + std::to_string(m) +
+                                     " was validated on other structures than member 0");
+    }
+  }
+  const std::set<int64_t> validation(groups.begin(), groups.end());
+  std::vector<TrainingExample> held_out;
+  for (const TrainingExample& e : examples) {
+    if (validation.count(e.group)) held_out.push_back(e);
+  }
+  if (held_out.empty()) return Status::InvalidArgument("no structure was held out for validation");
+  const size_t n = held_out.size();
+  const int out = spec.action_count();
+  std::vector<float> mean(n * static_cast<size_t>(out), 0.0f);
+  std::vector<uint8_t> masks(n * static_cast<size_t>(out));
+  for (const TrainingOutcome* member : members) {
+    const ModelInput& input = member->input;
+    std::vector<int> rows(n);
+    for (size_t i = 0; i < n; ++i) rows[i] = input.PersonRow(held_out[i].person);
+    EncodedExamples encoded(spec, input);
+    encoded.Extend(held_out);
+    constexpr size_t kChunk = 256;
+    std::vector<size_t> indices;
+    std::vector<float> probs(kChunk * static_cast<size_t>(out));
+    Batch b;
+    for (size_t start = 0; start < n; start += kChunk) {
+      const size_t count = std::min(kChunk, n - start);
+      indices.resize(count);
+      for (size_t i = 0; i < count; ++i) indices[i] = start + i;
+      FillBatch(spec, input, held_out, encoded, rows, indices, b);
+      member->model.Probabilities(b.inputs.data(), static_cast<int>(count), b.masks.data(),
+                                  probs.data(), b.persons.data());
+      const size_t offset = start * static_cast<size_t>(out);
+      for (size_t j = 0; j < count * static_cast<size_t>(out); ++j) mean[offset + j] += probs[j];
+      std::copy(b.masks.begin(), b.masks.end(), masks.begin() + static_cast<std::ptrdiff_t>(offset));
+    }
+  }
+  int64_t correct = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const float* p = mean.data() + i * static_cast<size_t>(out);
+    const uint8_t* valid = masks.data() + i * static_cast<size_t>(out);
+    int best = -1;
+    for (int a = 0; a < out; ++a) {
+      if (valid[a] && (best < 0 || p[a] > p[best])) best = a;
+    }
+    correct += best == held_out[i].action ? 1 : 0;
+  }
+  return static_cast<double>(correct) / static_cast<double>(n);
 }
 
 }  // namespace robotteam::training

@@ -29,6 +29,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -71,6 +72,9 @@ struct TrainingOptions {
   int self_training_rounds = 0;      // k'
   int self_training_top_k = 3;
   uint64_t seed = 1;
+  // The seed of the validation split alone (0: `seed`), so that models trained with other
+  // seeds can be held out on the same structures and compared, or averaged, fairly.
+  uint64_t split_seed = 0;
   int threads = 1;
   InputEncoding input_encoding = InputEncoding::kStateOnly;
   int embedding_dim = 0;             // 0: no per-demonstrator embedding
@@ -119,5 +123,13 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
                                 const std::vector<TrainingExample>& examples,
                                 const std::vector<Structure>& unlabelled,
                                 const TrainingOptions& options, const ProgressCallback& progress);
+
+// The top-1 among the valid actions of the mean of `members`' distributions (an ensemble's), on
+// the examples of the validation structures that the members share (trained with one split
+// seed). INVALID_ARGUMENT when there are no members, when their validation structures differ,
+// or when none were held out.
+StatusOr<double> EnsembleValidationTop1(const WorkspaceSpec& spec,
+                                        const std::vector<TrainingExample>& examples,
+                                        std::span<const TrainingOutcome* const> members);
 
 }  // namespace robotteam::training

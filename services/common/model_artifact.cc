@@ -86,9 +86,11 @@ StatusOr<Network> ArchitectureFromProto(const v1::ModelArchitecture& proto,
   return Network{.arch = std::move(arch), .input = std::move(input)};
 }
 
-StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const WorkspaceSpec& spec,
-                                             v1::ModelPayload metadata,
-                                             const training::ModelInput& input) {
+namespace {
+
+// INVALID_ARGUMENT unless `model` takes `input` in `spec` and scores its actions.
+Status CheckFits(const nn::Model& model, const WorkspaceSpec& spec,
+                 const training::ModelInput& input) {
   const nn::Architecture& arch = model.architecture();
   Status takes = input.CheckArchitecture(spec, arch);
   if (!takes.ok() || arch.outputs != spec.action_count() || arch.levels != spec.levels() ||
@@ -97,14 +99,74 @@ StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const Works
                                    spec.ToString() + " workspace" +
                                    (takes.ok() ? "" : ": " + takes.message()));
   }
-  ArchitectureToProto(arch, input, metadata.mutable_architecture());
-  convert::SpecToProto(spec, metadata.mutable_workspace());
-  metadata.clear_tensors();
+  return Status::Ok();
+}
+
+void TensorsToProto(const nn::Model& model, google::protobuf::RepeatedPtrField<v1::Tensor>* out) {
+  out->Clear();
   for (const nn::NamedTensor& t : model.Parameters()) {
-    v1::Tensor* out = metadata.add_tensors();
-    out->set_name(t.name);
-    for (int64_t d : t.shape) out->add_shape(static_cast<int32_t>(d));
-    out->mutable_values()->Add(t.values.begin(), t.values.end());
+    v1::Tensor* tensor = out->Add();
+    tensor->set_name(t.name);
+    for (int64_t d : t.shape) tensor->add_shape(static_cast<int32_t>(d));
+    tensor->mutable_values()->Add(t.values.begin(), t.values.end());
+  }
+}
+
+// One network from its wire form. Errors name the field without the "artifact: " prefix.
+StatusOr<training::TrainedNetwork> NetworkFromProto(
+    const v1::ModelArchitecture& architecture,
+    const google::protobuf::RepeatedPtrField<v1::Tensor>& tensors, const WorkspaceSpec& spec) {
+  RT_ASSIGN_OR_RETURN(Network network, ArchitectureFromProto(architecture, spec));
+  if (Status valid = network.arch.Validate(); !valid.ok()) return valid.WithContext("architecture");
+  // The values are counted before the network is built: a payload of a few bytes can declare an
+  // architecture of 2^28 parameters, and building and initialising that first took minutes and
+  // gigabytes before the missing tensors were noticed (found by tests/fuzz/model_artifact).
+  int64_t values = 0;
+  for (const v1::Tensor& t : tensors) values += t.values_size();
+  if (const int64_t params = network.arch.ParameterCount(); values != params) {
+    return Status::InvalidArgument("tensors hold " + std::to_string(values) +
+                                   " values, the architecture has " + std::to_string(params) +
+                                   " parameters");
+  }
+  StatusOr<nn::Model> model = nn::Model::Create(network.arch, 0);
+  if (!model.ok()) return model.status().WithContext("architecture");
+  std::vector<nn::NamedTensor> named;
+  named.reserve(static_cast<size_t>(tensors.size()));
+  for (const v1::Tensor& t : tensors) {
+    named.push_back({t.name(), std::vector<int64_t>(t.shape().begin(), t.shape().end()),
+                     std::vector<float>(t.values().begin(), t.values().end())});
+  }
+  RT_RETURN_IF_ERROR(model->SetParameters(named));
+  return training::TrainedNetwork{.model = std::move(*model), .input = std::move(network.input)};
+}
+
+}  // namespace
+
+training::EnsemblePolicy LoadedModel::Policy() const {
+  std::vector<training::NetworkPolicy> members;
+  members.emplace_back(model, input);
+  for (const training::TrainedNetwork& n : ensemble) members.emplace_back(n.model, n.input);
+  return training::EnsemblePolicy(std::move(members));
+}
+
+StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const WorkspaceSpec& spec,
+                                             v1::ModelPayload metadata,
+                                             const training::ModelInput& input,
+                                             std::span<const training::TrainedNetwork> ensemble) {
+  RT_RETURN_IF_ERROR(CheckFits(model, spec, input));
+  ArchitectureToProto(model.architecture(), input, metadata.mutable_architecture());
+  convert::SpecToProto(spec, metadata.mutable_workspace());
+  TensorsToProto(model, metadata.mutable_tensors());
+  metadata.clear_ensemble();
+  for (size_t i = 0; i < ensemble.size(); ++i) {
+    const std::string where = "ensemble[" + std::to_string(i) + "]";
+    if (!(ensemble[i].input == input)) {
+      return Status::InvalidArgument(where + ": its input differs from the first network's");
+    }
+    RT_RETURN_IF_ERROR(CheckFits(ensemble[i].model, spec, input).WithContext(where));
+    v1::EnsembleMember* member = metadata.add_ensemble();
+    ArchitectureToProto(ensemble[i].model.architecture(), input, member->mutable_architecture());
+    TensorsToProto(ensemble[i].model, member->mutable_tensors());
   }
   v1::ModelArtifact artifact;
   artifact.set_format_version(kFormatVersion);
@@ -140,34 +202,26 @@ StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes) {
   }
   StatusOr<WorkspaceSpec> spec = convert::SpecFromProto(payload.workspace());
   if (!spec.ok()) return spec.status().WithContext("artifact: workspace");
-  StatusOr<Network> network = ArchitectureFromProto(payload.architecture(), *spec);
-  if (!network.ok()) return network.status().WithContext("artifact");
-  if (Status valid = network->arch.Validate(); !valid.ok()) {
-    return valid.WithContext("artifact: architecture");
+  StatusOr<training::TrainedNetwork> first =
+      NetworkFromProto(payload.architecture(), payload.tensors(), *spec);
+  if (!first.ok()) return first.status().WithContext("artifact");
+  std::vector<training::TrainedNetwork> ensemble;
+  for (int i = 0; i < payload.ensemble_size(); ++i) {
+    const std::string where = "artifact: ensemble[" + std::to_string(i) + "]";
+    const v1::EnsembleMember& member = payload.ensemble(i);
+    StatusOr<training::TrainedNetwork> network =
+        NetworkFromProto(member.architecture(), member.tensors(), *spec);
+    if (!network.ok()) return network.status().WithContext(where);
+    if (!(network->input == first->input)) {
+      return Status::InvalidArgument(where + ": its input differs from the first network's");
+    }
+    ensemble.push_back(std::move(*network));
   }
-  // The values are counted before the network is built: a payload of a few bytes can declare an
-  // architecture of 2^28 parameters, and building and initialising that first took minutes and
-  // gigabytes before the missing tensors were noticed (found by tests/fuzz/model_artifact).
-  int64_t values = 0;
-  for (const v1::Tensor& t : payload.tensors()) values += t.values_size();
-  if (const int64_t params = network->arch.ParameterCount(); values != params) {
-    return Status::InvalidArgument("artifact: tensors hold " + std::to_string(values) +
-                                   " values, the architecture has " + std::to_string(params) +
-                                   " parameters");
-  }
-  StatusOr<nn::Model> model = nn::Model::Create(network->arch, 0);
-  if (!model.ok()) return model.status().WithContext("artifact: architecture");
-  std::vector<nn::NamedTensor> tensors;
-  tensors.reserve(payload.tensors_size());
-  for (const v1::Tensor& t : payload.tensors()) {
-    tensors.push_back({t.name(), std::vector<int64_t>(t.shape().begin(), t.shape().end()),
-                       std::vector<float>(t.values().begin(), t.values().end())});
-  }
-  if (Status set = model->SetParameters(tensors); !set.ok()) return set.WithContext("artifact");
   payload.clear_tensors();
-  return LoadedModel{.model = std::move(*model), .input = std::move(network->input),
-                     .spec = *spec, .metadata = std::move(payload),
-                     .sha256 = Sha256Hex(bytes)};
+  payload.clear_ensemble();
+  return LoadedModel{.model = std::move(first->model), .input = std::move(first->input),
+                     .ensemble = std::move(ensemble), .spec = *spec,
+                     .metadata = std::move(payload), .sha256 = Sha256Hex(bytes)};
 }
 
 }  // namespace robotteam::artifact

@@ -12,12 +12,15 @@
 // parsed, so a damaged file is refused as such rather than misread.
 #pragma once
 
+#include <span>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "core/nn/model.h"
 #include "core/status.h"
 #include "core/training/model_input.h"
+#include "core/training/policy.h"
 #include "core/workspace.h"
 #include "robotteam/v1/model.pb.h"
 
@@ -29,18 +32,28 @@ inline constexpr uint32_t kFormatVersion = 1;
 struct LoadedModel {
   nn::Model model;
   training::ModelInput input;  // what the network is fed (history, embedding rows)
+  // Further networks of an ensemble, fed the same way (empty: the one network above). Serve
+  // the model through Policy(), which averages them.
+  std::vector<training::TrainedNetwork> ensemble;
   WorkspaceSpec spec;
   v1::ModelPayload metadata;  // everything but the tensors
   std::string sha256;         // of the whole artifact, as the registry records it
+
+  // The model's distribution: the network's, or the mean of every network of the ensemble. The
+  // policy reads this LoadedModel, which must outlive it and stay where it is.
+  training::EnsemblePolicy Policy() const;
 };
 
 // The network, its input, its workspace and the metadata as artifact bytes. `metadata`'s
 // architecture, workspace and tensors are filled from `model`, `input` and `spec` (whatever it
-// holds there is replaced). INVALID_ARGUMENT when the model does not take `input` in the spec
-// (input channels, embedding rows, output size).
-StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const WorkspaceSpec& spec,
-                                             v1::ModelPayload metadata,
-                                             const training::ModelInput& input = {});
+// holds there is replaced), and its ensemble from `ensemble`, further networks whose
+// distributions are averaged with the first's. INVALID_ARGUMENT when a model does not take its
+// input in the spec (input channels, embedding rows, output size), or when an ensemble member's
+// input differs from `input` ("ensemble[0]: ...").
+StatusOr<std::string> SerializeModelArtifact(
+    const nn::Model& model, const WorkspaceSpec& spec, v1::ModelPayload metadata,
+    const training::ModelInput& input = {},
+    std::span<const training::TrainedNetwork> ensemble = {});
 
 // Errors, each naming what is wrong:
 //   DATA_LOSS "artifact: not a model artifact (unparsable)" / "... payload checksum mismatch"
@@ -49,6 +62,8 @@ StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const Works
 //   INVALID_ARGUMENT "artifact: workspace: ...", "artifact: architecture: ...",
 //     "artifact: architecture.input_encoding: 7 is not a known encoding",
 //     "artifact: architecture.head: 7 is not a known kind of network head ...",
+//     "artifact: ensemble[0]: ..." (a member's architecture or tensors, or an input that
+//     differs from the first network's),
 //     "artifact: the architecture does not fit the workspace (...)", "artifact: tensor ...: ..."
 StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes);
 

@@ -50,7 +50,7 @@ Status SelfCheck(const ServedModel& m) {
 ServedModel::ServedModel(std::string name_in, artifact::LoadedModel loaded_in)
     : name(std::move(name_in)),
       loaded(std::move(loaded_in)),
-      policy(loaded.model, loaded.input),
+      policy(loaded.Policy()),
       load_time_ms(NowMillis()) {}
 
 ModelSource::ModelSource(const server::StoreClient& store, ModelSourceOptions options)

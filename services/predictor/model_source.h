@@ -39,7 +39,7 @@ struct ServedModel {
 
   const std::string name;  // "models/7"
   const artifact::LoadedModel loaded;
-  const training::NetworkPolicy policy;
+  const training::EnsemblePolicy policy;  // every network of the model
   const int64_t load_time_ms;
 };
 

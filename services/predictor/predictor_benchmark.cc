@@ -264,7 +264,7 @@ Spread TimeBatch(predictor::PredictorService& service, const std::vector<Sample>
   return Summarize(std::move(us));
 }
 
-Spread TimePolicy(const training::NetworkPolicy& policy, const std::vector<Sample>& samples,
+Spread TimePolicy(const training::NextActionPolicy& policy, const std::vector<Sample>& samples,
                   int calls) {
   const int actions = WorkspaceSpec::Default().action_count();
   std::vector<float> probs(actions);
@@ -291,7 +291,7 @@ Spread TimePolicy(const training::NetworkPolicy& policy, const std::vector<Sampl
   return Summarize(std::move(us));
 }
 
-Spread TimePlans(const training::NetworkPolicy& policy, int beam, int runs, uint64_t seed) {
+Spread TimePlans(const training::NextActionPolicy& policy, int beam, int runs, uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::vector<double> ms;
   for (int i = -3; i < runs; ++i) {  // the first 3: warm-up

@@ -93,7 +93,7 @@ Status PredictorService::Predict(const std::vector<const v1::PredictNextRequest*
   struct Item {
     std::shared_ptr<const ServedModel> model;
     Progress progress;
-    int person;  // embedding row
+    std::string person;  // the demonstrator named, or empty
     int top_k;
     bool raw;
   };
@@ -111,34 +111,30 @@ Status PredictorService::Predict(const std::vector<const v1::PredictNextRequest*
     if (!target.ok()) return named(target.status());
     StatusOr<Progress> progress = CurrentState(**model, *target, r);
     if (!progress.ok()) return named(progress.status());
-    const int person = (*model)->loaded.input.PersonRow(r.selector().demonstrator());
     if (r.top_k() < 0) {
       return named(Status::InvalidArgument("top_k: " + std::to_string(r.top_k()) + " is negative"));
     }
     const int top_k = std::min(r.top_k() == 0 ? kDefaultTopK : r.top_k(), spec.action_count());
-    items.push_back({std::move(*model), std::move(*progress), person, top_k, r.raw_distribution()});
+    items.push_back({std::move(*model), std::move(*progress), r.selector().demonstrator(), top_k,
+                     r.raw_distribution()});
   }
 
   // One forward pass per model over all of its states.
   std::map<const ServedModel*, std::vector<size_t>> by_model;
   for (size_t i = 0; i < items.size(); ++i) by_model[items[i].model.get()].push_back(i);
   for (const auto& [model, indices] : by_model) {
-    const nn::Model& net = model->loaded.model;
     const WorkspaceSpec& spec = model->loaded.spec;
+    const int out = spec.action_count();
     const int n = static_cast<int>(indices.size());
-    const int in = net.input_size(), out = spec.action_count();
-    std::vector<float> inputs(static_cast<size_t>(n) * in), probs(static_cast<size_t>(n) * out);
-    std::vector<uint8_t> masks(static_cast<size_t>(n) * out, 1);
-    std::vector<int> persons(n);
+    std::vector<training::PolicyQuery> queries(indices.size());
     for (int k = 0; k < n; ++k) {
       const Item& item = items[indices[k]];
-      const State& state = item.progress.state;
-      model->loaded.input.Encode(state, item.progress.history,
-                                 inputs.data() + static_cast<size_t>(k) * in);
-      if (!item.raw) state.FillValidActionMask(masks.data() + static_cast<size_t>(k) * out);
-      persons[k] = item.person;
+      queries[k] = {.state = &item.progress.state,
+                    .context = {.history = item.progress.history, .person = item.person},
+                    .masked = !item.raw};
     }
-    net.Probabilities(inputs.data(), n, masks.data(), probs.data(), persons.data());
+    std::vector<float> probs(static_cast<size_t>(n) * out);
+    model->policy.Distributions(queries, probs.data());
     std::vector<int> order(out);
     for (int k = 0; k < n; ++k) {
       const Item& item = items[indices[k]];

@@ -10,6 +10,7 @@
 
 #include "core/generate.h"
 #include "core/training/evaluation.h"
+#include "core/training/holdout.h"
 #include "core/training/search.h"
 #include "core/training/training.h"
 #include "services/common/convert.h"
@@ -39,15 +40,6 @@ bool Ended(v1::TrainingJob::State s) {
 
 std::string WorkspaceOf(const v1::DemonstrationFilter& filter) {
   return filter.workspace().empty() ? "workspaces/default" : filter.workspace();
-}
-
-// Seeded Fisher-Yates with the project's portable generator (std::shuffle's algorithm is not
-// specified, so its order could differ between standard libraries).
-template <typename T>
-void Shuffle(std::vector<T>& v, std::mt19937_64& rng) {
-  for (size_t i = v.size(); i > 1; --i) {
-    std::swap(v[i - 1], v[static_cast<size_t>(UniformInt(rng, static_cast<int>(i)))]);
-  }
 }
 
 }  // namespace
@@ -465,7 +457,7 @@ std::vector<v1::SearchResult> SearchTable(const CandidateSet& set,
   for (size_t c = 0; c < set.candidates.size(); ++c) {
     const training::SearchRow& r = found.rows[c];
     v1::SearchResult row;
-    *row.mutable_config() = ConfigFromOptions(set.candidates[c]);
+    *row.mutable_config() = ConfigFromOptions(r.options);
     row.set_validation_top1(r.validation_top1);
     row.set_epochs_run(r.epochs_run);
     row.set_chosen(r.chosen);
@@ -485,12 +477,12 @@ std::vector<v1::SearchResult> SearchTable(const CandidateSet& set,
 // The simple rule the model must beat: fitted on the training demonstrations outside the
 // model's validation structures and judged, like the model, on those. Adds a note when the
 // model does not beat it there.
-StatusOr<training::FittedRule> FitRuleToBeat(const training::TrainingOutcome& model,
+StatusOr<training::FittedRule> FitRuleToBeat(const std::vector<int64_t>& validation_groups,
+                                             double model_validation_top1,
                                              const std::vector<Demonstration>& demos,
                                              const std::vector<int64_t>& groups,
                                              std::vector<std::string>* notes) {
-  const std::set<int64_t> validation(model.validation_groups.begin(),
-                                     model.validation_groups.end());
+  const std::set<int64_t> validation(validation_groups.begin(), validation_groups.end());
   std::vector<Demonstration> fit_demos, validation_demos;
   for (size_t i = 0; i < demos.size(); ++i) {
     (validation.count(groups[i]) ? validation_demos : fit_demos).push_back(demos[i]);
@@ -501,12 +493,12 @@ StatusOr<training::FittedRule> FitRuleToBeat(const training::TrainingOutcome& mo
   StatusOr<training::EvaluationResult> on_validation =
       training::Evaluate(training::OrderingRulePolicy(rule->rule), validation_demos);
   if (!on_validation.ok()) return on_validation.status().WithContext("validation");
-  if (model.best_validation_top1 <= on_validation->top_k[0]) {
+  if (model_validation_top1 <= on_validation->top_k[0]) {
     char text[300];
     snprintf(text, sizeof text,
              "the model does not beat the best fitted ordering rule on validation: top-1 %.1f %% "
              "against %.1f %% for \"%s\"",
-             100 * model.best_validation_top1, 100 * on_validation->top_k[0],
+             100 * model_validation_top1, 100 * on_validation->top_k[0],
              rule->rule.Name().c_str());
     notes->push_back(text);
   }
@@ -533,24 +525,17 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   const std::vector<training::TrainingOptions>& candidates = candidate_set->candidates;
 
   // Hold out whole structures as unseen test structures, drawn by the seed.
-  std::set<std::string> structure_set;
-  for (const auto& d : replay->demonstrations) structure_set.insert(d.structure);
-  std::vector<std::string> structures(structure_set.begin(), structure_set.end());
-  std::mt19937_64 rng(candidates[0].seed ^ 0x7e57u);
-  Shuffle(structures, rng);
-  size_t test_count = static_cast<size_t>(job.test_fraction() * structures.size() + 0.5);
-  if (job.test_fraction() > 0 && test_count == 0 && structures.size() >= 2) test_count = 1;
-  if (test_count >= structures.size()) {
-    return Status::FailedPrecondition("test_fraction " + std::to_string(job.test_fraction()) +
-                                      " leaves no training structure of " +
-                                      std::to_string(structures.size()));
-  }
-  std::set<std::string> test(structures.begin(), structures.begin() + static_cast<std::ptrdiff_t>(test_count));
+  std::vector<std::string> structures;
+  for (const auto& d : replay->demonstrations) structures.push_back(d.structure);
+  StatusOr<std::set<std::string>> test =
+      training::DrawTestStructures(structures, job.test_fraction(), candidates[0].seed);
+  if (!test.ok()) return test.status();
+  const size_t test_count = test->size();
   std::vector<training::TrainingExample> examples;
   std::vector<Demonstration> train_demos, test_demos;
   std::vector<int64_t> train_groups;  // each training demonstration's structure group
   for (const auto& d : replay->demonstrations) {
-    if (test.count(d.structure)) {
+    if (test->count(d.structure)) {
       test_demos.push_back(d.demonstration);
       continue;
     }
@@ -564,19 +549,21 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
                           .person = d.demonstration.demonstrator});
     }
   }
-  for (const auto& s : test) job.add_test_structures(s);
+  for (const auto& s : *test) job.add_test_structures(s);
   std::vector<Structure> unlabelled;
   for (int i = 0; i < job.self_training_grids_size(); ++i) {
     StatusOr<Structure> s = Structure::ParseValid(spec, job.self_training_grids(i));
     if (!s.ok()) return s.status().WithContext("self_training_grids[" + std::to_string(i) + "]");
     unlabelled.push_back(std::move(*s));
   }
-  spdlog::info("{}: {} demonstrations of {} structures ({} held out for testing), {} pairs", name,
-               replay->demonstrations.size(), structures.size(), test_count, examples.size());
+  spdlog::info("{}: {} demonstrations ({} of them of the {} structures held out for testing), {} "
+               "pairs", name, replay->demonstrations.size(), test_demos.size(), test_count,
+               examples.size());
 
   // Train the candidates (within the budget); keep the best by validation top-1.
   StatusOr<training::SearchOutcome> found = training::Search(
-      spec, examples, unlabelled, candidates, {.budget_seconds = candidate_set->budget_seconds},
+      spec, examples, unlabelled, candidates,
+      {.budget_seconds = candidate_set->budget_seconds, .ensemble = candidate_set->is_default},
       [&](int c, const training::EpochReport& r) {
         AddProgress(name, ProgressRecord(r, c, candidates));
         return !stop();
@@ -592,7 +579,18 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
                     "structures): the last epoch was kept and no candidate could be compared");
   }
 
-  StatusOr<training::FittedRule> rule = FitRuleToBeat(best, train_demos, train_groups, &notes);
+  if (!found->ensemble.empty()) {
+    char text[200];
+    snprintf(text, sizeof text,
+             "the model is an ensemble: the mean of %zu networks, validation top-1 %.1f %% "
+             "against %.1f %% for the best of them alone",
+             found->ensemble.size() + 1, 100 * found->validation_top1,
+             100 * best.best_validation_top1);
+    notes.push_back(text);
+  }
+  StatusOr<training::FittedRule> rule =
+      FitRuleToBeat(best.validation_groups, found->validation_top1, train_demos, train_groups,
+                    &notes);
   if (!rule.ok()) return rule.status();
   for (const std::string& n : notes) spdlog::warn("{}: {}", name, n);
 
@@ -600,7 +598,14 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   evaluating.set_phase(v1::TrainingProgress::EVALUATING);
   AddProgress(name, evaluating);
   const std::vector<Demonstration>& eval_set = test_demos.empty() ? train_demos : test_demos;
-  training::NetworkPolicy policy(best.model, best.input);
+  std::vector<training::NetworkPolicy> networks;
+  networks.emplace_back(best.model, best.input);
+  std::vector<training::TrainedNetwork> ensemble;
+  for (training::TrainingOutcome& m : found->ensemble) {
+    ensemble.push_back({.model = std::move(m.model), .input = std::move(m.input)});
+  }
+  for (const training::TrainedNetwork& m : ensemble) networks.emplace_back(m.model, m.input);
+  const training::EnsemblePolicy policy(std::move(networks));
   StatusOr<training::EvaluationWithBaselines> result =
       training::EvaluateWithBaselines(policy, eval_set, rule->rule);
   if (!result.ok()) return result.status().WithContext("evaluation");
@@ -612,14 +617,15 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   publishing.set_phase(v1::TrainingProgress::PUBLISHING);
   AddProgress(name, publishing);
   v1::ModelPayload payload;
-  v1::TrainingConfig effective = ConfigFromOptions(candidates[static_cast<size_t>(best_index)]);
+  v1::TrainingConfig effective =
+      ConfigFromOptions(found->rows[static_cast<size_t>(best_index)].options);
   *payload.mutable_config() = effective;
   payload.set_training_job(name);
   Stamp(payload.mutable_create_time());
   *payload.mutable_metrics() = metrics;
   for (auto& row : search) *payload.add_search() = row;
   StatusOr<std::string> bytes =
-      artifact::SerializeModelArtifact(best.model, spec, payload, best.input);
+      artifact::SerializeModelArtifact(best.model, spec, payload, best.input, ensemble);
   if (!bytes.ok()) return bytes.status();
   v1::Model meta;
   meta.set_workspace(WorkspaceOf(job.data_filter()));

@@ -132,7 +132,7 @@ grpc::Status TrainerService::EvaluateModel(grpc::ServerContext* ctx,
                                                        [ctx] { return ctx->IsCancelled(); }));
     for (auto& d : replay.demonstrations) demos.push_back(std::move(d.demonstration));
   }
-  training::NetworkPolicy policy(loaded.model, loaded.input);
+  const training::EnsemblePolicy policy = loaded.Policy();
   if (request->include_reference()) {
     RT_ASSIGN_OR_RETURN_GRPC(rule, artifact::FittedRuleOf(loaded.metadata));
     RT_ASSIGN_OR_RETURN_GRPC(result, training::EvaluateWithBaselines(policy, demos, rule));

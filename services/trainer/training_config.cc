@@ -46,6 +46,7 @@ v1::TrainingConfig Overlay(v1::TrainingConfig base, const v1::TrainingConfig& ov
   if (over.self_training_rounds() != 0) base.set_self_training_rounds(over.self_training_rounds());
   if (over.self_training_top_k() != 0) base.set_self_training_top_k(over.self_training_top_k());
   if (over.seed() != 0) base.set_seed(over.seed());
+  if (over.split_seed() != 0) base.set_split_seed(over.split_seed());
   if (over.threads() != 0) base.set_threads(over.threads());
   if (over.masked_loss()) base.set_masked_loss(true);
   return base;
@@ -137,6 +138,7 @@ StatusOr<training::TrainingOptions> Parse(const v1::TrainingConfig& c, const std
   if (c.self_training_top_k() < 0) return Negative(at + ".self_training_top_k", c.self_training_top_k());
   if (c.self_training_top_k() > 0) o.self_training_top_k = c.self_training_top_k();
   o.seed = c.seed();
+  o.split_seed = c.split_seed();
   o.masked_loss = c.masked_loss();
   if (c.threads() < 0) return Negative(at + ".threads", c.threads());
   o.threads = c.threads() > 0
@@ -173,6 +175,7 @@ v1::TrainingConfig ConfigFromOptions(const training::TrainingOptions& o) {
   c.set_self_training_rounds(o.self_training_rounds);
   c.set_self_training_top_k(o.self_training_top_k);
   c.set_seed(o.seed);
+  c.set_split_seed(o.split_seed);
   c.set_threads(o.threads);
   c.set_masked_loss(o.masked_loss);
   return c;

@@ -35,7 +35,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
              (loaded->spec.type_count() + loaded->input.extra_channels()) * loaded->spec.cell_count());
   FUZZ_CHECK(loaded->sha256 == Sha256Hex(bytes));
   StatusOr<std::string> again =
-      artifact::SerializeModelArtifact(loaded->model, loaded->spec, loaded->metadata, loaded->input);
+      artifact::SerializeModelArtifact(loaded->model, loaded->spec, loaded->metadata, loaded->input,
+                                       loaded->ensemble);
   FUZZ_CHECK(again.ok());
   StatusOr<artifact::LoadedModel> reloaded = artifact::ParseModelArtifact(*again);
   FUZZ_CHECK(reloaded.ok());

@@ -131,6 +131,84 @@ TEST(ModelArtifactTest, PerCellNetworkWithCellFeaturesRoundTrips) {
   EXPECT_EQ(a, b);
 }
 
+// An ensemble's networks round-trip, and the loaded model serves the mean of their
+// distributions, alone and in a batch; an artifact without an ensemble is its one network.
+TEST(ModelArtifactTest, AnEnsembleRoundTripsAndServesTheMeanOfItsNetworks) {
+  const WorkspaceSpec& spec = WorkspaceSpec::Default();
+  nn::Model first = SmallModel(spec, 3);
+  std::vector<training::TrainedNetwork> ensemble;
+  ensemble.push_back({.model = SmallModel(spec, 4), .input = {}});
+  ensemble.push_back({.model = SmallModel(spec, 5), .input = {}});
+  StatusOr<std::string> bytes = SerializeModelArtifact(first, spec, {}, {}, ensemble);
+  ASSERT_TRUE(bytes.ok()) << bytes.status().ToString();
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(*bytes);
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  ASSERT_EQ(loaded->ensemble.size(), 2u);
+  EXPECT_EQ(loaded->metadata.ensemble_size(), 0);  // the tensors are in the networks now
+  std::mt19937_64 rng(1);
+  State state(RandomValidStructure(spec, rng, 0.5));
+  std::vector<float> x(first.input_size()), want(90, 0.0f), one(90);
+  std::vector<uint8_t> valid = state.ValidActionMask();
+  state.Encode(x.data());
+  for (const nn::Model* m : {&first, &ensemble[0].model, &ensemble[1].model}) {
+    m->Probabilities(x.data(), valid.data(), one.data());
+    for (int a = 0; a < 90; ++a) want[a] += one[a] / 3;
+  }
+  const training::EnsemblePolicy policy = loaded->Policy();
+  ASSERT_EQ(policy.members().size(), 3u);
+  std::vector<float> got(90), batch(180);
+  policy.Distribution(state, {}, /*masked=*/true, got.data());
+  const training::PolicyQuery query{.state = &state};
+  const std::vector<training::PolicyQuery> queries{query, query};
+  policy.Distributions(queries, batch.data());
+  for (int a = 0; a < 90; ++a) {
+    EXPECT_NEAR(got[a], want[a], 1e-5) << a;
+    EXPECT_NEAR(batch[a], want[a], 1e-5) << a;
+    EXPECT_NEAR(batch[90 + a], want[a], 1e-5) << a;
+  }
+  StatusOr<LoadedModel> single = ParseModelArtifact(Bytes(first, spec));
+  ASSERT_TRUE(single.ok());
+  EXPECT_TRUE(single->ensemble.empty());
+  EXPECT_EQ(single->Policy().members().size(), 1u);
+}
+
+TEST(ModelArtifactTest, AnEnsembleMemberOfAnotherInputIsRefusedNamingIt) {
+  const WorkspaceSpec& spec = WorkspaceSpec::Default();
+  const training::ModelInput ab{.embedding_dim = 2, .demonstrators = {"a", "b"}};
+  const training::ModelInput cd{.embedding_dim = 2, .demonstrators = {"c", "d"}};
+  const nn::Architecture arch = ab.ArchitectureFor(spec, SmallModel(spec).architecture());
+  std::vector<training::TrainedNetwork> ensemble;
+  ensemble.push_back({.model = *nn::Model::Create(arch, 1), .input = cd});
+  const nn::Model first = *nn::Model::Create(arch, 2);
+  EXPECT_THAT(SerializeModelArtifact(first, spec, {}, ab, ensemble).status().message(),
+              HasSubstr("ensemble[0]: its input differs from the first network's"));
+
+  // The same written into a file by hand: refused on loading, naming the member.
+  ensemble[0].input = ab;
+  StatusOr<std::string> bytes = SerializeModelArtifact(first, spec, {}, ab, ensemble);
+  ASSERT_TRUE(bytes.ok()) << bytes.status().ToString();
+  auto edited = [&](const auto& edit) {
+    v1::ModelArtifact artifact;
+    EXPECT_TRUE(artifact.ParseFromString(*bytes));
+    v1::ModelPayload payload;
+    EXPECT_TRUE(payload.ParseFromString(artifact.payload()));
+    edit(*payload.mutable_ensemble(0));
+    artifact.set_payload(payload.SerializeAsString());
+    artifact.set_payload_sha256(Sha256Hex(artifact.payload()));
+    return ParseModelArtifact(artifact.SerializeAsString());
+  };
+  StatusOr<LoadedModel> loaded = edited([](v1::EnsembleMember& m) {
+    m.mutable_architecture()->set_demonstrators(0, "c");
+  });
+  EXPECT_EQ(loaded.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(loaded.status().message(),
+              HasSubstr("artifact: ensemble[0]: its input differs from the first network's"));
+  loaded = edited([](v1::EnsembleMember& m) { m.clear_tensors(); });
+  EXPECT_THAT(loaded.status().message(),
+              HasSubstr("artifact: ensemble[0]: tensors hold 0 values, the architecture has"));
+  EXPECT_TRUE(edited([](v1::EnsembleMember&) {}).ok());
+}
+
 // An artifact of a head this build does not know (a newer build's) is refused naming it.
 TEST(ModelArtifactTest, UnknownHeadIsRefusedNamingIt) {
   StatusOr<LoadedModel> loaded = ParseModelArtifact(TamperedArtifact([](v1::ModelPayload& p) {

@@ -113,11 +113,24 @@ TEST_F(TrainerTest, ADefaultConfigSearchesTheDefaultCandidatesAndFitsTheRules) {
     ASSERT_TRUE(downloaded.ok()) << downloaded.status().ToString();
     auto loaded = artifact::ParseModelArtifact(downloaded->artifact);
     ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
-    ASSERT_EQ(loaded->metadata.search_size(), 2);
-    for (const v1::SearchResult& row : loaded->metadata.search()) {
+    ASSERT_EQ(loaded->metadata.search_size(), 4);
+    for (int c = 0; c < 4; ++c) {
+      const v1::SearchResult& row = loaded->metadata.search(c);
       EXPECT_EQ(row.config().epochs(), 2);
       EXPECT_EQ(row.config().architecture().head(), v1::HEAD_PER_CELL);
+      // Each candidate its own seed, every one held out on the first one's structures.
+      EXPECT_EQ(row.config().seed(), 7u + static_cast<uint64_t>(c));
+      EXPECT_EQ(row.config().split_seed(), 7u);
     }
+    // Served: the best network alone, or the ensemble of every trained one, as the notes say.
+    int chosen = 0;
+    for (const v1::SearchResult& row : loaded->metadata.search()) chosen += row.chosen() ? 1 : 0;
+    bool ensemble_note = false;
+    for (const std::string& n : done.notes()) {
+      ensemble_note = ensemble_note || n.find("the model is an ensemble: the mean of") == 0;
+    }
+    EXPECT_EQ(chosen, 1 + static_cast<int>(loaded->ensemble.size()));
+    EXPECT_EQ(ensemble_note, !loaded->ensemble.empty());
     EXPECT_EQ(loaded->model.architecture().head, nn::Head::kPerCell);
     EXPECT_EQ(loaded->metadata.metrics().best_rule(), done.metrics().best_rule());
     bool skipped_note = false;
@@ -129,6 +142,7 @@ TEST_F(TrainerTest, ADefaultConfigSearchesTheDefaultCandidatesAndFitsTheRules) {
       EXPECT_TRUE(loaded->metadata.search(0).chosen());
       EXPECT_EQ(loaded->metadata.search(1).epochs_run(), 0);
       EXPECT_TRUE(skipped_note) << "notes: " << done.notes_size();
+      EXPECT_TRUE(loaded->ensemble.empty());
     } else {
       EXPECT_GT(loaded->metadata.search(1).epochs_run(), 0);
       EXPECT_FALSE(skipped_note);

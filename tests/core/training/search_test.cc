@@ -1,5 +1,7 @@
 #include "core/training/search.h"
 
+#include <algorithm>
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -69,6 +71,72 @@ TEST(SearchTest, KeepsTheBestByValidationAndReportsEveryCandidate) {
   EXPECT_GT(found->rows[1].validation_top1, found->rows[0].validation_top1);
   EXPECT_EQ(found->rows[0].epochs_run, 1);
   EXPECT_DOUBLE_EQ(found->best.best_validation_top1, found->rows[1].validation_top1);
+}
+
+// With the ensemble, every candidate is held out on the first one's structures and trained with
+// its own seed; the mean is served only when it validates at least as well as the best alone.
+TEST(SearchTest, AnEnsembleIsJudgedOnSharedStructuresAndServedOnlyWhenItValidatesBetter) {
+  const std::vector<TrainingExample> examples = RowMajorExamples(24, 3);
+  TrainingOptions o = DefaultCandidates(InputEncoding::kStateOnly, 0)[0];
+  o.epochs = 4;
+  o.threads = 1;
+  o.validation_fraction = 0.25;
+  o.seed = 5;
+  StatusOr<SearchOutcome> found =
+      Search(WorkspaceSpec::Default(), examples, {}, {o, o, o}, {.ensemble = true}, {});
+  ASSERT_TRUE(found.ok()) << found.status().ToString();
+  ASSERT_EQ(found->rows.size(), 3u);
+  for (size_t c = 0; c < 3; ++c) {
+    EXPECT_EQ(found->rows[c].options.seed, 5 + c);
+    EXPECT_EQ(found->rows[c].options.split_seed, 5u);
+  }
+  double best_alone = 0;
+  for (const SearchRow& r : found->rows) best_alone = std::max(best_alone, r.validation_top1);
+  ASSERT_GT(found->ensemble_validation_top1, 0);
+  if (found->ensemble_validation_top1 >= best_alone) {
+    EXPECT_EQ(found->ensemble.size(), 2u);
+    EXPECT_DOUBLE_EQ(found->validation_top1, found->ensemble_validation_top1);
+    for (const SearchRow& r : found->rows) EXPECT_TRUE(r.chosen);
+    for (const TrainingOutcome& m : found->ensemble) {
+      EXPECT_EQ(m.validation_groups, found->best.validation_groups);
+      // Another seed: another network.
+      EXPECT_FALSE(std::equal(m.model.flat_parameters().begin(), m.model.flat_parameters().end(),
+                              found->best.model.flat_parameters().begin()));
+    }
+  } else {
+    EXPECT_TRUE(found->ensemble.empty());
+    EXPECT_DOUBLE_EQ(found->validation_top1, best_alone);
+  }
+  // The ensemble's figure is the mean's, recomputed here from the members.
+  std::vector<const TrainingOutcome*> members{&found->best};
+  for (const TrainingOutcome& m : found->ensemble) members.push_back(&m);
+  StatusOr<double> mean = EnsembleValidationTop1(WorkspaceSpec::Default(), examples, members);
+  ASSERT_TRUE(mean.ok()) << mean.status().ToString();
+  EXPECT_DOUBLE_EQ(*mean, found->validation_top1);
+}
+
+TEST(SearchTest, AnEnsembleOfNetworksHeldOutOnOtherStructuresIsRefused) {
+  const std::vector<TrainingExample> examples = RowMajorExamples(12, 4);
+  TrainingOptions o = DefaultCandidates(InputEncoding::kStateOnly, 0)[0];
+  o.epochs = 1;
+  o.threads = 1;
+  o.validation_fraction = 0.25;
+  StatusOr<TrainingOutcome> a = Train(WorkspaceSpec::Default(), examples, {}, o, {});
+  o.seed = 2;  // another split
+  StatusOr<TrainingOutcome> b = Train(WorkspaceSpec::Default(), examples, {}, o, {});
+  ASSERT_TRUE(a.ok() && b.ok());
+  ASSERT_NE(a->validation_groups, b->validation_groups);
+  const std::vector<const TrainingOutcome*> members{&*a, &*b};
+  EXPECT_THAT(EnsembleValidationTop1(WorkspaceSpec::Default(), examples, members)
+                  .status()
+                  .message(),
+              HasSubstr("ensemble member 1 was validated on other structures than member 0"));
+  o.split_seed = 1;  // the first one's split, whatever the seed
+  StatusOr<TrainingOutcome> c = Train(WorkspaceSpec::Default(), examples, {}, o, {});
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(c->validation_groups, a->validation_groups);
+  EXPECT_THAT(EnsembleValidationTop1(WorkspaceSpec::Default(), examples, {}).status().message(),
+              HasSubstr("at least one member"));
 }
 
 TEST(SearchTest, BadSearchesAreRefusedNamingTheProblem) {
