@@ -21,6 +21,6 @@ if(NOT ROBOTTEAM_UNIT_ONLY)
 
   # The entry point of the services' mains (service_main.h): rt_nn for the kernel check.
   add_library(rt_service_main STATIC service_main.cc)
-  target_link_libraries(rt_service_main PUBLIC rt_server PRIVATE rt_nn CLI11::CLI11)
+  target_link_libraries(rt_service_main PUBLIC rt_server CLI11::CLI11 PRIVATE rt_nn)
   robotteam_warnings(rt_service_main)
 endif()

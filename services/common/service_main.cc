@@ -31,7 +31,8 @@ int RunService(int argc, char** argv, const ServiceSpec& spec, Service& service)
   ServerOptions options;
   options.listen = spec.default_listen;
   AddServerFlags(app, spec.env_prefix, &options);
-  service.AddFlags(app);
+  ServiceFlags flags(app, spec.env_prefix);
+  service.AddFlags(flags);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

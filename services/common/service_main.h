@@ -3,7 +3,9 @@
 //
 //   class Demostore : public server::Service {
 //    public:
-//     void AddFlags(CLI::App& app) override { app.add_option("--db", db_, "..."); }
+//     void AddFlags(server::ServiceFlags& flags) override {
+//       flags.Add("db", db_, "SQLite file or postgresql:// URI");  // also ROBOTTEAM_DEMOSTORE_DB
+//     }
 //     server::StartResult Setup(server::ServiceHost& host) override {
 //       StatusOr<std::unique_ptr<Store>> store = Store::Open(db_);
 //       if (!store.ok()) return server::StartError{"cannot open the database", store.status()};
@@ -33,15 +35,12 @@
 // is taken). Each failure is logged before the exit as "<what>: CODE: message".
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <optional>
 #include <string>
 
 #include "core/status.h"
 #include "services/common/server.h"
-
-namespace CLI {
-class App;
-}
 
 namespace robotteam::server {
 
@@ -71,12 +70,34 @@ struct StartError {
 // nullopt: the step succeeded.
 using StartResult = std::optional<StartError>;
 
+// Where a service registers its own flags; each one is also read from the environment, as
+// ROBOTTEAM_<PREFIX>_<FLAG> (EnvName: "data-dir" -> ROBOTTEAM_GATEWAY_DATA_DIR).
+class ServiceFlags {
+ public:
+  ServiceFlags(CLI::App& app, std::string env_prefix)
+      : app_(app), env_prefix_(std::move(env_prefix)) {}
+
+  // --FLAG bound to `value`; the returned option takes CLI11's checks and defaults.
+  template <typename T>
+  CLI::Option* Add(const std::string& flag, T& value, const std::string& help) {
+    return app_.add_option("--" + flag, value, help)->envname(EnvName(env_prefix_, flag));
+  }
+  // --PEER and --PEER-token of a service this one calls (AddPeerFlags).
+  void AddPeer(const std::string& peer, const std::string& what, ChannelOptions* options) {
+    AddPeerFlags(app_, env_prefix_, peer, what, options);
+  }
+
+ private:
+  CLI::App& app_;
+  std::string env_prefix_;
+};
+
 // A service's own part of its process. RunService calls it from the main thread only.
 class Service {
  public:
   virtual ~Service() = default;
   // Registers the service's own flags, bound to members (the common flags are there already).
-  virtual void AddFlags(CLI::App& app) = 0;
+  virtual void AddFlags(ServiceFlags& flags) = 0;
   // After the flags are parsed and logging is set up: opens what the service needs and adds its
   // gRPC services, gauges and shutdown hooks to `host`, which is not started yet. Whatever must
   // live while the host serves is kept in members: the host is destroyed before the Service.

@@ -15,17 +15,13 @@ namespace {
 
 class Demostore : public server::Service {
  public:
-  void AddFlags(CLI::App& app) override {
-    app.add_option(
-           "--db", db_,
-           "SQLite database file (created if missing), or a postgresql:// URI (libpq's form)")
-        ->envname(server::EnvName("DEMOSTORE", "db"))
+  void AddFlags(server::ServiceFlags& flags) override {
+    flags.Add("db", db_,
+              "SQLite database file (created if missing), or a postgresql:// URI (libpq's form)")
         ->capture_default_str();
-    app.add_option(
-           "--max-db-bytes", store_options_.max_db_bytes,
-           "SQLite only: largest size of the database file in bytes (0: as large as the volume "
-           "allows); writes beyond it fail as on a full disk")
-        ->envname(server::EnvName("DEMOSTORE", "max_db_bytes"))
+    flags.Add("max-db-bytes", store_options_.max_db_bytes,
+              "SQLite only: largest size of the database file in bytes (0: as large as the volume "
+              "allows); writes beyond it fail as on a full disk")
         ->check(CLI::NonNegativeNumber)
         ->capture_default_str();
   }

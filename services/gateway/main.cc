@@ -15,41 +15,31 @@
 namespace robotteam {
 namespace {
 
-std::string Env(std::string_view flag) { return server::EnvName("GATEWAY", flag); }
-
 class Gateway : public server::Service {
  public:
-  void AddFlags(CLI::App& app) override {
-    server::AddPeerFlags(app, "GATEWAY", "store", "Demonstration store", &store_options_);
-    server::AddPeerFlags(app, "GATEWAY", "predictor", "Predictor", &predictor_options_);
-    app.add_option("--tls-ca-out", store_options_.tls_ca_file,
-                   "CA bundle to verify the store and predictor (TLS)")
-        ->envname(Env("tls_ca_out"));
-    app.add_option("--speed", team_options_.speed, "Simulated seconds per wall-clock second")
-        ->envname(Env("speed"))
+  void AddFlags(server::ServiceFlags& flags) override {
+    flags.AddPeer("store", "Demonstration store", &store_options_);
+    flags.AddPeer("predictor", "Predictor", &predictor_options_);
+    flags.Add("tls-ca-out", store_options_.tls_ca_file,
+              "CA bundle to verify the store and predictor (TLS)");
+    flags.Add("speed", team_options_.speed, "Simulated seconds per wall-clock second")
         ->check(CLI::Range(0.1, 100000.0))
         ->capture_default_str();
-    app.add_option("--seed", team_options_.layout_seed, "Seed of the material layout")
-        ->envname(Env("seed"))
+    flags.Add("seed", team_options_.layout_seed, "Seed of the material layout")
         ->capture_default_str();
-    app.add_option("--data-dir", team_options_.data_dir, "Manual sessions (created if missing)")
-        ->envname(Env("data_dir"))
+    flags.Add("data-dir", team_options_.data_dir, "Manual sessions (created if missing)")
         ->capture_default_str();
-    app.add_option("--fault", faults_,
-                   "Fail this mobile robot at its first task (mobile-1, mobile-2); for drills")
-        ->envname(Env("fault"));
-    app.add_option("--camera", camera_,
-                   "Where the map comes from: sim (frames rendered from the simulation), none "
-                   "(the simulation's ground truth), or an OpenCV VideoCapture device, file or URL")
-        ->envname(Env("camera"))
+    flags.Add("fault", faults_,
+              "Fail this mobile robot at its first task (mobile-1, mobile-2); for drills");
+    flags.Add("camera", camera_,
+              "Where the map comes from: sim (frames rendered from the simulation), none (the "
+              "simulation's ground truth), or an OpenCV VideoCapture device, file or URL")
         ->capture_default_str();
-    app.add_option("--calibration", camera_options_.calibration,
-                   "OpenCV YAML calibration of a real camera")
-        ->envname(Env("calibration"));
-    app.add_option("--supply", supply_,
-                   "Who refills the material area during a build: automatic (the simulated "
-                   "supply) or operator (rtctl restock, as in a real cell)")
-        ->envname(Env("supply"))
+    flags.Add("calibration", camera_options_.calibration,
+              "OpenCV YAML calibration of a real camera");
+    flags.Add("supply", supply_,
+              "Who refills the material area during a build: automatic (the simulated supply) or "
+              "operator (rtctl restock, as in a real cell)")
         ->check(CLI::IsMember({"automatic", "operator"}))
         ->capture_default_str();
   }

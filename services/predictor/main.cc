@@ -14,16 +14,12 @@ namespace {
 
 class Predictor : public server::Service {
  public:
-  void AddFlags(CLI::App& app) override {
-    server::AddPeerFlags(app, "PREDICTOR", "store", "Demonstration store", &store_options_);
-    app.add_option("--store-tls-ca", store_options_.tls_ca_file,
-                   "CA bundle to verify the store (TLS)")
-        ->envname(server::EnvName("PREDICTOR", "store_tls_ca"));
-    app.add_option("--model", model_options_.pinned,
-                   "Pin this version (models/7 or 7); default: follow the production model")
-        ->envname(server::EnvName("PREDICTOR", "model"));
-    app.add_option("--workspace", model_options_.workspace, "Workspace whose models to serve")
-        ->envname(server::EnvName("PREDICTOR", "workspace"))
+  void AddFlags(server::ServiceFlags& flags) override {
+    flags.AddPeer("store", "Demonstration store", &store_options_);
+    flags.Add("store-tls-ca", store_options_.tls_ca_file, "CA bundle to verify the store (TLS)");
+    flags.Add("model", model_options_.pinned,
+              "Pin this version (models/7 or 7); default: follow the production model");
+    flags.Add("workspace", model_options_.workspace, "Workspace whose models to serve")
         ->capture_default_str();
   }
 

@@ -17,26 +17,20 @@ namespace {
 
 class Trainer : public server::Service {
  public:
-  void AddFlags(CLI::App& app) override {
-    server::AddPeerFlags(app, "TRAINER", "store", "Demonstration store", &store_options_);
-    app.add_option("--store-tls-ca", store_options_.tls_ca_file,
-                   "CA bundle to verify the store (TLS)")
-        ->envname(server::EnvName("TRAINER", "store_tls_ca"));
-    app.add_option("--data-dir", job_options_.data_dir, "Job records (created if missing)")
-        ->envname(server::EnvName("TRAINER", "data_dir"))
+  void AddFlags(server::ServiceFlags& flags) override {
+    flags.AddPeer("store", "Demonstration store", &store_options_);
+    flags.Add("store-tls-ca", store_options_.tls_ca_file, "CA bundle to verify the store (TLS)");
+    flags.Add("data-dir", job_options_.data_dir, "Job records (created if missing)")
         ->capture_default_str();
-    app.add_option("--max-queued-jobs", job_options_.max_queued_jobs, "Queued jobs at most")
-        ->envname(server::EnvName("TRAINER", "max_queued_jobs"))
+    flags.Add("max-queued-jobs", job_options_.max_queued_jobs, "Queued jobs at most")
         ->check(CLI::Range(1, 10000))
         ->capture_default_str();
-    app.add_option("--max-ended-jobs", job_options_.max_ended_jobs,
-                   "Ended jobs kept; the oldest beyond it are removed")
-        ->envname(server::EnvName("TRAINER", "max_ended_jobs"))
+    flags.Add("max-ended-jobs", job_options_.max_ended_jobs,
+              "Ended jobs kept; the oldest beyond it are removed")
         ->check(CLI::Range(1, 10000000))
         ->capture_default_str();
-    app.add_option("--store-retry", job_options_.store_retry_seconds,
-                   "Seconds a job retries an unreachable store before it fails")
-        ->envname(server::EnvName("TRAINER", "store_retry"))
+    flags.Add("store-retry", job_options_.store_retry_seconds,
+              "Seconds a job retries an unreachable store before it fails")
         ->check(CLI::Range(0.0, 86400.0))
         ->capture_default_str();
   }
