@@ -43,10 +43,10 @@ void PrintJob(const v1::Job& job) {
 // Follows a job's events to its end, drawing progress; returns the final job.
 Result FollowJob(const Client& client, const std::string& name, v1::Job* final_job) {
   grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().gateway, 24 * 3600);
   v1::StreamJobEventsRequest request;
   request.set_name(name);
-  auto reader = client.Gateway()->StreamJobEvents(&ctx, request);
+  auto reader =
+      client.OpenStream(&v1::RobotGateway::Stub::StreamJobEvents, &ctx, request, 24 * 3600);
   Progress progress("build " + name, 1);
   v1::JobEvent e;
   int placed = 0, steps = 0;

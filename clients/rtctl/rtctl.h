@@ -109,6 +109,20 @@ class Client {
                     const std::type_identity_t<Request>& request, Response* response,
                     double timeout_s = 0) const;
 
+  // Opens a server-streaming call (a progress or event stream) the same way; `ctx` must outlive
+  // the reader, whose Finish gives the stream's status.
+  template <typename Stub, typename Request, typename Response>
+  std::unique_ptr<grpc::ClientReader<Response>> OpenStream(
+      std::unique_ptr<grpc::ClientReader<Response>> (Stub::*method)(grpc::ClientContext*,
+                                                                    const Request&),
+      grpc::ClientContext* ctx, const std::type_identity_t<Request>& request,
+      double timeout_s) const {
+    const std::string& address = AddressOf<Stub>();
+    Prepare(ctx, address, timeout_s);
+    // The call holds the channel; the stub may go once it has started.
+    return (Stub(server::MakeChannel(Options(address))).*method)(ctx, request);
+  }
+
   StatusOr<WorkspaceSpec> Spec(const std::string& workspace) const;
   const Globals& globals() const { return g_; }
 

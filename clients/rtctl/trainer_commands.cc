@@ -95,10 +95,10 @@ void PrintJob(const v1::TrainingJob& job) {
 Result Follow(const Client& client, const std::string& name, int rounds,
               std::vector<v1::TrainingProgress>* records) {
   grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().trainer, 24 * 3600);
   v1::StreamTrainingProgressRequest request;
   request.set_name(name);
-  auto reader = client.Trainer()->StreamTrainingProgress(&ctx, request);
+  auto reader =
+      client.OpenStream(&v1::Trainer::Stub::StreamTrainingProgress, &ctx, request, 24 * 3600);
   Progress progress("train " + name, 1);
   v1::TrainingProgress p;
   while (reader->Read(&p)) {
