@@ -116,6 +116,45 @@ float Sample(const cv::Mat& g, double x, double y) {
                             (r1[0] * (1 - fx) + r1[1] * fx) * fy);
 }
 
+// The line through `pts` minimising the Huber loss of the perpendicular distances (c = 1.345 px,
+// cv::fitLine's DIST_HUBER default), by iteratively reweighted total least squares from the plain
+// fit. Same estimator as cv::fitLine(DIST_HUBER), at a fraction of the time (fitLine restarts its
+// iterations many times; it took 80 % of the corner refinement). {x0, y0} on the line, {dx, dy}
+// its unit direction, as fitLine's Vec4f.
+cv::Vec4d FitLineHuber(const std::vector<cv::Point2d>& pts) {
+  constexpr double kC = 1.345;
+  std::vector<double> w(pts.size(), 1.0);
+  cv::Vec4d line(1, 0, 0, 0);
+  for (int iter = 0; iter < 12; ++iter) {
+    double sw = 0, sx = 0, sy = 0;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      sw += w[i];
+      sx += w[i] * pts[i].x;
+      sy += w[i] * pts[i].y;
+    }
+    const double mx = sx / sw, my = sy / sw;
+    double sxx = 0, syy = 0, sxy = 0;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      const double dx = pts[i].x - mx, dy = pts[i].y - my;
+      sxx += w[i] * dx * dx;
+      syy += w[i] * dy * dy;
+      sxy += w[i] * dx * dy;
+    }
+    const double angle = 0.5 * std::atan2(2 * sxy, sxx - syy);
+    const cv::Vec4d next(std::cos(angle), std::sin(angle), mx, my);
+    const bool settled = iter > 0 && std::abs(next[0] * line[1] - next[1] * line[0]) < 1e-6 &&
+                         std::abs((next[2] - line[2]) * next[1] - (next[3] - line[3]) * next[0]) <
+                             1e-5;
+    line = next;
+    if (settled) break;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      const double d = std::abs((pts[i].x - mx) * line[1] - (pts[i].y - my) * line[0]);
+      w[i] = d <= kC ? 1.0 : kC / d;
+    }
+  }
+  return line;
+}
+
 }  // namespace
 
 double internal::AngleDiffDeg(double a, double b) {
@@ -137,7 +176,7 @@ bool internal::RefineCornersByEdges(const cv::Mat& g, std::vector<cv::Point2f>& 
   const std::array<cv::Point2d, 4> start = c;
   for (int pass = 0; pass < 2; ++pass) {
     const double reach = pass == 0 ? std::min(2.5, 0.75 * cell) : std::min(1.5, 0.5 * cell);
-    std::array<cv::Vec4f, 4> lines;
+    std::array<cv::Vec4d, 4> lines;
     for (int k = 0; k < 4; ++k) {
       const cv::Point2d a = c[k], b = c[(k + 1) % 4];
       const double len = cv::norm(b - a);
@@ -145,7 +184,7 @@ bool internal::RefineCornersByEdges(const cv::Mat& g, std::vector<cv::Point2f>& 
       const cv::Point2d dir = (b - a) / len;
       const cv::Point2d normal = cv::Point2d(dir.y, -dir.x) * sign;
       const int n = std::clamp(static_cast<int>(len), 6, 80);
-      std::vector<cv::Point2f> pts;
+      std::vector<cv::Point2d> pts;
       constexpr double kStep = 0.25;
       for (int i = 0; i < n; ++i) {
         const double t = 0.12 + 0.76 * (i + 0.5) / n;
@@ -168,16 +207,16 @@ bool internal::RefineCornersByEdges(const cv::Mat& g, std::vector<cv::Point2f>& 
         }
         if (!inside || sw < 20) continue;  // too weak an edge here
         const cv::Point2d e = p + normal * (swd / sw);
-        pts.push_back(cv::Point2f(static_cast<float>(e.x), static_cast<float>(e.y)));
+        pts.push_back(e);
       }
       if (pts.size() < 4) return false;
-      cv::fitLine(pts, lines[k], cv::DIST_HUBER, 0, 0.01, 0.01);
+      lines[k] = FitLineHuber(pts);
     }
     std::array<cv::Point2d, 4> next;
     for (int k = 0; k < 4; ++k) {
       // Corner k joins side k-1 (into it) and side k (out of it).
-      const cv::Vec4f& l1 = lines[(k + 3) % 4];
-      const cv::Vec4f& l2 = lines[k];
+      const cv::Vec4d& l1 = lines[(k + 3) % 4];
+      const cv::Vec4d& l2 = lines[k];
       const double det = l1[0] * (-l2[1]) - l1[1] * (-l2[0]);
       if (std::abs(det) < 1e-6) return false;
       const double dx = l2[2] - l1[2], dy = l2[3] - l1[3];
@@ -240,20 +279,28 @@ internal::Detector internal::MakeDetector(int dictionary_id) {
   p->perspectiveRemoveIgnoredMarginPerCell = 0.3;
   // A second pass with a high adaptive-threshold offset separates the black border from mid-tone
   // surroundings (a cylinder's marker nearly touches its cap's edge, and the coloured side wall
-  // beyond would otherwise merge with the border's contour).
+  // beyond would otherwise merge with the border's contour). Its windows 5 and 13 px only: the
+  // 21 px window found nothing the others missed (100 % found at blur 0.6 either way, 99.80 %
+  // instead of 99.69 % with 0.75x markers; vision_benchmark level scenes), and each window costs
+  // ~1.3 ms of a sharp frame's ~10.
   cv::Ptr<cv::aruco::DetectorParameters> high = cv::aruco::DetectorParameters::create();
   *high = *p;
   high->adaptiveThreshConstant = 30;
+  high->adaptiveThreshWinSizeMax = 13;
   d.passes = {p, high};
-  // On the sharpened image the usual offset (7) finds mostly amplified noise, slowly; offsets 30
-  // and 60 found 92.6 % of the markers at blur sigma 2 px (90.1 % with 30 alone; vision_benchmark
-  // scenes, 20 frames), none false.
-  cv::Ptr<cv::aruco::DetectorParameters> sharp30 = cv::aruco::DetectorParameters::create();
-  *sharp30 = *high;
-  cv::Ptr<cv::aruco::DetectorParameters> sharp60 = cv::aruco::DetectorParameters::create();
-  *sharp60 = *high;
-  sharp60->adaptiveThreshConstant = 60;
-  d.sharpened_passes = {sharp30, sharp60};
+  // On the sharpened image the usual offset (7) finds mostly amplified noise, slowly. Offsets 30,
+  // 60 and 45 (in that order) find 90.7 % of the markers at blur sigma 2 px (blocks 76.2 %),
+  // against 89.5 % with 30 and 60 alone, none false. Offsets 70 and 80 found more still (up to
+  // 94.5 %) but read ids that are not there; so did a wider bit margin (0.4 of a cell).
+  cv::Ptr<cv::aruco::DetectorParameters> sharp = cv::aruco::DetectorParameters::create();
+  *sharp = *p;
+  d.sharpened_passes.clear();
+  for (double offset : {30.0, 60.0, 45.0}) {
+    cv::Ptr<cv::aruco::DetectorParameters> q = cv::aruco::DetectorParameters::create();
+    *q = *sharp;
+    q->adaptiveThreshConstant = offset;
+    d.sharpened_passes.push_back(q);
+  }
   return d;
 }
 
@@ -737,6 +784,21 @@ StatusOr<internal::PlaneMapping> internal::FitPlaneMapping(
     errs.convertTo(errs, CV_64F);
     for (int i = 0; i < static_cast<int>(errs.total()); ++i) {
       errors_px.push_back(errs.at<double>(i) * k.at<double>(0, 0));  // normalized -> px
+    }
+    // IPPE can return two poor solutions when the references form an exactly symmetric pattern
+    // seen straight from above (all at heading 90.0000 on a rendered frame: 88 and 619 px);
+    // SQPnP, a global solver, then adds a third candidate.
+    if (errors_px.empty() || *std::min_element(errors_px.begin(), errors_px.end()) > 2.0) {
+      std::vector<cv::Mat> rv2, tv2;
+      cv::Mat errs2;
+      cv::solvePnPGeneric(obj, pts, eye, cv::Mat(), rv2, tv2, false, cv::SOLVEPNP_SQPNP,
+                          cv::noArray(), cv::noArray(), errs2);
+      errs2.convertTo(errs2, CV_64F);
+      for (std::size_t i = 0; i < rv2.size() && i < errs2.total(); ++i) {
+        rvecs.push_back(rv2[i]);
+        tvecs.push_back(tv2[i]);
+        errors_px.push_back(errs2.at<double>(static_cast<int>(i)) * k.at<double>(0, 0));
+      }
     }
     PoseChoice choice = ChoosePlanarPose(rvecs, tvecs, errors_px, obj, 0.0);
     if (choice.index < 0) {
