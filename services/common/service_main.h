@@ -30,9 +30,10 @@
 // ServiceHost, calls Setup, starts the host, calls Serving, and waits for SIGINT or SIGTERM, on
 // which the host runs its shutdown hooks and drains (ServiceHost::Shutdown).
 //
-// Exit status: 0 after a signal; 2 for a bad command line, logging option or kernel path, or a
-// StartError that says 2; 1 when Setup fails otherwise or the host cannot start (e.g. its port
-// is taken). Each failure is logged before the exit as "<what>: CODE: message".
+// Exit status: 0 after a signal (and after --help); CLI11's own non-zero code for a bad command
+// line, with its message; 2 for a bad kernel path or a StartError that says 2; 1 when Setup
+// fails otherwise or the host cannot start (e.g. its port is taken). Once logging is up, each
+// failure is logged before the exit as "<what>: CODE: message".
 #pragma once
 
 #include <CLI/CLI.hpp>
