@@ -288,19 +288,19 @@ internal::Detector internal::MakeDetector(int dictionary_id) {
   high->adaptiveThreshConstant = 30;
   high->adaptiveThreshWinSizeMax = 13;
   d.passes = {p, high};
-  // On the sharpened image the usual offset (7) finds mostly amplified noise, slowly. Offsets 30,
-  // 60 and 45 (in that order) find 90.7 % of the markers at blur sigma 2 px (blocks 76.2 %),
-  // against 89.5 % with 30 and 60 alone, none false. Offsets 70 and 80 found more still (up to
-  // 94.5 %) but read ids that are not there; so did a wider bit margin (0.4 of a cell).
-  cv::Ptr<cv::aruco::DetectorParameters> sharp = cv::aruco::DetectorParameters::create();
-  *sharp = *p;
-  d.sharpened_passes.clear();
-  for (double offset : {30.0, 60.0, 45.0}) {
+  // On the sharpened image the usual offset (7) finds mostly amplified noise, slowly. Offsets 30
+  // and 60, then 45 on strongly blurred frames only, find 90.7 % of the markers at blur sigma
+  // 2 px (blocks 76.2 %) against 89.5 % with 30 and 60 alone, none false; run at every blur,
+  // offset 45 misread ids at sigma 1.0. Offsets 70 and 80 found more still (up to 94.5 % at 2 px)
+  // but read ids that are not there; so did a wider bit margin (0.4 of a cell).
+  auto sharp = [&](double offset) {
     cv::Ptr<cv::aruco::DetectorParameters> q = cv::aruco::DetectorParameters::create();
-    *q = *sharp;
+    *q = *p;
     q->adaptiveThreshConstant = offset;
-    d.sharpened_passes.push_back(q);
-  }
+    return q;
+  };
+  d.sharpened_passes = {sharp(30), sharp(60)};
+  d.strong_blur_passes = {sharp(45)};
   return d;
 }
 
@@ -387,10 +387,14 @@ internal::Detections internal::DetectMarkers(const cv::Mat& gray, const Detector
     }
   };
   for (const auto& params : detector.passes) run(gray, params);
+  const double blur = EstimateBlurSigma(gray, out);
   if (!detector.sharpened_passes.empty() &&
-      EstimateBlurSigma(gray, out) >= kSharpenAboveBlurSigma - (out.ids.empty() ? 1e9 : 0)) {
+      blur >= kSharpenAboveBlurSigma - (out.ids.empty() ? 1e9 : 0)) {
     const cv::Mat sharp = SharpenForDetection(gray);
     for (const auto& params : detector.sharpened_passes) run(sharp, params);
+    if (blur >= kStrongBlurSigma) {
+      for (const auto& params : detector.strong_blur_passes) run(sharp, params);
+    }
   }
   // Markers never nest: a quad around another detected marker's corners is a false read.
   std::vector<bool> encloses(out.ids.size(), false);

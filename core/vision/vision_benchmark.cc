@@ -15,6 +15,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <map>
 #include <optional>
 #include <opencv2/core.hpp>
@@ -45,6 +46,23 @@ struct Stats {
     return s[i];
   }
   double Max() const { return v.empty() ? 0 : *std::max_element(v.begin(), v.end()); }
+};
+
+struct Instant {
+  std::chrono::steady_clock::time_point wall;
+  double cpu_ms;
+};
+Instant Now() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return {std::chrono::steady_clock::now(), t.tv_sec * 1e3 + t.tv_nsec / 1e6};
+}
+struct Timing {
+  Stats wall, cpu;
+  void Add(const Instant& a, const Instant& b) {
+    wall.Add(std::chrono::duration<double, std::milli>(b.wall - a.wall).count());
+    cpu.Add(b.cpu_ms - a.cpu_ms);
+  }
 };
 
 struct Tally {
@@ -412,7 +430,7 @@ int main(int argc, char** argv) {
 
   std::printf("\n## Time per 1280x720 frame, one thread (cv::setNumThreads(1)), %ld frames\n\n",
               timing_frames);
-  Stats render_ms, locate_ms, locate_d_ms, locate_h_ms, render_d_ms, locate_b_ms;
+  Timing render_ms, locate_ms, locate_d_ms, locate_h_ms, render_d_ms, locate_b_ms;
   rv::Renderer renderer_d;  // its own lens maps
   rv::Image frame, frame_d, frame_b;
   for (long f = 0; f < timing_frames; ++f) {
@@ -423,39 +441,43 @@ int main(int argc, char** argv) {
     opt.noise_sigma = 2;
     opt.blur_sigma = 0.6;
     opt.seed = s;
-    auto t0 = std::chrono::steady_clock::now();
+    auto t0 = Now();
     renderer.RenderInto(scene, opt, &frame);
-    auto t1 = std::chrono::steady_clock::now();
+    auto t1 = Now();
     auto r = pnp->Locate(frame);
-    auto t2 = std::chrono::steady_clock::now();
+    auto t2 = Now();
     auto rh = homo->Locate(frame);
-    auto t3 = std::chrono::steady_clock::now();
+    auto t3 = Now();
     opt.intrinsics = kd;
     renderer_d.RenderInto(scene, opt, &frame_d);
-    auto t4 = std::chrono::steady_clock::now();
+    auto t4 = Now();
     auto rd = pnp_d->Locate(frame_d);
-    auto t5 = std::chrono::steady_clock::now();
+    auto t5 = Now();
     opt.intrinsics = k;
     opt.blur_sigma = 1.5;
     renderer.RenderInto(scene, opt, &frame_b);
-    auto t6 = std::chrono::steady_clock::now();
+    auto t6 = Now();
     auto rb = pnp->Locate(frame_b);
-    auto t7 = std::chrono::steady_clock::now();
+    auto t7 = Now();
     (void)rb;
-    locate_b_ms.Add(std::chrono::duration<double, std::milli>(t7 - t6).count());
+    locate_b_ms.Add(t6, t7);
     (void)r;
     (void)rh;
     (void)rd;
-    auto ms = [](auto a, auto b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
-    render_ms.Add(ms(t0, t1));
-    render_d_ms.Add(ms(t3, t4));
-    locate_ms.Add(ms(t1, t2));
-    locate_h_ms.Add(ms(t2, t3));
-    locate_d_ms.Add(ms(t4, t5));
+    render_ms.Add(t0, t1);
+    render_d_ms.Add(t3, t4);
+    locate_ms.Add(t1, t2);
+    locate_h_ms.Add(t2, t3);
+    locate_d_ms.Add(t4, t5);
   }
-  std::printf("| step | median ms | p95 ms | frames/s at the median |\n|---|---|---|---|\n");
-  auto row = [](const char* name, const Stats& s) {
-    std::printf("| %s | %.2f | %.2f | %.1f |\n", name, s.Pct(0.5), s.Pct(0.95), 1000.0 / s.Pct(0.5));
+  // CPU time (this thread's) beside wall time: on a shared machine the wall time also counts the
+  // waits for a core, the CPU time does not.
+  std::printf(
+      "| step | median ms | p95 ms | median CPU ms | p95 CPU ms | frames/s at the median CPU "
+      "|\n|---|---|---|---|---|---|\n");
+  auto row = [](const char* name, const Timing& t) {
+    std::printf("| %s | %.2f | %.2f | %.2f | %.2f | %.1f |\n", name, t.wall.Pct(0.5),
+                t.wall.Pct(0.95), t.cpu.Pct(0.5), t.cpu.Pct(0.95), 1000.0 / t.cpu.Pct(0.5));
   };
   row("render (noise 2, blur 0.6)", render_ms);
   row("render with lens distortion (maps cached)", render_d_ms);
@@ -464,22 +486,22 @@ int main(int argc, char** argv) {
   row("locate, homography (with the lens estimate)", locate_h_ms);
   row("locate, pnp, blur 1.5 (the sharpened passes run)", locate_b_ms);
   // The image files `rtctl camera locate` reads (libpng / libjpeg-turbo), on the last frame.
-  Stats png_dec, jpeg_dec, png_enc;
+  Timing png_dec, jpeg_dec, png_enc;
   robotteam::StatusOr<std::string> png = rv::EncodePng(frame), jpeg = rv::EncodeJpeg(frame);
   for (long f = 0; f < timing_frames && png.ok() && jpeg.ok(); ++f) {
-    auto t0 = std::chrono::steady_clock::now();
+    auto t0 = Now();
     auto a = rv::DecodeImage(*png, "png");
-    auto t1 = std::chrono::steady_clock::now();
+    auto t1 = Now();
     auto b = rv::DecodeImage(*jpeg, "jpeg");
-    auto t2 = std::chrono::steady_clock::now();
+    auto t2 = Now();
     auto c = rv::EncodePng(frame);
-    auto t3 = std::chrono::steady_clock::now();
+    auto t3 = Now();
     (void)a;
     (void)b;
     (void)c;
-    png_dec.Add(std::chrono::duration<double, std::milli>(t1 - t0).count());
-    jpeg_dec.Add(std::chrono::duration<double, std::milli>(t2 - t1).count());
-    png_enc.Add(std::chrono::duration<double, std::milli>(t3 - t2).count());
+    png_dec.Add(t0, t1);
+    jpeg_dec.Add(t1, t2);
+    png_enc.Add(t2, t3);
   }
   row("decode PNG (DecodeImage)", png_dec);
   row("decode JPEG, quality 95", jpeg_dec);

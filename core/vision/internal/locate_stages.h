@@ -34,6 +34,9 @@ struct Detector {
 // the frame is blurred (EstimateBlurSigma >= kSharpenAboveBlurSigma).
   std::vector<cv::Ptr<cv::aruco::DetectorParameters>> passes;
   std::vector<cv::Ptr<cv::aruco::DetectorParameters>> sharpened_passes;
+  // More passes on the sharpened copy, after those, only when the blur estimate is at least
+  // kStrongBlurSigma.
+  std::vector<cv::Ptr<cv::aruco::DetectorParameters>> strong_blur_passes;
   int bits = 6;  // cells across a marker, border included
 };
 // The locator's passes for a predefined dictionary (locator.h describes them).
@@ -47,6 +50,9 @@ double EstimateBlurSigma(const cv::Mat& gray, const Detections& detections);
 // 1.0, 1.3-1.4 at 1.5 and 1.6-1.7 at 2.0 (it underestimates wide blurs, which does not matter
 // here); from sigma 1 on, the sharpened passes find markers the others miss.
 inline constexpr double kSharpenAboveBlurSigma = 0.85;
+// The strong-blur passes: an estimate of 1.5 is a blur sigma of about 1.8 px. Below it the extra
+// pass found nothing more and misread ids (blur sigma 1.0, vision_benchmark's levels).
+inline constexpr double kStrongBlurSigma = 1.5;
 
 // Every marker the passes find; a quad that encloses another detected marker is dropped (a
 // robot's top or a block face read as a marker around the real one: markers never nest).
