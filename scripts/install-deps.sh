@@ -4,7 +4,9 @@
 # libclang-rt-14-dev (libFuzzer's runtime, libclang_rt.fuzzer) build the sanitizer and fuzz stage.
 # libpq-dev is the store's PostgreSQL client; postgresql is the server the store tests start a
 # throwaway cluster of (they skip without it); prometheus-cpp-dev makes every service's metrics,
-# and prometheus is the real server a test scrapes them with (it skips without it).
+# and prometheus is the real server a test scrapes them with (it skips without it). nginx is the
+# gRPC balancer the replica test (tests/deploy/replicas_test.sh) and deploy/run-replicas.sh run
+# unprivileged from a folder of their own; its system service is not used.
 # libpng-dev and libjpeg-dev: image files are read and written on them directly, not through
 # OpenCV's imgcodecs, whose ~120 shared libraries slowed every rtctl start.
 set -eu
@@ -14,7 +16,7 @@ PACKAGES="build-essential cmake pkg-config \
   libeigen3-dev libopencv-dev libopencv-contrib-dev libpng-dev libjpeg-dev \
   libspdlog-dev libsqlite3-dev libgtest-dev libgmock-dev libbenchmark-dev \
   nlohmann-json3-dev libcli11-dev libssl-dev openssl sqlite3 libpq-dev postgresql \
-  prometheus-cpp-dev prometheus python3 \
+  prometheus-cpp-dev prometheus nginx python3 \
   python3-grpcio python3-protobuf docker-compose xvfb xauth xdotool \
   clang libclang-rt-14-dev"
 

@@ -3,3 +3,12 @@
 add_test(NAME deploy.ComposeConfigAndRunLocal
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
 set_tests_properties(deploy.ComposeConfigAndRunLocal PROPERTIES TIMEOUT 180 LABELS "deploy")
+
+# deploy/run-replicas.sh on loopback: two demostores on one PostgreSQL and two predictors behind
+# nginx; reads through each replica, a model on every predictor, and one demostore killed in the
+# middle of a load of submits losing nothing (replicas_test.sh). Skipped (77) without nginx or a
+# PostgreSQL server.
+add_test(NAME deploy.ReplicasBehindBalancer
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/replicas_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+set_tests_properties(deploy.ReplicasBehindBalancer PROPERTIES TIMEOUT 180 LABELS "deploy"
+  SKIP_RETURN_CODE 77)

@@ -1,7 +1,9 @@
 #!/bin/bash
 # Checks of deploy/ (a CTest test, tests/deploy/CMakeLists.txt):
 #   1. docker-compose accepts deploy/docker-compose.yml (no engine needed) and it declares the
-#      four services and the two volumes;
+#      four services and the three volumes; it accepts deploy/docker-compose.replicas.yml too
+#      (PostgreSQL, two demostores, two predictors, the balancer publishing 50051 and 50053), and
+#      nginx accepts its balancer's deploy/nginx-replicas.conf (names mapped to loopback);
 #   2. deploy/run-local.sh starts every built service on free loopback ports, each SERVING in
 #      health (the predictor answering: it is NOT_SERVING until a model is promoted), and SIGTERM
 #      to the script stops them all.
@@ -22,6 +24,40 @@ services=$(docker-compose -f "$SRC/deploy/docker-compose.yml" config --services 
 volumes=$(docker-compose -f "$SRC/deploy/docker-compose.yml" config --volumes | sort | tr '\n' ' ')
 [ "$volumes" = "demostore-db gateway-data trainer-data " ] || fail "volumes are: $volumes"
 echo "ok: services $services; volumes $volumes"
+checks=$((checks + 1))
+
+echo "== docker-compose config of the replicas"
+REPLICAS=$SRC/deploy/docker-compose.replicas.yml
+docker-compose -f "$REPLICAS" config -q || fail "docker-compose refused the replicas file"
+services=$(docker-compose -f "$REPLICAS" config --services | sort | tr '\n' ' ')
+[ "$services" = "balancer demostore-1 demostore-2 gateway postgres predictor-1 predictor-2 trainer " ] \
+  || fail "replica services are: $services"
+resolved=$(docker-compose -f "$REPLICAS" config)
+# Clients reach the balancer on the usual ports; the replicas publish none; nothing calls a
+# replica by name but the balancer.
+balancer_ports=$(sed -n '/^  balancer:/,/^  [a-z]/p' <<<"$resolved" | grep -oE ':5005[0-9]:5005[0-9]' | tr '\n' ' ')
+[ "$balancer_ports" = ":50051:50051 :50053:50053 " ] || fail "the balancer publishes: $balancer_ports"
+for replica in demostore-1 demostore-2 predictor-1 predictor-2; do
+  sed -n "/^  $replica:/,/^  [a-z]/p" <<<"$resolved" | grep -q '^    ports:' && fail "$replica publishes a port"
+done
+grep -E -- '--(store|predictor)=(demostore|predictor)-' "$REPLICAS" && fail "a service calls a replica directly"
+grep -q -- '--db=postgresql://robotteam@postgres:5432/robotteam' <<<"$resolved" || fail "the demostores are not on PostgreSQL"
+echo "ok: services $services; the balancer publishes $balancer_ports"
+NGINX=$(command -v nginx || echo /usr/sbin/nginx)
+if [ -x "$NGINX" ]; then
+  NG=$(mktemp -d)
+  # The compose network's names and ports, mapped to loopback; temporary files in NG.
+  sed -e 's/server \(demostore\|predictor\)-[0-9]*:/server 127.0.0.1:/' \
+    -e 's|listen \([0-9]*\) http2|listen 127.0.0.1:\1 http2|' -e "s|/dev/stdout|$NG/access.log|" \
+    -e "s|^http {|http {\n  client_body_temp_path $NG/body; proxy_temp_path $NG/proxy; fastcgi_temp_path $NG/f; uwsgi_temp_path $NG/u; scgi_temp_path $NG/s;|" \
+    "$SRC/deploy/nginx-replicas.conf" >"$NG/nginx.conf"
+  "$NGINX" -t -q -p "$NG" -c "$NG/nginx.conf" -e "$NG/error.log" -g "pid $NG/nginx.pid;" \
+    || { rm -rf "$NG"; fail "nginx refused deploy/nginx-replicas.conf"; }
+  rm -rf "$NG"
+  echo "ok: nginx -t accepts deploy/nginx-replicas.conf"
+else
+  echo "note: nginx is not installed: deploy/nginx-replicas.conf not checked (apt-get install nginx)"
+fi
 checks=$((checks + 1))
 
 echo "== deploy/run-local.sh"
