@@ -11,7 +11,8 @@
 # DATA_DIR holds postgres/ (the cluster: created on the first run, kept, reachable only through
 # its Unix socket in that folder), nginx/ (the generated nginx.conf, its error and access logs),
 # trainer/, gateway/ and logs/ (one log a process). A replica that exits is reported and the
-# others go on serving (the balancer sends its calls to them); this script does not restart it.
+# others go on serving (the balancer sends its calls to them); this script does not restart it,
+# but prints the command that does.
 # Any other process exiting stops everything. Environment:
 #   ROBOTTEAM_DEMOSTORE_LISTEN   the store's balancer address (default 127.0.0.1:50051)
 #   ROBOTTEAM_PREDICTOR_LISTEN   the predictor's balancer address (default 127.0.0.1:50053)
@@ -213,9 +214,12 @@ wait_healthy() {
 }
 # start LABEL FLAG ADDRESS BINARY ARGS...: starts it listening on ADDRESS and waits until it serves.
 REPLICA_LABELS=()
+declare -A COMMANDS=()
 start() {
   local label=$1 flag=$2 address=$3 binary=$BUILD/services/$4/$4
   shift 4
+  # Quoted for a shell: the PostgreSQL URI has an & in it.
+  COMMANDS[$label]=$(printf '%q ' "$binary" --listen "$address" "$@")
   rt_start "$label" "serving on" "$binary" --listen "$address" "$@" || die "$label did not start"
   wait_healthy "$label" "$flag" "$address" "$RT_PID"
   printf 'run-replicas: %-12s serving on %-16s pid %-7s log %s\n' "$label" "$address" "$RT_PID" "$RT_LOG_DIR/$label.log"
@@ -280,6 +284,7 @@ while true; do
     done
     if is_replica "$name" && [ $left -gt 0 ]; then
       say "$name exited (status $code); the balancer sends its calls to the other $kind replicas ($left left)"
+      say "(this script does not restart it; by hand, from $ROOT: ${COMMANDS[$name]}2>>$RT_LOG_DIR/$name.log)"
     else
       echo "run-replicas: $name exited (status $code); stopping the others. The end of $RT_LOG_DIR/$name.log:" >&2
       tail -n 20 "$RT_LOG_DIR/$name.log" >&2 || true

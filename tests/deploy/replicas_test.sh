@@ -9,7 +9,8 @@
 #   3. one demostore killed (SIGKILL) in the middle of a load of single submits through the
 #      balancer costs retries, never an error, and loses nothing: every acknowledged submit is
 #      read back from the surviving replica, and the store holds exactly as many as were
-#      acknowledged (a retried submit is not stored twice);
+#      acknowledged (a retried submit is not stored twice); the command the script prints for
+#      the dead replica starts it again, and it reads the same 380;
 #   4. after the kill the predictors' model watch (through the balancer) still works: a second
 #      promoted model reaches both; a predictor killed between calls is skipped by the balancer
 #      (the next predictions through it all succeed, with no client retry).
@@ -30,7 +31,9 @@ checks=0
 TMP=$(mktemp -d /tmp/robotteam-replicas.XXXXXX)
 chmod 755 "$TMP"
 PID=
+AGAIN=
 cleanup() {
+  if [ -n "$AGAIN" ]; then kill -TERM "$AGAIN" 2>/dev/null || true; wait "$AGAIN" || true; fi
   if [ -n "$PID" ] && kill -0 "$PID" 2>/dev/null; then kill -TERM "$PID"; wait "$PID" || true; fi
   [ -n "${KEEP_TMP:-}" ] || rm -rf "$TMP"
 }
@@ -120,6 +123,15 @@ kill -0 "$PID" 2>/dev/null || fail "run-replicas.sh stopped when one replica die
 [ "$(wc -l <"$TMP/all.jsonl")" = 380 ] \
   || fail "$S2 holds $(wc -l <"$TMP/all.jsonl") demonstrations, want 80 + 300 acknowledged"
 echo "ok: 300 acknowledged, 300 read back from $S2, 380 stored in all"
+# The command the script prints brings demostore-1 back, and it reads the same database.
+restart=$(sed -n "s|^run-replicas: (this script does not restart it; by hand, from $SRC: \(.*\)2>>.*)$|\1|p" "$TMP/out")
+[ -n "$restart" ] || fail "no restart command for demostore-1: $(tail -n 3 "$TMP/out")"
+(cd "$SRC" && eval "exec $restart" 2>"$TMP/demostore-1-again.log") &
+AGAIN=$!
+for _ in $(seq 1 100); do "$RTCTL" --store "$S1" health store >/dev/null 2>&1 && break; sleep 0.1; done
+"$RTCTL" --store "$S1" export --out "$TMP/again.jsonl" 2>/dev/null || fail "demostore-1 again: $(cat "$TMP/demostore-1-again.log")"
+[ "$(wc -l <"$TMP/again.jsonl")" = 380 ] || fail "demostore-1 started again holds $(wc -l <"$TMP/again.jsonl")"
+echo "ok: demostore-1 started again with the printed command holds the 380 too"
 checks=$((checks + 1))
 
 echo "== 4. with demostore-1 gone: a new model reaches both predictors; predictor-2 killed"
@@ -134,6 +146,9 @@ grep -q "models/2" <("$RTCTL" serving) || fail "the balancer's predictor does no
 echo "ok: 10 predictions through the balancer after predictor-2 died"
 checks=$((checks + 1))
 
+kill -TERM "$AGAIN"
+wait "$AGAIN" || fail "demostore-1 started again exited with $? on SIGTERM"
+AGAIN=
 kill -TERM "$PID"
 code=0
 for _ in $(seq 1 300); do kill -0 "$PID" 2>/dev/null || break; sleep 0.1; done
