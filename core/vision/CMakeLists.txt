@@ -1,7 +1,8 @@
 # core/vision: the overhead camera. Marker localization (OpenCV aruco + calib3d), the synthetic
 # overhead camera (renderer), calibration and markers files, and the library behind
 # `rtctl camera locate`. Public headers are free of OpenCV except opencv_interop.h and
-# internal/; OpenCV is included by io.cc, locator.cc, renderer.cc and annotate.cc only.
+# internal/; OpenCV is included by io.cc, locator.cc, renderer.cc and annotate.cc (and
+# locate_tool.cc for its thread count) only.
 #
 # Image files (PNG, JPEG) are rt_image_files, on libpng and libjpeg-turbo and not on OpenCV's
 # imgcodecs: Debian's imgcodecs links ~120 more shared libraries (gdal, gdcm, poppler, x265, ...),

@@ -1,8 +1,11 @@
-// The library behind `rtctl camera locate`: files in, JSON out. No OpenCV headers here.
+// The library behind `rtctl camera locate`: files in, JSON out. OpenCV only for its thread count.
 #include "core/vision/locate_tool.h"
+
+#include <malloc.h>
 
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <opencv2/core/utility.hpp>
 
 namespace robotteam::vision {
 namespace {
@@ -34,6 +37,15 @@ StatusOr<LocateFileResult> LocateImageFile(const std::string& image_path,
   }
   StatusOr<Image> image = LoadImage(image_path);
   if (!image.ok()) return image.status();
+  // One frame: OpenCV's worker pool costs more than it saves. Its threads start, then spin in
+  // sched_yield for work, and on a busy machine take the core the main thread needs (perf: a
+  // fifth of `rtctl camera locate`'s samples).
+  cv::setNumThreads(1);
+  // Frame-sized buffers from the heap, kept after free: glibc maps each allocation above 128 KB
+  // afresh and unmaps it on free, so every image OpenCV allocates, frees and allocates again is
+  // page-faulted in anew (~1,800 of the command's 5,500 page faults, each costly in a VM).
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
   StatusOr<Locator> locator = Locator::Create(std::move(config), std::move(intrinsics));
   if (!locator.ok()) return locator.status();
   StatusOr<Localization> loc = locator->Locate(*image);

@@ -25,7 +25,9 @@ struct LocateFileResult {
 };
 
 // Errors: the image's (NOT_FOUND / INVALID_ARGUMENT naming the path), the markers file's, the
-// calibration's, or the frame's rejection (FAILED_PRECONDITION).
+// calibration's, or the frame's rejection (FAILED_PRECONDITION). Made for a one-shot command, it
+// sets process-wide state: OpenCV to one thread (cv::setNumThreads(1)), and glibc malloc to keep
+// frame-sized buffers on the heap (mallopt M_MMAP_THRESHOLD 32 MB, M_TRIM_THRESHOLD 256 MB).
 StatusOr<LocateFileResult> LocateImageFile(const std::string& image_path,
                                            const std::string& markers_path = "",
                                            const std::string& calibration_path = "");
