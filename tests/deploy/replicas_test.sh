@@ -6,8 +6,8 @@
 #      demostore replica directly;
 #   2. a model trained and promoted through the balancer is served by each predictor replica,
 #      asked directly;
-#   3. one demostore killed (SIGKILL) in the middle of a load of single submits through the
-#      balancer costs retries, never an error, and loses nothing: every acknowledged submit is
+#   3. one demostore killed (SIGKILL) in the middle of a load of single submits from 4 clients
+#      through the balancer (calls in flight on it) costs retries, never an error, and loses nothing: every acknowledged submit is
 #      read back from the surviving replica, and the store holds exactly as many as were
 #      acknowledged (a retried submit is not stored twice); the command the script prints for
 #      the dead replica starts it again, and it reads the same 380;
@@ -101,7 +101,7 @@ train 1 models/1
 for replica in "$P1" "$P2"; do serving_on "$replica" models/1; echo "ok: $replica serves models/1"; done
 checks=$((checks + 1))
 
-echo "== 3. demostore-1 (pid $DS1_PID) killed in the middle of 300 submits through the balancer"
+echo "== 3. demostore-1 (pid $DS1_PID) killed in the middle of 300 submits through the balancer (4 clients)"
 "$RTCTL" synth --out "$TMP/load.jsonl" --structures 150 --per-structure 2 --seed 6 2>/dev/null
 /usr/bin/python3 "$SRC/tests/deploy/replica_load.py" --store "$STORE" --file "$TMP/load.jsonl" \
   --acked "$TMP/acked.txt" --kill-pid "$DS1_PID" --kill-after 100 --gen-dir "$TMP/stubs" \
