@@ -201,5 +201,30 @@ TEST(VisionImageFiles, BadFilesAreRefusedNamingThePath) {
   EXPECT_EQ(SaveImage(Image(), dir.File("empty.png")).code(), StatusCode::kInvalidArgument);
 }
 
+// Damaged bytes (seeded): each either decodes to an image (a damaged size field gives another
+// size) or is refused naming the file, and never crashes (the decoders report errors by longjmp).
+TEST(VisionImageFiles, DamagedBytesDecodeOrAreRefusedNamingTheFile) {
+  const Image img = TestImage(97, 61, 7);
+  StatusOr<std::string> png = EncodePng(img), jpeg = EncodeJpeg(img);
+  ASSERT_TRUE(png.ok() && jpeg.ok());
+  std::mt19937 rng(7);
+  int refused = 0;
+  for (int i = 0; i < 600; ++i) {
+    std::string bytes = i % 2 ? *png : *jpeg;
+    const int flips = 1 + static_cast<int>(rng() % 8);
+    for (int k = 0; k < flips; ++k) bytes[rng() % bytes.size()] = static_cast<char>(rng());
+    if (rng() % 4 == 0) bytes.resize(rng() % bytes.size());
+    StatusOr<Image> got = DecodeImage(bytes, "damaged-" + std::to_string(i));
+    if (got.ok()) {
+      EXPECT_FALSE(got->empty()) << i;
+    } else {
+      ++refused;
+      EXPECT_EQ(got.status().code(), StatusCode::kInvalidArgument) << i;
+      EXPECT_THAT(got.status().message(), HasSubstr("image 'damaged-" + std::to_string(i) + "'"));
+    }
+  }
+  EXPECT_GT(refused, 100);  // the damage is real
+}
+
 }  // namespace
 }  // namespace robotteam::vision
