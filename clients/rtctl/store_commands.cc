@@ -357,7 +357,7 @@ Result Eval(const Client& client, const EvalFlags& f) {
     if (!*next) break;
     demos.push_back(demo);
   }
-  const training::EnsemblePolicy policy = loaded->Policy();
+  const training::ModelPolicy policy = loaded->Policy();
   v1::EvaluationMetrics metrics;
   if (reference) {
     // The rule the trainer fitted on the model's own training data, applied to this file.

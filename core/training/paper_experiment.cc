@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <algorithm>
 #include <map>
 #include <optional>
 #include <sstream>
@@ -29,6 +30,8 @@
 #include "core/synth/reference.h"
 #include "core/training/evaluation.h"
 #include "core/training/search.h"
+#include "core/training/model_policy.h"
+#include "core/training/strategy_mixture.h"
 #include "core/training/training.h"
 
 namespace robotteam {
@@ -246,7 +249,31 @@ int Run(int argc, char** argv) {
            kind.name.c_str(), trained->model.architecture().ToString().c_str(),
            trained->history.size(), o.batch_size, o.threads, seconds,
            trained->best_validation_top1);
-    const training::EnsemblePolicy net(std::move(networks));
+    // As the trainer does: a model that reads the history gets the strategy mixture when it
+    // beats the networks on the validation structures.
+    std::optional<training::StrategyMixture> mixture;
+    if (trained->input.uses_history() && !trained->validation_groups.empty()) {
+      std::vector<Demonstration> validation;
+      for (const Demonstration& d : data.train) {
+        if (std::binary_search(trained->validation_groups.begin(),
+                               trained->validation_groups.end(),
+                               group_of.at(d.structure.ToText()))) {
+          validation.push_back(d);
+        }
+      }
+      auto fit = training::FitStrategyMixture(training::EnsemblePolicy(networks), validation);
+      if (!fit.ok()) {
+        fprintf(stderr, "%s\n", fit.status().ToString().c_str());
+        return 1;
+      }
+      printf("%s strategy mixture: validation top-1 %.3f against %.3f for the networks (%s), "
+             "slip %.2f, switch %.2f, network prior %.1f\n",
+             kind.name.c_str(), fit->top1, fit->network_top1,
+             fit->better ? "served" : "not served", fit->mixture.slip, fit->mixture.switch_rate,
+             fit->mixture.network_prior);
+      if (fit->better) mixture = fit->mixture;
+    }
+    const training::ModelPolicy net(std::move(networks), mixture);
     StatusOr<training::EvaluationResult> on_train = training::Evaluate(net, data.train);
     StatusOr<training::EvaluationWithBaselines> on_test =
         training::EvaluateWithBaselines(net, data.test, fitted->rule);

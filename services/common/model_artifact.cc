@@ -140,19 +140,45 @@ StatusOr<training::TrainedNetwork> NetworkFromProto(
   return training::TrainedNetwork{.model = std::move(*model), .input = std::move(network.input)};
 }
 
+// The mixture's wire form, both ways; errors name the field under "strategy_mixture".
+void MixtureToProto(const training::StrategyMixture& m, v1::StrategyMixture* out) {
+  for (const training::OrderingRule& r : m.rules) out->add_rules(r.Name());
+  out->set_slip(m.slip);
+  out->set_switch_rate(m.switch_rate);
+  out->set_network_prior(m.network_prior);
+}
+
+StatusOr<training::StrategyMixture> MixtureFromProto(const v1::StrategyMixture& proto,
+                                                     const training::ModelInput& input) {
+  training::StrategyMixture m{.slip = proto.slip(), .switch_rate = proto.switch_rate(),
+                              .network_prior = proto.network_prior()};
+  for (int i = 0; i < proto.rules_size(); ++i) {
+    StatusOr<training::OrderingRule> rule = training::OrderingRule::Parse(proto.rules(i));
+    if (!rule.ok()) return rule.status().WithContext("strategy_mixture.rules[" + std::to_string(i) + "]");
+    m.rules.push_back(*rule);
+  }
+  RT_RETURN_IF_ERROR(m.Validate().WithContext("strategy_mixture"));
+  if (!input.uses_history()) {
+    return Status::InvalidArgument("strategy_mixture: the model does not read the history");
+  }
+  return m;
+}
+
 }  // namespace
 
-training::EnsemblePolicy LoadedModel::Policy() const {
+training::ModelPolicy LoadedModel::Policy() const {
   std::vector<training::NetworkPolicy> members;
   members.emplace_back(model, input);
   for (const training::TrainedNetwork& n : ensemble) members.emplace_back(n.model, n.input);
-  return training::EnsemblePolicy(std::move(members));
+  return training::ModelPolicy(std::move(members), mixture);
 }
+
 
 StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const WorkspaceSpec& spec,
                                              v1::ModelPayload metadata,
                                              const training::ModelInput& input,
-                                             std::span<const training::TrainedNetwork> ensemble) {
+                                             std::span<const training::TrainedNetwork> ensemble,
+                                             const std::optional<training::StrategyMixture>& mixture) {
   RT_RETURN_IF_ERROR(CheckFits(model, spec, input));
   ArchitectureToProto(model.architecture(), input, metadata.mutable_architecture());
   convert::SpecToProto(spec, metadata.mutable_workspace());
@@ -167,6 +193,12 @@ StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const Works
     v1::EnsembleMember* member = metadata.add_ensemble();
     ArchitectureToProto(ensemble[i].model.architecture(), input, member->mutable_architecture());
     TensorsToProto(ensemble[i].model, member->mutable_tensors());
+  }
+  metadata.clear_strategy_mixture();
+  if (mixture) {
+    v1::StrategyMixture* out = metadata.mutable_strategy_mixture();
+    MixtureToProto(*mixture, out);
+    RT_RETURN_IF_ERROR(MixtureFromProto(*out, input).status());
   }
   v1::ModelArtifact artifact;
   artifact.set_format_version(kFormatVersion);
@@ -217,10 +249,18 @@ StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes) {
     }
     ensemble.push_back(std::move(*network));
   }
+  std::optional<training::StrategyMixture> mixture;
+  if (payload.has_strategy_mixture()) {
+    StatusOr<training::StrategyMixture> m =
+        MixtureFromProto(payload.strategy_mixture(), first->input);
+    if (!m.ok()) return m.status().WithContext("artifact");
+    mixture = std::move(*m);
+  }
   payload.clear_tensors();
   payload.clear_ensemble();
   return LoadedModel{.model = std::move(first->model), .input = std::move(first->input),
-                     .ensemble = std::move(ensemble), .spec = *spec,
+                     .ensemble = std::move(ensemble), .mixture = std::move(mixture),
+                     .spec = *spec,
                      .metadata = std::move(payload), .sha256 = Sha256Hex(bytes)};
 }
 

@@ -12,6 +12,7 @@
 // parsed, so a damaged file is refused as such rather than misread.
 #pragma once
 
+#include <optional>
 #include <span>
 #include <string>
 #include <string_view>
@@ -20,7 +21,9 @@
 #include "core/nn/model.h"
 #include "core/status.h"
 #include "core/training/model_input.h"
+#include "core/training/model_policy.h"
 #include "core/training/policy.h"
+#include "core/training/strategy_mixture.h"
 #include "core/workspace.h"
 #include "robotteam/v1/model.pb.h"
 
@@ -35,25 +38,31 @@ struct LoadedModel {
   // Further networks of an ensemble, fed the same way (empty: the one network above). Serve
   // the model through Policy(), which averages them.
   std::vector<training::TrainedNetwork> ensemble;
+  // The strategy mixture around the networks, when the model has one (history-aware models).
+  std::optional<training::StrategyMixture> mixture;
   WorkspaceSpec spec;
   v1::ModelPayload metadata;  // everything but the tensors
   std::string sha256;         // of the whole artifact, as the registry records it
 
-  // The model's distribution: the network's, or the mean of every network of the ensemble. The
-  // policy reads this LoadedModel, which must outlive it and stay where it is.
-  training::EnsemblePolicy Policy() const;
+  // The model's distribution: the network's, or the mean of every network of the ensemble, with
+  // the strategy mixture around them when there is one. The policy reads this LoadedModel,
+  // which must outlive it and stay where it is.
+  training::ModelPolicy Policy() const;
 };
 
 // The network, its input, its workspace and the metadata as artifact bytes. `metadata`'s
 // architecture, workspace and tensors are filled from `model`, `input` and `spec` (whatever it
 // holds there is replaced), and its ensemble from `ensemble`, further networks whose
-// distributions are averaged with the first's. INVALID_ARGUMENT when a model does not take its
-// input in the spec (input channels, embedding rows, output size), or when an ensemble member's
-// input differs from `input` ("ensemble[0]: ...").
+// distributions are averaged with the first's, and the strategy mixture. INVALID_ARGUMENT when
+// a model does not take its input in the spec (input channels, embedding rows, output size),
+// when an ensemble member's input differs from `input` ("ensemble[0]: ..."), or for a mixture
+// that is out of range or around a model that does not read the history
+// ("strategy_mixture: ...").
 StatusOr<std::string> SerializeModelArtifact(
     const nn::Model& model, const WorkspaceSpec& spec, v1::ModelPayload metadata,
     const training::ModelInput& input = {},
-    std::span<const training::TrainedNetwork> ensemble = {});
+    std::span<const training::TrainedNetwork> ensemble = {},
+    const std::optional<training::StrategyMixture>& mixture = std::nullopt);
 
 // Errors, each naming what is wrong:
 //   DATA_LOSS "artifact: not a model artifact (unparsable)" / "... payload checksum mismatch"
@@ -63,7 +72,8 @@ StatusOr<std::string> SerializeModelArtifact(
 //     "artifact: architecture.input_encoding: 7 is not a known encoding",
 //     "artifact: architecture.head: 7 is not a known kind of network head ...",
 //     "artifact: ensemble[0]: ..." (a member's architecture or tensors, or an input that
-//     differs from the first network's),
+//     differs from the first network's), "artifact: strategy_mixture: ..." (a rule name, a value
+//     out of range, or a model that does not read the history),
 //     "artifact: the architecture does not fit the workspace (...)", "artifact: tensor ...: ..."
 StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes);
 

@@ -39,7 +39,7 @@ struct ServedModel {
 
   const std::string name;  // "models/7"
   const artifact::LoadedModel loaded;
-  const training::EnsemblePolicy policy;  // every network of the model
+  const training::ModelPolicy policy;  // the whole model: its networks and any mixture
   const int64_t load_time_ms;
 };
 

@@ -5,12 +5,15 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
+#include <optional>
 #include <random>
 #include <set>
 
 #include "core/generate.h"
 #include "core/training/evaluation.h"
 #include "core/training/holdout.h"
+#include "core/training/model_policy.h"
+#include "core/training/strategy_mixture.h"
 #include "core/training/search.h"
 #include "core/training/training.h"
 #include "services/common/convert.h"
@@ -474,24 +477,32 @@ std::vector<v1::SearchResult> SearchTable(const CandidateSet& set,
   return table;
 }
 
+// The training demonstrations split by the model's validation structures.
+struct ValidationSplit {
+  std::vector<Demonstration> fit, validation;
+};
+ValidationSplit SplitByValidation(const std::vector<int64_t>& validation_groups,
+                                  const std::vector<Demonstration>& demos,
+                                  const std::vector<int64_t>& groups) {
+  const std::set<int64_t> validation(validation_groups.begin(), validation_groups.end());
+  ValidationSplit split;
+  for (size_t i = 0; i < demos.size(); ++i) {
+    (validation.count(groups[i]) ? split.validation : split.fit).push_back(demos[i]);
+  }
+  return split;
+}
+
 // The simple rule the model must beat: fitted on the training demonstrations outside the
 // model's validation structures and judged, like the model, on those. Adds a note when the
 // model does not beat it there.
-StatusOr<training::FittedRule> FitRuleToBeat(const std::vector<int64_t>& validation_groups,
+StatusOr<training::FittedRule> FitRuleToBeat(const ValidationSplit& split,
                                              double model_validation_top1,
-                                             const std::vector<Demonstration>& demos,
-                                             const std::vector<int64_t>& groups,
                                              std::vector<std::string>* notes) {
-  const std::set<int64_t> validation(validation_groups.begin(), validation_groups.end());
-  std::vector<Demonstration> fit_demos, validation_demos;
-  for (size_t i = 0; i < demos.size(); ++i) {
-    (validation.count(groups[i]) ? validation_demos : fit_demos).push_back(demos[i]);
-  }
-  StatusOr<training::FittedRule> rule = training::FitOrderingRule(fit_demos);
+  StatusOr<training::FittedRule> rule = training::FitOrderingRule(split.fit);
   if (!rule.ok()) return rule.status().WithContext("fitting the ordering rules");
-  if (validation_demos.empty()) return rule;
+  if (split.validation.empty()) return rule;
   StatusOr<training::EvaluationResult> on_validation =
-      training::Evaluate(training::OrderingRulePolicy(rule->rule), validation_demos);
+      training::Evaluate(training::OrderingRulePolicy(rule->rule), split.validation);
   if (!on_validation.ok()) return on_validation.status().WithContext("validation");
   if (model_validation_top1 <= on_validation->top_k[0]) {
     char text[300];
@@ -503,6 +514,27 @@ StatusOr<training::FittedRule> FitRuleToBeat(const std::vector<int64_t>& validat
     notes->push_back(text);
   }
   return rule;
+}
+
+// For networks that read the history: the strategy mixture around them, when it beats them on
+// the validation structures (with a note saying so).
+StatusOr<std::optional<training::StrategyMixture>> MixtureIfBetter(
+    const std::vector<training::NetworkPolicy>& networks, const ValidationSplit& split,
+    double* validation_top1, std::vector<std::string>* notes) {
+  using Found = std::optional<training::StrategyMixture>;
+  if (!networks[0].input().uses_history() || split.validation.empty()) return Found();
+  const training::EnsemblePolicy mean(networks);
+  StatusOr<training::FittedMixture> fit = training::FitStrategyMixture(mean, split.validation);
+  if (!fit.ok()) return fit.status().WithContext("fitting the strategy mixture");
+  if (!fit->better) return Found();
+  char text[300];
+  snprintf(text, sizeof text,
+           "the model follows the order so far through a mixture of %zu ordering rules and its "
+           "networks: validation top-1 %.1f %% against %.1f %% for the networks alone",
+           fit->mixture.rules.size(), 100 * fit->top1, 100 * fit->network_top1);
+  notes->push_back(text);
+  *validation_top1 = fit->top1;
+  return Found(fit->mixture);
 }
 
 }  // namespace
@@ -588,9 +620,18 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
              100 * best.best_validation_top1);
     notes.push_back(text);
   }
-  StatusOr<training::FittedRule> rule =
-      FitRuleToBeat(best.validation_groups, found->validation_top1, train_demos, train_groups,
-                    &notes);
+  std::vector<training::TrainedNetwork> ensemble;
+  for (training::TrainingOutcome& m : found->ensemble) {
+    ensemble.push_back({.model = std::move(m.model), .input = std::move(m.input)});
+  }
+  std::vector<training::NetworkPolicy> networks;
+  networks.emplace_back(best.model, best.input);
+  for (const training::TrainedNetwork& m : ensemble) networks.emplace_back(m.model, m.input);
+  const ValidationSplit split = SplitByValidation(best.validation_groups, train_demos, train_groups);
+  double validation_top1 = found->validation_top1;
+  RT_ASSIGN_OR_RETURN(std::optional<training::StrategyMixture> mixture,
+                      MixtureIfBetter(networks, split, &validation_top1, &notes));
+  StatusOr<training::FittedRule> rule = FitRuleToBeat(split, validation_top1, &notes);
   if (!rule.ok()) return rule.status();
   for (const std::string& n : notes) spdlog::warn("{}: {}", name, n);
 
@@ -598,14 +639,7 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   evaluating.set_phase(v1::TrainingProgress::EVALUATING);
   AddProgress(name, evaluating);
   const std::vector<Demonstration>& eval_set = test_demos.empty() ? train_demos : test_demos;
-  std::vector<training::NetworkPolicy> networks;
-  networks.emplace_back(best.model, best.input);
-  std::vector<training::TrainedNetwork> ensemble;
-  for (training::TrainingOutcome& m : found->ensemble) {
-    ensemble.push_back({.model = std::move(m.model), .input = std::move(m.input)});
-  }
-  for (const training::TrainedNetwork& m : ensemble) networks.emplace_back(m.model, m.input);
-  const training::EnsemblePolicy policy(std::move(networks));
+  const training::ModelPolicy policy(std::move(networks), mixture);
   StatusOr<training::EvaluationWithBaselines> result =
       training::EvaluateWithBaselines(policy, eval_set, rule->rule);
   if (!result.ok()) return result.status().WithContext("evaluation");
@@ -625,7 +659,7 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   *payload.mutable_metrics() = metrics;
   for (auto& row : search) *payload.add_search() = row;
   StatusOr<std::string> bytes =
-      artifact::SerializeModelArtifact(best.model, spec, payload, best.input, ensemble);
+      artifact::SerializeModelArtifact(best.model, spec, payload, best.input, ensemble, mixture);
   if (!bytes.ok()) return bytes.status();
   v1::Model meta;
   meta.set_workspace(WorkspaceOf(job.data_filter()));

@@ -132,7 +132,7 @@ grpc::Status TrainerService::EvaluateModel(grpc::ServerContext* ctx,
                                                        [ctx] { return ctx->IsCancelled(); }));
     for (auto& d : replay.demonstrations) demos.push_back(std::move(d.demonstration));
   }
-  const training::EnsemblePolicy policy = loaded.Policy();
+  const training::ModelPolicy policy = loaded.Policy();
   if (request->include_reference()) {
     RT_ASSIGN_OR_RETURN_GRPC(rule, artifact::FittedRuleOf(loaded.metadata));
     RT_ASSIGN_OR_RETURN_GRPC(result, training::EvaluateWithBaselines(policy, demos, rule));

@@ -36,7 +36,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   FUZZ_CHECK(loaded->sha256 == Sha256Hex(bytes));
   StatusOr<std::string> again =
       artifact::SerializeModelArtifact(loaded->model, loaded->spec, loaded->metadata, loaded->input,
-                                       loaded->ensemble);
+                                       loaded->ensemble, loaded->mixture);
   FUZZ_CHECK(again.ok());
   StatusOr<artifact::LoadedModel> reloaded = artifact::ParseModelArtifact(*again);
   FUZZ_CHECK(reloaded.ok());

@@ -7,6 +7,7 @@
 #include "core/generate.h"
 #include "core/sha256.h"
 #include "core/state.h"
+#include "core/training/evaluation.h"
 #include "robotteam/v1/model.pb.h"
 #include "services/common/convert.h"
 #include "services/common/model_artifact.h"
@@ -154,8 +155,9 @@ TEST(ModelArtifactTest, AnEnsembleRoundTripsAndServesTheMeanOfItsNetworks) {
     m->Probabilities(x.data(), valid.data(), one.data());
     for (int a = 0; a < 90; ++a) want[a] += one[a] / 3;
   }
-  const training::EnsemblePolicy policy = loaded->Policy();
-  ASSERT_EQ(policy.members().size(), 3u);
+  const training::ModelPolicy policy = loaded->Policy();
+  ASSERT_EQ(policy.networks().members().size(), 3u);
+  EXPECT_EQ(policy.mixture(), nullptr);
   std::vector<float> got(90), batch(180);
   policy.Distribution(state, {}, /*masked=*/true, got.data());
   const training::PolicyQuery query{.state = &state};
@@ -169,7 +171,7 @@ TEST(ModelArtifactTest, AnEnsembleRoundTripsAndServesTheMeanOfItsNetworks) {
   StatusOr<LoadedModel> single = ParseModelArtifact(Bytes(first, spec));
   ASSERT_TRUE(single.ok());
   EXPECT_TRUE(single->ensemble.empty());
-  EXPECT_EQ(single->Policy().members().size(), 1u);
+  EXPECT_EQ(single->Policy().networks().members().size(), 1u);
 }
 
 TEST(ModelArtifactTest, AnEnsembleMemberOfAnotherInputIsRefusedNamingIt) {
@@ -207,6 +209,63 @@ TEST(ModelArtifactTest, AnEnsembleMemberOfAnotherInputIsRefusedNamingIt) {
   EXPECT_THAT(loaded.status().message(),
               HasSubstr("artifact: ensemble[0]: tensors hold 0 values, the architecture has"));
   EXPECT_TRUE(edited([](v1::EnsembleMember&) {}).ok());
+}
+
+// A history-aware model's strategy mixture round-trips and is what the loaded model serves; one
+// around a state-only model, or out of range, is refused naming the field.
+TEST(ModelArtifactTest, AStrategyMixtureRoundTripsAndIsServed) {
+  const WorkspaceSpec& spec = WorkspaceSpec::Default();
+  const training::ModelInput history{.encoding = training::InputEncoding::kStateAndHistory};
+  const nn::Model model =
+      *nn::Model::Create(history.ArchitectureFor(spec, SmallModel(spec).architecture()), 3);
+  const training::StrategyMixture mixture{.rules = training::AllOrderingRules(),
+                                          .slip = 0.2, .switch_rate = 0.03,
+                                          .network_prior = 0.6};
+  StatusOr<std::string> bytes = SerializeModelArtifact(model, spec, {}, history, {}, mixture);
+  ASSERT_TRUE(bytes.ok()) << bytes.status().ToString();
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(*bytes);
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  ASSERT_TRUE(loaded->mixture.has_value());
+  EXPECT_EQ(loaded->mixture->rules, mixture.rules);
+  EXPECT_DOUBLE_EQ(loaded->mixture->slip, 0.2);
+  EXPECT_DOUBLE_EQ(loaded->mixture->switch_rate, 0.03);
+  EXPECT_DOUBLE_EQ(loaded->mixture->network_prior, 0.6);
+  const training::ModelPolicy policy = loaded->Policy();
+  ASSERT_NE(policy.mixture(), nullptr);
+  // What it serves is the mixture's, around the loaded network.
+  std::mt19937_64 rng(3);
+  const Structure target = RandomValidStructure(spec, rng, 0.6);
+  bool complete = false;
+  const training::NetworkPolicy network(model, history);
+  const std::vector<int> order = training::GreedyRollout(network, target, true, &complete);
+  const training::StrategyMixturePolicy direct(&network, mixture);
+  State state(target);
+  std::vector<float> a(90), b(90);
+  for (size_t t = 0; t < order.size(); ++t) {
+    const training::PolicyContext context{.history = std::span(order).subspan(0, t)};
+    policy.Distribution(state, context, true, a.data());
+    direct.Distribution(state, context, true, b.data());
+    for (int i = 0; i < 90; ++i) EXPECT_NEAR(a[i], b[i], 1e-6);
+    state.ApplyUnchecked(order[t]);
+  }
+
+  EXPECT_THAT(SerializeModelArtifact(SmallModel(spec), spec, {}, {}, {}, mixture).status().message(),
+              HasSubstr("strategy_mixture: the model does not read the history"));
+  training::StrategyMixture bad = mixture;
+  bad.network_prior = 2;
+  EXPECT_THAT(SerializeModelArtifact(model, spec, {}, history, {}, bad).status().message(),
+              HasSubstr("strategy_mixture: network_prior: 2 is not in range"));
+  // Written by hand with a rule this build does not know: refused on loading, naming it.
+  v1::ModelArtifact artifact;
+  ASSERT_TRUE(artifact.ParseFromString(*bytes));
+  v1::ModelPayload payload;
+  ASSERT_TRUE(payload.ParseFromString(artifact.payload()));
+  payload.mutable_strategy_mixture()->set_rules(3, "spiral");
+  artifact.set_payload(payload.SerializeAsString());
+  artifact.set_payload_sha256(Sha256Hex(artifact.payload()));
+  StatusOr<LoadedModel> refused = ParseModelArtifact(artifact.SerializeAsString());
+  EXPECT_EQ(refused.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(refused.status().message(), HasSubstr("artifact: strategy_mixture.rules[3]: "));
 }
 
 // An artifact of a head this build does not know (a newer build's) is refused naming it.

@@ -198,8 +198,9 @@ TEST_F(TrainerTest, BadConfigAndBadSelfTrainingGridAreRefusedNamingTheField) {
   EXPECT_THAT(s.error_message(), HasSubstr("config.architecture.demonstrators: set by the trainer"));
 }
 
-// Issue 10 end to end: the trainer trains a history-aware, personalised model from the store;
-// the artifact says what it needs; the predictor serves it, refusing a request without the order.
+// End to end: the trainer trains a history-aware, personalised model from the store; the
+// artifact says what it needs (and carries the strategy mixture when the notes say it beat the
+// networks); the predictor serves it, refusing a request without the order.
 TEST_F(TrainerTest, AHistoryAwarePersonalisedModelIsTrainedAndServed) {
   TrainerServer trainer(store_.address(), dir_.path());
   v1::TrainingJob job;
@@ -223,6 +224,12 @@ TEST_F(TrainerTest, AHistoryAwarePersonalisedModelIsTrainedAndServed) {
   EXPECT_EQ(loaded->input.demonstrators.size(), 4u);  // the four synthetic people
   EXPECT_EQ(loaded->metadata.architecture().input_encoding(), v1::STATE_AND_HISTORY);
   EXPECT_EQ(downloaded->model.architecture().demonstrators_size(), 4);
+  bool mixture_note = false;
+  for (const std::string& n : done.notes()) {
+    mixture_note = mixture_note ||
+                   n.find("the model follows the order so far through a mixture of 96") == 0;
+  }
+  EXPECT_EQ(mixture_note, loaded->mixture.has_value());
 
   testing::PredictorServer predictor(store_.address());
   ASSERT_TRUE(predictor.WaitForModel(done.model()));

@@ -1,0 +1,208 @@
+#include "core/training/strategy_mixture.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <functional>
+
+#include "core/replay.h"
+
+namespace robotteam::training {
+namespace {
+
+// What the mixture needs of one build, at each of its states 0..T (the empty state, then after
+// each action of the history): the valid actions, each rule's choice and the network's masked
+// distribution (none without a network; at state T raw when asked).
+struct BuildTrace {
+  std::vector<std::vector<int>> valid;
+  std::vector<std::vector<int>> choice;  // [t][rule]
+  std::vector<float> network;            // [t][action]
+  int actions = 0;
+};
+
+BuildTrace Trace(const NextActionPolicy* network, const std::vector<OrderingRulePolicy>& rules,
+                 const Structure& target, std::span<const int> history, std::string_view person,
+                 bool last_masked) {
+  BuildTrace trace;
+  trace.actions = target.spec().action_count();
+  std::vector<State> states;
+  states.reserve(history.size() + 1);
+  states.emplace_back(target);
+  for (int a : history) {
+    states.push_back(states.back());
+    states.back().ApplyUnchecked(a);
+  }
+  std::vector<float> rule_probs(static_cast<size_t>(trace.actions));
+  for (size_t t = 0; t < states.size(); ++t) {
+    std::vector<int>& valid = trace.valid.emplace_back();
+    states[t].AppendValidActionIds(&valid);
+    std::vector<int>& choice = trace.choice.emplace_back();
+    for (const OrderingRulePolicy& r : rules) {
+      r.Distribution(states[t], {.history = history.subspan(0, t)}, true, rule_probs.data());
+      choice.push_back(static_cast<int>(
+          std::max_element(rule_probs.begin(), rule_probs.end()) - rule_probs.begin()));
+    }
+  }
+  if (network) {
+    std::vector<PolicyQuery> queries(states.size());
+    for (size_t t = 0; t < states.size(); ++t) {
+      queries[t] = {.state = &states[t],
+                    .context = {.history = history.subspan(0, t), .person = person},
+                    .masked = t + 1 < states.size() || last_masked};
+    }
+    trace.network.resize(states.size() * static_cast<size_t>(trace.actions));
+    network->Distributions(queries, trace.network.data());
+  }
+  return trace;
+}
+
+// Filters the posterior along the trace's history and calls predict(t, probs) with the
+// mixture's distribution at each state t, in order.
+void Filter(const BuildTrace& trace, std::span<const int> history, const StrategyMixture& m,
+            bool has_network, const std::function<void(size_t, const float*)>& predict) {
+  const size_t rules = m.rules.size();
+  const size_t k = rules + (has_network ? 1 : 0);
+  std::vector<double> prior(k);
+  const double rule_mass = has_network ? 1 - m.network_prior : 1.0;
+  for (size_t r = 0; r < rules; ++r) prior[r] = rule_mass / static_cast<double>(rules);
+  if (has_network) prior[rules] = m.network_prior;
+  std::vector<double> posterior = prior;
+  std::vector<float> probs(static_cast<size_t>(trace.actions));
+  const size_t n = static_cast<size_t>(trace.actions);
+  for (size_t t = 0; t < trace.valid.size(); ++t) {
+    const std::vector<int>& valid = trace.valid[t];
+    const double even = valid.empty() ? 0 : m.slip / static_cast<double>(valid.size());
+    std::fill(probs.begin(), probs.end(), 0.0f);
+    if (!valid.empty()) {
+      double spread = 0;
+      for (size_t r = 0; r < rules; ++r) {
+        spread += posterior[r] * even;
+        probs[static_cast<size_t>(trace.choice[t][r])] +=
+            static_cast<float>(posterior[r] * (1 - m.slip));
+      }
+      for (int a : valid) probs[static_cast<size_t>(a)] += static_cast<float>(spread);
+      if (has_network) {
+        const float* p = trace.network.data() + t * n;
+        for (size_t a = 0; a < n; ++a) probs[a] += static_cast<float>(posterior[rules]) * p[a];
+      }
+    }
+    predict(t, probs.data());
+    if (t >= history.size()) break;
+    const int taken = history[t];
+    double total = 0;
+    for (size_t r = 0; r < rules; ++r) {
+      posterior[r] *= (trace.choice[t][r] == taken ? 1 - m.slip : 0) + even;
+      total += posterior[r];
+    }
+    if (has_network) {
+      posterior[rules] *= std::max(1e-6, static_cast<double>(trace.network[t * n + taken]));
+      total += posterior[rules];
+    }
+    for (size_t j = 0; j < k; ++j) {
+      posterior[j] = (1 - m.switch_rate) * (total > 0 ? posterior[j] / total : prior[j]) +
+                     m.switch_rate * prior[j];
+    }
+  }
+}
+
+int TopAmong(const float* probs, const std::vector<int>& valid) {
+  int best = -1;
+  for (int a : valid) {
+    if (best < 0 || probs[a] > probs[best]) best = a;
+  }
+  return best;
+}
+
+}  // namespace
+
+Status StrategyMixture::Validate() const {
+  auto range = [](const char* field, double v, bool ok) {
+    char text[96];
+    snprintf(text, sizeof text, "%s: %g is not in range", field, v);
+    return ok ? Status::Ok() : Status::InvalidArgument(text);
+  };
+  RT_RETURN_IF_ERROR(range("slip", slip, slip > 0 && slip <= 1));
+  RT_RETURN_IF_ERROR(range("switch_rate", switch_rate, switch_rate >= 0 && switch_rate < 1));
+  RT_RETURN_IF_ERROR(
+      range("network_prior", network_prior, network_prior >= 0 && network_prior <= 1));
+  if (rules.empty() && network_prior < 1) {
+    return Status::InvalidArgument("rules: none, and the network's prior leaves them weight");
+  }
+  return Status::Ok();
+}
+
+StrategyMixturePolicy::StrategyMixturePolicy(const NextActionPolicy* network,
+                                             StrategyMixture mixture)
+    : network_(network), mixture_(std::move(mixture)) {
+  for (const OrderingRule& r : mixture_.rules) rules_.emplace_back(r);
+  if (!network_) mixture_.network_prior = 0;
+}
+
+void StrategyMixturePolicy::Distribution(const State& state, const PolicyContext& context,
+                                         bool masked, float* probs) const {
+  const BuildTrace trace =
+      Trace(network_, rules_, state.target(), context.history, context.person, masked);
+  Filter(trace, context.history, mixture_, network_ != nullptr, [&](size_t t, const float* p) {
+    if (t == context.history.size()) std::copy_n(p, trace.actions, probs);
+  });
+}
+
+StatusOr<FittedMixture> FitStrategyMixture(const NextActionPolicy& network,
+                                           const std::vector<Demonstration>& demonstrations) {
+  if (demonstrations.empty()) {
+    return Status::InvalidArgument("no demonstrations to fit the strategy mixture on");
+  }
+  StrategyMixture base{.rules = AllOrderingRules()};
+  std::vector<OrderingRulePolicy> rules;
+  for (const OrderingRule& r : base.rules) rules.emplace_back(r);
+  std::vector<BuildTrace> traces;
+  std::vector<std::vector<int>> histories;
+  for (size_t d = 0; d < demonstrations.size(); ++d) {
+    const Demonstration& demo = demonstrations[d];
+    std::vector<int>& ids = histories.emplace_back();
+    Status replayed = ReplayDemonstration(demo, [&](const State&, int action, int) {
+      ids.push_back(action);
+    });
+    if (!replayed.ok()) return replayed.WithContext("demonstration " + std::to_string(d));
+    traces.push_back(Trace(&network, rules, demo.structure, ids, demo.demonstrator, true));
+  }
+  auto top1 = [&](const StrategyMixture& m, bool mixture) {
+    int64_t hits = 0, states = 0;
+    for (size_t d = 0; d < traces.size(); ++d) {
+      const std::vector<int>& ids = histories[d];
+      auto score = [&](size_t t, const float* p) {
+        if (t >= ids.size()) return;
+        hits += TopAmong(p, traces[d].valid[t]) == ids[t] ? 1 : 0;
+        ++states;
+      };
+      if (mixture) {
+        Filter(traces[d], ids, m, true, score);
+      } else {
+        for (size_t t = 0; t < ids.size(); ++t) {
+          score(t, traces[d].network.data() + t * static_cast<size_t>(traces[d].actions));
+        }
+      }
+    }
+    return states > 0 ? static_cast<double>(hits) / static_cast<double>(states) : 0.0;
+  };
+  FittedMixture fit{.mixture = base, .network_top1 = top1(base, false)};
+  fit.top1 = -1;
+  for (double slip : {0.1, 0.25}) {
+    for (double switch_rate : {0.01, 0.05}) {
+      for (double prior : {0.5, 0.7, 0.9}) {
+        StrategyMixture m = base;
+        m.slip = slip;
+        m.switch_rate = switch_rate;
+        m.network_prior = prior;
+        const double score = top1(m, true);
+        if (score > fit.top1) {
+          fit.top1 = score;
+          fit.mixture = m;
+        }
+      }
+    }
+  }
+  fit.better = fit.top1 > fit.network_top1;
+  return fit;
+}
+
+}  // namespace robotteam::training

@@ -1,0 +1,120 @@
+#include "core/training/strategy_mixture.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <numeric>
+
+#include "core/generate.h"
+#include "core/training/evaluation.h"
+
+namespace robotteam::training {
+namespace {
+
+// A person who keeps to "nearest last, then -col +level +row" never slipping: after a few of
+// their actions the mixture of every rule follows them, where its prior alone could not.
+TEST(StrategyMixtureTest, TheOrderSoFarPicksOutTheRuleAPersonFollows) {
+  std::mt19937_64 rng(4);
+  const Structure target = RandomValidStructure(WorkspaceSpec::Default(), rng, 0.8);
+  OrderingRule followed;
+  followed.nearest_last = true;
+  followed.priority = {OrderingRule::kCol, OrderingRule::kLevel, OrderingRule::kRow};
+  followed.descending[OrderingRule::kCol] = true;
+  bool complete = false;
+  const std::vector<int> order = GreedyRollout(OrderingRulePolicy(followed), target, true, &complete);
+  ASSERT_TRUE(complete);
+  ASSERT_GE(order.size(), 12u);
+  const StrategyMixturePolicy mixture(
+      nullptr, {.rules = AllOrderingRules(), .slip = 0.1, .switch_rate = 0.01});
+  State state(target);
+  std::vector<float> probs(90);
+  for (size_t t = 0; t < order.size(); ++t) {
+    mixture.Distribution(state, {.history = std::span(order).subspan(0, t)}, true, probs.data());
+    EXPECT_NEAR(std::accumulate(probs.begin(), probs.end(), 0.0), 1.0, 1e-4) << t;
+    for (int a = 0; a < 90; ++a) {
+      if (!state.CanApply(a)) {
+        EXPECT_EQ(probs[a], 0.0f) << t;
+      }
+    }
+    if (t >= 8) {
+      EXPECT_GT(probs[order[t]], 0.8f) << "step " << t;
+    }
+    state.ApplyUnchecked(order[t]);
+  }
+}
+
+// With the network's prior at 1 the rules never get weight: the mixture is the network.
+TEST(StrategyMixtureTest, ANetworkPriorOfOneIsTheNetworkAlone) {
+  std::mt19937_64 rng(5);
+  const Structure target = RandomValidStructure(WorkspaceSpec::Default(), rng, 0.6);
+  const UniformValidPolicy uniform;
+  const StrategyMixturePolicy mixture(
+      &uniform,
+      {.rules = AllOrderingRules(), .slip = 0.2, .switch_rate = 0.05, .network_prior = 1});
+  bool complete = false;
+  const std::vector<int> order =
+      GreedyRollout(OrderingRulePolicy(OrderingRule::RowMajor()), target, true, &complete);
+  State state(target);
+  std::vector<float> a(90), b(90);
+  for (size_t t = 0; t < order.size(); ++t) {
+    const PolicyContext context{.history = std::span(order).subspan(0, t)};
+    mixture.Distribution(state, context, true, a.data());
+    uniform.Distribution(state, context, true, b.data());
+    for (int i = 0; i < 90; ++i) EXPECT_NEAR(a[i], b[i], 1e-6) << t;
+    state.ApplyUnchecked(order[t]);
+  }
+}
+
+// On people who follow one rule each with slips, the fitted mixture beats a network that knows
+// nothing (uniform), and says so; bad settings and an empty set are refused by name.
+TEST(StrategyMixtureTest, FittedOnHeldOutBuildsItBeatsAnUninformedNetworkAndSaysSo) {
+  std::mt19937_64 rng(6);
+  const std::vector<OrderingRule> family = AllOrderingRules();
+  std::vector<Demonstration> demos;
+  for (int i = 0; i < 12; ++i) {
+    Demonstration d;
+    d.structure = RandomValidStructure(WorkspaceSpec::Default(), rng, 0.6);
+    const OrderingRulePolicy rule(family[static_cast<size_t>(UniformInt(rng, 96))]);
+    State state(d.structure);
+    std::vector<int> ids;
+    std::vector<float> p(90);
+    std::vector<int> valid;
+    while (!state.IsComplete()) {
+      rule.Distribution(state, {.history = ids}, true, p.data());
+      int a = static_cast<int>(std::max_element(p.begin(), p.end()) - p.begin());
+      if (UniformDouble(rng) < 0.1) {  // a slip
+        valid.clear();
+        state.AppendValidActionIds(&valid);
+        a = valid[static_cast<size_t>(UniformInt(rng, static_cast<int>(valid.size())))];
+      }
+      ids.push_back(a);
+      d.actions.push_back(d.structure.spec().ActionAt(a));
+      state.ApplyUnchecked(a);
+    }
+    demos.push_back(d);
+  }
+  const UniformValidPolicy uniform;
+  StatusOr<FittedMixture> fit = FitStrategyMixture(uniform, demos);
+  ASSERT_TRUE(fit.ok()) << fit.status().ToString();
+  EXPECT_TRUE(fit->better);
+  EXPECT_GT(fit->top1, fit->network_top1 + 0.2);
+  EXPECT_EQ(fit->mixture.rules.size(), 96u);
+  EXPECT_TRUE(fit->mixture.Validate().ok());
+  // The fitted figure is the policy's own, through Evaluate.
+  const StrategyMixturePolicy policy(&uniform, fit->mixture);
+  StatusOr<EvaluationResult> evaluated = Evaluate(policy, demos);
+  ASSERT_TRUE(evaluated.ok());
+  EXPECT_NEAR(evaluated->top_k[0], fit->top1, 0.02);
+
+  EXPECT_THAT(FitStrategyMixture(uniform, {}).status().message(),
+              ::testing::HasSubstr("no demonstrations"));
+  StrategyMixture bad = fit->mixture;
+  bad.slip = 0;
+  EXPECT_THAT(bad.Validate().message(), ::testing::HasSubstr("slip: 0 is not in range"));
+  bad = fit->mixture;
+  bad.switch_rate = 1;
+  EXPECT_THAT(bad.Validate().message(), ::testing::HasSubstr("switch_rate: 1"));
+}
+
+}  // namespace
+}  // namespace robotteam::training
