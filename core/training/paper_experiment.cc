@@ -271,7 +271,16 @@ int Run(int argc, char** argv) {
              kind.name.c_str(), fit->top1, fit->network_top1,
              fit->better ? "served" : "not served", fit->mixture.slip, fit->mixture.switch_rate,
              fit->mixture.network_prior);
-      if (fit->better) mixture = fit->mixture;
+      if (fit->better) {
+        mixture = fit->mixture;
+        StatusOr<training::EvaluationResult> alone =
+            training::Evaluate(training::EnsemblePolicy(networks), data.test);
+        if (alone.ok()) {
+          printf("%s networks alone, unseen: top-1 %.1f nll %.3f, demonstrations all right %d\n",
+                 kind.name.c_str(), 100 * alone->top_k[0], alone->nll,
+                 alone->demonstrations_all_correct);
+        }
+      }
     }
     const training::ModelPolicy net(std::move(networks), mixture);
     StatusOr<training::EvaluationResult> on_train = training::Evaluate(net, data.train);

@@ -201,7 +201,7 @@ StatusOr<FittedMixture> FitStrategyMixture(const NextActionPolicy& network,
       }
     }
   }
-  fit.better = fit.top1 > fit.network_top1;
+  fit.better = fit.top1 >= fit.network_top1 + kMixtureMargin;
   return fit;
 }
 

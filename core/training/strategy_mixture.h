@@ -57,8 +57,12 @@ struct FittedMixture {
   StrategyMixture mixture;   // every rule of the family, with the best slip, switch and prior
   double top1 = 0;           // the mixture's teacher-forced top-1 on the demonstrations
   double network_top1 = 0;   // the network's alone on the same states
-  bool better = false;       // top1 > network_top1
+  // top1 at least kMixtureMargin above network_top1: a gain within the noise of a few hundred
+  // validation states is not worth the mixture's cost, nor its risk on unseen structures.
+  bool better = false;
 };
+
+inline constexpr double kMixtureMargin = 0.01;
 
 // The mixture of every ordering rule around `network` whose slip, switch rate and network prior
 // (a small grid) give the best teacher-forced top-1 on `demonstrations`, which should be
