@@ -65,9 +65,10 @@ if [ -n "${ROBOTTEAM_SERVICE_TOKEN:-}" ]; then
     ROBOTTEAM_GATEWAY_PREDICTOR_TOKEN=$ROBOTTEAM_SERVICE_TOKEN
 fi
 
-# shellcheck source=../scripts/lib/services.sh
+# shellcheck source=scripts/lib/services.sh
 source "$ROOT/scripts/lib/services.sh"
 RT_LOG_DIR=$DATA/logs
+# shellcheck disable=SC2034  # read by rt_start
 RT_START_SECONDS=$TIMEOUT
 
 # --- PostgreSQL: the cluster in DATA/postgres (socket only), unless ROBOTTEAM_REPLICAS_DB names one.

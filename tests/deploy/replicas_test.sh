@@ -108,7 +108,7 @@ echo "== 3. demostore-1 (pid $DS1_PID) killed in the middle of 300 submits throu
   >"$TMP/load.out" 2>&1 || fail "the load had errors: $(cat "$TMP/load.out")"
 summary=$(tail -n 1 "$TMP/load.out")
 echo "load: $summary"
-grep -c '^retry' "$TMP/load.out" >/dev/null && grep '^retry' "$TMP/load.out" | head -n 3 || true
+grep "^retry" "$TMP/load.out" | head -n 3 || true
 [[ "$summary" == "acked 300 retries "*" errors 0 killed 1 "* ]] || fail "load: $(cat "$TMP/load.out")"
 kill -0 "$DS1_PID" 2>/dev/null && fail "demostore-1 still runs"
 for _ in $(seq 1 50); do grep -q "demostore-1 exited" "$TMP/out" && break; sleep 0.1; done
