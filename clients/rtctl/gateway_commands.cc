@@ -1,5 +1,5 @@
 // rtctl's commands over the robot gateway: build, execute, job control (cancel, pause,
-// resume), estop, status, robots, reset, restock, fault, and the camera's frame.
+// resume), estop, status, robots, reset, restock and fault. The camera's are camera_commands.cc.
 #include <google/protobuf/util/json_util.h>
 
 #include <CLI/CLI.hpp>
@@ -10,7 +10,6 @@
 #include <sstream>
 
 #include "clients/rtctl/rtctl.h"
-#include "core/vision/locate_tool.h"
 
 namespace robotteam::rtctl {
 namespace {
@@ -313,45 +312,6 @@ Result Fault(const Client& client, const FaultFlags& f) {
   return std::nullopt;
 }
 
-Result CameraFrame(const Client& client, const std::string& out, bool annotate) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().gateway);
-  v1::GetCameraFrameRequest request;
-  request.set_annotate(annotate);
-  v1::CameraFrame frame;
-  grpc::Status s = client.Gateway()->GetCameraFrame(&ctx, request, &frame);
-  if (!s.ok()) return Fail(s, "camera frame");
-  std::ofstream file(out, std::ios::binary | std::ios::trunc);
-  file.write(frame.png().data(), static_cast<std::streamsize>(frame.png().size()));
-  if (!file) return Failure{kInvalid, "cannot write " + out};
-  fprintf(stderr, "camera frame %dx%d written to %s\n", frame.width(), frame.height(), out.c_str());
-  return std::nullopt;
-}
-
-// Localises the markers of an image file (no service needed): design.md's fixed point.
-Result Locate(const Client& client, const std::string& image, const std::string& markers,
-              const std::string& calibration, const std::string& annotate) {
-  StatusOr<vision::LocateFileResult> r = vision::LocateImageFile(image, markers, calibration);
-  if (!r.ok()) return Fail(r.status(), image);
-  if (!annotate.empty()) {
-    if (Status s = vision::WriteAnnotatedImage(r->image, r->localization, annotate); !s.ok()) {
-      return Fail(s, "--annotate");
-    }
-    fprintf(stderr, "annotated image written to %s\n", annotate.c_str());
-  }
-  if (client.globals().json) {
-    printf("%s\n", vision::LocalizationToJson(r->localization).c_str());
-    return std::nullopt;
-  }
-  printf("%s: %d reference markers seen, %s\n", image.c_str(), r->localization.references_seen,
-         r->localization.method.c_str());
-  for (const auto& m : r->localization.markers) {
-    printf("  id %-3d %s x %.4f m  y %.4f m  heading %7.2f deg  (z %.3f m)\n", m.id,
-           m.reference ? "ref " : "    ", m.x, m.y, m.heading_deg, m.z);
-  }
-  return std::nullopt;
-}
-
 }  // namespace
 
 void AddGatewayCommands(CLI::App& app, Runner& run) {
@@ -421,23 +381,6 @@ void AddGatewayCommands(CLI::App& app, Runner& run) {
                   "Half-way through its next task instead of now");
   run.Bind(fault, [&run, &fault_flags] { return Fault(run.client, fault_flags); });
 
-  static std::string frame_out;
-  static bool annotate = false;
-  auto* camera = app.add_subcommand("camera", "The overhead camera");
-  camera->require_subcommand(1);
-  auto* frame = camera->add_subcommand("frame", "Save the camera's latest frame as PNG");
-  frame->add_option("--out", frame_out, "PNG file")->required();
-  frame->add_flag("--annotate", annotate, "Draw the detected markers and the map");
-  run.Bind(frame, [&run] { return CameraFrame(run.client, frame_out, annotate); });
-  static std::string image, markers, calibration, annotate_out;
-  auto* locate = camera->add_subcommand("locate", "Find the markers of an image and their table positions");
-  locate->add_option("image", image, "Image file (PNG, JPEG, ...)")->required();
-  locate->add_option("--markers", markers,
-                     "Markers file (JSON: dictionary, reference markers); default: the default workspace");
-  locate->add_option("--calibration", calibration,
-                     "OpenCV YAML camera calibration (without it: a homography on the table plane)");
-  locate->add_option("--annotate", annotate_out, "Also write the image with what was found drawn on it");
-  run.Bind(locate, [&run] { return Locate(run.client, image, markers, calibration, annotate_out); });
 }
 
 }  // namespace robotteam::rtctl

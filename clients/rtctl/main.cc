@@ -47,6 +47,7 @@ int Run(int argc, char** argv) {
   AddTrainerCommands(app, run);
   AddPredictorCommands(app, run);
   AddGatewayCommands(app, run);
+  AddCameraCommands(app, run);
 
   try {
     app.parse(argc, argv);

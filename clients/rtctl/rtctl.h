@@ -210,5 +210,6 @@ void AddStoreCommands(CLI::App& app, Runner& run);
 void AddTrainerCommands(CLI::App& app, Runner& run);
 void AddPredictorCommands(CLI::App& app, Runner& run);
 void AddGatewayCommands(CLI::App& app, Runner& run);
+void AddCameraCommands(CLI::App& app, Runner& run);
 
 }  // namespace robotteam::rtctl
