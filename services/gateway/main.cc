@@ -5,6 +5,7 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <map>
 
 #include "services/common/service_main.h"
 #include "services/common/store_client.h"
@@ -71,6 +72,10 @@ class Gateway : public server::Service {
     if (Status s = team_->Start(); !s.ok()) return server::StartError{"cannot start", s};
     service_ = std::make_unique<gateway::GatewayService>(*team_, host.authorizer());
     host.AddService(service_.get(), v1::RobotGateway::service_full_name());
+    host.metrics().AddGauges("robotteam_gateway_builds", "Builds kept, by state", "state",
+                             [team = team_.get()] { return BuildsByState(*team); });
+    host.metrics().AddGauges("robotteam_gateway_robots", "Robots, by state", "state",
+                             [team = team_.get()] { return RobotsByState(*team); });
     host.OnShutdown([team = team_.get()] { team->Shutdown(); });
     return std::nullopt;
   }
@@ -81,6 +86,32 @@ class Gateway : public server::Service {
   }
 
  private:
+  // Every state is reported, 0 included, so that an alert on FAILED or FAULT has a series
+  // before the first one happens.
+  static std::map<std::string, double> BuildsByState(const gateway::TeamControl& team) {
+    std::map<std::string, double> by_state;
+    for (int s = v1::Job::State_MIN + 1; s <= v1::Job::State_MAX; ++s) {
+      if (v1::Job::State_IsValid(s)) by_state[v1::Job::State_Name(s)] = 0;
+    }
+    int64_t after = 0, next = 0;
+    do {
+      for (const v1::Job& j : team.ListJobs(after, 1000, &next)) {
+        ++by_state[v1::Job::State_Name(j.state())];
+      }
+      after = next;
+    } while (next != 0);
+    return by_state;
+  }
+  static std::map<std::string, double> RobotsByState(const gateway::TeamControl& team) {
+    std::map<std::string, double> by_state;
+    for (int s = v1::Robot::State_MIN + 1; s <= v1::Robot::State_MAX; ++s) {
+      if (v1::Robot::State_IsValid(s)) by_state[v1::Robot::State_Name(s)] = 0;
+    }
+    const v1::TeamStatus status = team.GetStatus();
+    for (const v1::Robot& r : status.robots()) ++by_state[v1::Robot::State_Name(r.state())];
+    return by_state;
+  }
+
   StatusOr<std::unique_ptr<robots::TeamExecutor>> MakeTeam() const {
     robots::TeamConfig config;
     config.seed = team_options_.layout_seed;

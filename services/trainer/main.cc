@@ -5,7 +5,10 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <chrono>
 #include <map>
+#include <mutex>
+#include <vector>
 
 #include "services/common/service_main.h"
 #include "services/common/store_client.h"
@@ -45,6 +48,10 @@ class Trainer : public server::Service {
     host.AddService(service_.get(), v1::Trainer::service_full_name());
     host.metrics().AddGauges("robotteam_trainer_jobs", "Training jobs kept, by state", "state",
                              [jobs = jobs_.get()] { return JobsByState(*jobs); });
+    host.metrics().AddGauge("robotteam_trainer_samples_per_second",
+                            "Training samples per second of the latest epoch of the job that "
+                            "started last (0 until its first epoch)",
+                            [this] { return SamplesPerSecond(); });
     // Progress streams end when the manager shuts down; the running job goes back to the queue.
     host.OnShutdown([jobs = jobs_.get()] { jobs->Shutdown(); });
     return std::nullopt;
@@ -67,6 +74,41 @@ class Trainer : public server::Service {
     return by_state;
   }
 
+  // Read from the epochs' progress records at each scrape, so the job manager needs no hook. With
+  // one worker and a FIFO queue, the newest job with a start time is the one that started last;
+  // an ended job's rate no longer changes and is kept, so its file is read once.
+  double SamplesPerSecond() {
+    int64_t after = 0, next = 0;
+    do {
+      for (const v1::TrainingJob& j : jobs_->List(after, 1000, &next)) {
+        if (!j.has_start_time()) continue;  // queued, or cancelled before it ran
+        const bool ended = j.state() != v1::TrainingJob::RUNNING;
+        std::lock_guard lock(rate_mu_);
+        if (ended && j.name() == rate_job_) return rate_;
+        std::vector<v1::TrainingProgress> records;
+        // A deadline already past: returns what there is without waiting.
+        if (!jobs_->WaitForProgress(j.name(), 0, &records, std::chrono::steady_clock::now()).ok()) {
+          return 0;
+        }
+        double rate = 0;
+        for (const v1::TrainingProgress& p : records) {
+          if ((p.phase() == v1::TrainingProgress::TRAINING ||
+               p.phase() == v1::TrainingProgress::SELF_TRAINING) &&
+              p.samples_per_second() > 0) {
+            rate = p.samples_per_second();
+          }
+        }
+        if (ended) rate_job_ = j.name(), rate_ = rate;
+        return rate;
+      }
+      after = next;
+    } while (next != 0);
+    return 0;
+  }
+
+  std::mutex rate_mu_;
+  std::string rate_job_;  // the ended job whose rate_ is kept
+  double rate_ = 0;
   server::ChannelOptions store_options_{.address = "127.0.0.1:50051",
                                         .max_message_bytes = 64 << 20};
   trainer::JobManagerOptions job_options_{.data_dir = "trainer-data"};

@@ -38,7 +38,7 @@ start trainer "$TRAINER" --store 127.0.0.1:$P_STORE --data-dir "$DIR/trainer" \
 start predictor "$PREDICTOR" --store 127.0.0.1:$P_STORE --listen 127.0.0.1:$P_PREDICTOR \
   --metrics-listen 127.0.0.1:$M_PREDICTOR
 start gateway "$GATEWAY" --store 127.0.0.1:$P_STORE --predictor 127.0.0.1:$P_PREDICTOR \
-  --data-dir "$DIR/gateway" --camera none --listen 127.0.0.1:$P_GATEWAY \
+  --data-dir "$DIR/gateway" --camera none --speed 2000 --listen 127.0.0.1:$P_GATEWAY \
   --metrics-listen 127.0.0.1:$M_GATEWAY
 
 cat >"$DIR/prometheus.yml" <<YML
@@ -61,8 +61,21 @@ export ROBOTTEAM_PREDICTOR=127.0.0.1:$P_PREDICTOR ROBOTTEAM_GATEWAY=127.0.0.1:$P
 "$RTCTL" stats >/dev/null
 "$RTCTL" stats >/dev/null
 "$RTCTL" status >/dev/null
-"$RTCTL" jobs >/dev/null 2>&1 || "$RTCTL" train --help >/dev/null 2>&1 || true
 "$RTCTL" serving >/dev/null 2>&1 || true   # NOT_FOUND before any model: counted too
+# A short training job (its epochs' samples/s) and a build with its model (builds and robots).
+"$RTCTL" train --epochs 2 --wait --promote >"$DIR/train.out" 2>&1 || fail "train: $(cat "$DIR/train.out")"
+for _ in $(seq 1 100); do
+  "$RTCTL" serving 2>/dev/null | grep -q "models/1" && break
+  sleep 0.1
+done
+# A structure the material area (12 cubes, 12 cylinders) can supply.
+BUILD_GRID=$(awk '{
+  if (!match($0, /"grid": *"[^"]*"/)) next
+  g = substr($0, RSTART, RLENGTH); sub(/^"grid": *"/, "", g); sub(/"$/, "", g)
+  x = gsub(/x/, "x", g); o = gsub(/o/, "o", g)
+  if (x <= 12 && o <= 12 && x + o >= 4) { print g; exit } }' "$DIR/in.jsonl")
+[ -n "$BUILD_GRID" ] || fail "no buildable structure in the synthetic data"
+"$RTCTL" build "$BUILD_GRID" --wait >"$DIR/build.out" 2>&1 || fail "build: $(cat "$DIR/build.out")"
 
 for port in $M_STORE $M_TRAINER $M_PREDICTOR $M_GATEWAY; do
   /usr/bin/python3 -c "import urllib.request,sys; sys.stdout.write(urllib.request.urlopen('http://127.0.0.1:$port/metrics').read().decode())" \
@@ -98,6 +111,12 @@ wait_for 'count(up{job="robotteam"} == 1)' 4
 wait_for 'sum(robotteam_rpc_requests_total{service="demostore",method="/robotteam.v1.DemonstrationStore/GetStatistics",code="OK"})' 2
 wait_for 'sum(robotteam_rpc_requests_total{service="demostore",method="/robotteam.v1.DemonstrationStore/BatchSubmitDemonstrations",code="OK"})' 1
 wait_for 'count(robotteam_rpc_requests_total{service="gateway",method="/robotteam.v1.RobotGateway/GetStatus",code="OK"})' 1
-wait_for 'robotteam_predictor_model_version' 0
 wait_for 'count(robotteam_store_database_bytes > 0)' 1
+wait_for 'robotteam_trainer_jobs{state="SUCCEEDED"}' 1
+wait_for 'count(robotteam_trainer_samples_per_second > 0)' 1
+wait_for 'robotteam_gateway_builds{state="SUCCEEDED"}' 1
+wait_for 'robotteam_gateway_builds{state="FAILED"}' 0
+wait_for 'sum(robotteam_gateway_robots)' 3
+wait_for 'robotteam_gateway_robots{state="FAULT"}' 0
+wait_for 'robotteam_predictor_model_version' 1
 echo "1 passed, 0 failed"
