@@ -12,3 +12,11 @@ add_test(NAME deploy.ReplicasBehindBalancer
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/replicas_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
 set_tests_properties(deploy.ReplicasBehindBalancer PROPERTIES TIMEOUT 180 LABELS "deploy"
   SKIP_RETURN_CODE 77)
+
+# deploy/k8s validated offline against the Kubernetes schemas that the npm package
+# kubernetes-models ships (tests/deploy/k8s/validate.mjs), and a broken copy refused. Skipped (77)
+# without node and npm.
+add_test(NAME deploy.K8sManifestsValidate
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/k8s_manifests_test.sh)
+set_tests_properties(deploy.K8sManifestsValidate PROPERTIES TIMEOUT 120 LABELS "deploy"
+  SKIP_RETURN_CODE 77)
