@@ -33,8 +33,10 @@ async function modelOf(apiVersion, kind) {
   try {
     const module = await import(`kubernetes-models/${apiVersion}/${kind}`);
     return module[kind] ?? null;
-  } catch {
-    return null;
+  } catch (e) {
+    // Only "no such model"; a package that cannot load at all is the test's failure, said as such.
+    if (e.code === "ERR_MODULE_NOT_FOUND" || e.code === "ERR_PACKAGE_PATH_NOT_EXPORTED") return null;
+    throw e;
   }
 }
 
