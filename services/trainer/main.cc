@@ -82,7 +82,9 @@ class Trainer : public server::Service {
     do {
       for (const v1::TrainingJob& j : jobs_->List(after, 1000, &next)) {
         if (!j.has_start_time()) continue;  // queued, or cancelled before it ran
-        const bool ended = j.state() != v1::TrainingJob::RUNNING;
+        const bool ended = j.state() == v1::TrainingJob::SUCCEEDED ||
+                           j.state() == v1::TrainingJob::FAILED ||
+                           j.state() == v1::TrainingJob::CANCELLED;
         std::lock_guard lock(rate_mu_);
         if (ended && j.name() == rate_job_) return rate_;
         std::vector<v1::TrainingProgress> records;
