@@ -2,7 +2,10 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <atomic>
 #include <functional>
+#include <string>
+#include <unordered_map>
 
 #include "core/replay.h"
 
@@ -19,9 +22,10 @@ struct BuildTrace {
   int actions = 0;
 };
 
+// The trace of states from..T (T = history.size()); trace index i is state from + i.
 BuildTrace Trace(const NextActionPolicy* network, const std::vector<OrderingRulePolicy>& rules,
                  const Structure& target, std::span<const int> history, std::string_view person,
-                 bool last_masked) {
+                 bool last_masked, size_t from) {
   BuildTrace trace;
   trace.actions = target.spec().action_count();
   std::vector<State> states;
@@ -32,7 +36,7 @@ BuildTrace Trace(const NextActionPolicy* network, const std::vector<OrderingRule
     states.back().ApplyUnchecked(a);
   }
   std::vector<float> rule_probs(static_cast<size_t>(trace.actions));
-  for (size_t t = 0; t < states.size(); ++t) {
+  for (size_t t = from; t < states.size(); ++t) {
     std::vector<int>& valid = trace.valid.emplace_back();
     states[t].AppendValidActionIds(&valid);
     std::vector<int>& choice = trace.choice.emplace_back();
@@ -43,45 +47,56 @@ BuildTrace Trace(const NextActionPolicy* network, const std::vector<OrderingRule
     }
   }
   if (network) {
-    std::vector<PolicyQuery> queries(states.size());
-    for (size_t t = 0; t < states.size(); ++t) {
-      queries[t] = {.state = &states[t],
-                    .context = {.history = history.subspan(0, t), .person = person},
-                    .masked = t + 1 < states.size() || last_masked};
+    std::vector<PolicyQuery> queries;
+    for (size_t t = from; t < states.size(); ++t) {
+      queries.push_back({.state = &states[t],
+                         .context = {.history = history.subspan(0, t), .person = person},
+                         .masked = t + 1 < states.size() || last_masked});
     }
-    trace.network.resize(states.size() * static_cast<size_t>(trace.actions));
+    trace.network.resize(queries.size() * static_cast<size_t>(trace.actions));
     network->Distributions(queries, trace.network.data());
   }
   return trace;
 }
 
-// Filters the posterior along the trace's history and calls predict(t, probs) with the
-// mixture's distribution at each state t, in order.
-void Filter(const BuildTrace& trace, std::span<const int> history, const StrategyMixture& m,
-            bool has_network, const std::function<void(size_t, const float*)>& predict) {
+std::vector<double> Prior(const StrategyMixture& m, bool has_network) {
   const size_t rules = m.rules.size();
-  const size_t k = rules + (has_network ? 1 : 0);
-  std::vector<double> prior(k);
+  std::vector<double> prior(rules + (has_network ? 1 : 0));
   const double rule_mass = has_network ? 1 - m.network_prior : 1.0;
   for (size_t r = 0; r < rules; ++r) prior[r] = rule_mass / static_cast<double>(rules);
   if (has_network) prior[rules] = m.network_prior;
-  std::vector<double> posterior = prior;
+  return prior;
+}
+
+// Filters the posterior along the history from state `from` (where it is `posterior`, the prior
+// when empty; the trace starts there too) and calls predict(t, probs) with the mixture's
+// distribution at each state t, in order, and filtered(t, posterior) after each action, t being
+// the number of actions taken.
+void Filter(const BuildTrace& trace, std::span<const int> history, const StrategyMixture& m,
+            bool has_network, size_t from, std::vector<double> posterior,
+            const std::function<void(size_t, const float*)>& predict,
+            const std::function<void(size_t, const std::vector<double>&)>& filtered) {
+  const size_t rules = m.rules.size();
+  const std::vector<double> prior = Prior(m, has_network);
+  const size_t k = prior.size();
+  if (posterior.size() != k) posterior = prior;
   std::vector<float> probs(static_cast<size_t>(trace.actions));
   const size_t n = static_cast<size_t>(trace.actions);
-  for (size_t t = 0; t < trace.valid.size(); ++t) {
-    const std::vector<int>& valid = trace.valid[t];
+  for (size_t i = 0; i < trace.valid.size(); ++i) {
+    const size_t t = from + i;
+    const std::vector<int>& valid = trace.valid[i];
     const double even = valid.empty() ? 0 : m.slip / static_cast<double>(valid.size());
     std::fill(probs.begin(), probs.end(), 0.0f);
     if (!valid.empty()) {
       double spread = 0;
       for (size_t r = 0; r < rules; ++r) {
         spread += posterior[r] * even;
-        probs[static_cast<size_t>(trace.choice[t][r])] +=
+        probs[static_cast<size_t>(trace.choice[i][r])] +=
             static_cast<float>(posterior[r] * (1 - m.slip));
       }
       for (int a : valid) probs[static_cast<size_t>(a)] += static_cast<float>(spread);
       if (has_network) {
-        const float* p = trace.network.data() + t * n;
+        const float* p = trace.network.data() + i * n;
         for (size_t a = 0; a < n; ++a) probs[a] += static_cast<float>(posterior[rules]) * p[a];
       }
     }
@@ -90,19 +105,41 @@ void Filter(const BuildTrace& trace, std::span<const int> history, const Strateg
     const int taken = history[t];
     double total = 0;
     for (size_t r = 0; r < rules; ++r) {
-      posterior[r] *= (trace.choice[t][r] == taken ? 1 - m.slip : 0) + even;
+      posterior[r] *= (trace.choice[i][r] == taken ? 1 - m.slip : 0) + even;
       total += posterior[r];
     }
     if (has_network) {
-      posterior[rules] *= std::max(1e-6, static_cast<double>(trace.network[t * n + taken]));
+      posterior[rules] *= std::max(1e-6, static_cast<double>(trace.network[i * n + taken]));
       total += posterior[rules];
     }
     for (size_t j = 0; j < k; ++j) {
       posterior[j] = (1 - m.switch_rate) * (total > 0 ? posterior[j] / total : prior[j]) +
                      m.switch_rate * prior[j];
     }
+    if (filtered) filtered(t + 1, posterior);
   }
 }
+
+// FNV-1a over 64-bit words.
+uint64_t Mix(uint64_t h, uint64_t v) {
+  for (int b = 0; b < 8; ++b) {
+    h ^= (v >> (8 * b)) & 0xff;
+    h *= 0x100000001b3ULL;
+  }
+  return h;
+}
+
+// The posterior after each prefix of the builds this thread asked about lately, keyed by the
+// policy, the target and the prefix: a planner, or a client asking again one step later, then
+// filters the new step only instead of the whole order (a plan's cost grows with its length,
+// not its square). Cleared when full.
+std::unordered_map<uint64_t, std::vector<double>>& PrefixPosteriors() {
+  thread_local std::unordered_map<uint64_t, std::vector<double>> cache;
+  return cache;
+}
+constexpr size_t kPrefixCacheEntries = 4096;
+
+std::atomic<uint64_t> next_policy_id{1};
 
 int TopAmong(const float* probs, const std::vector<int>& valid) {
   int best = -1;
@@ -132,18 +169,41 @@ Status StrategyMixture::Validate() const {
 
 StrategyMixturePolicy::StrategyMixturePolicy(const NextActionPolicy* network,
                                              StrategyMixture mixture)
-    : network_(network), mixture_(std::move(mixture)) {
+    : network_(network), mixture_(std::move(mixture)), id_(next_policy_id.fetch_add(1)) {
   for (const OrderingRule& r : mixture_.rules) rules_.emplace_back(r);
   if (!network_) mixture_.network_prior = 0;
 }
 
 void StrategyMixturePolicy::Distribution(const State& state, const PolicyContext& context,
                                          bool masked, float* probs) const {
+  const std::span<const int> history = context.history;
+  const Structure& target = state.target();
+  std::vector<uint64_t> keys(history.size() + 1);
+  keys[0] = Mix(Mix(0xcbf29ce484222325ULL, id_), std::hash<std::string>()(target.ToText()));
+  keys[0] = Mix(keys[0], std::hash<std::string_view>()(context.person));
+  for (size_t t = 0; t < history.size(); ++t) {
+    keys[t + 1] = Mix(keys[t], static_cast<uint64_t>(history[t]));
+  }
+  auto& cache = PrefixPosteriors();
+  size_t from = 0;
+  std::vector<double> posterior;
+  for (size_t t = history.size(); t > 0; --t) {
+    auto found = cache.find(keys[t]);
+    if (found != cache.end()) {
+      from = t;
+      posterior = found->second;
+      break;
+    }
+  }
   const BuildTrace trace =
-      Trace(network_, rules_, state.target(), context.history, context.person, masked);
-  Filter(trace, context.history, mixture_, network_ != nullptr, [&](size_t t, const float* p) {
-    if (t == context.history.size()) std::copy_n(p, trace.actions, probs);
-  });
+      Trace(network_, rules_, target, history, context.person, masked, from);
+  if (cache.size() + history.size() > kPrefixCacheEntries) cache.clear();
+  Filter(
+      trace, history, mixture_, network_ != nullptr, from, std::move(posterior),
+      [&](size_t t, const float* p) {
+        if (t == history.size()) std::copy_n(p, trace.actions, probs);
+      },
+      [&](size_t t, const std::vector<double>& after) { cache[keys[t]] = after; });
 }
 
 StatusOr<FittedMixture> FitStrategyMixture(const NextActionPolicy& network,
@@ -163,7 +223,7 @@ StatusOr<FittedMixture> FitStrategyMixture(const NextActionPolicy& network,
       ids.push_back(action);
     });
     if (!replayed.ok()) return replayed.WithContext("demonstration " + std::to_string(d));
-    traces.push_back(Trace(&network, rules, demo.structure, ids, demo.demonstrator, true));
+    traces.push_back(Trace(&network, rules, demo.structure, ids, demo.demonstrator, true, 0));
   }
   auto top1 = [&](const StrategyMixture& m, bool mixture) {
     int64_t hits = 0, states = 0;
@@ -175,7 +235,7 @@ StatusOr<FittedMixture> FitStrategyMixture(const NextActionPolicy& network,
         ++states;
       };
       if (mixture) {
-        Filter(traces[d], ids, m, true, score);
+        Filter(traces[d], ids, m, true, 0, {}, score, nullptr);
       } else {
         for (size_t t = 0; t < ids.size(); ++t) {
           score(t, traces[d].network.data() + t * static_cast<size_t>(traces[d].actions));

@@ -17,6 +17,7 @@
 // Safe to call from several threads at once (the network policy must be too).
 #pragma once
 
+#include <cstdint>
 #include <vector>
 
 #include "core/demonstration.h"
@@ -51,6 +52,7 @@ class StrategyMixturePolicy final : public NextActionPolicy {
   const NextActionPolicy* network_;
   StrategyMixture mixture_;
   std::vector<OrderingRulePolicy> rules_;
+  const uint64_t id_;  // this policy's, for the prefix cache (strategy_mixture.cc)
 };
 
 struct FittedMixture {

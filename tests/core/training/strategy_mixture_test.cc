@@ -43,6 +43,30 @@ TEST(StrategyMixtureTest, TheOrderSoFarPicksOutTheRuleAPersonFollows) {
   }
 }
 
+// Asked step by step along a build, the mixture continues from the last prefix's posterior
+// (its prefix cache); the result is the same as filtering the whole order afresh.
+TEST(StrategyMixtureTest, AskingStepByStepGivesWhatTheWholeOrderGives) {
+  std::mt19937_64 rng(8);
+  const Structure target = RandomValidStructure(WorkspaceSpec::Default(), rng, 0.7);
+  const UniformValidPolicy uniform;
+  const StrategyMixture mixture{.rules = AllOrderingRules(), .slip = 0.2, .switch_rate = 0.05,
+                                .network_prior = 0.4};
+  const StrategyMixturePolicy stepwise(&uniform, mixture);
+  bool complete = false;
+  const std::vector<int> order =
+      GreedyRollout(OrderingRulePolicy(OrderingRule::RowMajor()), target, true, &complete);
+  State state(target);
+  std::vector<float> a(90), b(90);
+  for (size_t t = 0; t < order.size(); ++t) {
+    const PolicyContext context{.history = std::span(order).subspan(0, t)};
+    stepwise.Distribution(state, context, true, a.data());
+    const StrategyMixturePolicy fresh(&uniform, mixture);  // nothing cached
+    fresh.Distribution(state, context, true, b.data());
+    for (int i = 0; i < 90; ++i) EXPECT_NEAR(a[i], b[i], 1e-6) << "step " << t;
+    state.ApplyUnchecked(order[t]);
+  }
+}
+
 // With the network's prior at 1 the rules never get weight: the mixture is the network.
 TEST(StrategyMixtureTest, ANetworkPriorOfOneIsTheNetworkAlone) {
   std::mt19937_64 rng(5);
