@@ -14,7 +14,10 @@
 //   }
 //
 // A rule's distribution: 1 - slip on its choice, plus slip spread evenly over the valid actions.
-// Safe to call from several threads at once (the network policy must be too).
+// Each thread keeps the posterior after every prefix it has seen lately (at most 4,096, about
+// 3 MB), so asking one step after the last filters one step; the answer is the same as
+// filtering the whole order. Safe to call from several threads at once (the network policy
+// must be too).
 #pragma once
 
 #include <cstdint>
