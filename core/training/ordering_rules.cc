@@ -39,6 +39,9 @@ int64_t Key(const OrderingRule& rule, const WorkspaceSpec& spec, int cell, int l
 }
 
 // The rule's choice among `valid` (action ids), or -1.
+
+}  // namespace
+
 int Choose(const OrderingRule& rule, const WorkspaceSpec& spec, const std::vector<int>& valid,
            int last_cell) {
   int best = -1;
@@ -52,8 +55,6 @@ int Choose(const OrderingRule& rule, const WorkspaceSpec& spec, const std::vecto
   }
   return best;
 }
-
-}  // namespace
 
 std::string OrderingRule::Name() const {
   std::string name(nearest_last ? kNearest : kLexicographic);

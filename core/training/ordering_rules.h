@@ -52,6 +52,11 @@ struct OrderingRule {
 // ones in the same order of tie-breaks.
 std::vector<OrderingRule> AllOrderingRules();
 
+// The action id the rule takes among `valid` (valid action ids of one state), given the cell of
+// the last placed block (-1: none yet); -1 when `valid` is empty.
+int Choose(const OrderingRule& rule, const WorkspaceSpec& spec, const std::vector<int>& valid,
+           int last_cell);
+
 // Probability 1 on the rule's choice among the valid actions (masked or not: a rule never
 // proposes an invalid action); all 0 when none is valid.
 class OrderingRulePolicy final : public NextActionPolicy {

@@ -23,7 +23,7 @@ struct BuildTrace {
 };
 
 // The trace of states from..T (T = history.size()); trace index i is state from + i.
-BuildTrace Trace(const NextActionPolicy* network, const std::vector<OrderingRulePolicy>& rules,
+BuildTrace Trace(const NextActionPolicy* network, const std::vector<OrderingRule>& rules,
                  const Structure& target, std::span<const int> history, std::string_view person,
                  bool last_masked, size_t from) {
   BuildTrace trace;
@@ -35,16 +35,13 @@ BuildTrace Trace(const NextActionPolicy* network, const std::vector<OrderingRule
     states.push_back(states.back());
     states.back().ApplyUnchecked(a);
   }
-  std::vector<float> rule_probs(static_cast<size_t>(trace.actions));
+  const WorkspaceSpec& spec = target.spec();
   for (size_t t = from; t < states.size(); ++t) {
     std::vector<int>& valid = trace.valid.emplace_back();
     states[t].AppendValidActionIds(&valid);
+    const int last_cell = t == 0 ? -1 : history[t - 1] % spec.cell_count();
     std::vector<int>& choice = trace.choice.emplace_back();
-    for (const OrderingRulePolicy& r : rules) {
-      r.Distribution(states[t], {.history = history.subspan(0, t)}, true, rule_probs.data());
-      choice.push_back(static_cast<int>(
-          std::max_element(rule_probs.begin(), rule_probs.end()) - rule_probs.begin()));
-    }
+    for (const OrderingRule& r : rules) choice.push_back(Choose(r, spec, valid, last_cell));
   }
   if (network) {
     std::vector<PolicyQuery> queries;
@@ -170,7 +167,6 @@ Status StrategyMixture::Validate() const {
 StrategyMixturePolicy::StrategyMixturePolicy(const NextActionPolicy* network,
                                              StrategyMixture mixture)
     : network_(network), mixture_(std::move(mixture)), id_(next_policy_id.fetch_add(1)) {
-  for (const OrderingRule& r : mixture_.rules) rules_.emplace_back(r);
   if (!network_) mixture_.network_prior = 0;
 }
 
@@ -196,7 +192,7 @@ void StrategyMixturePolicy::Distribution(const State& state, const PolicyContext
     }
   }
   const BuildTrace trace =
-      Trace(network_, rules_, target, history, context.person, masked, from);
+      Trace(network_, mixture_.rules, target, history, context.person, masked, from);
   if (cache.size() + history.size() > kPrefixCacheEntries) cache.clear();
   Filter(
       trace, history, mixture_, network_ != nullptr, from, std::move(posterior),
@@ -212,8 +208,6 @@ StatusOr<FittedMixture> FitStrategyMixture(const NextActionPolicy& network,
     return Status::InvalidArgument("no demonstrations to fit the strategy mixture on");
   }
   StrategyMixture base{.rules = AllOrderingRules()};
-  std::vector<OrderingRulePolicy> rules;
-  for (const OrderingRule& r : base.rules) rules.emplace_back(r);
   std::vector<BuildTrace> traces;
   std::vector<std::vector<int>> histories;
   for (size_t d = 0; d < demonstrations.size(); ++d) {
@@ -223,7 +217,7 @@ StatusOr<FittedMixture> FitStrategyMixture(const NextActionPolicy& network,
       ids.push_back(action);
     });
     if (!replayed.ok()) return replayed.WithContext("demonstration " + std::to_string(d));
-    traces.push_back(Trace(&network, rules, demo.structure, ids, demo.demonstrator, true, 0));
+    traces.push_back(Trace(&network, base.rules, demo.structure, ids, demo.demonstrator, true, 0));
   }
   auto top1 = [&](const StrategyMixture& m, bool mixture) {
     int64_t hits = 0, states = 0;

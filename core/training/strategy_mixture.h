@@ -54,7 +54,6 @@ class StrategyMixturePolicy final : public NextActionPolicy {
  private:
   const NextActionPolicy* network_;
   StrategyMixture mixture_;
-  std::vector<OrderingRulePolicy> rules_;
   const uint64_t id_;  // this policy's, for the prefix cache (strategy_mixture.cc)
 };
 
