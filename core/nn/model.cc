@@ -217,7 +217,6 @@ struct BasicModel<T>::Buffers {
 
 template <typename T>
 struct BasicModel<T>::Runtime {
-  std::unique_ptr<ThreadPool> pool;  // null for one thread
   std::vector<Buffers> shards;
   std::vector<std::vector<T>> shard_grads;  // shards 1.. (shard 0 writes grads_ directly)
   std::vector<std::vector<uint8_t>> keep;   // dropout masks, per hidden dense layer
@@ -289,8 +288,9 @@ BasicModel<T>::BasicModel(const BasicModel& o)
       denses_(o.denses_),
       tensors_(o.tensors_),
       params_(o.params_),
-      grads_(o.grads_.size(), T(0)),
-      threads_(o.threads_) {}
+      grads_(o.grads_.size(), T(0)) {
+  set_threads(o.threads_);  // its own threads: a copy may train beside the original
+}
 
 template <typename T>
 BasicModel<T>& BasicModel<T>::operator=(const BasicModel& o) {
@@ -310,14 +310,14 @@ void BasicModel<T>::set_threads(int threads) {
   threads = std::max(threads, 1);
   if (threads == threads_) return;
   threads_ = threads;
-  runtime_.reset();  // rebuilt with the new pool on the next step
+  pool_ = threads > 1 ? std::make_unique<ThreadPool>(threads) : nullptr;
+  runtime_.reset();  // rebuilt for the new thread count on the next step
 }
 
 template <typename T>
 typename BasicModel<T>::Runtime& BasicModel<T>::runtime() {
   if (!runtime_) {
     runtime_ = std::make_unique<Runtime>();
-    if (threads_ > 1) runtime_->pool = std::make_unique<ThreadPool>(threads_);
     runtime_->shards.resize(static_cast<size_t>(threads_));
     runtime_->shard_grads.resize(static_cast<size_t>(threads_ - 1));
     runtime_->keep.resize(arch_.dense_units.size());
@@ -463,14 +463,30 @@ typename BasicModel<T>::Buffers& BasicModel<T>::InferenceBuffers() {
 }
 
 template <typename T>
+template <typename Fn>
+void BasicModel<T>::ForEachInferenceChunk(int batch, const Fn& fn) const {
+  const int chunks = (batch + kInferenceChunk - 1) / kInferenceChunk;
+  // Chunk k on thread k % threads; fn(k, ...) writes only what belongs to chunk k.
+  auto run = [&](int thread, int threads) {
+    Buffers& buf = InferenceBuffers();
+    for (int k = thread; k < chunks; k += threads) {
+      const int s0 = k * kInferenceChunk;
+      const int n = std::min(kInferenceChunk, batch - s0);
+      ReserveBuffers(buf, n, /*training=*/false);
+      fn(k, s0, n, buf);
+    }
+  };
+  const int threads = pool_ ? std::min(pool_->size(), chunks) : 1;
+  if (threads > 1 && pool_->TryRun(threads, [&](int i) { run(i, threads); })) return;
+  run(0, 1);
+}
+
+template <typename T>
 void BasicModel<T>::Forward(const T* inputs, int batch, T* logits, const int* persons) const {
-  Buffers& buf = InferenceBuffers();
-  for (int s0 = 0; s0 < batch; s0 += kInferenceChunk) {
-    const int n = std::min(kInferenceChunk, batch - s0);
-    ReserveBuffers(buf, n, /*training=*/false);
+  ForEachInferenceChunk(batch, [&](int, int s0, int n, Buffers& buf) {
     ForwardPass(inputs + int64_t{s0} * input_size_, persons ? persons + s0 : nullptr, n, buf,
                 /*training=*/false, nullptr, logits + int64_t{s0} * arch_.outputs);
-  }
+  });
 }
 
 template <typename T>
@@ -502,18 +518,18 @@ template <typename T>
 double BasicModel<T>::Loss(const T* inputs, const int* targets, int batch,
                            const uint8_t* valid_masks, const int* persons) const {
   if (!TargetsInRange(targets, batch)) return std::numeric_limits<double>::quiet_NaN();
-  Buffers& buf = InferenceBuffers();
-  double total = 0;
   const int o = arch_.outputs;
-  for (int s0 = 0; s0 < batch; s0 += kInferenceChunk) {
-    const int n = std::min(kInferenceChunk, batch - s0);
-    ReserveBuffers(buf, n, /*training=*/false);
+  // Each chunk's sum, added in chunk order below: the same total on any number of threads.
+  std::vector<double> chunk_loss(static_cast<size_t>((batch + kInferenceChunk - 1) / kInferenceChunk));
+  ForEachInferenceChunk(batch, [&](int k, int s0, int n, Buffers& buf) {
     ForwardPass(inputs + int64_t{s0} * input_size_, persons ? persons + s0 : nullptr, n, buf,
                 /*training=*/false, nullptr, buf.logits.data());
-    total += SoftmaxCrossEntropyForward(buf.logits.data(), n, o, targets + s0,
-                                        valid_masks ? valid_masks + int64_t{s0} * o : nullptr,
-                                        buf.probs.data());
-  }
+    chunk_loss[static_cast<size_t>(k)] = SoftmaxCrossEntropyForward(
+        buf.logits.data(), n, o, targets + s0,
+        valid_masks ? valid_masks + int64_t{s0} * o : nullptr, buf.probs.data());
+  });
+  double total = 0;
+  for (double l : chunk_loss) total += l;
   return batch > 0 ? total / batch : 0.0;
 }
 
@@ -649,7 +665,7 @@ double BasicModel<T>::ShardedGradients(const T* inputs, const int* targets, int 
   if (shards == 1) {
     work(0);
   } else {
-    rt.pool->Run(shards, work);
+    pool_->Run(shards, work);
   }
   double loss = 0;
   for (int s = 0; s < shards; ++s) loss += rt.shard_loss[static_cast<size_t>(s)];
@@ -703,7 +719,7 @@ double BasicModel<T>::TrainStep(const T* inputs, const int* targets, int batch,
   if (parts == 1) {
     update(0);
   } else {
-    runtime_->pool->Run(parts, update);
+    pool_->Run(parts, update);
   }
   shards_used_ = 1;
   return loss;

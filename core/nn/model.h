@@ -48,7 +48,8 @@
 //
 // Thread-safety: const methods (Forward, Probabilities, Loss, Parameters, ...) may run
 // concurrently from any number of threads on one model: each thread uses its own thread_local
-// scratch (shared by all models of that scalar type), never the model's training threads.
+// scratch (shared by all models of that scalar type); a large batch borrows the model's other
+// threads only when they are idle.
 // Non-const methods (TrainStep, ComputeGradients, SetParameters, set_threads,
 // mutable_flat_parameters) need exclusive access, including from the const ones.
 #pragma once
@@ -63,6 +64,7 @@
 #include "core/nn/layers.h"
 #include "core/nn/optimizer.h"
 #include "core/nn/tensor.h"
+#include "core/nn/thread_pool.h"
 #include "core/status.h"
 #include "core/workspace.h"
 
@@ -141,13 +143,17 @@ class BasicModel {
   int input_size() const { return input_size_; }    // input_channels * levels * rows * cols
   int output_size() const { return arch_.outputs; }
 
-  // Threads for TrainStep/ComputeGradients (clamped to >= 1; default 1). Inference always runs
-  // on the calling thread.
+  // Threads for TrainStep/ComputeGradients (clamped to >= 1; default 1), and for inference on
+  // batches of more than one chunk of 64 states (Forward, Probabilities, Loss): their chunks are
+  // spread over the threads when no other call is using them, else computed on the calling
+  // thread. A chunk is computed the same way on any thread, so the results do not depend on
+  // the thread count.
   void set_threads(int threads);
   int threads() const { return threads_; }
 
   // Inference (no dropout): logits[batch][outputs] for inputs[batch][input_size()]. Large batches
-  // run in chunks of 64 samples, so memory stays bounded. Precondition: batch >= 0.
+  // run in chunks of 64 samples, so memory stays bounded (and on threads(), see set_threads).
+  // Precondition: batch >= 0.
   void Forward(const T* inputs, int batch, T* logits, const int* persons = nullptr) const;
 
   // The action distribution of one state: softmax over all outputs, or, when valid_mask is not
@@ -221,13 +227,17 @@ class BasicModel {
     int fan_in = 0;  // > 0 for kernels (He init), 0 for biases
   };
   struct Buffers;  // per-thread activations, gradients and scratch
-  struct Runtime;  // training threads and their buffers
+  struct Runtime;  // training buffers
 
   BasicModel() = default;
   void Build(const Architecture& arch);
   const T* Kernel(int layer) const { return params_.data() + tensors_[2 * layer].offset; }
   const T* Bias(int layer) const { return params_.data() + tensors_[2 * layer + 1].offset; }
   static Buffers& InferenceBuffers();
+  // Calls fn(k, first sample, samples, buffers) for each chunk k of an inference batch, on the
+  // pool's threads when it is idle (each with its own InferenceBuffers), else on this one.
+  template <typename Fn>
+  void ForEachInferenceChunk(int batch, const Fn& fn) const;
   bool TargetsInRange(const int* targets, int batch) const;
   void ReserveBuffers(Buffers& buf, int batch, bool training) const;
   // Forward pass of n samples into `logits` (which may be buf's own). Training uses the GEMM
@@ -261,6 +271,7 @@ class BasicModel {
   std::vector<T> params_;
   std::vector<T> grads_;
   int threads_ = 1;
+  std::unique_ptr<ThreadPool> pool_;  // threads_ - 1 workers; null for one thread
   int shards_used_ = 1;  // shards of the last ShardedGradients
   std::unique_ptr<Runtime> runtime_;  // created on the first training step
 };

@@ -94,6 +94,10 @@ StatusOr<std::shared_ptr<const ServedModel>> ModelSource::Load(const std::string
                                       loaded->spec.ToString() + " workspace, not " +
                                       options_.workspace + "'s " + spec->ToString());
   }
+  loaded->model.set_threads(options_.inference_threads);
+  for (training::TrainedNetwork& member : loaded->ensemble) {
+    member.model.set_threads(options_.inference_threads);
+  }
   auto model = std::make_shared<const ServedModel>(downloaded->model.name(), std::move(*loaded));
   RT_RETURN_IF_ERROR(SelfCheck(*model).WithContext(model->name));
   return std::shared_ptr<const ServedModel>(std::move(model));

@@ -540,6 +540,42 @@ TEST(NnModelTest, ConstForwardIsSafeFromManyThreads) {
   for (int t = 0; t < 4; ++t) EXPECT_EQ(got[t], want) << t;
 }
 
+// Large batches spread their chunks over the model's threads; every chunk is computed as on one
+// thread, so logits and losses are bit-identical to the one-thread model's, also when several
+// callers share the threads (the ones that find them busy compute on their own).
+TEST(NnModelTest, ThreadedInferenceIsBitIdenticalToOneThread) {
+  StatusOr<Model> one = Model::Create(Architecture::ForWorkspace(WorkspaceSpec::Default()), 5);
+  ASSERT_TRUE(one.ok());
+  Model two = *one;
+  two.set_threads(2);
+  const int n = 200;  // four chunks, the last one short
+  const Data d = RandomPairs(WorkspaceSpec::Default(), n, 8);
+  std::vector<float> want(n * 90);
+  one->Forward(d.inputs.data(), n, want.data());
+  const double want_loss = one->Loss(d.inputs.data(), d.targets.data(), n, d.masks.data());
+  std::vector<float> got(n * 90);
+  two.Forward(d.inputs.data(), n, got.data());
+  EXPECT_EQ(got, want);
+  EXPECT_EQ(two.Loss(d.inputs.data(), d.targets.data(), n, d.masks.data()), want_loss);
+
+  std::vector<std::vector<float>> each(3, std::vector<float>(n * 90));
+  std::vector<double> losses(3);
+  std::vector<std::thread> callers;
+  for (int t = 0; t < 3; ++t) {
+    callers.emplace_back([&, t] {
+      for (int rep = 0; rep < 5; ++rep) {
+        two.Forward(d.inputs.data(), n, each[t].data());
+        losses[t] = two.Loss(d.inputs.data(), d.targets.data(), n, d.masks.data());
+      }
+    });
+  }
+  for (std::thread& c : callers) c.join();
+  for (int t = 0; t < 3; ++t) {
+    EXPECT_EQ(each[t], want) << t;
+    EXPECT_EQ(losses[t], want_loss) << t;
+  }
+}
+
 TEST(NnModelTest, OutOfRangeTargetsAreRefusedWithoutTouchingTheModel) {
   StatusOr<Model> m = Model::Create(Architecture::ForWorkspace(WorkspaceSpec::Default()), 3);
   ASSERT_TRUE(m.ok());
