@@ -12,10 +12,16 @@ robotteam_warnings(rt_model_artifact)
 if(NOT ROBOTTEAM_UNIT_ONLY)
   # The bootstrap every service runs on, with its Prometheus metrics (Debian's prometheus-cpp).
   find_package(prometheus-cpp CONFIG REQUIRED)
-  add_library(rt_server STATIC server.cc client.cc auth.cc store_client.cc files.cc limits.cc
+  # Durable files and the named records with their logs (logged_records.h): protobuf messages,
+  # no gRPC.
+  add_library(rt_records STATIC logged_records.cc files.cc)
+  target_link_libraries(rt_records PUBLIC rt_core rt_convert spdlog::spdlog protobuf::libprotobuf)
+  robotteam_warnings(rt_records)
+
+  add_library(rt_server STATIC server.cc client.cc auth.cc store_client.cc limits.cc
     service_metrics.cc)
   target_link_libraries(rt_server
-    PUBLIC rt_core rt_convert rt_proto gRPC::grpc++ spdlog::spdlog prometheus-cpp::core
+    PUBLIC rt_core rt_convert rt_records rt_proto gRPC::grpc++ spdlog::spdlog prometheus-cpp::core
     PRIVATE gRPC::grpc++_reflection CLI11::CLI11)
   robotteam_warnings(rt_server)
 

@@ -8,6 +8,13 @@ target_link_libraries(bootstrap_tests PRIVATE rt_server rt_test_util GTest::gmoc
 robotteam_warnings(bootstrap_tests)
 gtest_discover_tests(bootstrap_tests DISCOVERY_TIMEOUT 60)
 
+# The named records with their logs (services/common/logged_records.h), on real files; no gRPC.
+add_executable(logged_records_tests logged_records_test.cc)
+target_link_libraries(logged_records_tests PRIVATE rt_records GTest::gmock GTest::gtest_main)
+target_include_directories(logged_records_tests PRIVATE ${PROJECT_SOURCE_DIR})
+robotteam_warnings(logged_records_tests)
+gtest_discover_tests(logged_records_tests DISCOVERY_TIMEOUT 30)
+
 # On SQLite and on PostgreSQL: the run's cluster is tests/storage's CTest fixture.
 find_package(PostgreSQL REQUIRED)
 add_executable(demostore_tests demostore_test.cc)
