@@ -7,6 +7,9 @@ add_library(rt_robots STATIC
   navigation.cc
   sim_drivers.cc
   team.cc
+  team_manual.cc
+  team_material.cc
+  traffic.cc
 )
 target_link_libraries(rt_robots PUBLIC rt_core Eigen3::Eigen)
 robotteam_warnings(rt_robots)

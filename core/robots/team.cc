@@ -15,24 +15,6 @@ std::string F(double v, int digits = 2) {
   return buf;
 }
 
-enum TaskStateCode { kQueued = 0, kRunning = 1, kDone = 2, kFailedTask = 3, kCancelledTask = 4 };
-
-// The material area's driving lanes: 0 between rows 0 and 1, 1 between rows 1 and 2; the row
-// between them lies on the area's middle line.
-double MiddleRowY() { return MaterialArea().centre().y; }
-// The lane a robot gripping the block at `p` facing `heading` stands in.
-int LaneOf(Vec2 p, double heading) {
-  return PreGripPose(p, heading).y < MiddleRowY() ? 0 : 1;
-}
-// The lane's extent: from the table's west edge to just past the area's east end (a robot whose
-// body is clear of it is out of the lane's mouth), across the rows' centre lines.
-Obb LaneBox(int lane) {
-  const Rect area = MaterialArea();
-  const double mid = MiddleRowY();
-  return Obb::FromRect(Rect{0.0, lane == 0 ? area.y_min : mid, area.x_max + 0.02,
-                            lane == 0 ? mid : area.y_max});
-}
-
 }  // namespace
 
 const char* EventKindName(EventKind k) {
@@ -152,7 +134,8 @@ Status TeamExecutor::Init(uint64_t seed) {
     rr_[static_cast<size_t>(r)] = RobotRun{};
   }
   sim_arm_ = std::make_unique<SimArm>(&arm_, world_.get());
-  time_ = carry_ = next_parking_search_ = 0.0;
+  time_ = carry_ = 0.0;
+  traffic_.Reset();
   ticks_ = 0;
   pose_every_ = std::max<int64_t>(1, std::llround(config_.pose_period / config_.step));
   paused_ = false;
@@ -357,16 +340,16 @@ void TeamExecutor::Tick() {
   time_ = static_cast<double>(ticks_) * config_.step;
   for (auto& r : robots_) r->Advance(config_.step);
   sim_arm_->Advance(config_.step);
-  ReleaseLanes();
+  traffic_.ReleaseLanes();
   if (run_ == RunState::kRunning || manual_) {
-    ResolveDeadlock();
+    traffic_.ResolveDeadlock();
     for (int r = 0; r < kRobotCount; ++r) TickRobot(r);
     TickArm();
     TickSupply();
   } else if (homing_) {
     // The run is over: robots without a task park at home (a robot a failed run left mid-task
     // stays where it is, as before).
-    ResolveDeadlock();
+    traffic_.ResolveDeadlock();
     homing_ = false;
     for (int r = 0; r < kRobotCount; ++r) {
       RobotRun& run = rr_[static_cast<size_t>(r)];
@@ -406,150 +389,6 @@ void TeamExecutor::EndRun(RunState s, std::string message) {
   Emit(e);
 }
 
-bool TeamExecutor::Obstructed(int robot, const BlockState& b) const {
-  const Vec2 p = b.pose.position();
-  const double h = GripHeadingFor(p, robots_[static_cast<size_t>(robot)]->Feedback().pose.position());
-  const std::array<Obb, 2> lane = ApproachLane(p, h, 0.19);  // room to turn at the pre-grip pose
-  for (int o = 0; o < kRobotCount; ++o) {
-    if (o == robot || rr_[static_cast<size_t>(o)].state != RobotState::kFault) continue;
-    const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(o)],
-                                  world_->robot_carrying[static_cast<size_t>(o)]);
-    for (int k = 0; k < body.count; ++k) {
-      if (Intersects(lane[0], body.parts[k])) return true;
-    }
-  }
-  return false;
-}
-
-void TeamExecutor::ReleaseLanes() {
-  for (int r = 0; r < kRobotCount; ++r) {
-    RobotRun& run = rr_[static_cast<size_t>(r)];
-    if (run.lane < 0) continue;
-    // Held from the fetch's start until it has gripped and left (a robot moved aside before it
-    // gripped comes back, so it keeps the lane meanwhile).
-    if (run.task >= 0 && run.phase <= Phase::kGripping) continue;
-    const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(r)],
-                                  world_->robot_carrying[static_cast<size_t>(r)]);
-    bool inside = false;
-    for (int k = 0; k < body.count; ++k) inside = inside || Intersects(LaneBox(run.lane), body.parts[k]);
-    if (!inside) run.lane = -1;
-  }
-}
-
-int TeamExecutor::ChooseBlock(int robot, int type, int preferred, double* heading,
-                              bool lanes) const {
-  auto targeted = [&](int id) {
-    for (int o = 0; o < kRobotCount; ++o) {
-      const RobotRun& run = rr_[static_cast<size_t>(o)];
-      if (o != robot && run.task >= 0 && run.block == id) return true;
-    }
-    return false;
-  };
-  // A block whose approach a failed robot blocks is skipped.
-  auto obstructed = [&](const BlockState& b) { return Obstructed(robot, b); };
-  const Vec2 at = robots_[static_cast<size_t>(robot)]->Feedback().pose.position();
-  const int other = 1 - robot;
-  const int held = rr_[static_cast<size_t>(other)].state == RobotState::kFault
-                       ? -1 : rr_[static_cast<size_t>(other)].lane;
-  // The grip heading (nearest pre-grip pose), or the middle row's other side when that lane is
-  // held; nullopt when the block is only gripped from the held lane.
-  auto grip_heading = [&](const BlockState& b) -> std::optional<double> {
-    const Vec2 p = b.pose.position();
-    const double h = GripHeadingFor(p, at);
-    if (!lanes || held < 0 || LaneOf(p, h) != held) return h;
-    const bool middle = std::abs(p.y - MiddleRowY()) < 0.1;
-    if (middle) return WrapAngle(h + kPi);
-    return std::nullopt;
-  };
-  auto choose = [&](const BlockState& b) {
-    const std::optional<double> h = grip_heading(b);
-    if (!h) return false;
-    if (heading) *heading = *h;
-    return true;
-  };
-  for (const BlockState& b : world_->blocks) {
-    if (b.id == preferred && b.area == BlockArea::kMaterial && !targeted(b.id) && !obstructed(b) &&
-        choose(b)) {
-      return b.id;
-    }
-  }
-  int best = -1;
-  double best_d = std::numeric_limits<double>::infinity();
-  for (const BlockState& b : world_->blocks) {
-    if (b.type != type || b.area != BlockArea::kMaterial || targeted(b.id) || obstructed(b)) continue;
-    if (!grip_heading(b)) continue;
-    const double d = Distance(b.pose.position(), at);
-    if (d < best_d) best_d = d, best = b.id;
-  }
-  if (best >= 0) {
-    for (const BlockState& b : world_->blocks) {
-      if (b.id == best) choose(b);
-    }
-  }
-  return best;
-}
-
-bool TeamExecutor::SlotUsable(int slot, int robot) const {
-  for (const BlockState& b : world_->blocks) {
-    if (b.area == BlockArea::kUnloading && b.slot == slot) return false;
-  }
-  // A failed robot parked near the slot's approach makes it unusable.
-  const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
-  const Pose2 pre = PreGripPose(ds.position, ds.approach_heading);
-  // The chassis at the pre-drop pose and along the docking run.
-  const Obb approach{pre.position() + 0.05 * Heading(pre.theta), pre.theta, 0.20, 0.11};
-  for (int o = 0; o < kRobotCount; ++o) {
-    if (o == robot || rr_[static_cast<size_t>(o)].state != RobotState::kFault) continue;
-    const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(o)],
-                                  world_->robot_carrying[static_cast<size_t>(o)]);
-    for (int k = 0; k < body.count; ++k) {
-      if (Intersects(approach, body.parts[k])) return false;
-    }
-  }
-  // Slots are 20 cm apart, exactly a robot's width: two robots never dock at neighbouring slots
-  // at once (they would touch), so a slot next to the other robot's is not usable either.
-  for (int o = 0; o < kRobotCount; ++o) {
-    const int other = rr_[static_cast<size_t>(o)].slot;
-    if (o != robot && other >= 0 && std::abs(other - slot) <= 1) return false;
-  }
-  return true;
-}
-
-bool TeamExecutor::ApproachClear(int slot, int robot) const {
-  const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
-  const Pose2 pre = PreGripPose(ds.position, ds.approach_heading);
-  const Vec2 ahead = Heading(pre.theta);
-  const Obb chassis{pre.position() + (kDockDistance / 2) * ahead, pre.theta,
-                    kRobotLength / 2 + kDockDistance / 2 + 0.005, kRobotWidth / 2 + 0.005};
-  const Obb block{ds.position - (kDockDistance / 2) * ahead, pre.theta,
-                  kBlockSize / 2 + kDockDistance / 2 + 0.005, kBlockSize / 2 + 0.005};
-  for (int o = 0; o < kRobotCount; ++o) {
-    if (o == robot) continue;
-    for (const Obb& part : world_->reservation[static_cast<size_t>(o)]) {
-      if (Intersects(chassis, part) || Intersects(block, part)) return false;
-    }
-  }
-  return true;
-}
-
-bool TeamExecutor::SwitchSlot(int r) {
-  RobotRun& run = rr_[static_cast<size_t>(r)];
-  const int n = static_cast<int>(UnloadingSlots().size());
-  if (run.task < 0 || run.slot < 0 || ApproachClear(run.slot, r)) return false;
-  for (int k = 1; k < n; ++k) {
-    const int s = (run.slot + k) % n;
-    if (!SlotUsable(s, r) || !ApproachClear(s, r)) continue;
-    run.slot = s;
-    tasks_[static_cast<size_t>(run.task)].slot = s;
-    run.dock_wait = false;
-    robots_[static_cast<size_t>(r)]->Stop();
-    const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(s)];
-    (void)Navigate(r, PreGripPose(ds.position, ds.approach_heading));
-    return true;
-  }
-  return false;
-}
-
 bool TeamExecutor::StartFetch(int r, size_t task) {
   RobotRun& run = rr_[static_cast<size_t>(r)];
   if (run.fault_pending) {
@@ -559,7 +398,7 @@ bool TeamExecutor::StartFetch(int r, size_t task) {
   }
   const Task& t = tasks_[task];
   double heading = 0.0;
-  const int block = ChooseBlock(r, t.action.block, t.block_id, &heading);
+  const int block = traffic_.ChooseBlock(r, t.action.block, t.block_id, &heading);
   if (block < 0) {
     TeamEvent e;
     e.kind = EventKind::kTaskFailed;
@@ -582,7 +421,7 @@ bool TeamExecutor::StartFetch(int r, size_t task) {
   run.state = RobotState::kBusy;
   BlockState* b = world_->Find(block);
   run.heading = heading;
-  run.lane = LaneOf(b->pose.position(), heading);
+  traffic_.HoldLane(r, b->pose.position(), heading);
   run.phase = Phase::kToPreGrip;
   task_state_[task] = kRunning;
   TeamEvent e;
@@ -594,7 +433,7 @@ bool TeamExecutor::StartFetch(int r, size_t task) {
   e.robot = r;
   e.block_id = block;
   Emit(e);
-  Status s = Navigate(r, PreGripPose(b->pose.position(), run.heading));
+  Status s = traffic_.Navigate(r, PreGripPose(b->pose.position(), run.heading));
   if (!s.ok()) FailRobot(r, s.message());
   return s.ok();
 }
@@ -613,7 +452,7 @@ void TeamExecutor::TickRobot(int r) {
     // may send it elsewhere (within kMaxYields). A robot that could not even get out of the way
     // for another reason (blocked 60 s) fails its task below, with the navigator's reason.
     if (a != DriverActivity::kFailed || d.Feedback().error.code() == StatusCode::kNotFound) {
-      (void)Navigate(r, run.nav_goal);
+      (void)traffic_.Navigate(r, run.nav_goal);
       return;
     }
   }
@@ -622,7 +461,7 @@ void TeamExecutor::TickRobot(int r) {
     while (!run.queue.empty() && task_state_[run.queue.front()] != kQueued) run.queue.pop_front();
     const bool can_fetch =
         run_ == RunState::kRunning && !run.queue.empty() &&
-        (run.fault_pending || ChooseBlock(r, tasks_[run.queue.front()].action.block,
+        (run.fault_pending || traffic_.ChooseBlock(r, tasks_[run.queue.front()].action.block,
                                           tasks_[run.queue.front()].block_id) >= 0);
     if (run.phase == Phase::kGoingHome) {
       const MobileFeedback fb = d.Feedback();
@@ -633,7 +472,7 @@ void TeamExecutor::TickRobot(int r) {
       }
       // Home found unreachable: park near it instead (else it would retry, and fail, every tick).
       if (fb.activity == DriverActivity::kFailed && fb.error.code() == StatusCode::kNotFound) {
-        run.home_wait = run.home_wait ? fb.pose : HomeFallback(r);
+        run.home_wait = run.home_wait ? fb.pose : traffic_.HomeFallback(r);
       }
       run.phase = Phase::kToPreGrip;
     }
@@ -649,25 +488,25 @@ void TeamExecutor::TickRobot(int r) {
     // No block of the type in the material area: wait (at home) for the supply or a restock.
     if (run_ == RunState::kRunning && !run.queue.empty()) {
       const Task& next = tasks_[run.queue.front()];
-      run.lane_wait = ChooseBlock(r, next.action.block, next.block_id, nullptr, false) >= 0;
+      run.lane_wait = traffic_.ChooseBlock(r, next.action.block, next.block_id, nullptr, false) >= 0;
       if (!run.lane_wait) SetMaterialWait(r, next.action.block);
     }
     // Nothing to do: park at home so the unloading area stays clear; after a run, a few tries.
-    const Pose2 home = HomeFor(r);
+    const Pose2 home = traffic_.HomeFor(r);
     const Pose2 at = d.Feedback().pose;
     const bool park = run_ == RunState::kRunning || (homing_ && run.home_trips < 3);
     if (park && Distance(at.position(), home.position()) > 0.02) {
       if (run_ != RunState::kRunning) ++run.home_trips;
       run.phase = Phase::kGoingHome;
       run.state = RobotState::kIdle;
-      (void)Navigate(r, home);
+      (void)traffic_.Navigate(r, home);
     }
     return;
   }
   const MobileFeedback fb = d.Feedback();
   if (fb.activity == DriverActivity::kRunning) {
     // Held up on the way to its slot by the other robot standing in that slot's approach.
-    if (run.phase == Phase::kToPreDrop && run.navigating && run.waited > 1.0) (void)SwitchSlot(r);
+    if (run.phase == Phase::kToPreDrop && run.navigating && run.waited > 1.0) (void)traffic_.SwitchSlot(r);
     return;
   }
   Task& t = tasks_[static_cast<size_t>(run.task)];
@@ -706,7 +545,7 @@ void TeamExecutor::TickRobot(int r) {
     // reason to fail the build. Wait near home instead (HomeFallback), or, when that fails too,
     // where it stands; the slot wait's 120 s limit still applies.
     const bool to_home = Distance(run.drive_goal.position(), RobotHome(r).position()) < 1e-6;
-    run.home_wait = to_home && !run.home_wait ? HomeFallback(r) : fb.pose;
+    run.home_wait = to_home && !run.home_wait ? traffic_.HomeFallback(r) : fb.pose;
   }
   BlockState* b = world_->Find(run.block);
   auto start = [&](Status s) {
@@ -774,7 +613,7 @@ void TeamExecutor::TickRobot(int r) {
       for (bool clear : {true, false}) {
         for (int k = 0; k < n && slot < 0 && in_window; ++k) {
           const int s = manual_ ? k : (t.slot + k) % n;
-          if (SlotUsable(s, r) && (!clear || ApproachClear(s, r))) slot = s;
+          if (traffic_.SlotUsable(s, r) && (!clear || traffic_.ApproachClear(s, r))) slot = s;
         }
       }
       const bool own_earlier = std::any_of(run.queue.begin(), run.queue.end(), [&](size_t q) {
@@ -792,7 +631,7 @@ void TeamExecutor::TickRobot(int r) {
         if (run.slot_wait > 120.0) {
           std::string why = "no unloading slot usable for 120 s:";
           for (int s = 0; s < n; ++s) {
-            why += " slot " + std::to_string(s) + (SlotUsable(s, r) ? " free" : " unusable") +
+            why += " slot " + std::to_string(s) + (traffic_.SlotUsable(s, r) ? " free" : " unusable") +
                    (s + 1 < n ? "," : "");
           }
           why += " (a failed robot near a slot makes it unusable)";
@@ -800,8 +639,8 @@ void TeamExecutor::TickRobot(int r) {
           break;
         }
         // Wait for the arm to clear one, parked at home where nobody needs to pass.
-        const Pose2 home = HomeFor(r);
-        if (Distance(fb.pose.position(), home.position()) > 0.02) start(Navigate(r, home));
+        const Pose2 home = traffic_.HomeFor(r);
+        if (Distance(fb.pose.position(), home.position()) > 0.02) start(traffic_.Navigate(r, home));
         break;
       }
       run.slot = slot;
@@ -811,7 +650,7 @@ void TeamExecutor::TickRobot(int r) {
       if (!manual_) tasks_[static_cast<size_t>(t.index) + 0].slot = slot;
       run.phase = Phase::kToPreDrop;
       const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
-      start(Navigate(r, PreGripPose(ds.position, ds.approach_heading)));
+      start(traffic_.Navigate(r, PreGripPose(ds.position, ds.approach_heading)));
       break;
     }
     case Phase::kPuttingDown: {
@@ -860,7 +699,7 @@ void TeamExecutor::TickRobot(int r) {
       }
       run.dock_wait = covered;
       if (covered) {
-        (void)SwitchSlot(r);
+        (void)traffic_.SwitchSlot(r);
         break;
       }
       run.phase = Phase::kDockInDrop;
@@ -909,203 +748,6 @@ void TeamExecutor::TickRobot(int r) {
     }
     default: break;
   }
-}
-
-Pose2 TeamExecutor::HomeFor(int r) const {
-  const RobotRun& run = rr_[static_cast<size_t>(r)];
-  return run.home_wait ? *run.home_wait : RobotHome(r);
-}
-
-Pose2 TeamExecutor::HomeFallback(int r) const {
-  const Pose2 at = world_->robot_pose[static_cast<size_t>(r)];
-  const NavContext ctx = ContextFor(world_->robot_carrying[static_cast<size_t>(r)], nullptr, false);
-  const Navigator planner(config_.timing.limits, config_.timing.nav);
-  const Pose2 home = RobotHome(r);
-  for (double d : {0.02, 0.04, 0.06, 0.08, 0.10, 0.15, 0.20}) {
-    const Vec2 p = home.position() - d * Heading(home.theta);
-    const Pose2 spot{p.x, p.y, home.theta};
-    if (Fits(spot, ctx) && planner.LatticeReachable(at, spot, ctx)) return spot;
-  }
-  return at;
-}
-
-NavContext TeamExecutor::ContextFor(bool carrying, const Pose2* other, bool other_carrying) const {
-  NavContext ctx;
-  ctx.map = &world_->map;
-  ctx.carrying = carrying;
-  if (other) {
-    const RobotBody b = BodyAt(*other, other_carrying);
-    ctx.others.assign(b.parts, b.parts + b.count);
-  }
-  return ctx;
-}
-
-bool TeamExecutor::Fits(const Pose2& pose, const NavContext& ctx) const {
-  const RobotBody b = BodyAt(pose, ctx.carrying);
-  for (int k = 0; k < b.count; ++k) {
-    if (!world_->map.Free(b.parts[k], -1, /*blocks=*/k == 0)) return false;  // lifted block
-    for (const Obb& other : ctx.others) {
-      if (Intersects(b.parts[k], other)) return false;
-    }
-  }
-  return true;
-}
-
-Status TeamExecutor::Navigate(int r, const Pose2& goal) {
-  RobotRun& run = rr_[static_cast<size_t>(r)];
-  run.nav_goal = goal;
-  run.drive_goal = goal;
-  run.navigating = true;
-  return robots_[static_cast<size_t>(r)]->NavigateTo(goal);
-}
-
-// The traffic rule on top of navigation's reservations: when the robots hold each other up, one
-// of them drives out of the other's way and resumes afterwards. Both waiting (one for 3 s): first
-// the plain rule, mobile-2 (or mobile-1 when mobile-2 cannot: docking, already home, already
-// making way) parks at its home, clear of the lanes and slots. That resolves most encounters but
-// not all: the home may lie past the other robot, so after both have "yielded" both wait for each
-// other again and nobody moves until the 60 s time-out. Then (and only then, so the common case
-// keeps its behaviour) a parking pose is searched that the lattice shows helps: the yielder can
-// drive there around the other robot and get on from there to its own goal, and the other robot
-// can reach its goal past the parked one. Candidates: home, the yielder's own recent poses (free
-// of blocks, it was there), poses 25 and 40 cm away in 8 directions with its heading, then the
-// same along the lattice's 8 headings facing along the way; mobile-2 is asked first.
-// One waiting 3 s for a healthy robot that stands still: that one moves out of the way the same
-// way. A failed robot never moves; the waiting one then finds a way around or fails with the
-// navigator's reason. Each robot makes way at most kMaxYields times per task, so this cannot
-// cycle for ever. A search that finds no parking pose is not repeated for kParkingSearchPeriod:
-// done every tick of a 60 s standoff it made a build take minutes of CPU (the soak found it).
-void TeamExecutor::ResolveDeadlock() {
-  for (int r = 0; r < kRobotCount; ++r) {
-    RobotRun& run = rr_[static_cast<size_t>(r)];
-    const MobileFeedback fb = robots_[static_cast<size_t>(r)]->Feedback();
-    run.waited = fb.waiting ? run.waited + config_.step : 0.0;
-    // Where it has been: poses it occupied are free of walls and blocks (it was there), so they
-    // are the likeliest parking poses when the way forward is blocked.
-    if (run.trail.empty() || Distance(run.trail.back().position(), fb.pose.position()) > 0.05) {
-      run.trail.push_back(fb.pose);
-      if (run.trail.size() > 16) run.trail.pop_front();
-    }
-  }
-  // Whether robot r is on a NavigateTo drive now (which it resumes after making way).
-  auto driving = [&](int r) {
-    return rr_[static_cast<size_t>(r)].navigating &&
-           robots_[static_cast<size_t>(r)]->Feedback().activity == DriverActivity::kRunning;
-  };
-  // Whether robot r may be moved aside now. A robot already making way may move again (its
-  // first parking pose did not help); the budget bounds how often.
-  auto can_move = [&](int r) {
-    const RobotRun& run = rr_[static_cast<size_t>(r)];
-    if (run.state == RobotState::kFault || run.yields >= kMaxYields) return false;
-    // Only while driving somewhere (resumed afterwards), idle, or waiting for a slot: a robot
-    // between the steps of a grip or a drop stays put.
-    return driving(r) || run.task < 0 || run.phase == Phase::kChooseSlot || run.dock_wait;
-  };
-  auto can_go_home = [&](int r) {
-    const RobotRun& run = rr_[static_cast<size_t>(r)];
-    if (!can_move(r) || run.yielding) return false;
-    // Already driving home (to wait for a slot, or parked there by this rule before): sending it
-    // home again changes nothing, and would keep the parking search below from ever running.
-    if (driving(r) && Distance(run.nav_goal.position(), RobotHome(r).position()) < 1e-6) return false;
-    const Pose2 at = robots_[static_cast<size_t>(r)]->Feedback().pose;
-    return Distance(at.position(), RobotHome(r).position()) > 0.05;
-  };
-  const bool w0 = rr_[0].waited > 0.5, w1 = rr_[1].waited > 0.5;
-  const bool long_wait = rr_[0].waited > 3.0 || rr_[1].waited > 3.0;
-  if (!long_wait) return;
-  std::vector<int> candidates;  // robots that might make way, in order of preference
-  if (w0 && w1) {
-    candidates = {1, 0};
-  } else {
-    const int other = rr_[0].waited > 3.0 ? 1 : 0;
-    const MobileFeedback fb = robots_[static_cast<size_t>(other)]->Feedback();
-    if (fb.activity != DriverActivity::kRunning) candidates = {other};
-  }
-  int yielder = -1;
-  Pose2 park;
-  // The plain rule first, home, by the first robot that can go there: it resolves most encounters.
-  for (int y : candidates) {
-    if (yielder < 0 && can_go_home(y)) yielder = y, park = RobotHome(y);
-  }
-  if (yielder < 0 && time_ < next_parking_search_) return;
-  const Navigator planner(config_.timing.limits, config_.timing.nav);
-  for (int y : candidates) {
-    if (!can_move(y) || yielder >= 0) continue;
-    const int o = 1 - y;
-    const Pose2 ypose = world_->robot_pose[static_cast<size_t>(y)];
-    const Pose2 opose = world_->robot_pose[static_cast<size_t>(o)];
-    const bool ycarry = world_->robot_carrying[static_cast<size_t>(y)];
-    const bool ocarry = world_->robot_carrying[static_cast<size_t>(o)];
-    // Where the other robot is heading: its current drive (home, when it is making way itself).
-    // A robot standing still is not going anywhere: any pose the yielder can reach helps.
-    const RobotRun& orun = rr_[static_cast<size_t>(o)];
-    const bool o_driving = driving(o);
-    std::vector<Pose2> spots;
-    if (Distance(ypose.position(), RobotHome(y).position()) > 0.05) spots.push_back(RobotHome(y));
-    const std::deque<Pose2>& trail = rr_[static_cast<size_t>(y)].trail;
-    for (auto it = trail.rbegin(); it != trail.rend(); ++it) {
-      if (Distance(it->position(), ypose.position()) > 0.10) spots.push_back(*it);
-    }
-    for (double dist : {0.25, 0.40}) {
-      for (int k = 0; k < 8; ++k) {
-        const double dir = ypose.theta + kPi * k / 4;
-        const Vec2 p = ypose.position() + dist * Heading(dir);
-        spots.push_back({p.x, p.y, ypose.theta});
-      }
-    }
-    // Last, poses 25 and 40 cm away along the lattice's 8 headings, facing along the way there
-    // (as after driving straight, forward or backward). The poses above keep the yielder's
-    // heading, and a robot that arrived at an angle in a tight corner may not keep it anywhere
-    // else: a carrying mobile-2 stopped near its home facing -150 deg, in the slot-2 docking run,
-    // can only back out into the strip between the keep-out and the table edge, facing 180 deg.
-    // (When it already faces a lattice heading, the ones facing that way are listed above.)
-    const double q = kPi / 4;
-    const bool on_lattice = std::abs(ypose.theta - std::round(ypose.theta / q) * q) < 1e-6;
-    for (double dist : {0.25, 0.40}) {
-      for (int k = 0; k < 8; ++k) {
-        const double dir = q * k;
-        const Vec2 p = ypose.position() + dist * Heading(dir);
-        for (double facing : {dir, dir + kPi}) {
-          if (on_lattice && std::abs(WrapAngle(facing - ypose.theta)) < 1e-6) continue;
-          spots.push_back({p.x, p.y, WrapAngle(facing)});
-        }
-      }
-    }
-    const NavContext yctx = ContextFor(ycarry, &opose, ocarry);
-    // It must also get on from there: where it resumes (its goal), or home.
-    const Pose2 onward = driving(y) ? rr_[static_cast<size_t>(y)].nav_goal : RobotHome(y);
-    const NavContext static_ctx = ContextFor(ycarry, nullptr, false);
-    // A spot where the robot itself would overlap the table edge, the keep-out, a block or the
-    // other robot is unreachable: skip it (Fits) before a lattice search floods the whole
-    // reachable region to find that out (the answer is the same, only cheaper).
-    for (const Pose2& s : spots) {
-      if (!Fits(s, yctx) || !planner.LatticeReachable(ypose, s, yctx)) continue;
-      if (!planner.LatticeReachable(s, onward, static_ctx)) continue;
-      if (o_driving &&
-          !planner.LatticeReachable(opose, orun.drive_goal, ContextFor(ocarry, &s, ycarry))) {
-        continue;
-      }
-      yielder = y;
-      park = s;
-      break;
-    }
-  }
-  if (yielder < 0) {
-    next_parking_search_ = time_ + kParkingSearchPeriod;
-    return;
-  }
-  RobotRun& run = rr_[static_cast<size_t>(yielder)];
-  MobileRobotDriver& d = *robots_[static_cast<size_t>(yielder)];
-  const Pose2 resume = run.nav_goal;
-  // Waiting to dock counts as driving: it drives back to its pre-grip pose afterwards.
-  const bool was_navigating = driving(yielder) || run.dock_wait;
-  run.dock_wait = false;
-  d.Stop();
-  ++run.yields;
-  run.yielding = was_navigating;
-  (void)Navigate(yielder, park);
-  if (was_navigating) run.nav_goal = resume;
-  rr_[0].waited = rr_[1].waited = 0.0;
 }
 
 void TeamExecutor::TickArm() {
@@ -1440,372 +1082,6 @@ void TeamExecutor::ClearEmergencyStop() {
   for (RobotRun& run : rr_) {
     if (run.state == RobotState::kStopped) run.state = RobotState::kIdle;
   }
-}
-
-Status TeamExecutor::RunManual(const std::function<bool()>& done, const char* what) {
-  const double until = time_ + 600.0;
-  while (!done() && time_ < until && !estop_) Tick();
-  if (estop_) return Status::Aborted(std::string(what) + ": emergency stop");
-  if (!done()) return Status::DeadlineExceeded(std::string(what) + " did not finish in 600 s");
-  return Status::Ok();
-}
-
-// ---------------------------------------------------------------------------------------------
-// Material: places, the supply, restocking.
-
-std::vector<int> TeamExecutor::Shortfall() const {
-  const size_t types = static_cast<size_t>(config_.spec->type_count());
-  std::vector<int> need(types, 0);
-  if (run_ != RunState::kRunning) return need;
-  auto material = [&](int id) {
-    const BlockState* b = const_cast<SimWorld&>(*world_).Find(id);
-    return b != nullptr && b->area == BlockArea::kMaterial;
-  };
-  for (size_t i = 0; i < tasks_.size(); ++i) {
-    if (tasks_[i].kind != TaskKind::kFetch || tasks_[i].step < 0) continue;
-    bool pending = task_state_[i] == kQueued;
-    for (const RobotRun& run : rr_) {
-      // Running and not yet gripped: its block still lies in the area (counted below).
-      pending = pending || (task_state_[i] == kRunning && run.task == static_cast<int>(i) &&
-                            material(run.block));
-    }
-    const size_t t = static_cast<size_t>(tasks_[i].action.block);
-    if (pending && t < types) ++need[t];
-  }
-  for (const BlockState& b : world_->blocks) {
-    if (b.area != BlockArea::kMaterial || b.type < 0 || static_cast<size_t>(b.type) >= types) continue;
-    // A block only a failed robot's body fences in is no supply (ChooseBlock skips it).
-    bool usable = false;
-    for (int r = 0; r < kRobotCount && !usable; ++r) {
-      usable = rr_[static_cast<size_t>(r)].state != RobotState::kFault && !Obstructed(r, b);
-    }
-    if (usable) --need[static_cast<size_t>(b.type)];
-  }
-  for (int& n : need) n = std::max(n, 0);
-  return need;
-}
-
-std::string TeamExecutor::DescribeWait(int type) const {
-  const std::vector<int> s = Shortfall();
-  const int n = type >= 0 && static_cast<size_t>(type) < s.size() ? s[static_cast<size_t>(type)] : 0;
-  return "waiting for " + std::to_string(std::max(n, 1)) + " " + config_.spec->BlockName(type);
-}
-
-bool TeamExecutor::PlaceUnderRobot(const Pose2& p) const {
-  const Obb fp = BlockFootprint(p).Inflated(0.02);
-  for (int r = 0; r < kRobotCount; ++r) {
-    const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(r)],
-                                  world_->robot_carrying[static_cast<size_t>(r)]);
-    for (int k = 0; k < body.count; ++k) {
-      if (Intersects(fp, body.parts[k])) return true;
-    }
-    for (const Obb& o : world_->reservation[static_cast<size_t>(r)]) {
-      if (Intersects(fp, o)) return true;
-    }
-  }
-  return false;
-}
-
-int TeamExecutor::FreeMarkerId() const {
-  for (int id = kFirstBlockMarkerId; id <= kLastBlockMarkerId; ++id) {
-    if (const_cast<SimWorld&>(*world_).Find(id) == nullptr) return id;
-  }
-  return -1;
-}
-
-void TeamExecutor::FillPlace(size_t k, int type) {
-  BlockState s;
-  s.id = FreeMarkerId();
-  s.type = type;
-  s.pose = places_[k].pose;
-  world_->blocks.push_back(s);
-  world_->map.SetBlock(s.id, BlockFootprint(s.pose));
-  places_[k].block = s.id;
-}
-
-void TeamExecutor::OnGripped(int block_id) {
-  for (Place& p : places_) {
-    if (p.block == block_id) {
-      p.block = -1;
-      p.free_since = time_;
-    }
-  }
-}
-
-void TeamExecutor::SetMaterialWait(int r, int type) {
-  RobotRun& run = rr_[static_cast<size_t>(r)];
-  TeamEvent e;
-  e.robot = r;
-  if (type < 0) {
-    if (run.material_wait < 0) return;
-    e.kind = EventKind::kMaterialWaitOver;
-    e.message = "material for " + RobotName(r) + " arrived";
-    run.material_wait = -1;
-    run.wait_message.clear();
-    Emit(e);
-    return;
-  }
-  // A new event when the wait begins or what it lacks changes; not when material has come and
-  // the robot takes it next tick (its WAIT_OVER follows).
-  const std::string m = DescribeWait(type);
-  const int lacking = Shortfall()[static_cast<size_t>(type)];
-  if (run.material_wait == type && (run.wait_message == m || lacking == 0)) return;
-  run.material_wait = type;
-  run.wait_message = m;
-  e.kind = EventKind::kMaterialWait;
-  e.counts = Shortfall();
-  e.message = m;
-  Emit(e);
-}
-
-void TeamExecutor::TickSupply() {
-  if (run_ != RunState::kRunning) return;
-  bool waiting = false;
-  for (const RobotRun& run : rr_) waiting = waiting || run.material_wait >= 0;
-  if (waiting) report_.material_wait += config_.step;
-  if (config_.supply.mode != SupplyMode::kAutomatic || time_ < supply_busy_until_ - 1e-9) return;
-  const std::vector<int> lack = Shortfall();
-  int most = -1, lacking = 0;
-  for (size_t t = 0; t < lack.size(); ++t) {
-    lacking += lack[t];
-    if (lack[t] > 0 && (most < 0 || lack[t] > lack[static_cast<size_t>(most)])) most = static_cast<int>(t);
-  }
-  if (most < 0) return;  // the area covers the run: the supply never acts
-  const double refill = config_.supply.refill_time;
-  // The free place nearest the unloading area that has waited long enough and no robot is on.
-  int best = -1, free_places = 0;
-  for (size_t k = 0; k < places_.size(); ++k) {
-    if (places_[k].block >= 0) continue;
-    ++free_places;
-    if (time_ - places_[k].free_since < refill - 1e-9 || PlaceUnderRobot(places_[k].pose)) continue;
-    if (best < 0 || places_[k].pose.x > places_[static_cast<size_t>(best)].pose.x) best = static_cast<int>(k);
-  }
-  TeamEvent e;
-  e.kind = EventKind::kRestocked;
-  e.counts.assign(lack.size(), 0);
-  if (best >= 0 && FreeMarkerId() >= 0) {
-    FillPlace(static_cast<size_t>(best), most);
-    supply_busy_until_ = time_ + refill;
-    e.counts[static_cast<size_t>(most)] = 1;
-    e.block_id = places_[static_cast<size_t>(best)].block;
-    e.message = "supply: restocked 1 " + config_.spec->BlockName(most);
-    Emit(e);
-    for (int r = 0; r < kRobotCount; ++r) {
-      if (rr_[static_cast<size_t>(r)].material_wait >= 0) {
-        SetMaterialWait(r, rr_[static_cast<size_t>(r)].material_wait);  // the count went down
-      }
-    }
-    return;
-  }
-  if (free_places >= lacking) return;  // places will free up as robots leave them
-  // No room for what the run lacks: take away a block the run does not need, from its place.
-  std::vector<int> spare(lack.size(), 0);
-  {
-    // Blocks of a type beyond what the remaining fetches use.
-    std::vector<int> need(lack.size(), 0);
-    for (size_t i = 0; i < tasks_.size(); ++i) {
-      const bool open = task_state_[i] == kQueued || task_state_[i] == kRunning;
-      if (tasks_[i].kind == TaskKind::kFetch && open && tasks_[i].step >= 0) {
-        ++need[static_cast<size_t>(tasks_[i].action.block)];
-      }
-    }
-    for (const BlockState& b : world_->blocks) {
-      if (b.area == BlockArea::kMaterial) ++spare[static_cast<size_t>(b.type)];
-    }
-    for (size_t t = 0; t < spare.size(); ++t) spare[t] -= need[t];
-  }
-  for (size_t k = 0; k < places_.size(); ++k) {
-    const int id = places_[k].block;
-    if (id < 0) continue;
-    const BlockState* b = world_->Find(id);
-    if (b == nullptr || spare[static_cast<size_t>(b->type)] <= 0 || PlaceUnderRobot(b->pose)) continue;
-    bool targeted = false;
-    for (const RobotRun& run : rr_) targeted = targeted || (run.task >= 0 && run.block == id);
-    if (targeted) continue;
-    const int type = b->type;
-    world_->map.RemoveBlock(id);
-    world_->blocks.erase(std::find_if(world_->blocks.begin(), world_->blocks.end(),
-                                      [&](const BlockState& x) { return x.id == id; }));
-    places_[k].block = -1;
-    places_[k].free_since = time_;
-    supply_busy_until_ = time_ + refill;
-    e.counts[static_cast<size_t>(type)] = -1;
-    e.block_id = id;
-    e.message = "supply: took away 1 " + config_.spec->BlockName(type) +
-                " the build does not need, to make room";
-    Emit(e);
-    return;
-  }
-}
-
-Status TeamExecutor::Restock(const std::vector<int>& counts) {
-  if (estop_) {
-    return Status::FailedPrecondition(
-        "the emergency stop is latched; clear it first (nothing was restocked)");
-  }
-  const WorkspaceSpec& spec = *config_.spec;
-  if (static_cast<int>(counts.size()) != spec.type_count()) {
-    return Status::InvalidArgument("counts: " + std::to_string(counts.size()) +
-                                   " entries for " + std::to_string(spec.type_count()) +
-                                   " block types");
-  }
-  int total = 0;
-  for (size_t t = 0; t < counts.size(); ++t) {
-    if (counts[t] < 0) {
-      return Status::InvalidArgument(spec.BlockName(static_cast<int>(t)) + ": count " +
-                                     std::to_string(counts[t]) + " is negative");
-    }
-    total += counts[t];
-  }
-  if (total == 0) return Status::InvalidArgument("counts: no blocks to restock");
-  std::vector<size_t> free;
-  int held = 0;
-  for (size_t k = 0; k < places_.size(); ++k) {
-    if (places_[k].block >= 0) ++held;
-    else if (!PlaceUnderRobot(places_[k].pose)) free.push_back(k);
-  }
-  if (total > static_cast<int>(free.size())) {
-    return Status::InvalidArgument(
-        "counts: " + std::to_string(total) + " blocks are more than the material area holds: " +
-        std::to_string(free.size()) + " free places (" + std::to_string(places_.size()) +
-        " places, " + std::to_string(held) + " hold blocks" +
-        (static_cast<int>(places_.size()) - held > static_cast<int>(free.size())
-             ? ", the rest under a robot)"
-             : ")"));
-  }
-  int ids = 0;
-  for (int id = kFirstBlockMarkerId; id <= kLastBlockMarkerId; ++id) ids += world_->Find(id) ? 0 : 1;
-  if (total > ids) {
-    return Status::InvalidArgument("counts: " + std::to_string(total) +
-                                   " blocks need more marker ids than are unused (" +
-                                   std::to_string(ids) + " of " +
-                                   std::to_string(kFirstBlockMarkerId) + ".." +
-                                   std::to_string(kLastBlockMarkerId) + ")");
-  }
-  // Nearest the unloading area first: the shortest fetches.
-  std::stable_sort(free.begin(), free.end(), [&](size_t a, size_t b) {
-    return places_[a].pose.x > places_[b].pose.x;
-  });
-  size_t next = 0;
-  std::string what;
-  for (size_t t = 0; t < counts.size(); ++t) {
-    for (int i = 0; i < counts[t]; ++i) FillPlace(free[next++], static_cast<int>(t));
-    if (counts[t] > 0) {
-      what += (what.empty() ? "" : ", ") + std::to_string(counts[t]) + " " +
-              spec.BlockName(static_cast<int>(t));
-    }
-  }
-  TeamEvent e;
-  e.kind = EventKind::kRestocked;
-  e.counts = counts;
-  e.message = "operator: restocked " + what;
-  Emit(e);
-  for (int r = 0; r < kRobotCount; ++r) {
-    if (rr_[static_cast<size_t>(r)].material_wait >= 0) {
-      SetMaterialWait(r, rr_[static_cast<size_t>(r)].material_wait);
-    }
-  }
-  return Status::Ok();
-}
-
-StatusOr<int> TeamExecutor::ManualFetch(int robot, int block_type) {
-  if (estop_) return Status::FailedPrecondition("the emergency stop is latched; clear it first");
-  if (run_ == RunState::kRunning) return Status::FailedPrecondition("a run is in progress");
-  if (robot < 0 || robot >= kRobotCount) {
-    return Status::InvalidArgument("robot " + std::to_string(robot) + " is not a mobile robot");
-  }
-  if (!config_.spec->IsValidBlock(block_type)) {
-    return Status::InvalidArgument("block type " + std::to_string(block_type) + " unknown");
-  }
-  RobotRun& run = rr_[static_cast<size_t>(robot)];
-  if (run.state == RobotState::kFault) {
-    return Status::FailedPrecondition(RobotName(robot) + " has failed: " + run.fault_reason);
-  }
-  bool slot_free = false;
-  for (int s = 0; s < static_cast<int>(UnloadingSlots().size()); ++s) slot_free = slot_free || SlotUsable(s, robot);
-  if (!slot_free) return Status::FailedPrecondition("every unloading slot holds a block");
-  if (ChooseBlock(robot, block_type, -1) < 0) {
-    return Status::NotFound("no " + config_.spec->BlockName(block_type) +
-                            " left in the material area (Restock adds blocks)");
-  }
-  Task t;
-  t.index = static_cast<int>(tasks_.size());
-  t.kind = TaskKind::kFetch;
-  t.step = -1;
-  t.action = Action{Cell{}, block_type};
-  t.robot = robot;
-  tasks_.push_back(t);
-  task_state_.push_back(kQueued);
-  manual_ = true;
-  report_.message.clear();
-  run.state = RobotState::kIdle;
-  if (!StartFetch(robot, static_cast<size_t>(t.index))) {
-    manual_ = false;
-    return Status::FailedPrecondition(RobotName(robot) + " could not start: " + report_.message);
-  }
-  const int block = run.block;
-  RT_RETURN_IF_ERROR(RunManual([&] { return !manual_; }, "manual fetch"));
-  if (task_state_[static_cast<size_t>(t.index)] != kDone) {
-    return Status::Aborted("manual fetch by " + RobotName(robot) + " failed: " + report_.message);
-  }
-  // Park out of the way of the other robot.
-  (void)robots_[static_cast<size_t>(robot)]->NavigateTo(RobotHome(robot));
-  RT_RETURN_IF_ERROR(RunManual(
-      [&] { return robots_[static_cast<size_t>(robot)]->Feedback().activity != DriverActivity::kRunning; },
-      "parking"));
-  return block;
-}
-
-Status TeamExecutor::ManualPlace(const Cell& cell, int block_id) {
-  if (estop_) return Status::FailedPrecondition("the emergency stop is latched; clear it first");
-  if (run_ == RunState::kRunning) return Status::FailedPrecondition("a run is in progress");
-  const WorkspaceSpec& spec = *config_.spec;
-  if (!spec.Contains(cell) || !CellCentre(cell).ok()) {
-    return Status::InvalidArgument(DescribeCell(cell) + ": outside the " +
-                                   std::to_string(spec.levels()) + "x" + std::to_string(spec.rows()) +
-                                   "x" + std::to_string(spec.cols()) + " workspace");
-  }
-  // The requested block, or the one that has waited longest.
-  BlockState* b = nullptr;
-  for (BlockState& s : world_->blocks) {
-    if (s.area != BlockArea::kUnloading) continue;
-    if (block_id >= 0 ? s.id == block_id : (b == nullptr || s.drop_seq < b->drop_seq)) b = &s;
-  }
-  if (b == nullptr) {
-    return Status::FailedPrecondition(block_id >= 0 ? "block " + std::to_string(block_id) +
-                                                          " is not in the unloading area"
-                                                    : "no block is waiting in the unloading area");
-  }
-  // Support rules through core::State: a target of what is built plus this block.
-  const Action a{cell, b->type};
-  if (built_.BlockAt(cell).has_value()) {
-    return Status::InvalidArgument(spec.Describe(a) + ": the cell is already filled");
-  }
-  Structure target = built_;
-  target.Set(cell, b->type);
-  State check(target);
-  for (int i = 0; i < spec.cell_count(); ++i) {  // cell order is level-major: supports first
-    const std::optional<int> t = built_.BlockAtIndex(i);
-    if (t) RT_RETURN_IF_ERROR(check.Apply(Action{spec.CellAt(i), *t}));
-  }
-  RT_RETURN_IF_ERROR(check.Check(a));
-  StatusOr<std::vector<ArmWaypoint>> plan =
-      PlanPlacement(arm_, sim_arm_->Feedback().joints, UnloadingSlots()[static_cast<size_t>(b->slot)],
-                    b->pose.theta, spec.BlockName(b->type) == "CUBE", cell);
-  if (!plan.ok()) return plan.status();
-  arm_plan_ = std::move(*plan);
-  arm_leg_ = 0;
-  arm_switching_ = false;
-  arm_block_ = b->id;
-  arm_task_ = -2;  // manual
-  manual_cell_ = cell;
-  manual_ = true;
-  (void)sim_arm_->MoveTo(arm_plan_[0].target, arm_plan_[0].duration);
-  const int id = b->id;
-  RT_RETURN_IF_ERROR(RunManual([&] { return !manual_; }, "manual place"));
-  const BlockState* placed = world_->Find(id);
-  if (placed->area != BlockArea::kConstruction) return Status::Internal("the block was not placed");
-  return Status::Ok();
 }
 
 TeamStatus TeamExecutor::Snapshot() const {

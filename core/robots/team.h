@@ -48,6 +48,7 @@
 #include "core/robots/geometry.h"
 #include "core/robots/navigation.h"
 #include "core/robots/sim_drivers.h"
+#include "core/robots/traffic.h"
 #include "core/state.h"
 #include "core/status.h"
 #include "core/structure.h"
@@ -260,6 +261,8 @@ class TeamExecutor {
   const SimMobileRobot& sim_robot(int r) const { return *robots_[static_cast<size_t>(r)]; }
 
  private:
+  friend class Traffic;
+
   explicit TeamExecutor(TeamConfig config);
   Status Init(uint64_t seed);
   void Tick();
@@ -293,46 +296,6 @@ class TeamExecutor {
   void FailRobot(int r, const std::string& why);
   void Reassign(int from_robot);
   bool StartFetch(int r, size_t task);
-  Status Navigate(int r, const Pose2& goal);
-  void ResolveDeadlock();
-  // Where robot r waits for a slot or parks with nothing to do: its home, or the pose
-  // HomeFallback chose after a trip home was found unreachable.
-  Pose2 HomeFor(int r) const;
-  // A trip home ended NOT_FOUND (home is a tight pose: it cannot turn there past about 20 deg
-  // for the keep-out corner, so the lattice connects it only from some anchors): the nearest pose
-  // 2..20 cm short of home along its heading that the lattice reaches from where the robot stands
-  // (the other robot ignored, as the navigator does), else where it stands.
-  Pose2 HomeFallback(int r) const;
-  // The static map for a robot carrying or not, with the other robot's body at `other` if given.
-  NavContext ContextFor(bool carrying, const Pose2* other, bool other_carrying) const;
-  // Whether a robot (ctx.carrying) at `pose` overlaps none of the map and ctx.others.
-  bool Fits(const Pose2& pose, const NavContext& ctx) const;
-  static constexpr int kMaxYields = 6;  // times a robot makes way per task
-  // A parking search that found nothing is not repeated for this long (simulated s): while
-  // both robots stand still it would find nothing again, and each costs many lattice searches.
-  static constexpr double kParkingSearchPeriod = 1.0;
-  bool SlotUsable(int slot, int robot) const;
-  // Whether slot `slot`'s approach (the chassis at the pre-drop pose, along the docking run, and
-  // the carried block's way into the slot) is clear of what the other robot stands on or has
-  // reserved. A robot picks a usable slot with a clear approach first, and switches to one when
-  // the other robot stands in the approach of its own (one stuck near its home, typically).
-  bool ApproachClear(int slot, int robot) const;
-  // Robot r (carrying, on its way to slot run.slot or waiting at its pre-drop pose) takes another
-  // usable slot with a clear approach, if there is one; returns whether it did.
-  bool SwitchSlot(int r);
-  // The block robot `robot` fetches next for `type` (`preferred` when it can), and the heading it
-  // grips it from (`heading`, if given). With `lanes`, a block only gripped from a material lane
-  // the other robot holds is skipped (see ReleaseLanes); -1 when there is none.
-  int ChooseBlock(int robot, int type, int preferred, double* heading = nullptr,
-                  bool lanes = true) const;
-  // The traffic rule in the material area: a robot holds the driving lane of its fetch (between
-  // rows 0 and 1: lane 0; rows 1 and 2: lane 1) from the start of the fetch until its body has
-  // left the lane after gripping, and the other robot does not drive into a held lane. Two
-  // robots never meet in a lane, where neither could turn past the other. Releases the lanes of
-  // robots that are out of them.
-  void ReleaseLanes();
-  // Whether a failed robot's body fences in the approach to `b` for robot `robot`.
-  bool Obstructed(int robot, const BlockState& b) const;
   Status RunManual(const std::function<bool()>& done, const char* what);
 
   TeamConfig config_;
@@ -345,7 +308,6 @@ class TeamExecutor {
   double time_ = 0.0;         // ticks_ * step: no drift from adding steps
   int64_t ticks_ = 0;
   double carry_ = 0.0;        // simulated time not yet stepped
-  double next_parking_search_ = 0.0;  // ResolveDeadlock searches again from this time on
   int64_t pose_every_ = 4;    // ticks between pose events
   bool paused_ = false;
   bool estop_ = false;
@@ -356,7 +318,9 @@ class TeamExecutor {
 
   // The run.
   std::vector<Task> tasks_;
-  std::vector<int> task_state_;  // 0 queued, 1 running, 2 done, 3 failed, 4 cancelled
+  // What has become of each task.
+  enum TaskStateCode { kQueued = 0, kRunning = 1, kDone = 2, kFailedTask = 3, kCancelledTask = 4 };
+  std::vector<int> task_state_;
   std::optional<State> state_;   // the target and what is built toward it
   Structure built_;
   int next_place_ = 0;           // plan step the arm places next
@@ -417,6 +381,7 @@ class TeamExecutor {
   std::optional<Cell> manual_cell_;
   double arm_busy_ = 0.0;
   double last_place_end_ = 0.0;
+  Traffic traffic_{*this};
 };
 
 }  // namespace robotteam::robots
