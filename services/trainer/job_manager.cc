@@ -17,7 +17,6 @@
 #include "core/training/search.h"
 #include "core/training/training.h"
 #include "services/common/convert.h"
-#include "services/common/files.h"
 #include "services/common/metrics.h"
 #include "services/common/model_artifact.h"
 #include "services/trainer/training_config.h"
@@ -48,61 +47,41 @@ std::string WorkspaceOf(const v1::DemonstrationFilter& filter) {
 }  // namespace
 
 JobManager::JobManager(JobManagerOptions options, const server::StoreClient& store)
-    : options_(std::move(options)), store_(store) {}
+    : options_(std::move(options)),
+      store_(store),
+      jobs_({.dir = fs::path(options_.data_dir) / "jobs",
+             .collection = std::string(kCollection),
+             .log_extension = ".progress"}) {}
 
 JobManager::~JobManager() { Shutdown(); }
 
 Status JobManager::Start() {
-  const fs::path dir = fs::path(options_.data_dir) / "jobs";
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) return Status::InvalidArgument("data dir " + dir.string() + ": " + ec.message());
+  RT_RETURN_IF_ERROR(jobs_.Open());
   std::lock_guard lock(mu_);
-  std::vector<fs::path> files;
-  for (const auto& entry : fs::directory_iterator(dir, ec)) {
-    if (entry.path().extension() == ".tmp") {
-      fs::remove(entry.path(), ec);  // an interrupted write; the previous file is intact
-    } else if (entry.path().extension() == ".binpb") {
-      files.push_back(entry.path());
-    }
+  for (const std::string& name :
+       jobs_.Select([](const v1::TrainingJob& j) { return j.state() == v1::TrainingJob::RUNNING; })) {
+    jobs_.Update(name, [](v1::TrainingJob& job) {
+      const auto& p = job.progress();
+      job.set_state(v1::TrainingJob::FAILED);
+      job.set_error("interrupted: the trainer stopped unexpectedly while the job ran (round " +
+                    std::to_string(p.round()) + ", epoch " + std::to_string(p.epoch()) + " of " +
+                    std::to_string(p.epochs()) + "); create it again to retrain");
+      Stamp(job.mutable_end_time());
+      spdlog::warn("{}: {}", job.name(), job.error());
+    });
   }
-  if (ec) return Status::InvalidArgument("data dir " + dir.string() + ": " + ec.message());
-  for (const fs::path& file : files) {
-    StatusOr<std::string> bytes = server::ReadFile(file);
-    if (!bytes.ok()) return bytes.status();
-    auto entry = std::make_unique<Entry>();
-    if (!entry->job.ParseFromString(*bytes)) {
-      return Status::DataLoss(file.string() + ": not a training job record");
-    }
-    StatusOr<int64_t> id = convert::ParseName(entry->job.name(), kCollection);
-    if (!id.ok()) return id.status().WithContext(file.string());
-    if (entry->job.state() == v1::TrainingJob::RUNNING) {
-      const auto& p = entry->job.progress();
-      entry->job.set_state(v1::TrainingJob::FAILED);
-      entry->job.set_error("interrupted: the trainer stopped unexpectedly while the job ran "
-                           "(round " + std::to_string(p.round()) + ", epoch " +
-                           std::to_string(p.epoch()) + " of " + std::to_string(p.epochs()) +
-                           "); create it again to retrain");
-      Stamp(entry->job.mutable_end_time());
-      spdlog::warn("{}: {}", entry->job.name(), entry->job.error());
-      Persist(*entry);
-    }
-    if (Ended(entry->job.state()) && fs::exists(ProgressPath(entry->job.name()), ec)) {
-      entry->progress_in_file = true;
-    } else if (entry->job.has_progress()) {
-      entry->progress.push_back(entry->job.progress());
-    }
-    if (!entry->job.client_request_id().empty()) {
-      by_request_id_[entry->job.client_request_id()] = entry->job.name();
-    }
-    next_id_ = std::max(next_id_, *id + 1);
-    jobs_[*id] = std::move(entry);
+  // A job's log is its archived file, or else its last record alone.
+  for (const std::string& name : jobs_.Select([](const v1::TrainingJob&) { return true; })) {
+    const v1::TrainingJob job = jobs_.Get(name).value();
+    if (job.has_progress()) (void)jobs_.Append(name, job.progress());  // refused when archived
+    if (Ended(job.state())) jobs_.Close(name);
   }
-  for (const auto& [id, entry] : jobs_) {
-    if (entry->job.state() == v1::TrainingJob::QUEUED) queue_.push_back(entry->job.name());
+  for (const std::string& name :
+       jobs_.Select([](const v1::TrainingJob& j) { return j.state() == v1::TrainingJob::QUEUED; })) {
+    queue_.push_back(name);
   }
   DropOldEndedJobs();  // a lowered --max-ended-jobs applies at once
-  spdlog::info("training jobs: {} found in {}, {} queued", jobs_.size(), dir.string(),
+  spdlog::info("training jobs: {} found in {}/jobs, {} queued", jobs_.size(), options_.data_dir,
                queue_.size());
   worker_ = std::thread([this] { WorkerLoop(); });
   return Status::Ok();
@@ -114,57 +93,16 @@ void JobManager::Shutdown() {
     if (shutdown_) return;
     shutdown_ = true;
   }
+  jobs_.Shutdown();
   changed_.notify_all();
   if (worker_.joinable()) worker_.join();
-}
-
-JobManager::Entry* JobManager::Find(const std::string& name) {
-  StatusOr<int64_t> id = convert::ParseName(name, kCollection);
-  if (!id.ok()) return nullptr;
-  auto it = jobs_.find(*id);
-  return it == jobs_.end() ? nullptr : it->second.get();
-}
-const JobManager::Entry* JobManager::Find(const std::string& name) const {
-  return const_cast<JobManager*>(this)->Find(name);
-}
-
-void JobManager::Persist(const Entry& entry) const {
-  StatusOr<int64_t> id = convert::ParseName(entry.job.name(), kCollection);
-  const fs::path path =
-      fs::path(options_.data_dir) / "jobs" / (std::to_string(id.ok() ? *id : 0) + ".binpb");
-  if (Status s = server::WriteFileAtomically(path, entry.job.SerializeAsString()); !s.ok()) {
-    // The job goes on in memory; the log says its record on disk is behind.
-    spdlog::error("{}: cannot persist the job record: {}", entry.job.name(), s.ToString());
-  }
-}
-
-fs::path JobManager::ProgressPath(const std::string& name) const {
-  return fs::path(options_.data_dir) / "jobs" /
-         (std::to_string(convert::ParseName(name, kCollection).value()) + ".progress");
-}
-
-void JobManager::ArchiveProgress(Entry& entry) const {
-  if (entry.progress_in_file) return;
-  if (Status s = server::WriteRecordsAtomically(ProgressPath(entry.job.name()), entry.progress);
-      !s.ok()) {
-    spdlog::error("{}: its progress records stay in memory: {}", entry.job.name(), s.ToString());
-    return;
-  }
-  std::vector<v1::TrainingProgress>().swap(entry.progress);
-  entry.progress_in_file = true;
 }
 
 StatusOr<v1::TrainingJob> JobManager::Create(const v1::TrainingJob& request) {
   if (request.client_request_id().size() > kMaxRequestIdLength) {
     return Status::InvalidArgument("client_request_id: longer than 128 characters");
   }
-  {
-    std::lock_guard lock(mu_);
-    if (auto it = by_request_id_.find(request.client_request_id());
-        !request.client_request_id().empty() && it != by_request_id_.end()) {
-      return Find(it->second)->job;
-    }
-  }
+  if (auto found = jobs_.FindByRequestId(request.client_request_id())) return *found;
   StatusOr<CandidateSet> candidates = Candidates(request.config());
   if (!candidates.ok()) return candidates.status();
   if (request.test_fraction() < 0 || request.test_fraction() >= 1) {
@@ -182,21 +120,18 @@ StatusOr<v1::TrainingJob> JobManager::Create(const v1::TrainingJob& request) {
     StatusOr<Structure> s = Structure::ParseValid(*spec, request.self_training_grids(i));
     if (!s.ok()) return s.status().WithContext("self_training_grids[" + std::to_string(i) + "]");
   }
-
   std::lock_guard lock(mu_);
   if (shutdown_) return Status::Unavailable("the trainer is shutting down");
-  if (auto it = by_request_id_.find(request.client_request_id());
-      !request.client_request_id().empty() && it != by_request_id_.end()) {
-    return Find(it->second)->job;  // a concurrent retry won the race
+  if (auto found = jobs_.FindByRequestId(request.client_request_id())) {
+    return *found;  // a concurrent retry won the race
   }
   if (static_cast<int>(queue_.size()) >= options_.max_queued_jobs) {
     return Status::ResourceExhausted("the job queue is full: " + std::to_string(queue_.size()) +
                                      " jobs queued (max_queued_jobs " +
                                      std::to_string(options_.max_queued_jobs) + ")");
   }
-  auto entry = std::make_unique<Entry>();
-  v1::TrainingJob& job = entry->job;
-  job.set_name(convert::MakeName(kCollection, next_id_));
+  v1::TrainingJob job;
+  job.set_name(convert::MakeName(kCollection, jobs_.NextId()));
   *job.mutable_data_filter() = request.data_filter();
   *job.mutable_config() = request.config();
   *job.mutable_self_training_grids() = request.self_training_grids();
@@ -205,105 +140,57 @@ StatusOr<v1::TrainingJob> JobManager::Create(const v1::TrainingJob& request) {
   job.set_client_request_id(request.client_request_id());
   job.set_state(v1::TrainingJob::QUEUED);
   Stamp(job.mutable_create_time());
-  Persist(*entry);
-  if (!job.client_request_id().empty()) by_request_id_[job.client_request_id()] = job.name();
+  RT_RETURN_IF_ERROR(jobs_.Insert(job));
   queue_.push_back(job.name());
-  v1::TrainingJob out = job;
-  jobs_[next_id_++] = std::move(entry);
-  spdlog::info("{} queued ({} in the queue)", out.name(), queue_.size());
+  spdlog::info("{} queued ({} in the queue)", job.name(), queue_.size());
   changed_.notify_all();
-  return out;
+  return job;
 }
 
 StatusOr<v1::TrainingJob> JobManager::Get(const std::string& name) const {
-  RT_RETURN_IF_ERROR(convert::ParseName(name, kCollection).status().WithContext("name"));
-  std::lock_guard lock(mu_);
-  const Entry* entry = Find(name);
-  if (!entry) return Status::NotFound(name + " does not exist");
-  return entry->job;
+  return jobs_.Get(name);
 }
 
 std::vector<v1::TrainingJob> JobManager::List(int64_t after, int limit, int64_t* next) const {
-  std::lock_guard lock(mu_);
-  std::vector<v1::TrainingJob> out;
-  *next = 0;
-  for (auto it = jobs_.rbegin(); it != jobs_.rend(); ++it) {
-    if (after > 0 && it->first >= after) continue;
-    if (static_cast<int>(out.size()) == limit) {
-      *next = out.empty() ? 0 : convert::ParseName(out.back().name(), kCollection).value();
-      break;
-    }
-    out.push_back(it->second->job);
-  }
-  return out;
+  return jobs_.List(after, limit, next);
 }
 
 StatusOr<v1::TrainingJob> JobManager::Cancel(const std::string& name) {
-  RT_RETURN_IF_ERROR(convert::ParseName(name, kCollection).status().WithContext("name"));
   std::lock_guard lock(mu_);
-  Entry* entry = Find(name);
-  if (!entry) return Status::NotFound(name + " does not exist");
-  if (Ended(entry->job.state())) return entry->job;
-  entry->cancel_requested = true;
-  entry->job.set_state(v1::TrainingJob::CANCELLED);
-  entry->job.set_error("cancelled by request");
-  Stamp(entry->job.mutable_end_time());
+  StatusOr<v1::TrainingJob> job = jobs_.Get(name);
+  if (!job.ok() || Ended(job->state())) return job;
+  if (running_ == name) running_cancelled_ = true;
+  jobs_.Update(name, [&](v1::TrainingJob& j) {
+    j.set_state(v1::TrainingJob::CANCELLED);
+    j.set_error("cancelled by request");
+    Stamp(j.mutable_end_time());
+    *job = j;
+  });
+  jobs_.Close(name);  // its stream ends now; a running job's log moves to its file when it stops
   queue_.erase(std::remove(queue_.begin(), queue_.end(), name), queue_.end());
-  Persist(*entry);
   spdlog::info("{} cancelled", name);
-  changed_.notify_all();
-  v1::TrainingJob out = entry->job;
   DropOldEndedJobs();
-  return out;
+  return job;
 }
 
 StatusOr<bool> JobManager::WaitForProgress(const std::string& name, size_t from,
                                            std::vector<v1::TrainingProgress>* records,
                                            std::chrono::steady_clock::time_point deadline) const {
-  std::unique_lock lock(mu_);
-  records->clear();
-  while (true) {
-    const Entry* entry = Find(name);
-    if (!entry) return false;
-    if (entry->progress_in_file) {
-      // An ended job: its records no longer change, so they are read without the lock.
-      const fs::path path = ProgressPath(name);
-      lock.unlock();
-      StatusOr<std::vector<v1::TrainingProgress>> all =
-          server::ReadRecords<v1::TrainingProgress>(path);
-      if (!all.ok()) return all.status();
-      if (all->size() > from) {
-        records->assign(std::make_move_iterator(all->begin() + static_cast<std::ptrdiff_t>(from)),
-                        std::make_move_iterator(all->end()));
-      }
-      return false;
-    }
-    if (entry->progress.size() > from) {
-      records->assign(entry->progress.begin() + static_cast<std::ptrdiff_t>(from),
-                      entry->progress.end());
-      return true;
-    }
-    if (Ended(entry->job.state()) || shutdown_) return false;
-    if (changed_.wait_until(lock, deadline) == std::cv_status::timeout) return true;
-  }
+  return jobs_.Wait(name, from, records, deadline);
 }
 
-bool JobManager::StopRequested(const std::string& name) const {
+bool JobManager::StopRequested() const {
   std::lock_guard lock(mu_);
-  const Entry* entry = Find(name);
-  return shutdown_ || !entry || entry->cancel_requested;
+  return shutdown_ || running_cancelled_;
 }
 
 void JobManager::AddProgress(const std::string& name, v1::TrainingProgress progress) {
   std::lock_guard lock(mu_);
-  Entry* entry = Find(name);
-  if (!entry) return;
+  if (running_cancelled_) return;  // ended: its record keeps the progress it had
   progress.set_job(name);
   Stamp(progress.mutable_time());
-  entry->progress.push_back(progress);
-  *entry->job.mutable_progress() = std::move(progress);
-  Persist(*entry);
-  changed_.notify_all();
+  (void)jobs_.Append(name, progress);
+  jobs_.Update(name, [&](v1::TrainingJob& job) { *job.mutable_progress() = std::move(progress); });
 }
 
 void JobManager::WorkerLoop() {
@@ -315,81 +202,65 @@ void JobManager::WorkerLoop() {
       if (shutdown_) return;
       name = queue_.front();
       queue_.pop_front();
-      Entry* entry = Find(name);
-      if (!entry || entry->job.state() != v1::TrainingJob::QUEUED) continue;
-      entry->job.set_state(v1::TrainingJob::RUNNING);
-      entry->running = true;
-      Stamp(entry->job.mutable_start_time());
-      Persist(*entry);
-      changed_.notify_all();
+      StatusOr<v1::TrainingJob> job = jobs_.Get(name);
+      if (!job.ok() || job->state() != v1::TrainingJob::QUEUED) continue;
+      jobs_.Update(name, [](v1::TrainingJob& j) {
+        j.set_state(v1::TrainingJob::RUNNING);
+        Stamp(j.mutable_start_time());
+      });
+      running_ = name;
+      running_cancelled_ = false;
     }
     RunJob(name);
     std::lock_guard lock(mu_);
-    Find(name)->running = false;
+    running_.clear();
+    running_cancelled_ = false;
     DropOldEndedJobs();
   }
 }
 
 void JobManager::DropOldEndedJobs() {
-  int ended = 0;
-  for (const auto& [id, entry] : jobs_) ended += Ended(entry->job.state()) && !entry->running;
-  for (auto it = jobs_.begin(); ended > options_.max_ended_jobs && it != jobs_.end();) {
-    const Entry& entry = *it->second;
-    if (!Ended(entry.job.state()) || entry.running) {
-      ++it;
-      continue;
-    }
-    std::error_code ignored;  // a file already gone is not an error
-    fs::remove(fs::path(options_.data_dir) / "jobs" / (std::to_string(it->first) + ".binpb"),
-               ignored);
-    fs::remove(ProgressPath(entry.job.name()), ignored);
-    by_request_id_.erase(entry.job.client_request_id());
-    spdlog::info("{} dropped: more than {} ended jobs are kept", entry.job.name(),
+  const size_t keep = static_cast<size_t>(std::max(options_.max_ended_jobs, 0));
+  for (const v1::TrainingJob& job : jobs_.DropOldest(keep, [&](const v1::TrainingJob& j) {
+         return Ended(j.state()) && j.name() != running_;
+       })) {
+    spdlog::info("{} dropped: more than {} ended jobs are kept", job.name(),
                  options_.max_ended_jobs);
-    it = jobs_.erase(it);
-    --ended;
   }
 }
 
 void JobManager::RunJob(const std::string& name) {
-  v1::TrainingJob job;
-  {
-    std::lock_guard lock(mu_);
-    job = Find(name)->job;
-  }
+  const v1::TrainingJob job = jobs_.Get(name).value();  // only the worker drops a running job
   spdlog::info("{} started", name);
   Status status = Execute(name, job);
 
   std::lock_guard lock(mu_);
-  Entry* entry = Find(name);
-  if (entry->cancel_requested) {  // already marked CANCELLED by Cancel
-    ArchiveProgress(*entry);
+  if (running_cancelled_) {  // already marked CANCELLED by Cancel
+    jobs_.Archive(name);
     return;
   }
   if (shutdown_ && status.code() == StatusCode::kCancelled) {
     // A graceful shutdown: back to the queue, to start over after the restart.
-    const auto& p = entry->job.progress();
-    spdlog::info("{} re-queued: the trainer is shutting down (it reached round {}, epoch {})",
-                 name, p.round(), p.epoch());
-    entry->job.set_state(v1::TrainingJob::QUEUED);
-    entry->job.clear_start_time();
-    entry->job.clear_progress();
-    entry->progress.clear();
-    Persist(*entry);
-    changed_.notify_all();
+    jobs_.Update(name, [&](v1::TrainingJob& j) {
+      spdlog::info("{} re-queued: the trainer is shutting down (it reached round {}, epoch {})",
+                   name, j.progress().round(), j.progress().epoch());
+      j.set_state(v1::TrainingJob::QUEUED);
+      j.clear_start_time();
+      j.clear_progress();
+    });
     return;
   }
   if (status.ok()) {
-    spdlog::info("{} succeeded: {}", name, entry->job.model());  // Execute recorded the result
+    spdlog::info("{} succeeded: {}", name, jobs_.Get(name)->model());  // Execute recorded it
   } else {
-    entry->job.set_state(v1::TrainingJob::FAILED);
-    entry->job.set_error(status.ToString());
+    jobs_.Update(name, [&](v1::TrainingJob& j) {
+      j.set_state(v1::TrainingJob::FAILED);
+      j.set_error(status.ToString());
+      Stamp(j.mutable_end_time());
+    });
     spdlog::error("{} failed: {}", name, status.ToString());
-    Stamp(entry->job.mutable_end_time());
-    Persist(*entry);
   }
-  ArchiveProgress(*entry);
-  changed_.notify_all();
+  jobs_.Archive(name);
 }
 
 template <typename Call>
@@ -416,7 +287,7 @@ auto JobManager::RetryStore(const std::string& name, std::string_view what, cons
     // Sleep in slices, so that a cancel or a shutdown is not held up by the backoff.
     for (auto slept = std::chrono::milliseconds(0); slept < backoff;
          slept += std::chrono::milliseconds(50)) {
-      if (StopRequested(name)) return Status::Cancelled(std::string(what) + ": stopped");
+      if (StopRequested()) return Status::Cancelled(std::string(what) + ": stopped");
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
     backoff = std::min(backoff * 2, std::chrono::milliseconds(2000));
@@ -540,7 +411,7 @@ StatusOr<std::optional<training::StrategyMixture>> MixtureIfBetter(
 }  // namespace
 
 Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
-  auto stop = [&] { return StopRequested(name); };
+  auto stop = [&] { return StopRequested(); };
   v1::TrainingProgress loading;
   loading.set_phase(v1::TrainingProgress::LOADING);
   AddProgress(name, loading);
@@ -678,21 +549,20 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   done.set_pairs(static_cast<int64_t>(examples.size()) + best.self_training_pairs);
   done.set_job(name);
   Stamp(done.mutable_time());
-  // The result and the last record together, so a progress stream never sees the job ended
-  // without its DONE record.
+  // The record before its log closes, so a progress stream never sees the job ended without
+  // its DONE record, nor ended before the job's result is there.
   std::lock_guard lock(mu_);
-  Entry* entry = Find(name);
-  if (!entry->cancel_requested) entry->job.set_state(v1::TrainingJob::SUCCEEDED);
-  entry->job.set_model(stored->name());
-  *entry->job.mutable_metrics() = summary;
-  *entry->job.mutable_test_structures() = job.test_structures();
-  for (const std::string& n : notes) entry->job.add_notes(n);
-  entry->progress.push_back(done);
-  *entry->job.mutable_progress() = done;
-  Stamp(entry->job.mutable_end_time());
-  Persist(*entry);
-  ArchiveProgress(*entry);  // nothing more is added: the job has ended
-  changed_.notify_all();
+  (void)jobs_.Append(name, done);  // refused when Cancel closed the log meanwhile
+  jobs_.Update(name, [&](v1::TrainingJob& j) {
+    if (!running_cancelled_) j.set_state(v1::TrainingJob::SUCCEEDED);
+    j.set_model(stored->name());
+    *j.mutable_metrics() = summary;
+    *j.mutable_test_structures() = job.test_structures();
+    for (const std::string& n : notes) j.add_notes(n);
+    *j.mutable_progress() = done;
+    Stamp(j.mutable_end_time());
+  });
+  jobs_.Archive(name);  // nothing more is added: the job has ended
   return Status::Ok();
 }
 

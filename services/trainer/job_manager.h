@@ -16,9 +16,10 @@
 // round and epoch it reached (re-running it could crash again); one running at a graceful
 // Shutdown is put back in the queue and starts over (the same seed gives the same model).
 // A running job's progress records are in memory; when it ends (a cancelled one: when its
-// worker has stopped) they move to
-// data_dir/jobs/{id}.progress, so an ended job costs memory for its record alone and its
+// worker has stopped) they move to data_dir/jobs/{id}.progress
+// (services/common/logged_records.h), so an ended job costs memory for its record alone and its
 // learning curve survives a restart (a job interrupted by a crash keeps its last record only).
+// A cancelled job's stream ends at once; the epoch its worker was in is not recorded.
 // A store that cannot be reached while a job loads its data or publishes its model is retried
 // for store_retry_seconds, then the job fails naming the store; an upload retried after a lost
 // answer is stored once (the store recognises the job's artifact).
@@ -30,8 +31,6 @@
 #include <cstdint>
 #include <deque>
 #include <filesystem>
-#include <map>
-#include <memory>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -39,6 +38,7 @@
 
 #include "core/status.h"
 #include "robotteam/v1/trainer.pb.h"
+#include "services/common/logged_records.h"
 #include "services/common/store_client.h"
 
 namespace robotteam::trainer {
@@ -63,7 +63,7 @@ class JobManager {
   ~JobManager();  // Shutdown()
 
   // Creates data_dir/jobs if needed, loads every job found there and starts the worker.
-  // INVALID_ARGUMENT/DATA_LOSS naming the file for one that cannot be read.
+  // DATA_LOSS naming the file for one that cannot be read (and nothing is loaded).
   [[nodiscard]] Status Start();
   // Stops the worker: a running job stops at its next epoch and is re-queued.
   void Shutdown();
@@ -89,14 +89,6 @@ class JobManager {
       std::chrono::steady_clock::time_point deadline) const;
 
  private:
-  struct Entry {
-    v1::TrainingJob job;
-    std::vector<v1::TrainingProgress> progress;  // emptied when they have moved to their file
-    bool progress_in_file = false;
-    bool cancel_requested = false;
-    bool running = false;  // the worker runs it (a cancelled one too, until it stops)
-  };
-
   void WorkerLoop();
   void RunJob(const std::string& name);
   // The job's body; returns the model name and metrics through `job`.
@@ -106,27 +98,20 @@ class JobManager {
   template <typename Call>
   auto RetryStore(const std::string& name, std::string_view what, const Call& call)
       -> decltype(call());
-  // Under mu_.
-  void Persist(const Entry& entry) const;
-  // Moves an ended job's progress records to their file (kept in memory if it cannot be
-  // written).
-  void ArchiveProgress(Entry& entry) const;
-  std::filesystem::path ProgressPath(const std::string& name) const;
   void AddProgress(const std::string& name, v1::TrainingProgress progress);
   // Removes the oldest ended jobs beyond options_.max_ended_jobs (never one the worker runs).
-  void DropOldEndedJobs();
-  bool StopRequested(const std::string& name) const;
-  Entry* Find(const std::string& name);
-  const Entry* Find(const std::string& name) const;
+  void DropOldEndedJobs();  // under mu_
+  bool StopRequested() const;
 
   const JobManagerOptions options_;
   const server::StoreClient& store_;
+  // The job records and their progress (data_dir/jobs); its lock is taken after mu_.
+  server::LoggedRecords<v1::TrainingJob, v1::TrainingProgress> jobs_;
   mutable std::mutex mu_;
-  mutable std::condition_variable changed_;
-  std::map<int64_t, std::unique_ptr<Entry>> jobs_;
-  std::map<std::string, std::string> by_request_id_;
+  std::condition_variable changed_;  // wakes the worker
   std::deque<std::string> queue_;
-  int64_t next_id_ = 1;
+  std::string running_;             // the job the worker runs (a cancelled one too, until it stops)
+  bool running_cancelled_ = false;  // Cancel has ended it: the worker stops at the next epoch
   bool shutdown_ = false;
   std::thread worker_;
 };
