@@ -20,3 +20,8 @@ add_test(NAME deploy.K8sManifestsValidate
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/k8s_manifests_test.sh)
 set_tests_properties(deploy.K8sManifestsValidate PROPERTIES TIMEOUT 120 LABELS "deploy"
   SKIP_RETURN_CODE 77)
+
+# The replica test's load of single submits, on the product's retrying channel (MakeChannel).
+add_executable(replica_load replica_load.cc)
+target_link_libraries(replica_load PRIVATE rt_server rt_core CLI11::CLI11)
+robotteam_warnings(replica_load)

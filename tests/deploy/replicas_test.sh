@@ -7,13 +7,16 @@
 #   2. a model trained and promoted through the balancer is served by each predictor replica,
 #      asked directly;
 #   3. one demostore killed (SIGKILL) in the middle of a load of single submits from 4 clients
-#      through the balancer (calls in flight on it) costs retries, never an error, and loses nothing: every acknowledged submit is
-#      read back from the surviving replica, and the store holds exactly as many as were
-#      acknowledged (a retried submit is not stored twice); the command the script prints for
-#      the dead replica starts it again, and it reads the same 380;
+#      through the balancer (calls in flight on it), sent on the product's channel
+#      (services/common/client.h, tests/deploy/replica_load.cc), costs retries inside that
+#      channel, never an error, and loses nothing: every acknowledged submit is read back from
+#      the surviving replica, and the store holds exactly as many as were acknowledged (a
+#      retried submit is not stored twice); the command the script prints for the dead replica
+#      starts it again, and it reads the same 380;
 #   4. after the kill the predictors' model watch (through the balancer) still works: a second
 #      promoted model reaches both; a predictor killed between calls is skipped by the balancer
-#      (the next predictions through it all succeed, with no client retry).
+#      (the next predictions through it all succeed, and the balancer answered none of them 502,
+#      so not even rtctl's channel had to retry).
 # Skipped (77), saying why, without nginx or a PostgreSQL server.
 #
 #   replicas_test.sh SOURCE_DIR BUILD_DIR
@@ -103,20 +106,24 @@ checks=$((checks + 1))
 
 echo "== 3. demostore-1 (pid $DS1_PID) killed in the middle of 300 submits through the balancer (4 clients)"
 "$RTCTL" synth --out "$TMP/load.jsonl" --structures 150 --per-structure 2 --seed 6 2>/dev/null
-/usr/bin/python3 "$SRC/tests/deploy/replica_load.py" --store "$STORE" --file "$TMP/load.jsonl" \
-  --acked "$TMP/acked.txt" --kill-pid "$DS1_PID" --kill-after 100 --gen-dir "$TMP/stubs" \
-  >"$TMP/load.out" 2>&1 || fail "the load had errors: $(cat "$TMP/load.out")"
+LOAD=$BUILD/tests/deploy/replica_load
+[ -x "$LOAD" ] || fail "$LOAD is not built (cmake --build build --target replica_load)"
+"$LOAD" --store "$STORE" --file "$TMP/load.jsonl" --acked "$TMP/acked.txt" \
+  --kill-pid "$DS1_PID" --kill-after 100 >"$TMP/load.out" 2>&1 \
+  || fail "the load had errors: $(cat "$TMP/load.out")"
 summary=$(tail -n 1 "$TMP/load.out")
-echo "load: $summary"
-grep "^retry" "$TMP/load.out" | head -n 3 || true
-[[ "$summary" == "acked 300 retries "*" errors 0 killed 1 "* ]] || fail "load: $(cat "$TMP/load.out")"
+# The retries are the channel's, unseen by the load: the balancer's access log has the attempts
+# it answered with HTTP 502 (the replica died under them), which the channel sent again.
+retried=$(grep -c 'SubmitDemonstration HTTP/2.0" http=502 ' "$TMP/data/nginx/access.log" || true)
+echo "load: $summary; attempts answered 502 by the balancer and sent again: $retried"
+[[ "$summary" == "acked 300 errors 0 killed 1 "* ]] || fail "load: $(cat "$TMP/load.out")"
 kill -0 "$DS1_PID" 2>/dev/null && fail "demostore-1 still runs"
 for _ in $(seq 1 50); do grep -q "demostore-1 exited" "$TMP/out" && break; sleep 0.1; done
 grep -q "demostore-1 exited (status 137); the balancer sends its calls to the other demostore replicas (1 left)" \
   "$TMP/out" || fail "run-replicas.sh did not report the kill: $(tail -n 3 "$TMP/out")"
 kill -0 "$PID" 2>/dev/null || fail "run-replicas.sh stopped when one replica died: $(tail "$TMP/out")"
 [ "$(cut -d' ' -f2 "$TMP/acked.txt" | sort -u | wc -l)" = 300 ] || fail "acknowledged names are not 300 distinct ones"
-/usr/bin/python3 "$SRC/tests/deploy/replica_load.py" --verify --store "$S2" --acked "$TMP/acked.txt" \
+/usr/bin/python3 "$SRC/tests/deploy/replica_verify.py" --store "$S2" --acked "$TMP/acked.txt" \
   --gen-dir "$TMP/stubs" >"$TMP/verify.out" 2>&1 || fail "read back from $S2: $(cat "$TMP/verify.out")"
 [ "$(tail -n 1 "$TMP/verify.out")" = "verified 300 missing 0" ] || fail "verify: $(cat "$TMP/verify.out")"
 "$RTCTL" --store "$S2" export --out "$TMP/all.jsonl" 2>/dev/null
@@ -143,7 +150,9 @@ for i in $(seq 1 10); do
   "$RTCTL" predict "$GRID" >"$TMP/predict.out" 2>&1 || fail "predict $i through the balancer: $(cat "$TMP/predict.out")"
 done
 grep -q "models/2" <("$RTCTL" serving) || fail "the balancer's predictor does not serve models/2"
-echo "ok: 10 predictions through the balancer after predictor-2 died"
+bad=$(grep -c 'PredictNext HTTP/2.0" http=502 ' "$TMP/data/nginx/access.log" || true)
+[ "$bad" = 0 ] || fail "the balancer answered $bad predictions 502 after predictor-2 died"
+echo "ok: 10 predictions through the balancer after predictor-2 died, none answered 502"
 checks=$((checks + 1))
 
 kill -TERM "$AGAIN"
