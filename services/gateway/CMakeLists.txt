@@ -1,4 +1,5 @@
-add_library(rt_gateway STATIC team_control.cc gateway_service.cc camera_map.cc)
+add_library(rt_gateway STATIC team_control.cc job_log.cc manual_sessions.cc event_mapping.cc
+  gateway_service.cc camera_map.cc)
 target_link_libraries(rt_gateway PUBLIC rt_server rt_robots rt_vision PRIVATE opencv_videoio)
 robotteam_warnings(rt_gateway)
 

@@ -1,6 +1,7 @@
-// The robot gateway's state: the robot team (core/robots' TeamExecutor), the jobs it runs, their
-// event logs, manual (AR tablet) sessions, and the workspace map. The gRPC service is a thin
-// edge over this class.
+// The robot gateway's coordinator: the robot team (core/robots' TeamExecutor), the jobs it runs
+// (job_log.h: their records and event logs), manual (AR tablet) sessions (manual_sessions.h) and
+// the workspace map, with the pacing thread that runs simulated time. The team's events become
+// the jobs' events through event_mapping.h. The gRPC service is a thin edge over this class.
 //
 //   TeamControl team(options, std::move(executor), &planner, &store);
 //   team.Start();                                  // the pacing thread: simulated time runs
@@ -18,28 +19,20 @@
 // four ticks' worth, so on a starved machine the simulation slows down rather than holding the
 // state lock through one long step.
 //
-// Manual sessions (the AR tablet) command the same team when no job runs; each placement is
-// recorded and a session whose structure is complete is submitted to the store as an AR_TABLET
-// demonstration. Sessions are written to data_dir/sessions on every change, so a draft survives a
-// restart; an ended unfinished session stays a DRAFT and is never submitted.
-//
-// A running job's event log is in memory; when the job ends it moves to
-// data_dir/jobs/{id}.events, so the memory a job keeps after its end is its record alone
-// (a build's log is mostly robot poses: some 0.4 MB in memory). Job ids start again at 1 with
-// each run of the gateway, so Start clears the logs an earlier run left.
+// Manual sessions command the same team when no job runs (no Build meanwhile). A running job's
+// event log is in memory; when the job ends it moves to data_dir/jobs/{id}.events. Job ids start
+// again at 1 with each run of the gateway; sessions survive a restart (data_dir/sessions).
 //
 // Thread-safe: every method may be called from any thread (one mutex serialises the executor;
 // the camera has its own, so a frame being localised holds up no other call). GetStatus takes
 // neither: it answers from a snapshot published after every pacing step, map update and
 // command, so a status poll never waits for a long simulation step or a command in progress,
-// and a command's result is in the next GetStatus once the command has returned.
+// and a command's result is in the next GetStatus once the command has returned. Event streams
+// (WaitForEvents) and session reads wait on the job log's and the sessions' own locks only.
 #pragma once
 
 #include <condition_variable>
 #include <cstdint>
-#include <filesystem>
-#include <functional>
-#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -50,7 +43,8 @@
 #include "core/status.h"
 #include "robotteam/v1/gateway.pb.h"
 #include "robotteam/v1/predictor.pb.h"
-#include "services/common/store_client.h"
+#include "services/gateway/job_log.h"
+#include "services/gateway/manual_sessions.h"
 
 namespace robotteam::gateway {
 
@@ -60,13 +54,6 @@ class PlanSource {
   virtual ~PlanSource() = default;
   // UNAVAILABLE when the planner cannot be reached; its own errors otherwise.
   virtual StatusOr<v1::Plan> Plan(const v1::PlanRequest& request) = 0;
-};
-
-// Where finished manual demonstrations go (the store in production).
-class DemonstrationSink {
- public:
-  virtual ~DemonstrationSink() = default;
-  virtual StatusOr<std::string> Submit(const v1::SubmitDemonstrationRequest& request) = 0;
 };
 
 // Produces the workspace map; by default it is read off the simulation's ground truth, and the
@@ -140,26 +127,16 @@ class TeamControl {
   [[nodiscard]] StatusOr<v1::ManualSession> EndManualSession(const std::string& name);
 
  private:
-  struct JobRecord {
-    v1::Job job;
-    std::vector<v1::JobEvent> events;  // emptied when the log has moved to its file
-    bool events_in_file = false;
-    double start_time = 0;  // executor time at the job's start
-  };
-
   StatusOr<v1::Job> StartJob(v1::Job::Kind kind, const std::string& grid,
                              const std::vector<Action>& plan, const v1::Plan& plan_proto,
                              const std::string& client_request_id);
   Status CheckCanStart(const char* what) const;  // under mu_
-  void OnEvent(const robots::TeamEvent& e);                   // under mu_ (the executor's sink)
-  void Append(JobRecord& record, v1::JobEvent event);         // under mu_
-  void RefreshJob(JobRecord& record) const;                   // under mu_
-  // Moves an ended job's log to its file (kept in memory if the file cannot be written).
-  void ArchiveEvents(JobRecord& record);                      // under mu_
-  std::filesystem::path EventLogPath(const std::string& job) const;
-  void FillStatus(v1::TeamStatus* out) const;                 // under mu_
+  void OnEvent(const robots::TeamEvent& e);      // under mu_ (the executor's sink)
+  // The active job's record gets the construction as it is now.
+  void RefreshActiveJob() const;                 // under mu_
+  void FillStatus(v1::TeamStatus* out) const;    // under mu_
   // Replaces the snapshot GetStatus answers from with the present state; returns it.
-  std::shared_ptr<const v1::TeamStatus> PublishStatus();      // under mu_
+  std::shared_ptr<const v1::TeamStatus> PublishStatus();  // under mu_
   // Publishes when it goes out of scope: declared after the lock, it runs while mu_ is held, on
   // every return path of a command (an error part-way may already have moved robots).
   struct PublishAtExit {
@@ -170,36 +147,25 @@ class TeamControl {
   // on return) and installs it unless another map was installed meanwhile. With `supersede`,
   // an update already in flight is discarded (the team was just replaced or reset).
   void RefreshMap(std::unique_lock<std::mutex>& lock, bool supersede);
-  JobRecord* FindJob(const std::string& name);
-  const JobRecord* FindJob(const std::string& name) const;
-  // FindJob for a caller's name: INVALID_ARGUMENT "name: ..." or NOT_FOUND.
-  StatusOr<JobRecord*> LookUpJob(const std::string& name) const;  // under mu_
   // Runs `command` on the executor when `name` is the active job; FAILED_PRECONDITION
   // "... is STATE, not <must_be>" otherwise.
   StatusOr<v1::Job> CommandActiveJob(const std::string& name, const char* must_be,
                                      void (robots::TeamExecutor::*command)());
-  v1::ManualSession* FindSession(const std::string& name);
-  void PersistSession(const v1::ManualSession& session) const;  // under mu_
-  // Submits a complete session as an AR_TABLET demonstration; returns its name.
-  StatusOr<std::string> Submit(const v1::ManualSession& session);  // under mu_
   void PacingLoop();
 
   const TeamControlOptions options_;
   std::unique_ptr<robots::TeamExecutor> team_;
   PlanSource* planner_;
-  DemonstrationSink* store_;
   MapSource* map_;
   const WorkspaceSpec spec_;  // a value: a replaced executor must not take it along
 
   mutable std::mutex mu_;
-  mutable std::condition_variable changed_;
-  std::map<int64_t, std::unique_ptr<JobRecord>> jobs_;
-  std::map<std::string, std::string> by_request_id_;
-  int64_t next_job_ = 1;
-  JobRecord* active_ = nullptr;  // the job the executor runs, if any
-  std::map<int64_t, v1::ManualSession> sessions_;
-  int64_t next_session_ = 1;
-  std::string active_session_;  // the ACTIVE manual session commanding the team, if any
+  std::condition_variable changed_;  // wakes the pacer
+  // Readers refresh the active job's construction, hence mutable; its lock is taken after mu_.
+  mutable JobLog jobs_;
+  std::string active_;        // the job the executor runs, if any
+  double active_start_ = 0;   // executor time at its start
+  ManualSessions sessions_;   // under mu_ but for Get and List
   // Serialises the calls to map_; taken alone or after mu_, never before it.
   mutable std::mutex map_mu_;
   v1::WorkspaceMap map_state_;
