@@ -12,7 +12,8 @@
 // replicas had none to give it), for the methods that are safe to send twice only
 // (MethodRetries below): kRetryPolicy.max_attempts attempts in all, 100 ms, 200 ms and 400 ms
 // apart (each +-20%, never more than 1 s), always within the call's deadline. The caller sees the
-// last attempt's status. A streaming call is retried only until its first response arrives.
+// last attempt's status. A streaming call is retried only until its first response arrives,
+// and a request larger than gRPC's retry buffer (256 KiB) is sent once.
 // Every other status, and every status of the other methods, comes back at once.
 #pragma once
 

@@ -124,10 +124,13 @@ robotteam_warnings(fault_tests)
 gtest_discover_tests(fault_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 
 # The retry policy of the services' and rtctl's channels (services/common/client.h): every
-# proto method classified, and reads retried, non-idempotent calls sent once, over loopback.
+# proto method classified, and reads retried, non-idempotent calls sent once, over loopback,
+# from a channel of its own and from rtctl.
 add_executable(client_retry_tests client_retry_test.cc)
 target_link_libraries(client_retry_tests PRIVATE rt_server nlohmann_json::nlohmann_json
   GTest::gmock GTest::gtest_main)
-target_compile_definitions(client_retry_tests PRIVATE ROBOTTEAM_PROTO_DIR="${PROJECT_SOURCE_DIR}/proto")
+target_compile_definitions(client_retry_tests PRIVATE ROBOTTEAM_PROTO_DIR="${PROJECT_SOURCE_DIR}/proto"
+  RTCTL_BINARY="$<TARGET_FILE:rtctl>")
+add_dependencies(client_retry_tests rtctl)
 robotteam_warnings(client_retry_tests)
 gtest_discover_tests(client_retry_tests DISCOVERY_TIMEOUT 30)

@@ -8,7 +8,10 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+
 #include <atomic>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <mutex>
@@ -171,6 +174,16 @@ class FlakyStore final : public v1::DemonstrationStore::Service {
                                pb::Empty*) override {
     return Answer("DeleteStructure");
   }
+  grpc::Status ListStructures(grpc::ServerContext*, const v1::ListStructuresRequest*,
+                              v1::ListStructuresResponse* out) override {
+    out->add_structures()->set_name("structures/1");
+    return Answer("ListStructures");
+  }
+  grpc::Status PromoteModel(grpc::ServerContext*, const v1::PromoteModelRequest* request,
+                            v1::Model* out) override {
+    out->set_name(request->name());
+    return Answer("PromoteModel");
+  }
   grpc::Status SubmitDemonstration(grpc::ServerContext*,
                                    const v1::SubmitDemonstrationRequest* request,
                                    v1::Demonstration* out) override {
@@ -328,6 +341,26 @@ TEST_F(ClientRetryTest, AKeyedSubmitIsRetriedWithOneRequestIdForAllItsAttempts) 
   EXPECT_NE(stored, ids[0]);
   ASSERT_TRUE(Submit("tablet-7", &stored).ok());
   EXPECT_EQ(stored, "tablet-7");
+}
+
+// rtctl (its own process) against the flaky store: its channels have the same policy.
+int Rtctl(int port, const std::string& args) {
+  const std::string command = std::string(RTCTL_BINARY) + " --store 127.0.0.1:" +
+                              std::to_string(port) + " " + args + " >/dev/null 2>&1";
+  const int status = std::system(command.c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+TEST_F(ClientRetryTest, RtctlRetriesAReadAndSendsAPromotionOnce) {
+  store_.FailNext(2);
+  EXPECT_EQ(Rtctl(port_, "structures list"), 0);
+  EXPECT_EQ(store_.Calls("ListStructures"), 3);
+
+  store_.FailNext(1);
+  EXPECT_EQ(Rtctl(port_, "models promote 3"), 3);  // UNAVAILABLE: exit 3, unreachable
+  EXPECT_EQ(store_.Calls("PromoteModel"), 1);
+  EXPECT_EQ(Rtctl(port_, "models promote 3"), 0);
+  EXPECT_EQ(store_.Calls("PromoteModel"), 2);
 }
 
 // A trainer whose first CreateTrainingJob answers UNAVAILABLE; it records each attempt's id.
