@@ -3,8 +3,10 @@
 add_library(rt_robots STATIC
   allocation.cc
   arm.cc
+  fetch_sequence.cc
   geometry.cc
   navigation.cc
+  place_sequence.cc
   sim_drivers.cc
   team.cc
   team_manual.cc

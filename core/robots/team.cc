@@ -147,10 +147,7 @@ Status TeamExecutor::Init(uint64_t seed) {
   built_ = Structure(*config_.spec);
   next_place_ = steps_ = 0;
   delivered_block_.clear();
-  arm_task_ = -1;
-  arm_plan_.clear();
-  arm_block_ = -1;
-  manual_cell_.reset();
+  place_.Reset();
   manual_ = false;
   return Status::Ok();
 }
@@ -189,12 +186,17 @@ void TeamExecutor::EmitPoses() {
   Emit(a);
 }
 
-Status TeamExecutor::CheckMaterial(const Structure& s) const {
-  if (config_.supply.mode != SupplyMode::kOperator) return Status::Ok();  // the supply copes
+std::vector<BlockInfo> TeamExecutor::MaterialBlocks() const {
   std::vector<BlockInfo> material;
   for (const BlockState& b : world_->blocks) {
     if (b.area == BlockArea::kMaterial) material.push_back({b.id, b.type, b.pose});
   }
+  return material;
+}
+
+Status TeamExecutor::CheckMaterial(const Structure& s) const {
+  if (config_.supply.mode != SupplyMode::kOperator) return Status::Ok();  // the supply copes
+  const std::vector<BlockInfo> material = MaterialBlocks();
   const std::vector<int> needed = CountByType(s);
   const std::vector<int> have = CountAvailable(material, config_.spec->type_count());
   if (FindShortages(needed, have).empty()) return Status::Ok();
@@ -216,10 +218,7 @@ Status TeamExecutor::StartPlan(const std::vector<Action>& plan) {
                                       std::to_string(built_.block_count()) +
                                       " blocks); reset the team first");
   }
-  std::vector<BlockInfo> material;
-  for (const BlockState& b : world_->blocks) {
-    if (b.area == BlockArea::kMaterial) material.push_back({b.id, b.type, b.pose});
-  }
+  std::vector<BlockInfo> material = MaterialBlocks();
   StatusOr<Structure> wanted = PlanTarget(*config_.spec, plan);
   if (!wanted.ok()) return wanted.status();
   RT_RETURN_IF_ERROR(CheckMaterial(*wanted));
@@ -296,7 +295,7 @@ Status TeamExecutor::StartPlan(const std::vector<Action>& plan) {
   }
   run_ = RunState::kRunning;
   run_start_ = time_;
-  arm_busy_ = 0.0;
+  place_.ResetBusy();
   manual_ = false;
   TeamEvent e;
   e.kind = EventKind::kRunStarted;
@@ -343,8 +342,8 @@ void TeamExecutor::Tick() {
   traffic_.ReleaseLanes();
   if (run_ == RunState::kRunning || manual_) {
     traffic_.ResolveDeadlock();
-    for (int r = 0; r < kRobotCount; ++r) TickRobot(r);
-    TickArm();
+    for (FetchSequence& f : fetch_) f.Tick();
+    place_.Tick();
     TickSupply();
   } else if (homing_) {
     // The run is over: robots without a task park at home (a robot a failed run left mid-task
@@ -354,9 +353,9 @@ void TeamExecutor::Tick() {
     for (int r = 0; r < kRobotCount; ++r) {
       RobotRun& run = rr_[static_cast<size_t>(r)];
       if (run.task >= 0 || run.state == RobotState::kFault || run.state == RobotState::kStopped) continue;
-      TickRobot(r);
+      fetch_[static_cast<size_t>(r)].Tick();
       const bool driving = robots_[static_cast<size_t>(r)]->Feedback().activity == DriverActivity::kRunning;
-      homing_ = homing_ || driving || run.phase == Phase::kGoingHome || run.yielding;
+      homing_ = homing_ || driving || run.phase == FetchPhase::kGoingHome || run.yielding;
     }
   }
   if (ticks_ % pose_every_ == 0) EmitPoses();
@@ -374,9 +373,9 @@ void TeamExecutor::EndRun(RunState s, std::string message) {
   report_.total = steps_;
   homing_ = s == RunState::kSucceeded || s == RunState::kFailed;
   for (RobotRun& run : rr_) run.home_trips = 0;
-  report_.makespan = (s == RunState::kSucceeded ? last_place_end_ : time_) - run_start_;
-  report_.arm_busy = arm_busy_;
-  report_.arm_idle = report_.makespan - arm_busy_;
+  report_.makespan = (s == RunState::kSucceeded ? place_.last_place_end() : time_) - run_start_;
+  report_.arm_busy = place_.busy();
+  report_.arm_idle = report_.makespan - place_.busy();
   report_.distance_driven = 0.0;
   report_.astar_fallbacks = 0;
   for (const auto& r : robots_) {
@@ -387,499 +386,6 @@ void TeamExecutor::EndRun(RunState s, std::string message) {
   e.kind = EventKind::kRunFinished;
   e.message = std::string(RunStateName(s)) + ": " + message;
   Emit(e);
-}
-
-bool TeamExecutor::StartFetch(int r, size_t task) {
-  RobotRun& run = rr_[static_cast<size_t>(r)];
-  if (run.fault_pending) {
-    run.queue.push_front(task);  // not started: it goes to the other robot with the rest
-    FailRobot(r, run.fault_reason);
-    return false;
-  }
-  const Task& t = tasks_[task];
-  double heading = 0.0;
-  const int block = traffic_.ChooseBlock(r, t.action.block, t.block_id, &heading);
-  if (block < 0) {
-    TeamEvent e;
-    e.kind = EventKind::kTaskFailed;
-    e.task = t.index;
-    e.step = t.step;
-    e.robot = r;
-    e.message = "no " + config_.spec->BlockName(t.action.block) + " left in the material area";
-    Emit(e);
-    task_state_[task] = kFailedTask;
-    EndRun(RunState::kFailed, e.message + " for step " + std::to_string(t.step));
-    return false;
-  }
-  run.task = static_cast<int>(task);
-  run.block = block;
-  run.slot = -1;
-  run.yields = 0;
-  run.slot_wait = 0.0;
-  run.home_wait.reset();
-  run.dock_wait = false;
-  run.state = RobotState::kBusy;
-  BlockState* b = world_->Find(block);
-  run.heading = heading;
-  traffic_.HoldLane(r, b->pose.position(), heading);
-  run.phase = Phase::kToPreGrip;
-  task_state_[task] = kRunning;
-  TeamEvent e;
-  e.kind = EventKind::kTaskStarted;
-  e.task = t.index;
-  e.task_kind = TaskKind::kFetch;
-  e.step = t.step;
-  e.action = t.action;
-  e.robot = r;
-  e.block_id = block;
-  Emit(e);
-  Status s = traffic_.Navigate(r, PreGripPose(b->pose.position(), run.heading));
-  if (!s.ok()) FailRobot(r, s.message());
-  return s.ok();
-}
-
-void TeamExecutor::TickRobot(int r) {
-  RobotRun& run = rr_[static_cast<size_t>(r)];
-  if (run.state == RobotState::kFault || run.state == RobotState::kStopped) return;
-  MobileRobotDriver& d = *robots_[static_cast<size_t>(r)];
-  if (run.yielding) {
-    const DriverActivity a = d.Feedback().activity;
-    if (a == DriverActivity::kRunning) return;
-    run.yielding = false;
-    // Parked out of the way for a moment; now carry on where it left off. A parking pose found
-    // unreachable (NOT_FOUND: typically its home, which the lattice connects only from some
-    // anchors) moved it nowhere useful but lost nothing: it carries on too, and ResolveDeadlock
-    // may send it elsewhere (within kMaxYields). A robot that could not even get out of the way
-    // for another reason (blocked 60 s) fails its task below, with the navigator's reason.
-    if (a != DriverActivity::kFailed || d.Feedback().error.code() == StatusCode::kNotFound) {
-      (void)traffic_.Navigate(r, run.nav_goal);
-      return;
-    }
-  }
-  if (run.task < 0) {
-    // The queue's next task, and whether the material area has a block for it now.
-    while (!run.queue.empty() && task_state_[run.queue.front()] != kQueued) run.queue.pop_front();
-    const bool can_fetch =
-        run_ == RunState::kRunning && !run.queue.empty() &&
-        (run.fault_pending || traffic_.ChooseBlock(r, tasks_[run.queue.front()].action.block,
-                                          tasks_[run.queue.front()].block_id) >= 0);
-    if (run.phase == Phase::kGoingHome) {
-      const MobileFeedback fb = d.Feedback();
-      // Material arrived (or the lane came free) while it drove home to wait: it goes at once.
-      if (fb.activity == DriverActivity::kRunning &&
-          !((run.material_wait >= 0 || run.lane_wait) && can_fetch)) {
-        return;
-      }
-      // Home found unreachable: park near it instead (else it would retry, and fail, every tick).
-      if (fb.activity == DriverActivity::kFailed && fb.error.code() == StatusCode::kNotFound) {
-        run.home_wait = run.home_wait ? fb.pose : traffic_.HomeFallback(r);
-      }
-      run.phase = Phase::kToPreGrip;
-    }
-    if (can_fetch) {
-      SetMaterialWait(r, -1);
-      run.lane_wait = false;
-      const size_t next = run.queue.front();
-      run.queue.pop_front();
-      StartFetch(r, next);
-      return;
-    }
-    // Its blocks lie only in the lane the other robot holds: wait (at home) until it has left.
-    // No block of the type in the material area: wait (at home) for the supply or a restock.
-    if (run_ == RunState::kRunning && !run.queue.empty()) {
-      const Task& next = tasks_[run.queue.front()];
-      run.lane_wait = traffic_.ChooseBlock(r, next.action.block, next.block_id, nullptr, false) >= 0;
-      if (!run.lane_wait) SetMaterialWait(r, next.action.block);
-    }
-    // Nothing to do: park at home so the unloading area stays clear; after a run, a few tries.
-    const Pose2 home = traffic_.HomeFor(r);
-    const Pose2 at = d.Feedback().pose;
-    const bool park = run_ == RunState::kRunning || (homing_ && run.home_trips < 3);
-    if (park && Distance(at.position(), home.position()) > 0.02) {
-      if (run_ != RunState::kRunning) ++run.home_trips;
-      run.phase = Phase::kGoingHome;
-      run.state = RobotState::kIdle;
-      (void)traffic_.Navigate(r, home);
-    }
-    return;
-  }
-  const MobileFeedback fb = d.Feedback();
-  if (fb.activity == DriverActivity::kRunning) {
-    // Held up on the way to its slot by the other robot standing in that slot's approach.
-    if (run.phase == Phase::kToPreDrop && run.navigating && run.waited > 1.0) (void)traffic_.SwitchSlot(r);
-    return;
-  }
-  Task& t = tasks_[static_cast<size_t>(run.task)];
-  auto fail_task = [&](const std::string& why) {
-    TeamEvent e;
-    e.kind = EventKind::kTaskFailed;
-    e.task = t.index;
-    e.task_kind = t.kind;
-    e.step = t.step;
-    e.action = t.action;
-    e.robot = r;
-    e.block_id = run.block;
-    e.message = why;
-    Emit(e);
-    TeamEvent err = e;
-    err.kind = EventKind::kError;
-    Emit(err);
-    task_state_[static_cast<size_t>(t.index)] = kFailedTask;
-    run.task = -1;
-    run.slot = -1;
-    run.state = RobotState::kIdle;
-    if (manual_) {
-      manual_ = false;
-      report_.message = why;
-      return;
-    }
-    EndRun(RunState::kFailed, "FETCH step " + std::to_string(t.step) + " (" + RobotName(r) +
-                                  "): " + why);
-  };
-  if (fb.activity == DriverActivity::kFailed) {
-    if (run.phase != Phase::kChooseSlot || fb.error.code() != StatusCode::kNotFound) {
-      fail_task(fb.error.message());
-      return;
-    }
-    // Carrying, waiting for a slot, and the drive home (or aside) found no path: that is no
-    // reason to fail the build. Wait near home instead (HomeFallback), or, when that fails too,
-    // where it stands; the slot wait's 120 s limit still applies.
-    const bool to_home = Distance(run.drive_goal.position(), RobotHome(r).position()) < 1e-6;
-    run.home_wait = to_home && !run.home_wait ? traffic_.HomeFallback(r) : fb.pose;
-  }
-  BlockState* b = world_->Find(run.block);
-  auto start = [&](Status s) {
-    if (!s.ok()) fail_task(s.message());
-  };
-  switch (run.phase) {
-    case Phase::kToPreGrip: {
-      // The other robot (its lifted block, typically) over the block: wait until it has gone.
-      // ResolveDeadlock may move this robot aside meanwhile (dock_wait), as while it drives.
-      const Obb lift = BlockFootprint(b->pose).Inflated(0.005);
-      bool covered = false;
-      for (int o = 0; o < kRobotCount; ++o) {
-        if (o == r) continue;
-        for (const Obb& part : world_->reservation[static_cast<size_t>(o)]) {
-          covered = covered || Intersects(lift, part);
-        }
-      }
-      run.dock_wait = covered;
-      if (covered) break;
-      run.phase = Phase::kDockIn;
-      run.navigating = false;
-      start(d.DriveStraight(kDockDistance, run.block));
-      break;
-    }
-    case Phase::kDockIn:
-      run.phase = Phase::kGripping;
-      start(d.Grip(run.block));
-      break;
-    case Phase::kGripping: {
-      OnGripped(run.block);
-      TeamEvent e;
-      e.kind = EventKind::kBlockPicked;
-      e.task = t.index;
-      e.step = t.step;
-      e.action = t.action;
-      e.robot = r;
-      e.block_id = run.block;
-      Emit(e);
-      run.phase = Phase::kDockOut;
-      start(d.DriveStraight(-kDockDistance, run.block));
-      break;
-    }
-    case Phase::kDockOut:
-      run.phase = Phase::kChooseSlot;
-      [[fallthrough]];
-    case Phase::kChooseSlot: {
-      // Slot window: a block may only take a slot when it will be placed within the next three
-      // placements, so the slots never fill up with blocks that must wait for a missing one.
-      int slot = -1;
-      const int n = static_cast<int>(UnloadingSlots().size());
-      // A block placed within the next n placements may take any usable slot; a later one only
-      // when another slot stays free, so the block the arm needs next always finds one (a single
-      // robot holding a later step must not wait for steps it has yet to fetch itself).
-      int empty = 0;
-      for (int s = 0; s < n; ++s) {
-        bool used = false;
-        for (const BlockState& blk : world_->blocks) {
-          used = used || (blk.area == BlockArea::kUnloading && blk.slot == s);
-        }
-        for (int o = 0; o < kRobotCount; ++o) used = used || (o != r && rr_[static_cast<size_t>(o)].slot == s);
-        empty += used ? 0 : 1;
-      }
-      const bool in_window = manual_ || t.step <= next_place_ + n - 1 || empty >= 2;
-      // A slot whose approach the other robot stands in comes last.
-      for (bool clear : {true, false}) {
-        for (int k = 0; k < n && slot < 0 && in_window; ++k) {
-          const int s = manual_ ? k : (t.slot + k) % n;
-          if (traffic_.SlotUsable(s, r) && (!clear || traffic_.ApproachClear(s, r))) slot = s;
-        }
-      }
-      const bool own_earlier = std::any_of(run.queue.begin(), run.queue.end(), [&](size_t q) {
-        return task_state_[q] == kQueued && tasks_[q].step < t.step;
-      });
-      if (slot < 0 && !in_window && own_earlier) {
-        // It holds a later block while an earlier step is its own to fetch (after a fault moved
-        // it here): set this block down where it stands and fetch the earlier one first.
-        run.phase = Phase::kPuttingDown;
-        start(d.Release());
-        break;
-      }
-      if (slot < 0) {
-        run.slot_wait += config_.step;
-        if (run.slot_wait > 120.0) {
-          std::string why = "no unloading slot usable for 120 s:";
-          for (int s = 0; s < n; ++s) {
-            why += " slot " + std::to_string(s) + (traffic_.SlotUsable(s, r) ? " free" : " unusable") +
-                   (s + 1 < n ? "," : "");
-          }
-          why += " (a failed robot near a slot makes it unusable)";
-          fail_task(why);
-          break;
-        }
-        // Wait for the arm to clear one, parked at home where nobody needs to pass.
-        const Pose2 home = traffic_.HomeFor(r);
-        if (Distance(fb.pose.position(), home.position()) > 0.02) start(traffic_.Navigate(r, home));
-        break;
-      }
-      run.slot = slot;
-      run.slot_wait = 0.0;
-      run.home_wait.reset();
-      t.slot = slot;
-      if (!manual_) tasks_[static_cast<size_t>(t.index) + 0].slot = slot;
-      run.phase = Phase::kToPreDrop;
-      const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
-      start(traffic_.Navigate(r, PreGripPose(ds.position, ds.approach_heading)));
-      break;
-    }
-    case Phase::kPuttingDown: {
-      // The block lies on the table again (area material): the step is fetched anew later.
-      task_state_[static_cast<size_t>(t.index)] = kCancelledTask;
-      TeamEvent e;
-      e.kind = EventKind::kTaskCancelled;
-      e.task = t.index;
-      e.step = t.step;
-      e.action = t.action;
-      e.robot = r;
-      e.block_id = run.block;
-      e.message = "set down to fetch an earlier step first";
-      Emit(e);
-      Task copy = t;
-      copy.index = static_cast<int>(tasks_.size());
-      copy.block_id = run.block;
-      tasks_.push_back(copy);
-      task_state_.push_back(kQueued);
-      auto pos = std::find_if(run.queue.begin(), run.queue.end(),
-                              [&](size_t q) { return tasks_[q].step > copy.step; });
-      run.queue.insert(pos, static_cast<size_t>(copy.index));
-      ++report_.reassigned_tasks;
-      run.task = -1;
-      run.slot = -1;
-      run.state = RobotState::kIdle;
-      break;
-    }
-    case Phase::kToPreDrop: {
-      // The other robot (its body, its carried block, its reservation) in the docking run: wait
-      // at the pre-drop pose until it has gone. Meanwhile ResolveDeadlock may move this robot
-      // aside (dock_wait), as while it drives: a robot stuck near its home may only get out past
-      // here (mobile-2 at its home, carrying, turned into slot 2's docking run).
-      const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(run.slot)];
-      const Vec2 ahead = Heading(fb.pose.theta);
-      const Obb chassis{fb.pose.position() + (kDockDistance / 2) * ahead, fb.pose.theta,
-                        kRobotLength / 2 + kDockDistance / 2 + 0.005, kRobotWidth / 2 + 0.005};
-      const Obb block{ds.position - (kDockDistance / 2) * ahead, fb.pose.theta,
-                      kBlockSize / 2 + kDockDistance / 2 + 0.005, kBlockSize / 2 + 0.005};
-      bool covered = false;
-      for (int o = 0; o < kRobotCount; ++o) {
-        if (o == r) continue;
-        for (const Obb& part : world_->reservation[static_cast<size_t>(o)]) {
-          covered = covered || Intersects(chassis, part) || Intersects(block, part);
-        }
-      }
-      run.dock_wait = covered;
-      if (covered) {
-        (void)traffic_.SwitchSlot(r);
-        break;
-      }
-      run.phase = Phase::kDockInDrop;
-      run.navigating = false;
-      start(d.DriveStraight(kDockDistance, -1));
-      break;
-    }
-    case Phase::kDockInDrop:
-      run.phase = Phase::kReleasing;
-      start(d.Release());
-      break;
-    case Phase::kReleasing: {
-      TeamEvent e;
-      e.kind = EventKind::kBlockDelivered;
-      e.task = t.index;
-      e.step = t.step;
-      e.action = t.action;
-      e.robot = r;
-      e.block_id = run.block;
-      e.message = "slot " + std::to_string(run.slot);
-      Emit(e);
-      run.phase = Phase::kDockOutDrop;
-      start(d.DriveStraight(-kDockDistance, run.block));
-      break;
-    }
-    case Phase::kDockOutDrop: {
-      if (b != nullptr && b->area == BlockArea::kUnloading && t.step >= 0 &&
-          static_cast<size_t>(t.step) < delivered_block_.size()) {
-        delivered_block_[static_cast<size_t>(t.step)] = run.block;
-      }
-      task_state_[static_cast<size_t>(t.index)] = kDone;
-      TeamEvent e;
-      e.kind = EventKind::kTaskFinished;
-      e.task = t.index;
-      e.task_kind = TaskKind::kFetch;
-      e.step = t.step;
-      e.action = t.action;
-      e.robot = r;
-      e.block_id = run.block;
-      Emit(e);
-      run.task = -1;
-      run.slot = -1;
-      run.state = RobotState::kIdle;
-      if (manual_) manual_ = false;
-      break;
-    }
-    default: break;
-  }
-}
-
-void TeamExecutor::TickArm() {
-  ArmDriver& arm = *sim_arm_;
-  const ArmFeedback fb = arm.Feedback();
-  if (arm_task_ == -1) {
-    if (manual_ || run_ != RunState::kRunning || next_place_ >= steps_) return;
-    const int block = delivered_block_[static_cast<size_t>(next_place_)];
-    if (block < 0) return;
-    // PLACE task of this step: 2*step+1 in the allocation's numbering.
-    const size_t ti = static_cast<size_t>(2 * next_place_ + 1);
-    Task& t = tasks_[ti];
-    const BlockState* b = world_->Find(block);
-    const bool cube = config_.spec->BlockName(t.action.block) == "CUBE";
-    StatusOr<std::vector<ArmWaypoint>> plan =
-        PlanPlacement(arm_, fb.joints, UnloadingSlots()[static_cast<size_t>(b->slot)], b->pose.theta,
-                      cube, t.action.cell);
-    TeamEvent e;
-    e.task = t.index;
-    e.task_kind = TaskKind::kPlace;
-    e.step = t.step;
-    e.action = t.action;
-    e.robot = kArmRobot;
-    e.block_id = block;
-    if (!plan.ok()) {
-      e.kind = EventKind::kTaskFailed;
-      e.message = plan.status().message();
-      Emit(e);
-      task_state_[ti] = kFailedTask;
-      EndRun(RunState::kFailed, "PLACE step " + std::to_string(t.step) + ": " + e.message);
-      return;
-    }
-    t.block_id = block;
-    t.slot = b->slot;
-    arm_plan_ = std::move(*plan);
-    arm_leg_ = 0;
-    arm_switching_ = false;
-    arm_block_ = block;
-    arm_task_ = static_cast<int>(ti);
-    task_state_[ti] = kRunning;
-    e.kind = EventKind::kTaskStarted;
-    Emit(e);
-    const ArmWaypoint& w = arm_plan_[0];
-    (void)arm.MoveTo(w.target, w.duration);
-    arm_busy_ += w.duration;
-    return;
-  }
-  if (fb.activity == DriverActivity::kRunning) return;
-  const ArmWaypoint& w = arm_plan_[arm_leg_];
-  if (!arm_switching_ && w.magnet_on != fb.magnet_on) {
-    // The move took duration - magnet_time; now switch the magnet.
-    arm_switching_ = true;
-    (void)arm.SetMagnet(w.magnet_on, arm_.config().magnet_time);
-    return;
-  }
-  BlockState* b = world_->Find(arm_block_);
-  const Task* t = arm_task_ >= 0 ? &tasks_[static_cast<size_t>(arm_task_)] : nullptr;
-  auto event = [&](EventKind k) {
-    TeamEvent e;
-    e.kind = k;
-    e.robot = kArmRobot;
-    e.block_id = arm_block_;
-    if (t != nullptr) {
-      e.task = t->index;
-      e.task_kind = TaskKind::kPlace;
-      e.step = t->step;
-      e.action = t->action;
-    } else if (manual_cell_) {
-      e.action = Action{*manual_cell_, b->type};
-    }
-    return e;
-  };
-  if (arm_switching_) {
-    arm_switching_ = false;
-    if (fb.magnet_on) {
-      // Gripped from the slot: the block rides on the arm; the slot is free.
-      b->area = BlockArea::kCarried;
-      b->carrier = kArmRobot;
-      b->slot = -1;
-      world_->map.RemoveBlock(b->id);
-      Emit(event(EventKind::kBlockPicked));
-    } else {
-      const Cell cell = t != nullptr ? t->action.cell : *manual_cell_;
-      const Vec3 c = *CellCentre(cell);
-      b->area = BlockArea::kConstruction;
-      b->carrier = -1;
-      b->cell = cell;
-      b->pose = {c.x, c.y, 0.0};
-      b->z = kBlockSize * cell.level;
-      built_.Set(cell, b->type);
-      if (state_ && t != nullptr) {
-        Status s = state_->Apply(t->action);
-        if (!s.ok()) {
-          TeamEvent e = event(EventKind::kError);
-          e.message = s.message();
-          Emit(e);
-        }
-      }
-      last_place_end_ = time_;
-      Emit(event(EventKind::kBlockPlaced));
-    }
-  }
-  if (b != nullptr && b->area == BlockArea::kCarried && b->carrier == kArmRobot) {
-    const ToolPose tp = arm_.Forward(fb.joints);
-    b->pose = {tp.tip.x, tp.tip.y, tp.yaw};
-    b->z = tp.tip.z - kBlockSize;
-  }
-  ++arm_leg_;
-  if (arm_leg_ < arm_plan_.size()) {
-    const ArmWaypoint& nw = arm_plan_[arm_leg_];
-    const bool switches = nw.magnet_on != arm_plan_[arm_leg_ - 1].magnet_on;
-    const double move = nw.duration - (switches ? arm_.config().magnet_time : 0.0);
-    (void)arm.MoveTo(nw.target, std::max(move, 1e-6));
-    arm_busy_ += nw.duration;
-    return;
-  }
-  // Placement done.
-  if (t != nullptr) {
-    task_state_[static_cast<size_t>(arm_task_)] = kDone;
-    Emit(event(EventKind::kTaskFinished));
-    ++next_place_;
-    arm_task_ = -1;
-    arm_block_ = -1;
-    if (next_place_ >= steps_) {
-      EndRun(RunState::kSucceeded, std::to_string(steps_) + " blocks placed; the construction equals the structure");
-    }
-  } else {
-    arm_task_ = -1;
-    arm_block_ = -1;
-    manual_cell_.reset();
-    manual_ = false;
-  }
 }
 
 void TeamExecutor::FailRobot(int r, const std::string& why) {
@@ -895,22 +401,16 @@ void TeamExecutor::FailRobot(int r, const std::string& why) {
   Emit(f);
   if (run.task >= 0) {
     Task& t = tasks_[static_cast<size_t>(run.task)];
-    TeamEvent e;
-    e.task = t.index;
-    e.step = t.step;
-    e.action = t.action;
-    e.robot = r;
-    e.block_id = run.block;
-    if (run.phase == Phase::kDockOutDrop) {
+    if (run.phase == FetchPhase::kDockOutDrop) {
       // Already dropped in its slot: the delivery stands; only the robot is stuck there.
       delivered_block_[static_cast<size_t>(t.step)] = run.block;
       task_state_[static_cast<size_t>(t.index)] = kDone;
-      e.kind = EventKind::kTaskFinished;
+      TeamEvent e = TaskEvent(EventKind::kTaskFinished, t, r, run.block);
       e.message = "delivered before " + RobotName(r) + " failed";
       Emit(e);
     } else {
       task_state_[static_cast<size_t>(t.index)] = kFailedTask;
-      e.kind = EventKind::kTaskFailed;
+      TeamEvent e = TaskEvent(EventKind::kTaskFailed, t, r, run.block);
       e.message = RobotName(r) + " failed: " + why;
       Emit(e);
       run.queue.push_front(static_cast<size_t>(t.index));
@@ -932,22 +432,8 @@ void TeamExecutor::Reassign(int from) {
     if (!moved.empty() || !other.queue.empty() || next_place_ < steps_) {
       EndRun(RunState::kFailed,
              "both mobile robots failed (" + RobotName(0) + ": " + rr_[0].fault_reason + "; " +
-                 RobotName(1) + ": " + rr_[1].fault_reason + "); " +
-                 std::to_string(built_.block_count()) + " of " + std::to_string(steps_) +
-                 " blocks placed");
-      for (size_t i = 0; i < task_state_.size(); ++i) {
-        if (task_state_[i] == kQueued) {
-          task_state_[i] = kCancelledTask;
-          TeamEvent e;
-          e.kind = EventKind::kTaskCancelled;
-          e.task = static_cast<int>(i);
-          e.task_kind = tasks_[i].kind;
-          e.step = tasks_[i].step;
-          e.action = tasks_[i].action;
-          e.robot = tasks_[i].robot;
-          Emit(e);
-        }
-      }
+                 RobotName(1) + ": " + rr_[1].fault_reason + "); " + PlacedSummary());
+      CancelOpenTasks(/*running_too=*/false, "");
     }
     return;
   }
@@ -955,25 +441,61 @@ void TeamExecutor::Reassign(int from) {
     if (task_state_[old] == kDone) continue;
     Task copy = tasks_[old];
     if (task_state_[old] == kQueued) task_state_[old] = kCancelledTask;
-    copy.index = static_cast<int>(tasks_.size());
     copy.robot = to;
-    tasks_.push_back(copy);
-    task_state_.push_back(kQueued);
-    // Keep the receiving queue in step order.
-    auto pos = std::find_if(other.queue.begin(), other.queue.end(), [&](size_t q) {
-      return tasks_[q].step > copy.step;
-    });
-    other.queue.insert(pos, static_cast<size_t>(copy.index));
-    ++report_.reassigned_tasks;
-    TeamEvent e;
-    e.kind = EventKind::kTaskReassigned;
-    e.task = copy.index;
-    e.step = copy.step;
-    e.action = copy.action;
-    e.robot = to;
+    TeamEvent e = TaskEvent(EventKind::kTaskReassigned, tasks_[QueueCopy(to, copy)], to);
     e.message = "task " + std::to_string(old) + " moved from " + RobotName(from);
     Emit(e);
   }
+}
+
+TeamEvent TeamExecutor::TaskEvent(EventKind kind, const Task& t, int robot, int block) const {
+  TeamEvent e;
+  e.kind = kind;
+  e.task = t.index;
+  e.task_kind = t.kind;
+  e.step = t.step;
+  e.action = t.action;
+  e.robot = robot;
+  e.block_id = block;
+  return e;
+}
+
+size_t TeamExecutor::QueueCopy(int robot, Task copy) {
+  copy.index = static_cast<int>(tasks_.size());
+  tasks_.push_back(copy);
+  task_state_.push_back(kQueued);
+  // Keep the queue in step order.
+  std::deque<size_t>& queue = rr_[static_cast<size_t>(robot)].queue;
+  auto pos = std::find_if(queue.begin(), queue.end(),
+                          [&](size_t q) { return tasks_[q].step > copy.step; });
+  queue.insert(pos, static_cast<size_t>(copy.index));
+  ++report_.reassigned_tasks;
+  return static_cast<size_t>(copy.index);
+}
+
+void TeamExecutor::CancelOpenTasks(bool running_too, const std::string& message) {
+  for (size_t i = 0; i < task_state_.size(); ++i) {
+    if (task_state_[i] != kQueued && !(running_too && task_state_[i] == kRunning)) continue;
+    task_state_[i] = kCancelledTask;
+    TeamEvent e = TaskEvent(EventKind::kTaskCancelled, tasks_[i], tasks_[i].robot);
+    e.message = message;
+    Emit(e);
+  }
+}
+
+void TeamExecutor::StopRun(RunState s, const std::string& task_message, const std::string& why) {
+  CancelOpenTasks(/*running_too=*/true, task_message);
+  for (RobotRun& run : rr_) {
+    run.queue.clear();
+    run.task = -1;
+    run.slot = -1;
+  }
+  place_.Abandon();
+  EndRun(s, why + ": " + PlacedSummary());
+}
+
+std::string TeamExecutor::PlacedSummary() const {
+  return std::to_string(built_.block_count()) + " of " + std::to_string(steps_) + " blocks placed";
 }
 
 Status TeamExecutor::InjectFault(int robot, FaultTiming when) {
@@ -1013,27 +535,10 @@ void TeamExecutor::Cancel() {
   if (run_ != RunState::kRunning) return;
   for (auto& r : robots_) r->Stop();
   sim_arm_->Stop();
-  for (size_t i = 0; i < task_state_.size(); ++i) {
-    if (task_state_[i] != kQueued && task_state_[i] != kRunning) continue;
-    task_state_[i] = kCancelledTask;
-    TeamEvent e;
-    e.kind = EventKind::kTaskCancelled;
-    e.task = static_cast<int>(i);
-    e.task_kind = tasks_[i].kind;
-    e.step = tasks_[i].step;
-    e.action = tasks_[i].action;
-    e.robot = tasks_[i].robot;
-    Emit(e);
-  }
   for (RobotRun& run : rr_) {
-    run.queue.clear();
-    run.task = -1;
-    run.slot = -1;
     if (run.state != RobotState::kFault) run.state = RobotState::kStopped;
   }
-  arm_task_ = -1;
-  EndRun(RunState::kCancelled, "cancelled: " + std::to_string(built_.block_count()) + " of " +
-                                   std::to_string(steps_) + " blocks placed");
+  StopRun(RunState::kCancelled, "", "cancelled");
 }
 
 void TeamExecutor::EmergencyStop() {
@@ -1051,29 +556,7 @@ void TeamExecutor::EmergencyStop() {
     e.message = "every robot stopped; latched until cleared";
     Emit(e);
   }
-  if (run_ == RunState::kRunning) {
-    for (size_t i = 0; i < task_state_.size(); ++i) {
-      if (task_state_[i] != kQueued && task_state_[i] != kRunning) continue;
-      task_state_[i] = kCancelledTask;
-      TeamEvent e;
-      e.kind = EventKind::kTaskCancelled;
-      e.task = static_cast<int>(i);
-      e.task_kind = tasks_[i].kind;
-      e.step = tasks_[i].step;
-      e.action = tasks_[i].action;
-      e.robot = tasks_[i].robot;
-      e.message = "emergency stop";
-      Emit(e);
-    }
-    for (RobotRun& run : rr_) {
-      run.queue.clear();
-      run.task = -1;
-      run.slot = -1;
-    }
-    arm_task_ = -1;
-    EndRun(RunState::kAborted, "emergency stop: " + std::to_string(built_.block_count()) + " of " +
-                                   std::to_string(steps_) + " blocks placed");
-  }
+  if (run_ == RunState::kRunning) StopRun(RunState::kAborted, "emergency stop", "emergency stop");
   manual_ = false;
 }
 
@@ -1104,22 +587,14 @@ TeamStatus TeamExecutor::Snapshot() const {
   }
   const JointAngles q = sim_arm_->Feedback().joints;
   for (size_t j = 0; j < static_cast<size_t>(kArmJoints); ++j) s.arm_joints_deg[j] = Deg(q.q[j]);
-  s.arm_task = arm_task_ >= 0 ? arm_task_ : -1;
+  s.arm_task = place_.task();
   s.blocks = world_->blocks;
   s.construction = built_;
   s.placed = built_.block_count();
   s.total_steps = steps_;
   s.reassigned_tasks = report_.reassigned_tasks;
   s.supply = config_.supply.mode;
-  s.material_available = CountAvailable(
-      [&] {
-        std::vector<BlockInfo> m;
-        for (const BlockState& b : world_->blocks) {
-          if (b.area == BlockArea::kMaterial) m.push_back({b.id, b.type, b.pose});
-        }
-        return m;
-      }(),
-      config_.spec->type_count());
+  s.material_available = CountAvailable(MaterialBlocks(), config_.spec->type_count());
   for (const Place& p : places_) s.material_free_places += p.block < 0 && !PlaceUnderRobot(p.pose);
   s.material_shortfall = Shortfall();
   std::vector<int> waits;

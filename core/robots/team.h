@@ -45,8 +45,10 @@
 #include "core/robots/allocation.h"
 #include "core/robots/arm.h"
 #include "core/robots/drivers.h"
+#include "core/robots/fetch_sequence.h"
 #include "core/robots/geometry.h"
 #include "core/robots/navigation.h"
+#include "core/robots/place_sequence.h"
 #include "core/robots/sim_drivers.h"
 #include "core/robots/traffic.h"
 #include "core/state.h"
@@ -261,6 +263,10 @@ class TeamExecutor {
   const SimMobileRobot& sim_robot(int r) const { return *robots_[static_cast<size_t>(r)]; }
 
  private:
+  // The executor's parts (each in its own file, with its contract): they read and write the
+  // state below, one tick at a time, and the executor coordinates them.
+  friend class FetchSequence;
+  friend class PlaceSequence;
   friend class Traffic;
 
   explicit TeamExecutor(TeamConfig config);
@@ -269,9 +275,19 @@ class TeamExecutor {
   void Emit(TeamEvent e);
   void EmitPoses();
   void EndRun(RunState s, std::string message);
-  void TickRobot(int r);
-  void TickArm();
-  // The material area's places and its supply (see "Material").
+  // An event about task `t` by `robot` (block `block`): kind, task, task kind, step, action.
+  TeamEvent TaskEvent(EventKind kind, const Task& t, int robot, int block = -1) const;
+  // Robot `robot` takes a copy of a task (a new index, queued in step order, counted as
+  // reassigned); returns the copy's index.
+  size_t QueueCopy(int robot, Task copy);
+  // Cancels every queued task (and, with running_too, every running one): TASK_CANCELLED each.
+  void CancelOpenTasks(bool running_too, const std::string& message);
+  // Ends the run as `s` at once (cancel, emergency stop): open tasks cancelled, no robot keeps a
+  // task or a slot, the arm abandons its placement; the run's message "<why>: 3 of 12 blocks placed".
+  void StopRun(RunState s, const std::string& task_message, const std::string& why);
+  std::string PlacedSummary() const;  // "3 of 12 blocks placed"
+  std::vector<BlockInfo> MaterialBlocks() const;  // the blocks lying in the material area
+  // The material area's places and its supply (see "Material"; team_material.cc).
   struct Place {
     Pose2 pose;
     int block = -1;            // block id lying there, -1 free
@@ -288,14 +304,17 @@ class TeamExecutor {
   void TickSupply();
   // Robot r waits for material of `type` (or stops waiting, type -1): events and the report.
   void SetMaterialWait(int r, int type);
+  // The robots waiting for material hear the new shortfall (after blocks were added).
+  void RefreshMaterialWaits();
   void OnGripped(int block_id);
   // Every healthy robot drives home after a run succeeded or failed, then is idle.
   bool homing_ = false;
   std::vector<Place> places_;
   double supply_busy_until_ = 0.0;
+  // Robot r fails (a fault): its task and queue go to the other robot.
   void FailRobot(int r, const std::string& why);
   void Reassign(int from_robot);
-  bool StartFetch(int r, size_t task);
+  // Manual mode (team_manual.cc): ticks until `done` (at most 600 simulated s).
   Status RunManual(const std::function<bool()>& done, const char* what);
 
   TeamConfig config_;
@@ -327,29 +346,13 @@ class TeamExecutor {
   int steps_ = 0;
   std::vector<int> delivered_block_;  // per step: block id waiting in its slot, -1 not yet
 
-  // A mobile robot's place in its fetch: drive to the pre-grip pose, dock in, grip, back out,
-  // choose a slot (or wait for one), drive to the pre-drop pose, dock in, release, back out; or,
-  // without a task, drive home; or set a later step's block down to fetch an earlier one first.
-  enum class Phase {
-    kToPreGrip,
-    kDockIn,
-    kGripping,
-    kDockOut,
-    kChooseSlot,
-    kToPreDrop,
-    kDockInDrop,
-    kReleasing,
-    kDockOutDrop,
-    kGoingHome,
-    kPuttingDown,
-  };
-  // Per mobile robot.
+  // Per mobile robot: its fetch (fetch_sequence.h) and its part in the traffic (traffic.h).
   struct RobotRun {
     RobotState state = RobotState::kIdle;
     bool fault_pending = false;
     std::string fault_reason;
     int task = -1;
-    Phase phase = Phase::kToPreGrip;
+    FetchPhase phase = FetchPhase::kToPreGrip;
     int block = -1;
     double heading = 0.0;
     int slot = -1;
@@ -372,15 +375,8 @@ class TeamExecutor {
     std::string wait_message;  // the last MATERIAL_WAIT message it emitted
   };
   std::array<RobotRun, kRobotCount> rr_;
-  // The arm.
-  int arm_task_ = -1;
-  size_t arm_leg_ = 0;
-  bool arm_switching_ = false;
-  std::vector<ArmWaypoint> arm_plan_;
-  int arm_block_ = -1;
-  std::optional<Cell> manual_cell_;
-  double arm_busy_ = 0.0;
-  double last_place_end_ = 0.0;
+  std::array<FetchSequence, kRobotCount> fetch_{FetchSequence(*this, 0), FetchSequence(*this, 1)};
+  PlaceSequence place_{*this};
   Traffic traffic_{*this};
 };
 

@@ -47,7 +47,7 @@ StatusOr<int> TeamExecutor::ManualFetch(int robot, int block_type) {
   manual_ = true;
   report_.message.clear();
   run.state = RobotState::kIdle;
-  if (!StartFetch(robot, static_cast<size_t>(t.index))) {
+  if (!fetch_[static_cast<size_t>(robot)].Start(static_cast<size_t>(t.index))) {
     manual_ = false;
     return Status::FailedPrecondition(RobotName(robot) + " could not start: " + report_.message);
   }
@@ -101,14 +101,8 @@ Status TeamExecutor::ManualPlace(const Cell& cell, int block_id) {
       PlanPlacement(arm_, sim_arm_->Feedback().joints, UnloadingSlots()[static_cast<size_t>(b->slot)],
                     b->pose.theta, spec.BlockName(b->type) == "CUBE", cell);
   if (!plan.ok()) return plan.status();
-  arm_plan_ = std::move(*plan);
-  arm_leg_ = 0;
-  arm_switching_ = false;
-  arm_block_ = b->id;
-  arm_task_ = -2;  // manual
-  manual_cell_ = cell;
   manual_ = true;
-  (void)sim_arm_->MoveTo(arm_plan_[0].target, arm_plan_[0].duration);
+  place_.StartManual(b->id, cell, std::move(*plan));
   const int id = b->id;
   RT_RETURN_IF_ERROR(RunManual([&] { return !manual_; }, "manual place"));
   const BlockState* placed = world_->Find(id);

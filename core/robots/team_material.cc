@@ -113,6 +113,14 @@ void TeamExecutor::SetMaterialWait(int r, int type) {
   Emit(e);
 }
 
+void TeamExecutor::RefreshMaterialWaits() {
+  for (int r = 0; r < kRobotCount; ++r) {
+    if (rr_[static_cast<size_t>(r)].material_wait >= 0) {
+      SetMaterialWait(r, rr_[static_cast<size_t>(r)].material_wait);
+    }
+  }
+}
+
 void TeamExecutor::TickSupply() {
   if (run_ != RunState::kRunning) return;
   bool waiting = false;
@@ -145,11 +153,7 @@ void TeamExecutor::TickSupply() {
     e.block_id = places_[static_cast<size_t>(best)].block;
     e.message = "supply: restocked 1 " + config_.spec->BlockName(most);
     Emit(e);
-    for (int r = 0; r < kRobotCount; ++r) {
-      if (rr_[static_cast<size_t>(r)].material_wait >= 0) {
-        SetMaterialWait(r, rr_[static_cast<size_t>(r)].material_wait);  // the count went down
-      }
-    }
+    RefreshMaterialWaits();  // the count went down
     return;
   }
   if (free_places >= lacking) return;  // places will free up as robots leave them
@@ -255,11 +259,7 @@ Status TeamExecutor::Restock(const std::vector<int>& counts) {
   e.counts = counts;
   e.message = "operator: restocked " + what;
   Emit(e);
-  for (int r = 0; r < kRobotCount; ++r) {
-    if (rr_[static_cast<size_t>(r)].material_wait >= 0) {
-      SetMaterialWait(r, rr_[static_cast<size_t>(r)].material_wait);
-    }
-  }
+  RefreshMaterialWaits();
   return Status::Ok();
 }
 

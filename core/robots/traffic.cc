@@ -29,23 +29,47 @@ Obb LaneBox(int lane) {
 
 }  // namespace
 
+std::array<Obb, 2> DropRun(const Pose2& at, Vec2 slot) {
+  const Vec2 ahead = Heading(at.theta);
+  return {Obb{at.position() + (kDockDistance / 2) * ahead, at.theta,
+              kRobotLength / 2 + kDockDistance / 2 + 0.005, kRobotWidth / 2 + 0.005},
+          Obb{slot - (kDockDistance / 2) * ahead, at.theta, kBlockSize / 2 + kDockDistance / 2 + 0.005,
+              kBlockSize / 2 + 0.005}};
+}
+
 void Traffic::HoldLane(int robot, Vec2 block, double heading) {
   team_.rr_[static_cast<size_t>(robot)].lane = LaneOf(block, heading);
+}
+
+bool Traffic::FailedRobotIn(int robot, const Obb& box) const {
+  for (int o = 0; o < kRobotCount; ++o) {
+    if (o == robot || team_.rr_[static_cast<size_t>(o)].state != RobotState::kFault) continue;
+    const RobotBody body = BodyAt(team_.world_->robot_pose[static_cast<size_t>(o)],
+                                  team_.world_->robot_carrying[static_cast<size_t>(o)]);
+    for (int k = 0; k < body.count; ++k) {
+      if (Intersects(box, body.parts[k])) return true;
+    }
+  }
+  return false;
+}
+
+bool Traffic::ReservedByOther(int robot, std::span<const Obb> boxes) const {
+  for (int o = 0; o < kRobotCount; ++o) {
+    if (o == robot) continue;
+    for (const Obb& part : team_.world_->reservation[static_cast<size_t>(o)]) {
+      for (const Obb& box : boxes) {
+        if (Intersects(box, part)) return true;
+      }
+    }
+  }
+  return false;
 }
 
 bool Traffic::Obstructed(int robot, const BlockState& b) const {
   const Vec2 p = b.pose.position();
   const double h = GripHeadingFor(p, team_.robots_[static_cast<size_t>(robot)]->Feedback().pose.position());
   const std::array<Obb, 2> lane = ApproachLane(p, h, 0.19);  // room to turn at the pre-grip pose
-  for (int o = 0; o < kRobotCount; ++o) {
-    if (o == robot || team_.rr_[static_cast<size_t>(o)].state != RobotState::kFault) continue;
-    const RobotBody body = BodyAt(team_.world_->robot_pose[static_cast<size_t>(o)],
-                                  team_.world_->robot_carrying[static_cast<size_t>(o)]);
-    for (int k = 0; k < body.count; ++k) {
-      if (Intersects(lane[0], body.parts[k])) return true;
-    }
-  }
-  return false;
+  return FailedRobotIn(robot, lane[0]);
 }
 
 void Traffic::ReleaseLanes() {
@@ -54,7 +78,7 @@ void Traffic::ReleaseLanes() {
     if (run.lane < 0) continue;
     // Held from the fetch's start until it has gripped and left (a robot moved aside before it
     // gripped comes back, so it keeps the lane meanwhile).
-    if (run.task >= 0 && run.phase <= TeamExecutor::Phase::kGripping) continue;
+    if (run.task >= 0 && run.phase <= FetchPhase::kGripping) continue;
     const RobotBody body = BodyAt(team_.world_->robot_pose[static_cast<size_t>(r)],
                                   team_.world_->robot_carrying[static_cast<size_t>(r)]);
     bool inside = false;
@@ -124,14 +148,8 @@ bool Traffic::SlotUsable(int slot, int robot) const {
   const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
   const Pose2 pre = PreGripPose(ds.position, ds.approach_heading);
   // The chassis at the pre-drop pose and along the docking run.
-  const Obb approach{pre.position() + 0.05 * Heading(pre.theta), pre.theta, 0.20, 0.11};
-  for (int o = 0; o < kRobotCount; ++o) {
-    if (o == robot || team_.rr_[static_cast<size_t>(o)].state != RobotState::kFault) continue;
-    const RobotBody body = BodyAt(team_.world_->robot_pose[static_cast<size_t>(o)],
-                                  team_.world_->robot_carrying[static_cast<size_t>(o)]);
-    for (int k = 0; k < body.count; ++k) {
-      if (Intersects(approach, body.parts[k])) return false;
-    }
+  if (FailedRobotIn(robot, Obb{pre.position() + 0.05 * Heading(pre.theta), pre.theta, 0.20, 0.11})) {
+    return false;
   }
   // Slots are 20 cm apart, exactly a robot's width: two robots never dock at neighbouring slots
   // at once (they would touch), so a slot next to the other robot's is not usable either.
@@ -144,19 +162,7 @@ bool Traffic::SlotUsable(int slot, int robot) const {
 
 bool Traffic::ApproachClear(int slot, int robot) const {
   const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(slot)];
-  const Pose2 pre = PreGripPose(ds.position, ds.approach_heading);
-  const Vec2 ahead = Heading(pre.theta);
-  const Obb chassis{pre.position() + (kDockDistance / 2) * ahead, pre.theta,
-                    kRobotLength / 2 + kDockDistance / 2 + 0.005, kRobotWidth / 2 + 0.005};
-  const Obb block{ds.position - (kDockDistance / 2) * ahead, pre.theta,
-                  kBlockSize / 2 + kDockDistance / 2 + 0.005, kBlockSize / 2 + 0.005};
-  for (int o = 0; o < kRobotCount; ++o) {
-    if (o == robot) continue;
-    for (const Obb& part : team_.world_->reservation[static_cast<size_t>(o)]) {
-      if (Intersects(chassis, part) || Intersects(block, part)) return false;
-    }
-  }
-  return true;
+  return !ReservedByOther(robot, DropRun(PreGripPose(ds.position, ds.approach_heading), ds.position));
 }
 
 bool Traffic::SwitchSlot(int r) {
@@ -217,6 +223,24 @@ bool Traffic::Fits(const Pose2& pose, const NavContext& ctx) const {
   return true;
 }
 
+bool Traffic::ResumeAfterYield(int r) {
+  TeamExecutor::RobotRun& run = team_.rr_[static_cast<size_t>(r)];
+  if (!run.yielding) return false;
+  const MobileFeedback fb = team_.robots_[static_cast<size_t>(r)]->Feedback();
+  if (fb.activity == DriverActivity::kRunning) return true;
+  run.yielding = false;
+  // Parked out of the way for a moment; now carry on where it left off. A parking pose found
+  // unreachable (NOT_FOUND: typically its home, which the lattice connects only from some
+  // anchors) moved it nowhere useful but lost nothing: it carries on too, and ResolveDeadlock
+  // may send it elsewhere (within kMaxYields). A robot that could not even get out of the way
+  // for another reason (blocked 60 s) fails its task, with the navigator's reason.
+  if (fb.activity != DriverActivity::kFailed || fb.error.code() == StatusCode::kNotFound) {
+    (void)Navigate(r, run.nav_goal);
+    return true;
+  }
+  return false;
+}
+
 Status Traffic::Navigate(int r, const Pose2& goal) {
   TeamExecutor::RobotRun& run = team_.rr_[static_cast<size_t>(r)];
   run.nav_goal = goal;
@@ -265,7 +289,7 @@ void Traffic::ResolveDeadlock() {
     if (run.state == RobotState::kFault || run.yields >= kMaxYields) return false;
     // Only while driving somewhere (resumed afterwards), idle, or waiting for a slot: a robot
     // between the steps of a grip or a drop stays put.
-    return driving(r) || run.task < 0 || run.phase == TeamExecutor::Phase::kChooseSlot || run.dock_wait;
+    return driving(r) || run.task < 0 || run.phase == FetchPhase::kChooseSlot || run.dock_wait;
   };
   auto can_go_home = [&](int r) {
     const TeamExecutor::RobotRun& run = team_.rr_[static_cast<size_t>(r)];

@@ -21,6 +21,9 @@
 // and, in SwitchSlot, the slot of the switching robot's fetch.
 #pragma once
 
+#include <array>
+#include <span>
+
 #include "core/robots/geometry.h"
 #include "core/robots/navigation.h"
 #include "core/robots/sim_drivers.h"
@@ -29,6 +32,10 @@
 namespace robotteam::robots {
 
 class TeamExecutor;
+
+// A docking run into the slot at `slot` from `at` (its pre-drop pose): the chassis along the run
+// and the carried block's way into the slot, padded 5 mm.
+std::array<Obb, 2> DropRun(const Pose2& at, Vec2 slot);
 
 class Traffic {
  public:
@@ -57,8 +64,16 @@ class Traffic {
   // usable slot with a clear approach, if there is one; returns whether it did.
   bool SwitchSlot(int r);
 
+  // Whether one of `boxes` meets what another robot than `robot` stands on or has reserved.
+  bool ReservedByOther(int robot, std::span<const Obb> boxes) const;
+
   // Starts a NavigateTo and remembers the goal, to resume it after making way.
   Status Navigate(int r, const Pose2& goal);
+  // A robot that was making way has arrived (or its parking drive ended): it resumes the drive it
+  // interrupted. Returns whether that took its step; false when it was not making way, or when
+  // its parking drive failed for another reason than NOT_FOUND (its task then fails with the
+  // navigator's reason).
+  bool ResumeAfterYield(int r);
   // The standoff rule (see Standoffs above); once a tick, before the robots' own steps.
   void ResolveDeadlock();
 
@@ -76,6 +91,8 @@ class Traffic {
   NavContext ContextFor(bool carrying, const Pose2* other, bool other_carrying) const;
   // Whether a robot (ctx.carrying) at `pose` overlaps none of the map and ctx.others.
   bool Fits(const Pose2& pose, const NavContext& ctx) const;
+  // Whether a failed robot other than `robot` has a part of its body in `box`.
+  bool FailedRobotIn(int robot, const Obb& box) const;
 
   static constexpr int kMaxYields = 6;  // times a robot makes way per task
   // A parking search that found nothing is not repeated for this long (simulated s): while
