@@ -19,6 +19,7 @@
 #include "services/common/convert.h"
 #include "services/gateway/camera_map.h"
 #include "services/gateway/gateway_service.h"
+#include "services/gateway/job_log.h"
 #include "services/gateway/team_control.h"
 #include "tests/services/service_fixtures.h"
 
@@ -873,6 +874,45 @@ TEST(TeamControlTest, GetStatusAnswersFromTheSnapshotWhileTheStateLockIsHeld) {
   EXPECT_EQ(team.GetStatus().construction_grid(), "x..../...../.....");
 }
 
+// Session reads wait on the sessions' own lock, not the state lock a command holds.
+TEST(TeamControlTest, SessionsAreReadWhileACommandHoldsTheStateLock) {
+  testing::TempDir dir;
+  auto executor = robots::TeamExecutor::Create(robots::TeamConfig{.seed = 3});
+  ASSERT_TRUE(executor.ok()) << executor.status().ToString();
+  GatedSink store;
+  gateway::TeamControl team({.speed = 1000, .tick = std::chrono::milliseconds(5),
+                             .data_dir = dir.path()},
+                            std::move(*executor), nullptr, &store, nullptr);
+  ASSERT_TRUE(team.Start().ok());
+  v1::StartManualSessionRequest start;
+  start.set_grid("x..../...../.....");
+  start.set_demonstrator("p01");
+  StatusOr<v1::ManualSession> session = team.StartManualSession(start);
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  ASSERT_TRUE(team.SendManualCommand(FetchCommand(session->name(), "CUBE")).ok());
+
+  store.gate.Close();
+  std::future<StatusOr<v1::ManualSession>> place = std::async(std::launch::async, [&] {
+    return team.SendManualCommand(PlaceCommand(session->name(), Cell{0, 0, 0}));
+  });
+  ASSERT_TRUE(store.gate.WaitUntilOneIsHeld(std::chrono::seconds(30)));
+  std::future<std::pair<StatusOr<v1::ManualSession>, size_t>> read =
+      std::async(std::launch::async, [&] {
+        int64_t next = 0;
+        return std::make_pair(team.GetManualSession(session->name()),
+                              team.ListManualSessions(0, 10, &next).size());
+      });
+  const bool answered = read.wait_for(std::chrono::seconds(10)) == std::future_status::ready;
+  store.gate.Open();
+  ASSERT_TRUE(answered) << "a session read waited for the state lock";
+  auto [got, listed] = read.get();
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  EXPECT_EQ(got->state(), v1::ManualSession::ACTIVE);  // as before the unfinished command
+  EXPECT_EQ(listed, 1u);
+  ASSERT_TRUE(place.get().ok());
+  EXPECT_EQ(team.GetManualSession(session->name())->state(), v1::ManualSession::SUBMITTED);
+}
+
 // The snapshot follows the pacer's steps during a job and each command's result is in the next
 // GetStatus; after the job the robots drive home (the pacer steps the homing too) and are IDLE.
 TEST(TeamControlTest, TheSnapshotFollowsTheStepsAndEachCommand) {
@@ -939,6 +979,70 @@ TEST(TeamControlTest, TheSnapshotFollowsTheStepsAndEachCommand) {
   fault.set_robot("robots/mobile-2");
   ASSERT_TRUE(team.InjectFault(fault).ok());
   EXPECT_EQ(team.GetStatus().robots(1).state(), v1::Robot::FAULT);
+}
+
+v1::Job LogJob(const gateway::JobLog& log) {
+  v1::Job job;
+  job.set_name(log.NextName());
+  job.set_state(v1::Job::RUNNING);
+  return job;
+}
+
+// The job log alone: events numbered from 1 and stamped, a stream resumed after a sequence, an
+// ended job's log read back from its file.
+TEST(JobLogTest, EventsAreNumberedFromOneAndAnEndedLogIsReadFromItsFile) {
+  testing::TempDir dir;
+  gateway::JobLog log(dir.path(), /*max_kept=*/10);
+  ASSERT_TRUE(log.Open().ok());
+  const v1::Job job = LogJob(log);
+  ASSERT_EQ(job.name(), "jobs/1");
+  ASSERT_TRUE(log.Add(job).ok());
+  for (int i = 0; i < 3; ++i) log.Append(job.name(), v1::JobEvent(), "grid " + std::to_string(i));
+  std::vector<v1::JobEvent> events;
+  StatusOr<bool> more = log.WaitForEvents(job.name(), 1, &events, std::chrono::steady_clock::now());
+  ASSERT_TRUE(more.ok());
+  EXPECT_TRUE(*more);
+  ASSERT_EQ(events.size(), 2u);
+  EXPECT_EQ(events[0].sequence(), 2);
+  EXPECT_EQ(events[0].job(), "jobs/1");
+  EXPECT_EQ(events[1].construction_grid(), "grid 2");
+  EXPECT_GT(events[1].time().seconds(), 0);
+
+  log.End(job.name());
+  EXPECT_TRUE(std::filesystem::exists(dir.File("jobs/1.events")));
+  log.Append(job.name(), v1::JobEvent(), "late");  // an ended job's log takes no more
+  more = log.WaitForEvents(job.name(), 0, &events,
+                           std::chrono::steady_clock::now() + std::chrono::hours(1));
+  ASSERT_TRUE(more.ok()) << more.status().ToString();
+  EXPECT_FALSE(*more);
+  ASSERT_EQ(events.size(), 3u);
+  EXPECT_EQ(events[2].sequence(), 3);
+}
+
+TEST(JobLogTest, AJobThatCouldNotStartGivesItsIdBackAndOnlyTheNewestAreKept) {
+  testing::TempDir dir;
+  gateway::JobLog log(dir.path(), /*max_kept=*/2);
+  ASSERT_TRUE(log.Open().ok());
+  v1::Job failed = LogJob(log);
+  ASSERT_TRUE(log.Add(failed).ok());
+  log.Discard(failed.name());
+  EXPECT_EQ(log.Get(failed.name()).status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(log.NextName(), "jobs/1");
+  for (int i = 0; i < 3; ++i) {
+    v1::Job job = LogJob(log);
+    job.add_tasks()->set_index(0);
+    ASSERT_TRUE(log.Add(job).ok());
+    log.DropOldest(/*active=*/job.name());
+  }
+  int64_t next = 0;
+  std::vector<v1::Job> listed = log.List(0, 10, &next);
+  ASSERT_EQ(listed.size(), 2u);
+  EXPECT_EQ(listed[0].name(), "jobs/3");
+  EXPECT_EQ(listed[1].name(), "jobs/2");
+  EXPECT_EQ(listed[0].tasks_size(), 0);  // listings leave the tasks to Get
+  EXPECT_EQ(log.Get("jobs/3")->tasks_size(), 1);
+  EXPECT_EQ(log.Get("jobs/1").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(log.Get("job/3").status().code(), StatusCode::kInvalidArgument);
 }
 
 }  // namespace
