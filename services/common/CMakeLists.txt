@@ -22,7 +22,7 @@ if(NOT ROBOTTEAM_UNIT_ONLY)
     service_metrics.cc)
   target_link_libraries(rt_server
     PUBLIC rt_core rt_convert rt_records rt_proto gRPC::grpc++ spdlog::spdlog prometheus-cpp::core
-    PRIVATE gRPC::grpc++_reflection CLI11::CLI11)
+    PRIVATE gRPC::grpc++_reflection CLI11::CLI11 absl::synchronization)
   robotteam_warnings(rt_server)
 
   # The entry point of the services' mains (service_main.h): rt_nn for the kernel check.

@@ -1,5 +1,6 @@
 #include "services/common/server.h"
 
+#include <absl/synchronization/mutex.h>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/security/server_credentials.h>
@@ -376,6 +377,10 @@ int LimitMallocArenas() {
   const int arenas = std::max(2, static_cast<int>(std::thread::hardware_concurrency()));
   mallopt(M_ARENA_MAX, arenas);
   return arenas;
+}
+
+void DisableLockOrderChecking() {
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
 }
 
 int WaitForTerminationSignal(ServiceHost& host) {

@@ -194,6 +194,11 @@ void BlockTerminationSignals();
 // memory creeps up (docs/reliability.md, "Load and soak"). Call first thing in main, before
 // threads start: glibc fixes the limit when it makes its second arena.
 int LimitMallocArenas();
+// Turns off abseil's lock-order (deadlock) checking, which Debian's abseil leaves on: it is built
+// without NDEBUG, so every absl::Mutex that gRPC takes, on every call, is recorded in one
+// process-wide graph of lock orders behind one global lock (docs/benchmarks.md, "Predictor").
+// Call first thing in main, before gRPC starts its threads.
+void DisableLockOrderChecking();
 // Waits for SIGINT or SIGTERM, logs it, shuts the host down gracefully and returns the signal.
 int WaitForTerminationSignal(ServiceHost& host);
 

@@ -26,6 +26,7 @@ int RunService(int argc, char** argv, const ServiceSpec& spec, Service& service)
   // when it makes its second arena.
   BlockTerminationSignals();
   LimitMallocArenas();
+  DisableLockOrderChecking();
 
   CLI::App app{spec.description};
   ServerOptions options;

@@ -23,7 +23,8 @@
 //   }
 //
 // RunService, in order: blocks SIGINT and SIGTERM (so that only the final wait receives them),
-// caps malloc's arenas (server.h, LimitMallocArenas), registers the common flags (AddServerFlags:
+// caps malloc's arenas (server.h, LimitMallocArenas), turns off abseil's lock-order checking
+// (DisableLockOrderChecking), registers the common flags (AddServerFlags:
 // --listen, --token-file, TLS, --log-format, --log-level, --metrics-listen, ...) and then the
 // service's own, parses the command line (--help and bad flags end here, as CLI11 does), sets
 // up logging, checks the network kernel path when the service runs the network, makes the

@@ -4,7 +4,8 @@ target_include_directories(rt_test_util PUBLIC ${PROJECT_SOURCE_DIR})
 robotteam_warnings(rt_test_util)
 
 add_executable(bootstrap_tests bootstrap_test.cc files_test.cc)
-target_link_libraries(bootstrap_tests PRIVATE rt_server rt_test_util GTest::gmock GTest::gtest_main)
+target_link_libraries(bootstrap_tests PRIVATE rt_server rt_test_util absl::synchronization GTest::gmock
+  GTest::gtest_main)
 robotteam_warnings(bootstrap_tests)
 gtest_discover_tests(bootstrap_tests DISCOVERY_TIMEOUT 60)
 

@@ -1,5 +1,6 @@
 // The shared server bootstrap, through real channels on loopback: health, reflection, roles,
 // limits and graceful shutdown.
+#include <absl/synchronization/mutex.h>
 #include <gmock/gmock.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
@@ -413,6 +414,26 @@ TEST(LimitMallocArenasTest, ManyThreadsAllocatingAtOnceShareTheCappedArenas) {
   go = true;
   for (std::thread& t : threads) t.join();
   EXPECT_LE(MallocArenas(), cap);
+}
+
+// Takes two mutexes in one order, then in the other: what abseil's lock-order checking reports.
+void TakeTwoLocksInBothOrders() {
+  absl::Mutex a, b;
+  {
+    absl::MutexLock first(&a);
+    absl::MutexLock second(&b);
+  }
+  absl::MutexLock first(&b);
+  absl::MutexLock second(&a);
+}
+
+TEST(LockOrderCheckingTest, DebiansAbseilChecksEveryLockUntilTheServicesTurnItOff) {
+  // Debian's abseil is built without NDEBUG: the check is on, and aborts on an inversion. (If a
+  // later abseil leaves it off, there is nothing to turn off and this part is moot.)
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  EXPECT_DEATH(TakeTwoLocksInBothOrders(), "Potential Mutex deadlock");
+  server::DisableLockOrderChecking();
+  TakeTwoLocksInBothOrders();  // no check, no abort
 }
 
 }  // namespace
