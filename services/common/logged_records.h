@@ -26,8 +26,8 @@
 // is intact). A record or log that cannot be written is logged and stays in memory (its file
 // behind); the owner goes on. Wait reads an archived log back and fails with DATA_LOSS naming
 // the file and the record when it is damaged, returning nothing of it. A name that is not
-// "{collection}/{id}" is INVALID_ARGUMENT "name: ..." where an answer is asked for (Get), and is
-// simply not found elsewhere.
+// "{collection}/{id}" is INVALID_ARGUMENT where an answer is asked for (Get: "name: ...",
+// Insert), and is simply not found elsewhere.
 //
 // Threads: every method may be called from any thread; one mutex guards the records and a
 // condition variable wakes the waiters. Callbacks (Update's change, Select's and DropOldest's

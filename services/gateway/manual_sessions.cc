@@ -76,7 +76,7 @@ StatusOr<v1::ManualSession> ManualSessions::Command(const v1::SendManualCommandR
   RT_RETURN_IF_ERROR(
       convert::ParseName(request.session(), kSessions).status().WithContext("session"));
   StatusOr<v1::ManualSession> found = sessions_.Get(request.session());
-  if (!found.ok()) return Status::NotFound(request.session() + " does not exist");
+  if (!found.ok()) return found.status();
   v1::ManualSession* session = &*found;  // written back when the command has run
   if (session->state() != v1::ManualSession::ACTIVE || active_ != session->name()) {
     return Status::FailedPrecondition(request.session() + " is " +
