@@ -50,8 +50,8 @@ struct ModelSourceOptions {
   std::string pinned;
   // Models pinned per request kept loaded at most (least recently used dropped first).
   int cache_size = 4;
-  // Threads each loaded network may spread a large batch over (BatchPredictNext, plans of many
-  // states), when no other request is using them: the machine's cores by default.
+  // Threads each loaded network may spread a large batch over (BatchPredictNext of more than 64
+  // states) when no other request is using them: the machine's cores by default.
   int inference_threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   // Reconnection backoff for the watch stream.
   std::chrono::milliseconds retry_min{200};
