@@ -11,6 +11,12 @@
 // drivers.h: MobileRobotDriver and ArmDriver, what the executor asks of hardware; sim_drivers.h:
 // the simulated implementation over SimWorld.
 //
+// ## Parts
+// The executor coordinates (plans, time, faults, cancel and stop, status); each step it ticks the
+// traffic rule (traffic.h), one fetch sequence per mobile robot (fetch_sequence.h), the arm's
+// place sequence (place_sequence.h) and the supply (team_material.cc). Manual mode:
+// team_manual.cc.
+//
 // ## Material
 // The material area has places (those of the layout for kMaterialCapacity blocks, or more when
 // the layout holds more); a block gripped from a place frees it. A plan may need more blocks of

@@ -1,7 +1,10 @@
 #include "core/robots/team.h"
 
+#include <algorithm>
+#include <cstdio>
 #include <map>
 #include <random>
+#include <string>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -227,6 +230,142 @@ TEST(RobotsTeamTest, CancelEndsTheRunAndCancelsRemainingTasks) {
   EXPECT_EQ(team->Snapshot().robots[0].pose, team->Snapshot().robots[0].pose);
   EXPECT_GT(team->time(), t);  // time still runs; nothing is scheduled
   EXPECT_EQ(team->StartPlan(plan).code(), team->construction().empty() ? StatusCode::kOk : StatusCode::kFailedPrecondition);
+}
+
+std::string Fixed2(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.2f", v);
+  return buf;
+}
+
+// The events that end task `task`: TASK_FINISHED, TASK_FAILED or TASK_CANCELLED.
+int Endings(const Recorder& rec, int task) {
+  return static_cast<int>(std::count_if(rec.events.begin(), rec.events.end(), [&](const TeamEvent& e) {
+    return e.task == task && (e.kind == EventKind::kTaskFinished || e.kind == EventKind::kTaskFailed ||
+                              e.kind == EventKind::kTaskCancelled);
+  }));
+}
+
+// Each TASK_CANCELLED event ends its task (no other event ends it), names that task's kind, step,
+// action and robot, and carries `message`. Returns how many there were.
+int ExpectCancellations(const TeamExecutor& team, const Recorder& rec, const std::string& message) {
+  int cancelled = 0;
+  for (const TeamEvent& e : rec.events) {
+    if (e.kind != EventKind::kTaskCancelled) continue;
+    ++cancelled;
+    const Task& t = team.tasks().at(static_cast<size_t>(e.task));
+    EXPECT_EQ(Endings(rec, e.task), 1) << Describe(e);
+    EXPECT_EQ(e.task_kind, t.kind);
+    EXPECT_EQ(e.step, t.step);
+    EXPECT_EQ(e.action, t.action);
+    EXPECT_EQ(e.robot, t.robot);
+    EXPECT_EQ(e.message, message);
+  }
+  return cancelled;
+}
+
+// A team that has started a random plan, its events recorded.
+struct Running {
+  std::unique_ptr<TeamExecutor> team;
+  Recorder rec;  // attached: Running must stay where it is
+  std::vector<Action> plan;
+};
+std::unique_ptr<Running> Started(uint64_t seed, double fill) {
+  auto r = std::make_unique<Running>();
+  r->team = MakeTeam(seed);
+  r->rec.Attach(*r->team);
+  r->plan = RandomPlan(seed, fill);
+  EXPECT_TRUE(r->team->StartPlan(r->plan).ok());
+  return r;
+}
+// The same, stepped until its first block is placed.
+std::unique_ptr<Running> AfterFirstPlacement(uint64_t seed, double fill) {
+  std::unique_ptr<Running> r = Started(seed, fill);
+  for (int i = 0; i < 100000 && r->rec.Count(EventKind::kBlockPlaced) < 1; ++i) r->team->Step(0.05);
+  return r;
+}
+
+std::string PlacedOf(const TeamExecutor& team, size_t steps) {
+  return std::to_string(team.construction().block_count()) + " of " + std::to_string(steps) +
+         " blocks placed";
+}
+
+// Cancel and EmergencyStop (no fault, so no task was moved): every task ends exactly once,
+// finished or cancelled by the stop; no robot keeps a task and the arm no placement.
+TEST(RobotsTeamTest, CancelAndEmergencyStopEndEveryOpenTaskOnceAndSayWhatWasPlaced) {
+  for (bool estop : {false, true}) {
+    SCOPED_TRACE(estop ? "emergency stop" : "cancel");
+    std::unique_ptr<Running> run = AfterFirstPlacement(11, 0.4);
+    TeamExecutor& team = *run->team;
+    team.RunUntil(team.time() + 4.0);  // mid-way through more fetches and a placement
+    if (estop) {
+      team.EmergencyStop();
+    } else {
+      team.Cancel();
+    }
+    EXPECT_GE(team.construction().block_count(), 1);
+    EXPECT_EQ(team.report().message,
+              (estop ? "emergency stop: " : "cancelled: ") + PlacedOf(team, run->plan.size()));
+    EXPECT_EQ(team.report().placed, team.construction().block_count());
+    EXPECT_GT(ExpectCancellations(team, run->rec, estop ? "emergency stop" : ""), 0);
+    for (const Task& t : team.tasks()) EXPECT_EQ(Endings(run->rec, t.index), 1) << "task " << t.index;
+    const TeamStatus st = team.Snapshot();
+    for (const RobotStatus& rs : st.robots) EXPECT_EQ(rs.task, -1);
+    EXPECT_EQ(st.arm_task, -1);
+    EXPECT_EQ(run->rec.Count(EventKind::kRunFinished), 1);
+  }
+}
+
+TEST(RobotsTeamTest, BothRobotsFailedCancelsTheQueuedTasksAndNamesBothReasons) {
+  std::unique_ptr<Running> run = AfterFirstPlacement(7, 0.5);
+  TeamExecutor& team = *run->team;
+  ASSERT_TRUE(team.InjectFault(0, FaultTiming::kNow).ok());
+  const std::string first = "injected fault at t=" + Fixed2(team.time());
+  team.Step(2.0);
+  ASSERT_TRUE(team.InjectFault(1, FaultTiming::kNow).ok());
+  const std::string second = "injected fault at t=" + Fixed2(team.time());
+  EXPECT_EQ(team.run_state(), RunState::kFailed);
+  EXPECT_EQ(team.report().message, "both mobile robots failed (mobile-1: " + first + "; mobile-2: " +
+                                       second + "); " + PlacedOf(team, run->plan.size()));
+  // Every task still queued when the second robot failed was cancelled, once, without a message.
+  EXPECT_GT(ExpectCancellations(team, run->rec, ""), 0);
+}
+
+// The fetch and place sequences' contracts (fetch_sequence.h, place_sequence.h), from the events:
+// each FETCH task started, picked, delivered and finished, in that order, by one robot with one
+// block; each PLACE task started, the arm picked that block, placed it, finished.
+TEST(RobotsTeamTest, FetchAndPlaceSequencesRunTheirPhasesInOrder) {
+  std::unique_ptr<Running> run = Started(4, 0.35);
+  const TeamExecutor& team = *run->team;
+  ASSERT_TRUE(run->team->RunToEnd(3600).ok()) << team.report().message;
+  for (const Task& t : team.tasks()) {
+    SCOPED_TRACE("task " + std::to_string(t.index));
+    std::vector<EventKind> kinds;
+    int robot = -2, block = -2;
+    for (const TeamEvent& e : run->rec.events) {
+      if (e.task != t.index || e.kind == EventKind::kRobotPose) continue;
+      kinds.push_back(e.kind);
+      if (robot == -2) robot = e.robot, block = e.block_id;
+      EXPECT_EQ(e.robot, robot);
+      EXPECT_EQ(e.block_id, block);
+      EXPECT_EQ(e.task_kind, t.kind);
+      EXPECT_EQ(e.step, t.step);
+    }
+    const std::vector<EventKind> expect =
+        t.kind == TaskKind::kFetch
+            ? std::vector<EventKind>{EventKind::kTaskStarted, EventKind::kBlockPicked,
+                                     EventKind::kBlockDelivered, EventKind::kTaskFinished}
+            : std::vector<EventKind>{EventKind::kTaskStarted, EventKind::kBlockPicked,
+                                     EventKind::kBlockPlaced, EventKind::kTaskFinished};
+    EXPECT_EQ(kinds, expect);
+    EXPECT_EQ(robot, t.kind == TaskKind::kFetch ? t.robot : kArmRobot);
+  }
+  // The arm took each step's block from the slot it was delivered to.
+  for (size_t i = 0; i < run->plan.size(); ++i) {
+    const Task& fetch = team.tasks()[2 * i];
+    const Task& place = team.tasks()[2 * i + 1];
+    EXPECT_EQ(place.slot, fetch.slot) << "step " << i;
+  }
 }
 
 TEST(RobotsTeamTest, PauseHoldsTime) {
