@@ -862,9 +862,22 @@ TEST(TeamControlTest, GetStatusAnswersFromTheSnapshotWhileTheStateLockIsHeld) {
   ASSERT_TRUE(store.gate.WaitUntilOneIsHeld(std::chrono::seconds(30)));
   std::future<v1::TeamStatus> status =
       std::async(std::launch::async, [&] { return team.GetStatus(); });
+  // Session reads take the sessions' own lock, not the state lock, either.
+  std::future<std::pair<StatusOr<v1::ManualSession>, size_t>> read =
+      std::async(std::launch::async, [&] {
+        int64_t next = 0;
+        return std::make_pair(team.GetManualSession(session->name()),
+                              team.ListManualSessions(0, 10, &next).size());
+      });
   const bool answered = status.wait_for(std::chrono::seconds(10)) == std::future_status::ready;
+  const bool read_answered = read.wait_for(std::chrono::seconds(10)) == std::future_status::ready;
   store.gate.Open();
   ASSERT_TRUE(answered) << "GetStatus waited for the state lock";
+  ASSERT_TRUE(read_answered) << "a session read waited for the state lock";
+  auto [got, listed] = read.get();
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  EXPECT_EQ(got->state(), v1::ManualSession::ACTIVE);  // as before the unfinished command
+  EXPECT_EQ(listed, 1u);
   // What it answered: the state before the unfinished command.
   EXPECT_EQ(status.get().construction_grid(), before.construction_grid());
   StatusOr<v1::ManualSession> placed = place.get();
@@ -872,45 +885,6 @@ TEST(TeamControlTest, GetStatusAnswersFromTheSnapshotWhileTheStateLockIsHeld) {
   EXPECT_EQ(placed->state(), v1::ManualSession::SUBMITTED) << placed->last_message();
   // Once the command has returned, its result is in the snapshot.
   EXPECT_EQ(team.GetStatus().construction_grid(), "x..../...../.....");
-}
-
-// Session reads wait on the sessions' own lock, not the state lock a command holds.
-TEST(TeamControlTest, SessionsAreReadWhileACommandHoldsTheStateLock) {
-  testing::TempDir dir;
-  auto executor = robots::TeamExecutor::Create(robots::TeamConfig{.seed = 3});
-  ASSERT_TRUE(executor.ok()) << executor.status().ToString();
-  GatedSink store;
-  gateway::TeamControl team({.speed = 1000, .tick = std::chrono::milliseconds(5),
-                             .data_dir = dir.path()},
-                            std::move(*executor), nullptr, &store, nullptr);
-  ASSERT_TRUE(team.Start().ok());
-  v1::StartManualSessionRequest start;
-  start.set_grid("x..../...../.....");
-  start.set_demonstrator("p01");
-  StatusOr<v1::ManualSession> session = team.StartManualSession(start);
-  ASSERT_TRUE(session.ok()) << session.status().ToString();
-  ASSERT_TRUE(team.SendManualCommand(FetchCommand(session->name(), "CUBE")).ok());
-
-  store.gate.Close();
-  std::future<StatusOr<v1::ManualSession>> place = std::async(std::launch::async, [&] {
-    return team.SendManualCommand(PlaceCommand(session->name(), Cell{0, 0, 0}));
-  });
-  ASSERT_TRUE(store.gate.WaitUntilOneIsHeld(std::chrono::seconds(30)));
-  std::future<std::pair<StatusOr<v1::ManualSession>, size_t>> read =
-      std::async(std::launch::async, [&] {
-        int64_t next = 0;
-        return std::make_pair(team.GetManualSession(session->name()),
-                              team.ListManualSessions(0, 10, &next).size());
-      });
-  const bool answered = read.wait_for(std::chrono::seconds(10)) == std::future_status::ready;
-  store.gate.Open();
-  ASSERT_TRUE(answered) << "a session read waited for the state lock";
-  auto [got, listed] = read.get();
-  ASSERT_TRUE(got.ok()) << got.status().ToString();
-  EXPECT_EQ(got->state(), v1::ManualSession::ACTIVE);  // as before the unfinished command
-  EXPECT_EQ(listed, 1u);
-  ASSERT_TRUE(place.get().ok());
-  EXPECT_EQ(team.GetManualSession(session->name())->state(), v1::ManualSession::SUBMITTED);
 }
 
 // The snapshot follows the pacer's steps during a job and each command's result is in the next
