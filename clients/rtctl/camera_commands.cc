@@ -20,13 +20,12 @@ struct LocateFlags {
 };
 
 Result CameraFrame(const Client& client, const std::string& out, bool annotate) {
-  grpc::ClientContext ctx;
-  client.Prepare(&ctx, client.globals().gateway);
   v1::GetCameraFrameRequest request;
   request.set_annotate(annotate);
   v1::CameraFrame frame;
-  grpc::Status s = client.Gateway()->GetCameraFrame(&ctx, request, &frame);
-  if (!s.ok()) return Fail(s, "camera frame");
+  if (Result r = client.Call(&v1::RobotGateway::Stub::GetCameraFrame, request, &frame, "camera frame")) {
+    return r;
+  }
   std::ofstream file(out, std::ios::binary | std::ios::trunc);
   file.write(frame.png().data(), static_cast<std::streamsize>(frame.png().size()));
   if (!file) return Failure{kInvalid, "cannot write " + out};
@@ -34,7 +33,7 @@ Result CameraFrame(const Client& client, const std::string& out, bool annotate) 
   return std::nullopt;
 }
 
-// Localises the markers of an image file (no service needed): design.md's fixed point.
+// Localises the markers of an image file (no service needed): a fixed point of docs/design.md.
 Result Locate(const Client& client, const std::string& image, const std::string& markers,
               const std::string& calibration, const std::string& annotate) {
   StatusOr<vision::LocateFileResult> r = vision::LocateImageFile(image, markers, calibration);

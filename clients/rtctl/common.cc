@@ -58,15 +58,6 @@ server::ChannelOptions Client::Options(const std::string& address) const {
 std::unique_ptr<v1::DemonstrationStore::Stub> Client::Store() const {
   return v1::DemonstrationStore::NewStub(server::MakeChannel(Options(g_.store)));
 }
-std::unique_ptr<v1::Trainer::Stub> Client::Trainer() const {
-  return v1::Trainer::NewStub(server::MakeChannel(Options(g_.trainer)));
-}
-std::unique_ptr<v1::Predictor::Stub> Client::Predictor() const {
-  return v1::Predictor::NewStub(server::MakeChannel(Options(g_.predictor)));
-}
-std::unique_ptr<v1::RobotGateway::Stub> Client::Gateway() const {
-  return v1::RobotGateway::NewStub(server::MakeChannel(Options(g_.gateway)));
-}
 void Client::Prepare(grpc::ClientContext* ctx, const std::string& address, double timeout_s) const {
   server::PrepareContext(ctx, Options(address),
                          std::chrono::milliseconds(static_cast<int64_t>(

@@ -86,10 +86,8 @@ class Client {
   explicit Client(const Globals& g) : g_(g) {}
 
   server::ChannelOptions Options(const std::string& address) const;
+  // The store's stub, for the one client-streaming call (import); unary calls go through Call.
   std::unique_ptr<v1::DemonstrationStore::Stub> Store() const;
-  std::unique_ptr<v1::Trainer::Stub> Trainer() const;
-  std::unique_ptr<v1::Predictor::Stub> Predictor() const;
-  std::unique_ptr<v1::RobotGateway::Stub> Gateway() const;
   // Token and deadline (the --timeout unless timeout_s is given) on a call to `address`; for
   // streaming calls, whose context lives as long as the stream. Unary calls go through Call.
   void Prepare(grpc::ClientContext* ctx, const std::string& address, double timeout_s = 0) const;
