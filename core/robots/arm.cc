@@ -2,19 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 
 namespace robotteam::robots {
 
 namespace {
 
 constexpr std::array<double, 4> kServoOffsetDeg{0.0, 170.0, 135.0, 90.0};
-
-std::string Fixed(double v, int digits) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
-  return buf;
-}
 
 std::string DescribeTarget(const Vec3& p) {
   return "target (" + Fixed(p.x, 3) + ", " + Fixed(p.y, 3) + ", " + Fixed(p.z, 3) + ")";

@@ -1,6 +1,7 @@
 #include "core/robots/geometry.h"
 
 #include <algorithm>
+#include <cstdio>
 #include <limits>
 #include <random>
 #include <string>
@@ -142,6 +143,12 @@ Vec2 ReferenceMarkerCentre(int i) {
 }
 
 std::string RobotName(int robot) { return "mobile-" + std::to_string(robot + 1); }
+
+std::string Fixed(double v, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
+  return buf;
+}
 
 Obb BlockFootprint(const Pose2& p) {
   return {p.position(), p.theta, kBlockSize / 2, kBlockSize / 2};

@@ -197,6 +197,8 @@ inline constexpr int kLastBlockMarkerId = 99;
 inline constexpr int kMaxBlocks = kLastBlockMarkerId - kFirstBlockMarkerId + 1;  // 90
 // "mobile-1", "mobile-2".
 std::string RobotName(int robot);
+// `v` with `digits` decimals ("1.50"), for messages.
+std::string Fixed(double v, int digits);
 
 // ---------------------------------------------------------------------------------------------
 // Blocks in the world.

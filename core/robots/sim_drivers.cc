@@ -2,20 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <string>
 
 namespace robotteam::robots {
-
-namespace {
-
-std::string F(double v, int digits) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
-  return buf;
-}
-
-}  // namespace
 
 const char* BlockAreaName(BlockArea a) {
   switch (a) {
@@ -157,7 +146,7 @@ void SimMobileRobot::Advance(double dt) {
         fb_.activity = DriverActivity::kFailed;
         fb_.error = Status::FailedPrecondition(
             RobotName(index_) + ": block " + std::to_string(action_block_) +
-            (b ? " is " + F(off * 100, 1) + " cm from the gripper" : " does not exist"));
+            (b ? " is " + Fixed(off * 100, 1) + " cm from the gripper" : " does not exist"));
         break;
       }
       b->area = BlockArea::kCarried;

@@ -2,20 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <limits>
 
 namespace robotteam::robots {
-
-namespace {
-
-std::string F(double v, int digits = 2) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
-  return buf;
-}
-
-}  // namespace
 
 const char* EventKindName(EventKind k) {
   switch (k) {
@@ -71,13 +60,13 @@ const char* RobotStateName(RobotState s) {
 static std::string RobotLabel(int r) { return r == kArmRobot ? "arm" : RobotName(r); }
 
 std::string Describe(const TeamEvent& e) {
-  std::string s = "t=" + F(e.time) + " " + EventKindName(e.kind);
+  std::string s = "t=" + Fixed(e.time, 2) + " " + EventKindName(e.kind);
   if (e.task >= 0) s += std::string(" task ") + std::to_string(e.task) + " " + TaskKindName(e.task_kind);
   if (e.step >= 0) s += " step " + std::to_string(e.step);
   if (e.robot >= 0) s += " " + RobotLabel(e.robot);
   if (e.block_id >= 0) s += " block " + std::to_string(e.block_id);
   if (e.kind == EventKind::kRobotPose && e.robot != kArmRobot) {
-    s += " (" + F(e.pose.x, 3) + ", " + F(e.pose.y, 3) + ", " + F(Deg(e.pose.theta), 1) + " deg)";
+    s += " (" + Fixed(e.pose.x, 3) + ", " + Fixed(e.pose.y, 3) + ", " + Fixed(Deg(e.pose.theta), 1) + " deg)";
   }
   if (!e.message.empty()) s += ": " + e.message;
   return s;
@@ -327,7 +316,7 @@ Status TeamExecutor::RunToEnd(double max_seconds) {
   switch (run_) {
     case RunState::kSucceeded: return Status::Ok();
     case RunState::kRunning:
-      return Status::DeadlineExceeded("run not finished after " + F(max_seconds, 0) + " s");
+      return Status::DeadlineExceeded("run not finished after " + Fixed(max_seconds, 0) + " s");
     case RunState::kCancelled: return Status::Cancelled(report_.message);
     case RunState::kAborted: return Status::Aborted(report_.message);
     default: return Status::FailedPrecondition(report_.message);
@@ -505,12 +494,12 @@ Status TeamExecutor::InjectFault(int robot, FaultTiming when) {
   }
   RobotRun& run = rr_[static_cast<size_t>(robot)];
   if (run.state == RobotState::kFault) return Status::Ok();
-  const std::string why = "injected fault at t=" + F(time_);
+  const std::string why = "injected fault at t=" + Fixed(time_, 2);
   if (when == FaultTiming::kNow) {
     FailRobot(robot, why);
   } else {
     run.fault_pending = true;
-    run.fault_reason = "injected fault at its next task (requested at t=" + F(time_) + ")";
+    run.fault_reason = "injected fault at its next task (requested at t=" + Fixed(time_, 2) + ")";
   }
   return Status::Ok();
 }

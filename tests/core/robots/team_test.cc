@@ -1,7 +1,6 @@
 #include "core/robots/team.h"
 
 #include <algorithm>
-#include <cstdio>
 #include <map>
 #include <random>
 #include <string>
@@ -232,12 +231,6 @@ TEST(RobotsTeamTest, CancelEndsTheRunAndCancelsRemainingTasks) {
   EXPECT_EQ(team->StartPlan(plan).code(), team->construction().empty() ? StatusCode::kOk : StatusCode::kFailedPrecondition);
 }
 
-std::string Fixed2(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.2f", v);
-  return buf;
-}
-
 // The events that end task `task`: TASK_FINISHED, TASK_FAILED or TASK_CANCELLED.
 int Endings(const Recorder& rec, int task) {
   return static_cast<int>(std::count_if(rec.events.begin(), rec.events.end(), [&](const TeamEvent& e) {
@@ -320,10 +313,10 @@ TEST(RobotsTeamTest, BothRobotsFailedCancelsTheQueuedTasksAndNamesBothReasons) {
   std::unique_ptr<Running> run = AfterFirstPlacement(7, 0.5);
   TeamExecutor& team = *run->team;
   ASSERT_TRUE(team.InjectFault(0, FaultTiming::kNow).ok());
-  const std::string first = "injected fault at t=" + Fixed2(team.time());
+  const std::string first = "injected fault at t=" + Fixed(team.time(), 2);
   team.Step(2.0);
   ASSERT_TRUE(team.InjectFault(1, FaultTiming::kNow).ok());
-  const std::string second = "injected fault at t=" + Fixed2(team.time());
+  const std::string second = "injected fault at t=" + Fixed(team.time(), 2);
   EXPECT_EQ(team.run_state(), RunState::kFailed);
   EXPECT_EQ(team.report().message, "both mobile robots failed (mobile-1: " + first + "; mobile-2: " +
                                        second + "); " + PlacedOf(team, run->plan.size()));
