@@ -231,12 +231,9 @@ Status TeamExecutor::StartPlan(const std::vector<Action>& plan) {
   times.release_time = config_.timing.release_time;
   StatusOr<TaskPlan> tp = AllocateTasks(*config_.spec, plan, material, poses, arm_, times);
   if (!tp.ok()) return tp.status();
-  StatusOr<Structure> target = PlanTarget(*config_.spec, plan);
-  if (!target.ok()) return target.status();
-  // A failed robot cannot take tasks: hand them to the healthy one before anything moves.
   tasks_ = tp->tasks;
   task_state_.assign(tasks_.size(), kQueued);
-  state_.emplace(*target);
+  state_.emplace(*wanted);
   steps_ = static_cast<int>(plan.size());
   next_place_ = 0;
   delivered_block_.assign(plan.size(), -1);
@@ -273,6 +270,7 @@ Status TeamExecutor::StartPlan(const std::vector<Action>& plan) {
   homing_ = false;
   const bool both_failed = rr_[0].state == RobotState::kFault && rr_[1].state == RobotState::kFault;
   if (both_failed) return Status::FailedPrecondition("both mobile robots have failed");
+  // A failed robot cannot take tasks: hand them to the healthy one before anything moves.
   for (const Task& t : tasks_) {
     if (t.kind != TaskKind::kFetch) continue;
     int r = t.robot;
