@@ -14,7 +14,7 @@
 // speed) or read with --artifact, uploaded and promoted; a predictor (ModelSource +
 // PredictorService on its own ServiceHost) following it.
 //
-// In-process figures, one thread, no gRPC: PredictorService::PredictNext called directly (a
+// In-process figures, one thread, no gRPC: PredictorService::AnswerPredictNext called directly (a
 // default ServerContext; the store-less open mode never reads it), on states of the held-out
 // demonstrations sent as grid + actions so far, so the parsing and replay the service does are
 // counted; NetworkPolicy::Distribution + top-5 over the valid actions on the same states (the
@@ -235,7 +235,7 @@ Spread TimeHandler(predictor::PredictorService& service, const std::vector<Sampl
     const Sample& s = samples[static_cast<size_t>(i + 500) % samples.size()];
     v1::PredictNextResponse response;
     auto start = Clock::now();
-    grpc::Status status = service.PredictNext(&ctx, &s.request, &response);
+    grpc::Status status = service.AnswerPredictNext(ctx, s.request, &response);
     auto end = Clock::now();
     if (!status.ok()) Fail("PredictNext in process: " + status.error_message());
     if (response.actions_size() == 0) Fail("PredictNext in process: no action");
@@ -704,7 +704,7 @@ int Run(int argc, char** argv) {
          "actions_so_far\n\n",
          samples.size(), data.test.size(), static_cast<unsigned long long>(seed));
   printf("| in process, one thread | calls | p50 | p90 | p99 | goal |\n|---|---|---|---|---|---|\n");
-  printf("| PredictorService::PredictNext (parse, replay, forward, top-5, response) | %zu | %.0f us | %.0f us | %.0f us | p50 <= 100 us |\n",
+  printf("| PredictorService::AnswerPredictNext (parse, replay, forward, top-5, response) | %zu | %.0f us | %.0f us | %.0f us | p50 <= 100 us |\n",
          handler.n, handler.p50, handler.p90, handler.p99);
   printf("| NetworkPolicy::Distribution + top-5 of the valid actions | %zu | %.0f us | %.0f us | %.0f us | |\n",
          policy.n, policy.p50, policy.p90, policy.p99);

@@ -161,11 +161,19 @@ Status PredictorService::Predict(const std::vector<const v1::PredictNextRequest*
   return Status::Ok();
 }
 
-grpc::Status PredictorService::PredictNext(grpc::ServerContext* ctx,
-                                           const v1::PredictNextRequest* request,
-                                           v1::PredictNextResponse* out) {
-  RT_AUTHORIZE(auth_, ctx, v1::Predictor, "PredictNext");
-  std::vector<const v1::PredictNextRequest*> requests{request};
+grpc::ServerUnaryReactor* PredictorService::PredictNext(grpc::CallbackServerContext* ctx,
+                                                        const v1::PredictNextRequest* request,
+                                                        v1::PredictNextResponse* out) {
+  grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
+  reactor->Finish(AnswerPredictNext(*ctx, *request, out));
+  return reactor;
+}
+
+grpc::Status PredictorService::AnswerPredictNext(const grpc::ServerContextBase& context,
+                                                 const v1::PredictNextRequest& request,
+                                                 v1::PredictNextResponse* out) {
+  RT_AUTHORIZE(auth_, &context, v1::Predictor, "PredictNext");
+  std::vector<const v1::PredictNextRequest*> requests{&request};
   std::vector<v1::PredictNextResponse*> responses{out};
   return ToGrpc(Predict(requests, responses));
 }

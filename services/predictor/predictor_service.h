@@ -5,8 +5,10 @@
 //   PredictorService service(models, host.authorizer());
 //   host.AddService(&service, v1::Predictor::service_full_name());
 //
-// Models with a demonstrator embedding or history input are not served by this build, so a
-// request's demonstrator is accepted and ignored (the documented "unknown person" fallback).
+// PredictNext, the call a client makes per step and the one that has to keep up with many
+// clients, is served on gRPC's callback API: it is answered on the thread that read the request
+// (one network pass, tens of microseconds, never waiting on anything), with no hand-over to a
+// worker thread. The other methods, which can plan for a long time, stay synchronous.
 //
 // Thread safety: gRPC calls the handlers from many threads at once; each takes its own
 // snapshot of the model it runs on.
@@ -23,13 +25,19 @@ struct PredictorLimits {
   int max_beam_width = 64;
 };
 
-class PredictorService final : public v1::Predictor::Service {
+class PredictorService final
+    : public v1::Predictor::WithCallbackMethod_PredictNext<v1::Predictor::Service> {
  public:
   PredictorService(ModelSource& models, const server::Authorizer& auth,
                    PredictorLimits limits = {});
 
-  grpc::Status PredictNext(grpc::ServerContext*, const v1::PredictNextRequest*,
-                           v1::PredictNextResponse*) override;
+  grpc::ServerUnaryReactor* PredictNext(grpc::CallbackServerContext*,
+                                        const v1::PredictNextRequest*,
+                                        v1::PredictNextResponse*) override;
+  // PredictNext's answer, for callers in this process (the benchmark) as for gRPC's.
+  grpc::Status AnswerPredictNext(const grpc::ServerContextBase& context,
+                                 const v1::PredictNextRequest& request,
+                                 v1::PredictNextResponse* response);
   grpc::Status BatchPredictNext(grpc::ServerContext*, const v1::BatchPredictNextRequest*,
                                 v1::BatchPredictNextResponse*) override;
   grpc::Status Plan(grpc::ServerContext*, const v1::PlanRequest*, v1::PlanResponse*) override;
