@@ -6,9 +6,11 @@
 //   host.AddService(&service, v1::Predictor::service_full_name());
 //
 // PredictNext, the call a client makes per step and the one that has to keep up with many
-// clients, is served on gRPC's callback API: it is answered on the thread that read the request
-// (one network pass, tens of microseconds, never waiting on anything), with no hand-over to a
-// worker thread. The other methods, which can plan for a long time, stay synchronous.
+// clients, is served on gRPC's callback API: it is answered on gRPC's own event threads (one
+// network pass, tens of microseconds, never waiting on anything), not handed to the synchronous
+// server's workers, which that server starts and retires as the load changes and which could
+// not keep up at 5,000 calls a second (docs/benchmarks.md, "Predictor"). The other methods,
+// which can plan for a long time, stay synchronous.
 //
 // Thread safety: gRPC calls the handlers from many threads at once; each takes its own
 // snapshot of the model it runs on.
