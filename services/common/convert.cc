@@ -2,6 +2,7 @@
 
 #include <charconv>
 
+#include "core/replay.h"
 #include "core/structure.h"
 
 namespace robotteam::convert {
@@ -164,6 +165,41 @@ StatusOr<int64_t> ParsePageToken(std::string_view token) {
 
 std::string MakePageToken(int64_t after_id) {
   return after_id == 0 ? std::string() : std::to_string(after_id);
+}
+
+StatusOr<std::vector<Action>> PlanActions(const WorkspaceSpec& spec, const v1::Plan& plan) {
+  std::vector<Action> actions;
+  for (int i = 0; i < plan.steps_size(); ++i) {
+    const std::string step = "plan: step " + std::to_string(i + 1);
+    StatusOr<Action> a = ActionFromProto(spec, plan.steps(i).action());
+    if (!a.ok()) return a.status().WithContext(step);
+    if (!spec.Contains(a->cell)) {
+      return Status::InvalidArgument(step + ": " + DescribeCell(a->cell) + " is outside the " +
+                                     spec.ToString() + " workspace");
+    }
+    actions.push_back(*a);
+  }
+  return actions;
+}
+
+
+StatusOr<CheckedPlan> CheckPlan(const WorkspaceSpec& spec, const v1::Plan& plan) {
+  if (plan.steps_size() == 0) return Status::InvalidArgument("plan: no steps");
+  StatusOr<std::vector<Action>> actions = PlanActions(spec, plan);
+  if (!actions.ok()) return actions.status();
+  Structure built(spec);
+  for (const Action& a : *actions) built.Set(a.cell, a.block);
+  Demonstration as_demo{.structure = built, .actions = *actions};
+  RT_RETURN_IF_ERROR(ValidateDemonstration(as_demo).WithContext("plan"));
+  if (!plan.grid().empty()) {
+    StatusOr<Structure> grid = Structure::Parse(spec, plan.grid());
+    if (!grid.ok()) return grid.status().WithContext("plan.grid");
+    if (!(*grid == built)) {
+      return Status::InvalidArgument("plan.grid: the steps build " + built.ToText() + ", not " +
+                                     plan.grid());
+    }
+  }
+  return CheckedPlan{.actions = *std::move(actions), .structure = std::move(built)};
 }
 
 }  // namespace robotteam::convert

@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "core/demonstration.h"
 #include "core/status.h"
@@ -28,6 +29,22 @@ void SpecToProto(const WorkspaceSpec& spec, v1::WorkspaceSpec* proto);
 // State::Check decide whether it is inside the workspace).
 StatusOr<Action> ActionFromProto(const WorkspaceSpec& spec, const v1::Action& proto);
 void ActionToProto(const WorkspaceSpec& spec, const Action& action, v1::Action* proto);
+
+// A plan's steps as actions, each inside the workspace; INVALID_ARGUMENT naming the step
+// ("plan: step 3: cell (level 4, row 1, col 2) is outside the 3x3x5 workspace").
+[[nodiscard]] StatusOr<std::vector<Action>> PlanActions(const WorkspaceSpec& spec,
+                                                        const v1::Plan& plan);
+
+// A plan a client gives the robot team to execute, checked before anything moves: its steps
+// (PlanActions) and the structure they build, which they must build as a person could (each
+// block supported when placed, no cell twice: ValidateDemonstration) and which must equal the
+// plan's grid when it has one. INVALID_ARGUMENT: "plan: no steps", "plan: step 3: ...",
+// "plan: ..." (the order), "plan.grid: ..." (unparsable, or another structure than the steps').
+struct CheckedPlan {
+  std::vector<Action> actions;
+  Structure structure;
+};
+[[nodiscard]] StatusOr<CheckedPlan> CheckPlan(const WorkspaceSpec& spec, const v1::Plan& plan);
 
 v1::DemoSource SourceToProto(DemoSource source);
 DemoSource SourceFromProto(v1::DemoSource source);

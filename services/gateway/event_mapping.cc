@@ -98,21 +98,6 @@ bool JobEnded(v1::Job::State s) {
          s == v1::Job::ABORTED;
 }
 
-StatusOr<std::vector<Action>> PlanActions(const WorkspaceSpec& spec, const v1::Plan& plan) {
-  std::vector<Action> actions;
-  for (int i = 0; i < plan.steps_size(); ++i) {
-    const std::string step = "plan: step " + std::to_string(i + 1);
-    StatusOr<Action> a = convert::ActionFromProto(spec, plan.steps(i).action());
-    if (!a.ok()) return a.status().WithContext(step);
-    if (!spec.Contains(a->cell)) {
-      return Status::InvalidArgument(step + ": " + DescribeCell(a->cell) + " is outside the " +
-                                     spec.ToString() + " workspace");
-    }
-    actions.push_back(*a);
-  }
-  return actions;
-}
-
 void TasksToProto(const WorkspaceSpec& spec, const std::vector<robots::Task>& tasks, v1::Job* job) {
   for (const robots::Task& t : tasks) {
     v1::Task* task = job->add_tasks();

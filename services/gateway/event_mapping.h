@@ -28,9 +28,6 @@ void CountsToProto(const WorkspaceSpec& spec, const std::vector<int>& counts,
 void PoseToProto(const robots::Pose2& pose, v1::Pose2D* out);
 void BlockToProto(const WorkspaceSpec& spec, const robots::BlockState& block, v1::MapBlock* out);
 bool JobEnded(v1::Job::State state);
-// The plan's steps as core actions; INVALID_ARGUMENT naming the step.
-[[nodiscard]] StatusOr<std::vector<Action>> PlanActions(const WorkspaceSpec& spec,
-                                                        const v1::Plan& plan);
 // The executor's tasks for a job that has just started, all QUEUED.
 void TasksToProto(const WorkspaceSpec& spec, const std::vector<robots::Task>& tasks, v1::Job* job);
 

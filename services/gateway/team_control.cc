@@ -2,7 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
-#include "core/replay.h"
+#include "services/common/convert.h"
 #include "services/gateway/event_mapping.h"
 
 namespace robotteam::gateway {
@@ -164,7 +164,7 @@ StatusOr<v1::Job> TeamControl::Build(const v1::BuildRequest& request) {
   plan_request.mutable_selector()->set_demonstrator(request.demonstrator());
   StatusOr<v1::Plan> plan = planner_->Plan(plan_request);
   if (!plan.ok()) return plan.status().WithContext("predictor");
-  StatusOr<std::vector<Action>> actions = PlanActions(spec_, *plan);
+  StatusOr<std::vector<Action>> actions = convert::PlanActions(spec_, *plan);
   if (!actions.ok()) return actions.status().WithContext("the predictor's plan");
   return StartJob(v1::Job::BUILD, structure->ToText(), *actions, *plan, request.client_request_id());
 }
@@ -174,23 +174,9 @@ StatusOr<v1::Job> TeamControl::ExecutePlan(const v1::ExecutePlanRequest& request
     std::lock_guard lock(mu_);
     if (auto found = jobs_.FindByRequestId(request.client_request_id())) return *found;
   }
-  if (request.plan().steps_size() == 0) return Status::InvalidArgument("plan: no steps");
-  StatusOr<std::vector<Action>> actions = PlanActions(spec_, request.plan());
-  if (!actions.ok()) return actions.status();
-  // The structure is what the steps build; a grid given with the plan must be the same.
-  Structure built(spec_);
-  for (const Action& a : *actions) built.Set(a.cell, a.block);
-  Demonstration as_demo{.structure = built, .actions = *actions};
-  RT_RETURN_IF_ERROR(ValidateDemonstration(as_demo).WithContext("plan"));
-  if (!request.plan().grid().empty()) {
-    StatusOr<Structure> grid = Structure::Parse(spec_, request.plan().grid());
-    if (!grid.ok()) return grid.status().WithContext("plan.grid");
-    if (!(*grid == built)) {
-      return Status::InvalidArgument("plan.grid: the steps build " + built.ToText() + ", not " +
-                                     request.plan().grid());
-    }
-  }
-  return StartJob(v1::Job::EXECUTE_PLAN, built.ToText(), *actions, request.plan(),
+  StatusOr<convert::CheckedPlan> plan = convert::CheckPlan(spec_, request.plan());
+  if (!plan.ok()) return plan.status();
+  return StartJob(v1::Job::EXECUTE_PLAN, plan->structure.ToText(), plan->actions, request.plan(),
                   request.client_request_id());
 }
 
