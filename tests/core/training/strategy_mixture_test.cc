@@ -43,50 +43,60 @@ TEST(StrategyMixtureTest, TheOrderSoFarPicksOutTheRuleAPersonFollows) {
   }
 }
 
-// Asked step by step along a build, the mixture continues from the last prefix's posterior
-// (its prefix cache); the result is the same as filtering the whole order afresh.
-TEST(StrategyMixtureTest, AskingStepByStepGivesWhatTheWholeOrderGives) {
-  std::mt19937_64 rng(8);
-  const Structure target = RandomValidStructure(WorkspaceSpec::Default(), rng, 0.7);
-  const UniformValidPolicy uniform;
-  const StrategyMixture mixture{.rules = AllOrderingRules(), .slip = 0.2, .switch_rate = 0.05,
-                                .network_prior = 0.4};
-  const StrategyMixturePolicy stepwise(&uniform, mixture);
+// Walks a row-major build of a random structure (seed `seed`, fill `fill`) and checks at every
+// step that policies `a` and `b` give the same distribution, within 1e-6.
+void ExpectSameAlongARowMajorBuild(uint64_t seed, double fill, const NextActionPolicy& a,
+                                   const NextActionPolicy& b) {
+  std::mt19937_64 rng(seed);
+  const Structure target = RandomValidStructure(WorkspaceSpec::Default(), rng, fill);
   bool complete = false;
   const std::vector<int> order =
       GreedyRollout(OrderingRulePolicy(OrderingRule::RowMajor()), target, true, &complete);
+  ASSERT_TRUE(complete);
   State state(target);
-  std::vector<float> a(90), b(90);
+  std::vector<float> pa(90), pb(90);
   for (size_t t = 0; t < order.size(); ++t) {
     const PolicyContext context{.history = std::span(order).subspan(0, t)};
-    stepwise.Distribution(state, context, true, a.data());
-    const StrategyMixturePolicy fresh(&uniform, mixture);  // nothing cached
-    fresh.Distribution(state, context, true, b.data());
-    for (int i = 0; i < 90; ++i) EXPECT_NEAR(a[i], b[i], 1e-6) << "step " << t;
+    a.Distribution(state, context, true, pa.data());
+    b.Distribution(state, context, true, pb.data());
+    for (int i = 0; i < 90; ++i) EXPECT_NEAR(pa[i], pb[i], 1e-6) << "step " << t;
     state.ApplyUnchecked(order[t]);
   }
 }
 
+// A mixture whose every answer is computed afresh: asked, it forgets what it has cached.
+class UncachedMixture final : public NextActionPolicy {
+ public:
+  UncachedMixture(const NextActionPolicy* network, StrategyMixture mixture)
+      : network_(network), mixture_(std::move(mixture)) {}
+  void Distribution(const State& state, const PolicyContext& context, bool masked,
+                    float* probs) const override {
+    const StrategyMixturePolicy fresh(network_, mixture_);  // nothing cached
+    fresh.Distribution(state, context, masked, probs);
+  }
+
+ private:
+  const NextActionPolicy* network_;
+  StrategyMixture mixture_;
+};
+
+// Asked step by step along a build, the mixture continues from the last prefix's posterior
+// (its prefix cache); the result is the same as filtering the whole order afresh.
+TEST(StrategyMixtureTest, AskingStepByStepGivesWhatTheWholeOrderGives) {
+  const UniformValidPolicy uniform;
+  const StrategyMixture mixture{.rules = AllOrderingRules(), .slip = 0.2, .switch_rate = 0.05,
+                                .network_prior = 0.4};
+  const StrategyMixturePolicy stepwise(&uniform, mixture);
+  ExpectSameAlongARowMajorBuild(8, 0.7, stepwise, UncachedMixture(&uniform, mixture));
+}
+
 // With the network's prior at 1 the rules never get weight: the mixture is the network.
 TEST(StrategyMixtureTest, ANetworkPriorOfOneIsTheNetworkAlone) {
-  std::mt19937_64 rng(5);
-  const Structure target = RandomValidStructure(WorkspaceSpec::Default(), rng, 0.6);
   const UniformValidPolicy uniform;
   const StrategyMixturePolicy mixture(
       &uniform,
       {.rules = AllOrderingRules(), .slip = 0.2, .switch_rate = 0.05, .network_prior = 1});
-  bool complete = false;
-  const std::vector<int> order =
-      GreedyRollout(OrderingRulePolicy(OrderingRule::RowMajor()), target, true, &complete);
-  State state(target);
-  std::vector<float> a(90), b(90);
-  for (size_t t = 0; t < order.size(); ++t) {
-    const PolicyContext context{.history = std::span(order).subspan(0, t)};
-    mixture.Distribution(state, context, true, a.data());
-    uniform.Distribution(state, context, true, b.data());
-    for (int i = 0; i < 90; ++i) EXPECT_NEAR(a[i], b[i], 1e-6) << t;
-    state.ApplyUnchecked(order[t]);
-  }
+  ExpectSameAlongARowMajorBuild(5, 0.6, mixture, uniform);
 }
 
 // On people who follow one rule each with slips, the fitted mixture beats a network that knows
