@@ -13,7 +13,9 @@
 # 4. times the PyTorch twin (scripts/pytorch_twin.py) on the same file, same epochs and batch;
 # 5. times a batch-1 forward pass and batch-256 inference on both sides (nn_benchmark here);
 # and prints the figures side by side with the ratios. ROBOTTEAM_NN_KERNELS (auto, avx2,
-# avx512, portable) chooses the project's kernels, as for every service.
+# avx512, portable) chooses the project's kernels, as for every service; with avx2, PyTorch's
+# libraries are held to AVX2 as well (OPENBLAS_CORETYPE=Haswell, DNNL_MAX_CPU_ISA=AVX2; Debian's
+# ATen already runs its AVX2 kernels), so that both sides run as on a CPU without AVX-512.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -83,6 +85,10 @@ grep -E "states of|entirely" "$OUT/train.txt" || true
 printf 'wall time %.1f s\n' "$OURS"
 
 echo "== PyTorch twin: scripts/pytorch_twin.py --arch $TWIN_ARCH"
+if [ "${ROBOTTEAM_NN_KERNELS:-auto}" = avx2 ]; then
+  export OPENBLAS_CORETYPE=Haswell DNNL_MAX_CPU_ISA=AVX2
+  echo "PyTorch held to AVX2: OPENBLAS_CORETYPE=$OPENBLAS_CORETYPE DNNL_MAX_CPU_ISA=$DNNL_MAX_CPU_ISA"
+fi
 "$PYTHON" scripts/pytorch_twin.py --jsonl "$OUT/demos.jsonl" --arch "$TWIN_ARCH" \
   --epochs "$EPOCHS" --batch "$BATCH" --threads 2 --json "$OUT/twin.json" >"$OUT/twin.txt"
 head -n 1 "$OUT/twin.txt"
