@@ -735,8 +735,8 @@ int Run(int argc, char** argv) {
       if (r.held) best = std::max(best, r.rate);
     }
     printf("\nheadline: the highest rate held (achieved within 2 %%, p99 < 5 ms, no error): ");
-    if (best > 0) printf("%.0f PredictNext/s (goal: >= 2,000/s on 2 cores)\n", best);
-    else printf("none of the rates tried (goal: >= 2,000/s on 2 cores)\n");
+    if (best > 0) printf("%.0f PredictNext/s (goal: >= 5,000/s on 2 cores, p99 <= 5 ms)\n", best);
+    else printf("none of the rates tried (goal: >= 5,000/s on 2 cores, p99 <= 5 ms)\n");
   }
   predictor_host.Shutdown();
   store_host.Shutdown();
