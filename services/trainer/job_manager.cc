@@ -323,7 +323,8 @@ v1::TrainingProgress ProgressRecord(const training::EpochReport& r, int c,
   return p;
 }
 
-// The search's rows for the artifact; a note for each candidate the budget skipped.
+// The search's rows for the artifact; a note for each candidate the budget skipped, when no
+// structure could be held out for validation, and when the model is an ensemble.
 std::vector<v1::SearchResult> SearchTable(const CandidateSet& set,
                                           const training::SearchOutcome& found,
                                           std::vector<std::string>* notes) {
@@ -343,6 +344,19 @@ std::vector<v1::SearchResult> SearchTable(const CandidateSet& set,
              "%.0f s budget",
              c, training::NetworkShape(set.candidates[c]).LayersToString().c_str(), r.seconds,
              set.budget_seconds);
+    notes->push_back(text);
+  }
+  if (found.best.validation_groups.empty()) {
+    notes->push_back("no structure was held out for validation (the data has too few "
+                     "structures): the last epoch was kept and no candidate could be compared");
+  }
+  if (!found.ensemble.empty()) {
+    char text[200];
+    snprintf(text, sizeof text,
+             "the model is an ensemble: the mean of %zu networks, validation top-1 %.1f %% "
+             "against %.1f %% for the best of them alone",
+             found.ensemble.size() + 1, 100 * found.validation_top1,
+             100 * found.best.best_validation_top1);
     notes->push_back(text);
   }
   return table;
@@ -408,6 +422,63 @@ StatusOr<std::optional<training::StrategyMixture>> MixtureIfBetter(
   return Found(fit->mixture);
 }
 
+// A job's data: its replayed demonstrations split, by whole structures drawn with `seed`, into
+// training (as examples, each with its structure's group) and unseen test structures; and the
+// job's unlabelled grids for self-training. Errors name the grid or the malformed name.
+struct JobData {
+  std::vector<training::TrainingExample> examples;
+  std::vector<Demonstration> train_demos, test_demos;
+  std::vector<int64_t> train_groups;  // each training demonstration's structure group
+  std::vector<Structure> unlabelled;
+  std::set<std::string> test_structures;
+};
+
+StatusOr<JobData> SplitJobData(const server::ReplaySet& replay, const v1::TrainingJob& job,
+                               uint64_t seed) {
+  std::vector<std::string> structures;
+  for (const auto& d : replay.demonstrations) structures.push_back(d.structure);
+  JobData data;
+  RT_ASSIGN_OR_RETURN(data.test_structures,
+                      training::DrawTestStructures(structures, job.test_fraction(), seed));
+  for (const auto& d : replay.demonstrations) {
+    if (data.test_structures.count(d.structure)) {
+      data.test_demos.push_back(d.demonstration);
+      continue;
+    }
+    data.train_demos.push_back(d.demonstration);
+    StatusOr<int64_t> group = convert::ParseName(d.structure, "structures");
+    if (!group.ok()) return Status::DataLoss("StreamReplay: " + group.status().message());
+    data.train_groups.push_back(*group);
+    for (size_t i = 0; i < d.actions.size(); ++i) {
+      data.examples.push_back(
+          {.state = d.states[i], .action = d.actions[i], .group = *group,
+           .history = std::vector<int>(d.actions.begin(), d.actions.begin() + i),
+           .person = d.demonstration.demonstrator});
+    }
+  }
+  for (int i = 0; i < job.self_training_grids_size(); ++i) {
+    StatusOr<Structure> s = Structure::ParseValid(replay.spec, job.self_training_grids(i));
+    if (!s.ok()) return s.status().WithContext("self_training_grids[" + std::to_string(i) + "]");
+    data.unlabelled.push_back(std::move(*s));
+  }
+  return data;
+}
+
+// The model's registry entry: its workspace, job, architecture and the evaluation's summary
+// (the artifact keeps the per-structure figures too).
+v1::Model RegistryEntry(const std::string& name, const v1::TrainingJob& job,
+                        const v1::EvaluationMetrics& metrics,
+                        const training::TrainingOutcome& best) {
+  v1::Model meta;
+  meta.set_workspace(WorkspaceOf(job.data_filter()));
+  meta.set_training_job(name);
+  *meta.mutable_metrics() = metrics;
+  meta.mutable_metrics()->clear_per_structure();
+  artifact::ArchitectureToProto(best.model.architecture(), best.input,
+                                meta.mutable_architecture());
+  return meta;
+}
+
 }  // namespace
 
 Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
@@ -427,45 +498,19 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   if (!candidate_set.ok()) return candidate_set.status();
   const std::vector<training::TrainingOptions>& candidates = candidate_set->candidates;
 
-  // Hold out whole structures as unseen test structures, drawn by the seed.
-  std::vector<std::string> structures;
-  for (const auto& d : replay->demonstrations) structures.push_back(d.structure);
-  StatusOr<std::set<std::string>> test =
-      training::DrawTestStructures(structures, job.test_fraction(), candidates[0].seed);
-  if (!test.ok()) return test.status();
-  const size_t test_count = test->size();
-  std::vector<training::TrainingExample> examples;
-  std::vector<Demonstration> train_demos, test_demos;
-  std::vector<int64_t> train_groups;  // each training demonstration's structure group
-  for (const auto& d : replay->demonstrations) {
-    if (test->count(d.structure)) {
-      test_demos.push_back(d.demonstration);
-      continue;
-    }
-    train_demos.push_back(d.demonstration);
-    StatusOr<int64_t> group = convert::ParseName(d.structure, "structures");
-    if (!group.ok()) return Status::DataLoss("StreamReplay: " + group.status().message());
-    train_groups.push_back(*group);
-    for (size_t i = 0; i < d.actions.size(); ++i) {
-      examples.push_back({.state = d.states[i], .action = d.actions[i], .group = *group,
-                          .history = std::vector<int>(d.actions.begin(), d.actions.begin() + i),
-                          .person = d.demonstration.demonstrator});
-    }
-  }
-  for (const auto& s : *test) job.add_test_structures(s);
-  std::vector<Structure> unlabelled;
-  for (int i = 0; i < job.self_training_grids_size(); ++i) {
-    StatusOr<Structure> s = Structure::ParseValid(spec, job.self_training_grids(i));
-    if (!s.ok()) return s.status().WithContext("self_training_grids[" + std::to_string(i) + "]");
-    unlabelled.push_back(std::move(*s));
-  }
+  StatusOr<JobData> data = SplitJobData(*replay, job, candidates[0].seed);
+  if (!data.ok()) return data.status();
+  for (const auto& s : data->test_structures) job.add_test_structures(s);
+  const std::vector<training::TrainingExample>& examples = data->examples;
+  const std::vector<Demonstration>& train_demos = data->train_demos;
+  const std::vector<Demonstration>& test_demos = data->test_demos;
   spdlog::info("{}: {} demonstrations ({} of them of the {} structures held out for testing), {} "
-               "pairs", name, replay->demonstrations.size(), test_demos.size(), test_count,
-               examples.size());
+               "pairs", name, replay->demonstrations.size(), test_demos.size(),
+               data->test_structures.size(), examples.size());
 
   // Train the candidates (within the budget); keep the best by validation top-1.
   StatusOr<training::SearchOutcome> found = training::Search(
-      spec, examples, unlabelled, candidates,
+      spec, examples, data->unlabelled, candidates,
       {.budget_seconds = candidate_set->budget_seconds, .ensemble = candidate_set->is_default},
       [&](int c, const training::EpochReport& r) {
         AddProgress(name, ProgressRecord(r, c, candidates));
@@ -477,20 +522,6 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   const int best_index = found->best_index;
   std::vector<std::string> notes;
   const std::vector<v1::SearchResult> search = SearchTable(*candidate_set, *found, &notes);
-  if (best.validation_groups.empty()) {
-    notes.push_back("no structure was held out for validation (the data has too few "
-                    "structures): the last epoch was kept and no candidate could be compared");
-  }
-
-  if (!found->ensemble.empty()) {
-    char text[200];
-    snprintf(text, sizeof text,
-             "the model is an ensemble: the mean of %zu networks, validation top-1 %.1f %% "
-             "against %.1f %% for the best of them alone",
-             found->ensemble.size() + 1, 100 * found->validation_top1,
-             100 * best.best_validation_top1);
-    notes.push_back(text);
-  }
   std::vector<training::TrainedNetwork> ensemble;
   for (training::TrainingOutcome& m : found->ensemble) {
     ensemble.push_back({.model = std::move(m.model), .input = std::move(m.input)});
@@ -498,7 +529,8 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   std::vector<training::NetworkPolicy> networks;
   networks.emplace_back(best.model, best.input);
   for (const training::TrainedNetwork& m : ensemble) networks.emplace_back(m.model, m.input);
-  const ValidationSplit split = SplitByValidation(best.validation_groups, train_demos, train_groups);
+  const ValidationSplit split =
+      SplitByValidation(best.validation_groups, train_demos, data->train_groups);
   double validation_top1 = found->validation_top1;
   RT_ASSIGN_OR_RETURN(std::optional<training::StrategyMixture> mixture,
                       MixtureIfBetter(networks, split, &validation_top1, &notes));
@@ -532,14 +564,8 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   StatusOr<std::string> bytes =
       artifact::SerializeModelArtifact(best.model, spec, payload, best.input, ensemble, mixture);
   if (!bytes.ok()) return bytes.status();
-  v1::Model meta;
-  meta.set_workspace(WorkspaceOf(job.data_filter()));
-  meta.set_training_job(name);
-  v1::EvaluationMetrics summary = metrics;
-  summary.clear_per_structure();  // the registry keeps the summary; the artifact has it all
-  *meta.mutable_metrics() = summary;
-  artifact::ArchitectureToProto(best.model.architecture(), best.input,
-                                meta.mutable_architecture());
+  const v1::Model meta = RegistryEntry(name, job, metrics, best);
+  const v1::EvaluationMetrics& summary = meta.metrics();
   StatusOr<v1::Model> stored = RetryStore(
       name, "publishing", [&] { return store_.UploadModel(*bytes, meta, job.promote()); });
   if (!stored.ok()) return stored.status();
