@@ -51,7 +51,9 @@ struct ConvKernelTable {
   void (*forward)(const ConvPlan& plan, int ci, int co, const float* in, int batch,
                   const float* w, const float* bias, bool relu, float* out);
   // grad_w[k][i][o] = sum over samples s and positions p in bounds at k of
-  // in[s][neighbour(p,k)][i] * grad_out[s][p][o] (overwritten, not accumulated).
+  // in[s][neighbour(p,k)][i] * grad_out[s][p][o] (overwritten, not accumulated). For a
+  // convolution's plan, whose every offset has its block (dense layers' gradients stay on
+  // Eigen).
   void (*kernel_gradient)(const ConvPlan& plan, const float* in, const float* grad_out,
                           int batch, float* grad_w);
   // Whether dense layers' forward passes run on `forward` too (as 1x1x1 convolutions) rather

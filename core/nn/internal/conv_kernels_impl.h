@@ -211,20 +211,16 @@ void KernelGradientWith(const robotteam::nn::internal::ConvPlan& plan, const flo
   const int chunk = static_cast<int>(bytes_per_sample >= 512 * 1024 ? 1 : 512 * 1024 / bytes_per_sample);
   for (int k = 0; k < 27; ++k) {
     // A block that no pair reads (or an empty batch) has gradient 0.
-    const int block = plan.weight_block[k];
-    if (block < 0) continue;
     if (batch == 0 || plan.offset_position_begin[k + 1] == plan.offset_position_begin[k]) {
-      for (int64_t i = 0; i < int64_t{ci} * co; ++i) grad_w[int64_t{block} * ci * co + i] = 0;
+      float* block = grad_w + int64_t{plan.weight_block[k]} * ci * co;
+      for (int64_t i = 0; i < int64_t{ci} * co; ++i) block[i] = 0;
     }
   }
   for (int s0 = 0; s0 < batch; s0 += chunk) {
     const int s1 = Min(batch, s0 + chunk);
     const bool accumulate = s0 > 0;
     for (int k = 0; k < 27; ++k) {
-      if (plan.weight_block[k] < 0 ||
-          plan.offset_position_begin[k + 1] == plan.offset_position_begin[k]) {
-        continue;
-      }
+      if (plan.offset_position_begin[k + 1] == plan.offset_position_begin[k]) continue;
       for (int i0 = 0; i0 < ci; i0 += MR) {
         const int mr = Min(MR, ci - i0);
         int n0 = 0;
