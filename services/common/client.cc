@@ -187,9 +187,14 @@ class RequestIdInterceptor : public grpc::experimental::Interceptor {
   RequestIdPath path_;
 };
 
-class RequestIdInterceptorFactory : public grpc::experimental::ClientInterceptorFactoryInterface {
- public:
-  RequestIdInterceptorFactory() {
+// The kIdempotencyKey methods linked into this program, by gRPC path ("/pkg.Service/Method"),
+// with their request's prototype and where its key is; found once, for every channel.
+using KeyedMethods =
+    std::map<std::string, std::pair<const google::protobuf::Message*, RequestIdPath>, std::less<>>;
+
+const KeyedMethods& FindKeyedMethods() {
+  static const KeyedMethods* const methods = [] {
+    auto* found = new KeyedMethods;
     const auto* pool = google::protobuf::DescriptorPool::generated_pool();
     for (const MethodRetry& m : kMethodRetries) {
       if (m.retry != kIdempotencyKey) continue;
@@ -199,23 +204,25 @@ class RequestIdInterceptorFactory : public grpc::experimental::ClientInterceptor
       if (method == nullptr) continue;  // its service is not linked into this program
       const RequestIdPath path = FindRequestId(method->input_type());
       if (path.key == nullptr) continue;  // a test keeps kIdempotencyKey to keyed requests
-      methods_["/" + std::string(m.method)] = {
+      (*found)["/" + std::string(m.method)] = {
           google::protobuf::MessageFactory::generated_factory()->GetPrototype(
               method->input_type()),
           path};
     }
-  }
+    return found;
+  }();
+  return *methods;
+}
 
+class RequestIdInterceptorFactory : public grpc::experimental::ClientInterceptorFactoryInterface {
+ public:
   grpc::experimental::Interceptor* CreateClientInterceptor(
       grpc::experimental::ClientRpcInfo* info) override {
-    auto it = methods_.find(info->method());
-    if (it == methods_.end()) return nullptr;
+    const KeyedMethods& methods = FindKeyedMethods();
+    auto it = methods.find(info->method());
+    if (it == methods.end()) return nullptr;
     return new RequestIdInterceptor(it->second.first, it->second.second);
   }
-
- private:
-  std::map<std::string, std::pair<const google::protobuf::Message*, RequestIdPath>, std::less<>>
-      methods_;
 };
 
 }  // namespace
