@@ -277,6 +277,14 @@ void ServiceMetrics::End(const std::string& method, grpc::StatusCode code, doubl
   durations_->Add({{"method", method}}, kLatencyBuckets).Observe(seconds);
 }
 
+std::map<std::string, double> ZeroPerValue(const google::protobuf::EnumDescriptor* values) {
+  std::map<std::string, double> zero;
+  for (int i = 0; i < values->value_count(); ++i) {
+    if (values->value(i)->number() != 0) zero[values->value(i)->name()] = 0;
+  }
+  return zero;
+}
+
 std::string GrpcCodeName(grpc::StatusCode code) {
   switch (code) {
     case grpc::StatusCode::OK:

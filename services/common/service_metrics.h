@@ -18,9 +18,11 @@
 // thread, so they must be thread-safe themselves and quick.
 #pragma once
 
+#include <google/protobuf/descriptor.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/support/server_interceptor.h>
 
+#include <cstdint>
 #include <functional>
 #include <map>
 #include <memory>
@@ -85,5 +87,25 @@ class ServiceMetrics {
 
 // "OK", "INVALID_ARGUMENT", ... as gRPC names them.
 std::string GrpcCodeName(grpc::StatusCode code);
+
+// Every value of a protobuf enum but its unspecified 0, each with a count of 0, for a gauge
+// family by state to start from: then every state has a series before the first record in it
+// (an alert on FAILED needs one).
+//   std::map<std::string, double> by_state = ZeroPerValue(v1::Job::State_descriptor());
+std::map<std::string, double> ZeroPerValue(const google::protobuf::EnumDescriptor* values);
+
+// Calls visit(record) on every record of a paged listing, newest first, until visit returns
+// false. `list(after, limit, &next)` pages as the services' List calls do: after 0 starts at the
+// newest, and next 0 marks the last page.
+template <typename List, typename Visit>
+void ForEachListed(const List& list, const Visit& visit) {
+  int64_t after = 0, next = 0;
+  do {
+    for (const auto& record : list(after, 1000, &next)) {
+      if (!visit(record)) return;
+    }
+    after = next;
+  } while (next != 0);
+}
 
 }  // namespace robotteam::server

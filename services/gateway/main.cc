@@ -89,24 +89,17 @@ class Gateway : public server::Service {
   // Every state is reported, 0 included, so that an alert on FAILED or FAULT has a series
   // before the first one happens.
   static std::map<std::string, double> BuildsByState(const gateway::TeamControl& team) {
-    std::map<std::string, double> by_state;
-    for (int s = v1::Job::State_MIN + 1; s <= v1::Job::State_MAX; ++s) {
-      if (v1::Job::State_IsValid(s)) by_state[v1::Job::State_Name(s)] = 0;
-    }
-    int64_t after = 0, next = 0;
-    do {
-      for (const v1::Job& j : team.ListJobs(after, 1000, &next)) {
-        ++by_state[v1::Job::State_Name(j.state())];
-      }
-      after = next;
-    } while (next != 0);
+    std::map<std::string, double> by_state = server::ZeroPerValue(v1::Job::State_descriptor());
+    server::ForEachListed(
+        [&](int64_t after, int limit, int64_t* next) { return team.ListJobs(after, limit, next); },
+        [&](const v1::Job& j) {
+          ++by_state[v1::Job::State_Name(j.state())];
+          return true;
+        });
     return by_state;
   }
   static std::map<std::string, double> RobotsByState(const gateway::TeamControl& team) {
-    std::map<std::string, double> by_state;
-    for (int s = v1::Robot::State_MIN + 1; s <= v1::Robot::State_MAX; ++s) {
-      if (v1::Robot::State_IsValid(s)) by_state[v1::Robot::State_Name(s)] = 0;
-    }
+    std::map<std::string, double> by_state = server::ZeroPerValue(v1::Robot::State_descriptor());
     const v1::TeamStatus status = team.GetStatus();
     for (const v1::Robot& r : status.robots()) ++by_state[v1::Robot::State_Name(r.state())];
     return by_state;

@@ -62,15 +62,18 @@ class Trainer : public server::Service {
   }
 
  private:
+  // The job manager's listing, for ForEachListed.
+  static auto ListJobs(const trainer::JobManager& jobs) {
+    return [&jobs](int64_t after, int limit, int64_t* next) {
+      return jobs.List(after, limit, next);
+    };
+  }
   static std::map<std::string, double> JobsByState(const trainer::JobManager& jobs) {
     std::map<std::string, double> by_state;
-    int64_t after = 0, next = 0;
-    do {
-      for (const v1::TrainingJob& j : jobs.List(after, 1000, &next)) {
-        ++by_state[v1::TrainingJob::State_Name(j.state())];
-      }
-      after = next;
-    } while (next != 0);
+    server::ForEachListed(ListJobs(jobs), [&](const v1::TrainingJob& j) {
+      ++by_state[v1::TrainingJob::State_Name(j.state())];
+      return true;
+    });
     return by_state;
   }
 
@@ -78,34 +81,36 @@ class Trainer : public server::Service {
   // one worker and a FIFO queue, the newest job with a start time is the one that started last;
   // an ended job's rate no longer changes and is kept, so its file is read once.
   double SamplesPerSecond() {
-    int64_t after = 0, next = 0;
-    do {
-      for (const v1::TrainingJob& j : jobs_->List(after, 1000, &next)) {
-        if (!j.has_start_time()) continue;  // queued, or cancelled before it ran
-        const bool ended = j.state() == v1::TrainingJob::SUCCEEDED ||
-                           j.state() == v1::TrainingJob::FAILED ||
-                           j.state() == v1::TrainingJob::CANCELLED;
-        std::lock_guard lock(rate_mu_);
-        if (ended && j.name() == rate_job_) return rate_;
-        std::vector<v1::TrainingProgress> records;
-        // A deadline already past: returns what there is without waiting.
-        if (!jobs_->WaitForProgress(j.name(), 0, &records, std::chrono::steady_clock::now()).ok()) {
-          return 0;
-        }
-        double rate = 0;
-        for (const v1::TrainingProgress& p : records) {
-          if ((p.phase() == v1::TrainingProgress::TRAINING ||
-               p.phase() == v1::TrainingProgress::SELF_TRAINING) &&
-              p.samples_per_second() > 0) {
-            rate = p.samples_per_second();
-          }
-        }
-        if (ended) rate_job_ = j.name(), rate_ = rate;
-        return rate;
+    double rate = 0;
+    server::ForEachListed(ListJobs(*jobs_), [&](const v1::TrainingJob& j) {
+      if (!j.has_start_time()) return true;  // queued, or cancelled before it ran
+      rate = RateOf(j);
+      return false;
+    });
+    return rate;
+  }
+  // The latest training epoch's samples per second of a job that has started.
+  double RateOf(const v1::TrainingJob& j) {
+    const bool ended = j.state() == v1::TrainingJob::SUCCEEDED ||
+                       j.state() == v1::TrainingJob::FAILED ||
+                       j.state() == v1::TrainingJob::CANCELLED;
+    std::lock_guard lock(rate_mu_);
+    if (ended && j.name() == rate_job_) return rate_;
+    std::vector<v1::TrainingProgress> records;
+    // A deadline already past: returns what there is without waiting.
+    if (!jobs_->WaitForProgress(j.name(), 0, &records, std::chrono::steady_clock::now()).ok()) {
+      return 0;
+    }
+    double rate = 0;
+    for (const v1::TrainingProgress& p : records) {
+      if ((p.phase() == v1::TrainingProgress::TRAINING ||
+           p.phase() == v1::TrainingProgress::SELF_TRAINING) &&
+          p.samples_per_second() > 0) {
+        rate = p.samples_per_second();
       }
-      after = next;
-    } while (next != 0);
-    return 0;
+    }
+    if (ended) rate_job_ = j.name(), rate_ = rate;
+    return rate;
   }
 
   std::mutex rate_mu_;
