@@ -9,6 +9,7 @@ for tool in prometheus promtool; do
   command -v "$tool" >/dev/null || { echo "SKIP: $tool not installed (apt-get install prometheus)"; exit 77; }
 done
 source "$(dirname "$0")/../../scripts/lib/services.sh"
+source "$(dirname "$0")/../util/grids.sh"
 DIR=$(mktemp -d)
 RT_LOG_DIR=$DIR
 cleanup() {
@@ -69,11 +70,7 @@ for _ in $(seq 1 100); do
   sleep 0.1
 done
 # A structure the material area (12 cubes, 12 cylinders) can supply.
-BUILD_GRID=$(awk '{
-  if (!match($0, /"grid": *"[^"]*"/)) next
-  g = substr($0, RSTART, RLENGTH); sub(/^"grid": *"/, "", g); sub(/"$/, "", g)
-  x = gsub(/x/, "x", g); o = gsub(/o/, "o", g)
-  if (x <= 12 && o <= 12 && x + o >= 4) { print g; exit } }' "$DIR/in.jsonl")
+BUILD_GRID=$(rt_buildable_grid "$DIR/in.jsonl")
 [ -n "$BUILD_GRID" ] || fail "no buildable structure in the synthetic data"
 "$RTCTL" build "$BUILD_GRID" --wait >"$DIR/build.out" 2>&1 || fail "build: $(cat "$DIR/build.out")"
 

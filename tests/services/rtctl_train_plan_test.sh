@@ -8,6 +8,7 @@
 set -euo pipefail
 DEMOSTORE=$1 TRAINER=$2 PREDICTOR=$3 GATEWAY=$4 RTCTL=$5 TABLET=$6
 source "$(dirname "$0")/../../scripts/lib/services.sh"
+source "$(dirname "$0")/../util/grids.sh"
 DIR=$(mktemp -d)
 RT_LOG_DIR=$DIR
 cleanup() {
@@ -86,11 +87,7 @@ set -e
 [ "$code" = 4 ] || fail "invalid structure: exit code $code, want 4 ($err)"
 echo "$err" | grep -q "nothing beneath it" || fail "invalid structure: $err"
 # An unseen structure the material area (12 cubes, 12 cylinders) can supply.
-BUILD_GRID=$(awk '{
-  if (!match($0, /"grid": *"[^"]*"/)) next
-  g = substr($0, RSTART, RLENGTH); sub(/^"grid": *"/, "", g); sub(/"$/, "", g)
-  x = gsub(/x/, "x", g); o = gsub(/o/, "o", g)
-  if (x <= 12 && o <= 12 && x + o >= 4) { print g; exit } }' "$DIR/test.jsonl")
+BUILD_GRID=$(rt_buildable_grid "$DIR/test.jsonl")
 [ -n "$BUILD_GRID" ] || fail "no buildable unseen structure"
 "$RTCTL" build "$BUILD_GRID" --wait >"$DIR/build.out" 2>"$DIR/build.err" ||
   fail "build: $(cat "$DIR/build.out" "$DIR/build.err")"
