@@ -10,6 +10,12 @@
 //       [--weight-decay 0] [--patience 0] [--conv 32,64] [--dense 256] [--head dense|per-cell]
 //       [--context 0|1] [--cell-features 0|1] [--learning-rate 1e-3] [--batch 64]
 //       [--embedding-dim 8] [--kinds state,history,person] [--masked-loss 1]
+//       [--learned-strategies 0] [--em-iterations 2] [--em-epochs 4] [--strategy-embedding 0]
+// --learned-strategies K (history kind): K networks specialised by EM over the training
+// demonstrations (learned_strategies.h) become strategies of the strategy mixture, which is
+// fitted and judged on the validation structures as the trainer does; the mixture of the rules
+// alone is reported beside it. --strategy-embedding N: the K strategies are one network with a
+// strategy embedding of N values instead of K networks.
 // --candidates default trains the trainer's default search for each kind (search.h) with
 // --epochs, --seed and --threads laid over it; flags (the default) trains the one network the
 // other flags describe, which are the paper's unless given.
@@ -29,6 +35,7 @@
 #include "core/synth/dataset.h"
 #include "core/synth/reference.h"
 #include "core/training/evaluation.h"
+#include "core/training/learned_strategies.h"
 #include "core/training/search.h"
 #include "core/training/model_policy.h"
 #include "core/training/strategy_mixture.h"
@@ -77,6 +84,7 @@ int Run(int argc, char** argv) {
   bool use_defaults = false;  // --candidates default: the trainer's default search
   bool epochs_given = false;
   double budget = 0;
+  training::StrategyLearningOptions learning{.strategies = 0};
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     const char* value = argv[i + 1];
@@ -134,6 +142,14 @@ int Run(int argc, char** argv) {
       options.batch_size = std::atoi(value);
     } else if (flag == "--masked-loss") {
       options.masked_loss = std::atoi(value) != 0;
+    } else if (flag == "--learned-strategies") {
+      learning.strategies = std::atoi(value);
+    } else if (flag == "--em-iterations") {
+      learning.iterations = std::atoi(value);
+    } else if (flag == "--strategy-embedding") {
+      learning.embedding_dim = std::atoi(value);
+    } else if (flag == "--em-epochs") {
+      learning.epochs = std::atoi(value);
     } else if (flag == "--embedding-dim") {
       embedding_dim = std::atoi(value);
     } else if (flag == "--kinds") {
@@ -252,37 +268,102 @@ int Run(int argc, char** argv) {
     // As the trainer does: a model that reads the history gets the strategy mixture when it
     // beats the networks on the validation structures.
     std::optional<training::StrategyMixture> mixture;
+    std::optional<training::LearnedStrategies> strategies;
+    std::vector<training::StrategyPolicy> learned;
     if (trained->input.uses_history() && !trained->validation_groups.empty()) {
-      std::vector<Demonstration> validation;
+      std::vector<Demonstration> validation, rest;
       for (const Demonstration& d : data.train) {
-        if (std::binary_search(trained->validation_groups.begin(),
-                               trained->validation_groups.end(),
-                               group_of.at(d.structure.ToText()))) {
-          validation.push_back(d);
+        (std::binary_search(trained->validation_groups.begin(),
+                            trained->validation_groups.end(), group_of.at(d.structure.ToText()))
+             ? validation
+             : rest)
+            .push_back(d);
+      }
+      const training::EnsemblePolicy ensemble(networks);
+      std::vector<const training::NextActionPolicy*> pointers;
+      if (learning.strategies > 0 && !kind.person) {
+        const auto em_start = std::chrono::steady_clock::now();
+        learning.seed = o.seed;
+        auto found_strategies = training::LearnStrategies(
+            spec, rest, o, trained->model.flat_parameters(), learning,
+            [&](int s, const training::EpochReport& r) {
+              fprintf(stderr, "%s strategy %d: epoch %d/%d loss %.3f train %.3f val %.3f\n",
+                      kind.name.c_str(), s, r.epoch, r.epochs, r.train_loss, r.train_top1,
+                      r.validation_top1);
+              return true;
+            });
+        if (!found_strategies.ok()) {
+          fprintf(stderr, "%s\n", found_strategies.status().ToString().c_str());
+          return 1;
+        }
+        strategies = std::move(*found_strategies);
+        std::vector<int> sizes(static_cast<size_t>(learning.strategies), 0);
+        for (int c : strategies->assignment) ++sizes[static_cast<size_t>(c)];
+        printf("%s learned strategies: %d networks by EM over %zu demonstrations in %.0f s; "
+               "cluster sizes",
+               kind.name.c_str(), learning.strategies, rest.size(),
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - em_start).count());
+        for (int n : sizes) printf(" %d", n);
+        printf("; per E-step, log-likelihood per state and demonstrations moved:");
+        for (size_t i = 0; i < strategies->moved.size(); ++i) {
+          printf(" %.3f/%d", strategies->mean_log_likelihood[i], strategies->moved[i]);
+        }
+        printf("\n");
+        learned = strategies->Policies();
+        for (const training::StrategyPolicy& p : learned) pointers.push_back(&p);
+        for (size_t s = 0; s < learned.size(); ++s) {
+          StatusOr<training::EvaluationResult> alone = training::Evaluate(learned[s], validation);
+          if (alone.ok()) {
+            printf("%s learned strategy %zu alone: validation top-1 %.3f\n", kind.name.c_str(),
+                   s, alone->top_k[0]);
+          }
         }
       }
-      auto fit = training::FitStrategyMixture(training::EnsemblePolicy(networks), validation);
+      auto fit = training::FitStrategyMixture(ensemble, validation, pointers);
       if (!fit.ok()) {
         fprintf(stderr, "%s\n", fit.status().ToString().c_str());
         return 1;
       }
       printf("%s strategy mixture: validation top-1 %.3f against %.3f for the networks (%s), "
-             "slip %.2f, switch %.2f, network prior %.1f\n",
+             "slip %.2f, switch %.2f, network prior %.1f, learned prior %.1f, %zu rules; "
+             "without the learned strategies %.3f\n",
              kind.name.c_str(), fit->top1, fit->network_top1,
              fit->better ? "served" : "not served", fit->mixture.slip, fit->mixture.switch_rate,
-             fit->mixture.network_prior);
-      if (fit->better) {
-        mixture = fit->mixture;
-        StatusOr<training::EvaluationResult> alone =
-            training::Evaluate(training::EnsemblePolicy(networks), data.test);
-        if (alone.ok()) {
-          printf("%s networks alone, unseen: top-1 %.1f nll %.3f, demonstrations all right %d\n",
-                 kind.name.c_str(), 100 * alone->top_k[0], alone->nll,
-                 alone->demonstrations_all_correct);
+             fit->mixture.network_prior, fit->mixture.learned_prior, fit->mixture.rules.size(),
+             fit->without_learned_top1);
+      StatusOr<training::EvaluationResult> alone = training::Evaluate(ensemble, data.test);
+      if (alone.ok()) {
+        printf("%s networks alone, unseen: top-1 %.1f nll %.3f, demonstrations all right %d\n",
+               kind.name.c_str(), 100 * alone->top_k[0], alone->nll,
+               alone->demonstrations_all_correct);
+      }
+      if (!pointers.empty()) {
+        // The rules' mixture alone, fitted the same way, for comparison on unseen structures.
+        auto rules_only = training::FitStrategyMixture(ensemble, validation);
+        if (rules_only.ok()) {
+          const training::StrategyMixturePolicy policy(&ensemble, rules_only->mixture);
+          StatusOr<training::EvaluationResult> r = training::Evaluate(policy, data.test);
+          if (r.ok()) {
+            printf("%s mixture of the rules alone (validation %.3f, %s), unseen: top-1 %.1f nll "
+                   "%.3f, demonstrations all right %d\n",
+                   kind.name.c_str(), rules_only->top1,
+                   rules_only->better ? "would be served" : "would not be served",
+                   100 * r->top_k[0], r->nll, r->demonstrations_all_correct);
+          }
+        }
+        // And the learned mixture on unseen structures whether or not it is served.
+        const training::StrategyMixturePolicy policy(&ensemble, fit->mixture, pointers);
+        StatusOr<training::EvaluationResult> r = training::Evaluate(policy, data.test);
+        if (r.ok()) {
+          printf("%s mixture with the learned strategies, unseen: top-1 %.1f nll %.3f, "
+                 "demonstrations all right %d\n",
+                 kind.name.c_str(), 100 * r->top_k[0], r->nll, r->demonstrations_all_correct);
         }
       }
+      if (fit->better) mixture = fit->mixture;
+      if (!mixture || mixture->learned_prior == 0) learned.clear();
     }
-    const training::ModelPolicy net(std::move(networks), mixture);
+    const training::ModelPolicy net(std::move(networks), mixture, std::move(learned));
     StatusOr<training::EvaluationResult> on_train = training::Evaluate(net, data.train);
     StatusOr<training::EvaluationWithBaselines> on_test =
         training::EvaluateWithBaselines(net, data.test, fitted->rule);

@@ -13,19 +13,21 @@ namespace robotteam::training {
 namespace {
 
 // What the mixture needs of one build, at each of its states 0..T (the empty state, then after
-// each action of the history): the valid actions, each rule's choice and the network's masked
-// distribution (none without a network; at state T raw when asked).
+// each action of the history): the valid actions, each rule's choice, the network's masked
+// distribution (none without a network; at state T raw when asked) and each learned strategy's.
 struct BuildTrace {
   std::vector<std::vector<int>> valid;
   std::vector<std::vector<int>> choice;  // [t][rule]
   std::vector<float> network;            // [t][action]
+  std::vector<std::vector<float>> learned;  // [strategy][t][action]
   int actions = 0;
 };
 
 // The trace of states from..T (T = history.size()); trace index i is state from + i.
-BuildTrace Trace(const NextActionPolicy* network, const std::vector<OrderingRule>& rules,
-                 const Structure& target, std::span<const int> history, std::string_view person,
-                 bool last_masked, size_t from) {
+BuildTrace Trace(const NextActionPolicy* network, std::span<const NextActionPolicy* const> learned,
+                 const std::vector<OrderingRule>& rules, const Structure& target,
+                 std::span<const int> history, std::string_view person, bool last_masked,
+                 size_t from) {
   BuildTrace trace;
   trace.actions = target.spec().action_count();
   std::vector<State> states;
@@ -43,25 +45,45 @@ BuildTrace Trace(const NextActionPolicy* network, const std::vector<OrderingRule
     std::vector<int>& choice = trace.choice.emplace_back();
     for (const OrderingRule& r : rules) choice.push_back(Choose(r, spec, valid, last_cell));
   }
+  std::vector<PolicyQuery> queries;
+  for (size_t t = from; t < states.size(); ++t) {
+    queries.push_back({.state = &states[t],
+                       .context = {.history = history.subspan(0, t), .person = person},
+                       .masked = t + 1 < states.size() || last_masked});
+  }
+  const size_t size = queries.size() * static_cast<size_t>(trace.actions);
   if (network) {
-    std::vector<PolicyQuery> queries;
-    for (size_t t = from; t < states.size(); ++t) {
-      queries.push_back({.state = &states[t],
-                         .context = {.history = history.subspan(0, t), .person = person},
-                         .masked = t + 1 < states.size() || last_masked});
-    }
-    trace.network.resize(queries.size() * static_cast<size_t>(trace.actions));
+    trace.network.resize(size);
     network->Distributions(queries, trace.network.data());
+  }
+  for (const NextActionPolicy* strategy : learned) {
+    std::vector<float>& probs = trace.learned.emplace_back(size);
+    strategy->Distributions(queries, probs.data());
   }
   return trace;
 }
 
-std::vector<double> Prior(const StrategyMixture& m, bool has_network) {
+// The prior over [rules..., the network (when there is one), the learned strategies...]: each
+// group's mass as the mixture says, the rules sharing what the others leave, normalised over
+// the groups present.
+std::vector<double> Prior(const StrategyMixture& m, bool has_network, size_t learned) {
   const size_t rules = m.rules.size();
-  std::vector<double> prior(rules + (has_network ? 1 : 0));
-  const double rule_mass = has_network ? 1 - m.network_prior : 1.0;
+  std::vector<double> prior(rules + (has_network ? 1 : 0) + learned);
+  const double network_mass = has_network ? m.network_prior : 0;
+  const double learned_mass = learned > 0 ? m.learned_prior : 0;
+  const double rule_mass = std::max(0.0, 1 - network_mass - learned_mass);
   for (size_t r = 0; r < rules; ++r) prior[r] = rule_mass / static_cast<double>(rules);
-  if (has_network) prior[rules] = m.network_prior;
+  if (has_network) prior[rules] = network_mass;
+  for (size_t k = 0; k < learned; ++k) {
+    prior[prior.size() - learned + k] = learned_mass / static_cast<double>(learned);
+  }
+  double total = 0;
+  for (double p : prior) total += p;
+  if (total <= 0) {
+    std::fill(prior.begin(), prior.end(), 1.0 / static_cast<double>(prior.size()));
+  } else {
+    for (double& p : prior) p /= total;
+  }
   return prior;
 }
 
@@ -74,8 +96,10 @@ void Filter(const BuildTrace& trace, std::span<const int> history, const Strateg
             const std::function<void(size_t, const float*)>& predict,
             const std::function<void(size_t, const std::vector<double>&)>& filtered) {
   const size_t rules = m.rules.size();
-  const std::vector<double> prior = Prior(m, has_network);
+  const size_t learned = trace.learned.size();
+  const std::vector<double> prior = Prior(m, has_network, learned);
   const size_t k = prior.size();
+  const size_t first_learned = k - learned;
   if (posterior.size() != k) posterior = prior;
   std::vector<float> probs(static_cast<size_t>(trace.actions));
   const size_t n = static_cast<size_t>(trace.actions);
@@ -96,6 +120,11 @@ void Filter(const BuildTrace& trace, std::span<const int> history, const Strateg
         const float* p = trace.network.data() + i * n;
         for (size_t a = 0; a < n; ++a) probs[a] += static_cast<float>(posterior[rules]) * p[a];
       }
+      for (size_t s = 0; s < learned; ++s) {
+        const float* p = trace.learned[s].data() + i * n;
+        const float w = static_cast<float>(posterior[first_learned + s]);
+        for (size_t a = 0; a < n; ++a) probs[a] += w * p[a];
+      }
     }
     predict(t, probs.data());
     if (t >= history.size()) break;
@@ -108,6 +137,13 @@ void Filter(const BuildTrace& trace, std::span<const int> history, const Strateg
     if (has_network) {
       posterior[rules] *= std::max(1e-6, static_cast<double>(trace.network[i * n + taken]));
       total += posterior[rules];
+    }
+    for (size_t s = 0; s < learned; ++s) {
+      // The same floor as the network's: one action a strategy thought impossible must not
+      // rule it out for the rest of the build.
+      posterior[first_learned + s] *=
+          std::max(1e-6, static_cast<double>(trace.learned[s][i * n + taken]));
+      total += posterior[first_learned + s];
     }
     for (size_t j = 0; j < k; ++j) {
       posterior[j] = (1 - m.switch_rate) * (total > 0 ? posterior[j] / total : prior[j]) +
@@ -158,16 +194,22 @@ Status StrategyMixture::Validate() const {
   RT_RETURN_IF_ERROR(range("switch_rate", switch_rate, switch_rate >= 0 && switch_rate < 1));
   RT_RETURN_IF_ERROR(
       range("network_prior", network_prior, network_prior >= 0 && network_prior <= 1));
-  if (rules.empty() && network_prior < 1) {
-    return Status::InvalidArgument("rules: none, and the network's prior leaves them weight");
+  RT_RETURN_IF_ERROR(range("learned_prior", learned_prior,
+                           learned_prior >= 0 && network_prior + learned_prior <= 1 + 1e-9));
+  if (rules.empty() && network_prior + learned_prior < 1 - 1e-9) {
+    return Status::InvalidArgument(
+        "rules: none, and the network's and learned strategies' priors leave them weight");
   }
   return Status::Ok();
 }
 
 StrategyMixturePolicy::StrategyMixturePolicy(const NextActionPolicy* network,
-                                             StrategyMixture mixture)
-    : network_(network), mixture_(std::move(mixture)), id_(next_policy_id.fetch_add(1)) {
+                                             StrategyMixture mixture,
+                                             std::vector<const NextActionPolicy*> learned)
+    : network_(network), mixture_(std::move(mixture)), learned_(std::move(learned)),
+      id_(next_policy_id.fetch_add(1)) {
   if (!network_) mixture_.network_prior = 0;
+  if (learned_.empty()) mixture_.learned_prior = 0;
 }
 
 void StrategyMixturePolicy::Distribution(const State& state, const PolicyContext& context,
@@ -192,7 +234,7 @@ void StrategyMixturePolicy::Distribution(const State& state, const PolicyContext
     }
   }
   const BuildTrace trace =
-      Trace(network_, mixture_.rules, target, history, context.person, masked, from);
+      Trace(network_, learned_, mixture_.rules, target, history, context.person, masked, from);
   if (cache.size() + history.size() > kPrefixCacheEntries) cache.clear();
   Filter(
       trace, history, mixture_, network_ != nullptr, from, std::move(posterior),
@@ -203,7 +245,8 @@ void StrategyMixturePolicy::Distribution(const State& state, const PolicyContext
 }
 
 StatusOr<FittedMixture> FitStrategyMixture(const NextActionPolicy& network,
-                                           const std::vector<Demonstration>& demonstrations) {
+                                           const std::vector<Demonstration>& demonstrations,
+                                           std::span<const NextActionPolicy* const> learned) {
   if (demonstrations.empty()) {
     return Status::InvalidArgument("no demonstrations to fit the strategy mixture on");
   }
@@ -217,8 +260,10 @@ StatusOr<FittedMixture> FitStrategyMixture(const NextActionPolicy& network,
       ids.push_back(action);
     });
     if (!replayed.ok()) return replayed.WithContext("demonstration " + std::to_string(d));
-    traces.push_back(Trace(&network, base.rules, demo.structure, ids, demo.demonstrator, true, 0));
+    traces.push_back(
+        Trace(&network, learned, base.rules, demo.structure, ids, demo.demonstrator, true, 0));
   }
+  // A mixture without rules filters the same traces: their rule choices are not read.
   auto top1 = [&](const StrategyMixture& m, bool mixture) {
     int64_t hits = 0, states = 0;
     for (size_t d = 0; d < traces.size(); ++d) {
@@ -229,7 +274,11 @@ StatusOr<FittedMixture> FitStrategyMixture(const NextActionPolicy& network,
         ++states;
       };
       if (mixture) {
-        Filter(traces[d], ids, m, true, 0, {}, score, nullptr);
+        BuildTrace& trace = traces[d];
+        std::vector<std::vector<float>> kept;
+        if (m.learned_prior == 0) kept.swap(trace.learned);  // the strategies not there
+        Filter(trace, ids, m, true, 0, {}, score, nullptr);
+        if (m.learned_prior == 0) kept.swap(trace.learned);
       } else {
         for (size_t t = 0; t < ids.size(); ++t) {
           score(t, traces[d].network.data() + t * static_cast<size_t>(traces[d].actions));
@@ -240,14 +289,27 @@ StatusOr<FittedMixture> FitStrategyMixture(const NextActionPolicy& network,
   };
   FittedMixture fit{.mixture = base, .network_top1 = top1(base, false)};
   fit.top1 = -1;
+  fit.without_learned_top1 = -1;
+  // (network prior, learned prior): the first three are the mixture of rules and networks
+  // alone; with learned strategies, their share beside the rules, then without the rules.
+  std::vector<std::pair<double, double>> priors = {{0.5, 0}, {0.7, 0}, {0.9, 0}};
+  if (!learned.empty()) {
+    for (auto p : std::initializer_list<std::pair<double, double>>{
+             {0.3, 0.4}, {0.2, 0.6}, {0.1, 0.8}, {0.5, 0.5}, {0.3, 0.7}, {0.1, 0.9}}) {
+      priors.push_back(p);
+    }
+  }
   for (double slip : {0.1, 0.25}) {
     for (double switch_rate : {0.01, 0.05}) {
-      for (double prior : {0.5, 0.7, 0.9}) {
+      for (auto [network_prior, learned_prior] : priors) {
         StrategyMixture m = base;
         m.slip = slip;
         m.switch_rate = switch_rate;
-        m.network_prior = prior;
+        m.network_prior = network_prior;
+        m.learned_prior = learned_prior;
+        if (network_prior + learned_prior >= 1 - 1e-9) m.rules.clear();
         const double score = top1(m, true);
+        if (learned_prior == 0) fit.without_learned_top1 = std::max(fit.without_learned_top1, score);
         if (score > fit.top1) {
           fit.top1 = score;
           fit.mixture = m;

@@ -256,6 +256,16 @@ StatusOr<TrainingOutcome> Train(const WorkspaceSpec& spec,
   if (!created.ok()) return created.status();
   TrainingOutcome outcome{.model = std::move(*created), .input = input};
   nn::Model& model = outcome.model;
+  if (!options.initial_parameters.empty()) {
+    if (options.initial_parameters.size() != model.flat_parameters().size()) {
+      return Status::InvalidArgument(
+          "initial_parameters: " + std::to_string(options.initial_parameters.size()) +
+          " values, the network " + arch.ToString() + " has " +
+          std::to_string(model.flat_parameters().size()));
+    }
+    std::copy(options.initial_parameters.begin(), options.initial_parameters.end(),
+              model.mutable_flat_parameters().begin());
+  }
   model.set_threads(options.threads);
   std::unique_ptr<nn::Optimizer> optimizer;
   if (options.optimizer == OptimizerKind::kAdam) {

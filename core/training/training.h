@@ -84,6 +84,10 @@ struct TrainingOptions {
   // are valid, which it would otherwise learn per training structure. The paper trains on all
   // actions (false); its unmasked roll-outs need that.
   bool masked_loss = false;
+  // Empty: the network starts from the seed's initialisation. Otherwise its starting weights
+  // (nn::Model::flat_parameters of a network of the same shape and input), so that a network
+  // can be specialised from one trained on everything (learned_strategies.h).
+  std::vector<float> initial_parameters;
 };
 
 struct EpochReport {
