@@ -2,6 +2,7 @@
 
 #include <arpa/inet.h>
 
+#include <algorithm>
 #include <cstring>
 #include <utility>
 
@@ -157,49 +158,217 @@ Status PgConnection::Exec(std::string_view sql, std::string_view op) {
   return s;
 }
 
-StatusOr<PgResult> PgConnection::Query(std::string_view sql, const std::vector<PgParam>& params,
-                                       std::string_view op) {
-  const size_t n = params.size();
-  std::vector<Oid> types(n);
-  std::vector<const char*> values(n);
-  std::vector<int> lengths(n), formats(n, 1);
-  std::vector<uint64_t> numbers(n);  // big-endian BIGINTs, alive until the call returns
-  for (size_t i = 0; i < n; ++i) {
-    const PgParam& p = params[i];
-    switch (p.kind) {
-      case PgParam::kInt: {
-        const auto u = static_cast<uint64_t>(p.number);
-        const uint32_t hi = htonl(static_cast<uint32_t>(u >> 32));
-        const uint32_t lo = htonl(static_cast<uint32_t>(u & 0xFFFFFFFFu));
-        std::memcpy(reinterpret_cast<char*>(&numbers[i]), &hi, 4);
-        std::memcpy(reinterpret_cast<char*>(&numbers[i]) + 4, &lo, 4);
-        types[i] = kInt8Oid;
-        values[i] = reinterpret_cast<const char*>(&numbers[i]);
-        lengths[i] = 8;
-        break;
+namespace {
+
+// A statement's parameters as libpq takes them: binary, with their types. Holds the big-endian
+// BIGINTs, so it must outlive the call that sends them (libpq copies the values at once).
+struct BoundParams {
+  explicit BoundParams(const std::vector<PgParam>& params)
+      : types(params.size()),
+        values(params.size()),
+        lengths(params.size()),
+        formats(params.size(), 1),
+        numbers(params.size()) {
+    for (size_t i = 0; i < params.size(); ++i) {
+      const PgParam& p = params[i];
+      switch (p.kind) {
+        case PgParam::kInt: {
+          const auto u = static_cast<uint64_t>(p.number);
+          const uint32_t hi = htonl(static_cast<uint32_t>(u >> 32));
+          const uint32_t lo = htonl(static_cast<uint32_t>(u & 0xFFFFFFFFu));
+          std::memcpy(reinterpret_cast<char*>(&numbers[i]), &hi, 4);
+          std::memcpy(reinterpret_cast<char*>(&numbers[i]) + 4, &lo, 4);
+          types[i] = kInt8Oid;
+          values[i] = reinterpret_cast<const char*>(&numbers[i]);
+          lengths[i] = 8;
+          break;
+        }
+        case PgParam::kText:
+        case PgParam::kBytes:
+          types[i] = p.kind == PgParam::kText ? kTextOid : kByteaOid;
+          // A non-null pointer even for "": a null one would be SQL NULL.
+          values[i] = p.bytes.data() != nullptr ? p.bytes.data() : "";
+          lengths[i] = static_cast<int>(p.bytes.size());
+          break;
+        case PgParam::kNull:
+          types[i] = 0;
+          values[i] = nullptr;
+          break;
       }
-      case PgParam::kText:
-      case PgParam::kBytes:
-        types[i] = p.kind == PgParam::kText ? kTextOid : kByteaOid;
-        // A non-null pointer even for "": a null one would be SQL NULL.
-        values[i] = p.bytes.data() != nullptr ? p.bytes.data() : "";
-        lengths[i] = static_cast<int>(p.bytes.size());
-        break;
-      case PgParam::kNull:
-        types[i] = 0;
-        values[i] = nullptr;
-        break;
     }
   }
-  PGresult* res = PQexecParams(conn_, std::string(sql).c_str(), static_cast<int>(n), types.data(),
-                               values.data(), lengths.data(), formats.data(), /*resultFormat=*/1);
+  int count() const { return static_cast<int>(types.size()); }
+
+  std::vector<Oid> types;
+  std::vector<const char*> values;
+  std::vector<int> lengths, formats;
+  std::vector<uint64_t> numbers;
+};
+
+// The prepared-statement cache's key: the text and the parameters' types.
+std::string PreparedKey(std::string_view sql, const std::vector<Oid>& types) {
+  std::string key(sql);
+  key += '\0';
+  key.append(reinterpret_cast<const char*>(types.data()), types.size() * sizeof(Oid));
+  return key;
+}
+
+bool Succeeded(const PGresult* res) {
   const ExecStatusType st = res != nullptr ? PQresultStatus(res) : PGRES_FATAL_ERROR;
-  if (st != PGRES_COMMAND_OK && st != PGRES_TUPLES_OK) {
+  return st == PGRES_COMMAND_OK || st == PGRES_TUPLES_OK;
+}
+
+Status NotRun(std::string_view op) {
+  return Status::Aborted(std::string(op) + ": not run: an earlier statement of its pipeline failed");
+}
+
+// One queued command's result in pipeline mode: libpq gives its result(s) and then a null (none
+// after a Sync's). The first; null when the connection gave none.
+PGresult* TakeResult(PGconn* conn) {
+  PGresult* first = PQgetResult(conn);
+  if (first == nullptr || PQresultStatus(first) == PGRES_PIPELINE_SYNC) return first;
+  while (PGresult* more = PQgetResult(conn)) PQclear(more);
+  return first;
+}
+
+}  // namespace
+
+const std::string* PgConnection::PreparedName(const std::string& key) const {
+  auto it = prepared_.find(key);
+  return it != prepared_.end() ? &it->second : nullptr;
+}
+
+StatusOr<PgResult> PgConnection::Query(std::string_view sql, const std::vector<PgParam>& params,
+                                       std::string_view op) {
+  const BoundParams b(params);
+  std::string key = PreparedKey(sql, b.types);
+  const std::string* name = PreparedName(key);
+  if (name == nullptr) {
+    std::string fresh = "rt" + std::to_string(prepared_.size() + 1);
+    PGresult* res =
+        PQprepare(conn_, fresh.c_str(), std::string(sql).c_str(), b.count(), b.types.data());
+    if (!Succeeded(res)) {
+      Status s = Error(res, op);
+      PQclear(res);
+      return s;
+    }
+    PQclear(res);
+    name = &prepared_.emplace(std::move(key), std::move(fresh)).first->second;
+  }
+  PGresult* res = PQexecPrepared(conn_, name->c_str(), b.count(), b.values.data(),
+                                 b.lengths.data(), b.formats.data(), /*resultFormat=*/1);
+  if (!Succeeded(res)) {
     Status s = Error(res, op);
     PQclear(res);
     return s;
   }
   return PgResult(res);
+}
+
+PgConnection::PipelineResult PgConnection::Pipeline(const std::vector<PgStatement>& statements) {
+  PipelineResult out;
+  out.results.reserve(statements.size());
+  // A Sync per chunk bounds what is in flight, so that neither side's socket buffer fills while
+  // the other is not reading (libpq's blocking mode would then wait for ever).
+  for (size_t begin = 0; begin < statements.size(); begin += kPipelineChunk) {
+    const size_t end = std::min(statements.size(), begin + kPipelineChunk);
+    if (out.failed >= 0) {
+      for (size_t i = begin; i < end; ++i) out.results.push_back(NotRun(statements[i].op));
+      continue;
+    }
+    PipelineChunk(statements, begin, end, &out);
+  }
+  return out;
+}
+
+void PgConnection::PipelineChunk(const std::vector<PgStatement>& statements, size_t begin,
+                                 size_t end, PipelineResult* out) {
+  // The connection broke while sending, or its results came out of step: the statements from
+  // `at` on fail, the first with the connection's error. It is not used again.
+  auto give_up = [&](size_t at) {
+    broken_ = true;
+    while (out->results.size() < end) {
+      const size_t i = out->results.size();
+      if (i == at && out->failed < 0) {
+        out->failed = static_cast<int>(i);
+        out->results.push_back(Error(nullptr, statements[i].op));  // UNAVAILABLE
+      } else {
+        out->results.push_back(NotRun(statements[i].op));
+      }
+    }
+  };
+  if (PQenterPipelineMode(conn_) != 1) return give_up(begin);
+
+  // Send. A statement new to this connection is prepared first (once, even when it recurs in
+  // the chunk: the server parses it before it binds the later ones).
+  std::unordered_map<std::string, std::string> preparing;
+  std::vector<std::string> prepare_keys(end - begin);  // non-empty: a prepare precedes it
+  for (size_t i = begin; i < end; ++i) {
+    const PgStatement& st = statements[i];
+    const BoundParams b(st.params);
+    std::string key = PreparedKey(st.sql, b.types);
+    std::string name;
+    if (const std::string* known = PreparedName(key)) {
+      name = *known;
+    } else if (auto it = preparing.find(key); it != preparing.end()) {
+      name = it->second;
+    } else {
+      name = "rt" + std::to_string(prepared_.size() + preparing.size() + 1);
+      if (PQsendPrepare(conn_, name.c_str(), std::string(st.sql).c_str(), b.count(),
+                        b.types.data()) != 1) {
+        return give_up(begin);
+      }
+      preparing.emplace(key, name);
+      prepare_keys[i - begin] = std::move(key);
+    }
+    if (PQsendQueryPrepared(conn_, name.c_str(), b.count(), b.values.data(), b.lengths.data(),
+                            b.formats.data(), /*resultFormat=*/1) != 1) {
+      return give_up(begin);
+    }
+  }
+  if (PQpipelineSync(conn_) != 1) return give_up(begin);
+
+  // Read, in the order sent.
+  for (size_t i = begin; i < end; ++i) {
+    const PgStatement& st = statements[i];
+    Status prepare_status;
+    if (const std::string& key = prepare_keys[i - begin]; !key.empty()) {
+      PGresult* res = TakeResult(conn_);
+      if (res == nullptr) return give_up(i);
+      if (PQresultStatus(res) == PGRES_COMMAND_OK) {
+        prepared_.emplace(key, preparing[key]);
+      } else if (PQresultStatus(res) == PGRES_PIPELINE_ABORTED) {
+        prepare_status = NotRun(st.op);
+      } else {
+        prepare_status = Error(res, st.op);
+      }
+      PQclear(res);
+    }
+    PGresult* res = TakeResult(conn_);
+    if (res == nullptr) return give_up(i);
+    if (Succeeded(res)) {
+      out->results.push_back(PgResult(res));
+      continue;
+    }
+    if (PQresultStatus(res) == PGRES_PIPELINE_ABORTED) {
+      // Skipped after an earlier failure, or its own prepare failed (then that is its error).
+      out->results.push_back(prepare_status.ok() || prepare_status.code() == StatusCode::kAborted
+                                 ? NotRun(st.op)
+                                 : prepare_status);
+      if (!prepare_status.ok() && prepare_status.code() != StatusCode::kAborted &&
+          out->failed < 0) {
+        out->failed = static_cast<int>(i);
+      }
+    } else {
+      out->results.push_back(Error(res, st.op));
+      if (out->failed < 0) out->failed = static_cast<int>(i);
+    }
+    PQclear(res);
+  }
+  PGresult* sync = TakeResult(conn_);
+  const bool in_step = sync != nullptr && PQresultStatus(sync) == PGRES_PIPELINE_SYNC;
+  PQclear(sync);
+  if (!in_step || PQexitPipelineMode(conn_) != 1) broken_ = true;
 }
 
 StatusOr<PgResult> PgConnection::Query(const Sql& sql, std::string_view op) {
@@ -223,11 +392,19 @@ StatusOr<PgResult> PgConnection::Query(const Sql& sql, std::string_view op) {
       params.push_back(PgParam::Text(std::get<std::string>(v)));
     }
   }
-  return Query(text, params, op);
+  const BoundParams b(params);
+  PGresult* res = PQexecParams(conn_, text.c_str(), b.count(), b.types.data(), b.values.data(),
+                               b.lengths.data(), b.formats.data(), /*resultFormat=*/1);
+  if (!Succeeded(res)) {
+    Status s = Error(res, op);
+    PQclear(res);
+    return s;
+  }
+  return PgResult(res);
 }
 
 bool PgConnection::Reusable() const {
-  return !Lost() && PQtransactionStatus(conn_) == PQTRANS_IDLE;
+  return !broken_ && !Lost() && PQtransactionStatus(conn_) == PQTRANS_IDLE;
 }
 
 // ---- Transaction ----

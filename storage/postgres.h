@@ -12,6 +12,12 @@
 // text (or Sql built from constant fragments, its '?' renumbered $1, $2, ...). Errors become
 // Status with the operation named (CodeForSqlState has the codes).
 //
+// Constant text is prepared on its connection the first time it runs (parsed and planned once
+// per connection, then executed by name), which the hot statements (a submit's insert) need:
+// planning them was a good part of the server's CPU per submit. Sql built from fragments is
+// not: its text varies with the filter, and a connection would collect a prepared statement for
+// every variant. Pipeline sends several statements in one round trip.
+//
 // A PgConnection belongs to one thread at a time; the PostgresStore's pool sees to that.
 #pragma once
 
@@ -21,6 +27,7 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <unordered_map>
 #include <vector>
 
 #include "core/status.h"
@@ -47,6 +54,14 @@ struct PgParam {
   static PgParam Text(std::string_view s) { return {kText, 0, s}; }
   static PgParam Bytes(std::string_view s) { return {kBytes, 0, s}; }
   static PgParam Null() { return {kNull, 0, {}}; }
+};
+
+// One statement of a pipeline: constant text with $n parameters (prepared, as Query's), its
+// values and the operation its errors name.
+struct PgStatement {
+  std::string_view sql;
+  std::vector<PgParam> params;
+  std::string_view op;
 };
 
 // One row of a binary result. Views are valid while the PgResult lives.
@@ -99,13 +114,28 @@ class PgConnection {
 
   // Constant SQL without values (schema, BEGIN/COMMIT); several statements allowed.
   Status Exec(std::string_view sql, std::string_view op);
-  // A statement with $n parameters; rows in binary.
+  // Constant text with $n parameters, prepared on this connection the first time; rows in
+  // binary.
   StatusOr<PgResult> Query(std::string_view sql, const std::vector<PgParam>& params,
                            std::string_view op);
-  // Sql's '?' placeholders as $1, $2, ... with its values.
+  // Sql's '?' placeholders as $1, $2, ... with its values; not prepared.
   StatusOr<PgResult> Query(const Sql& sql, std::string_view op);
 
-  // The connection is usable (not lost) and outside any transaction.
+  // Sends the statements together (libpq's pipeline mode, a Sync after every kPipelineChunk of
+  // them) and reads their results in order: one round trip per chunk instead of one per
+  // statement. The server runs them in order; the first that fails stops the rest, which come
+  // back as ABORTED "OP: not run: an earlier statement of its pipeline failed". Inside a
+  // transaction that failure leaves the transaction aborted: roll it back, or back to a
+  // savepoint, before anything else. A lost connection fails every statement not yet answered
+  // (UNAVAILABLE).
+  struct PipelineResult {
+    std::vector<StatusOr<PgResult>> results;  // one per statement
+    int failed = -1;                          // the statement that failed, or -1
+  };
+  static constexpr size_t kPipelineChunk = 256;
+  PipelineResult Pipeline(const std::vector<PgStatement>& statements);
+
+  // The connection is usable (not lost, not left mid-pipeline) and outside any transaction.
   bool Reusable() const;
   // The SQLSTATE of the last statement that failed ("" when it had none).
   const std::string& last_sqlstate() const { return last_sqlstate_; }
@@ -116,9 +146,18 @@ class PgConnection {
  private:
   explicit PgConnection(PGconn* conn) : conn_(conn) {}
   Status Error(const PGresult* res, std::string_view op);
+  // The name of the statement prepared under `key` (PreparedKey's), null if none yet.
+  const std::string* PreparedName(const std::string& key) const;
+  // Sends one chunk of Pipeline's statements and reads its results into `out`.
+  void PipelineChunk(const std::vector<PgStatement>& statements, size_t begin, size_t end,
+                     PipelineResult* out);
 
   PGconn* conn_;
   std::string last_sqlstate_;
+  // Prepared statements by their text and parameter types (a NULL has none, so the same text
+  // with a NULL and with a value are two statements).
+  std::unordered_map<std::string, std::string> prepared_;
+  bool broken_ = false;  // a pipeline's results went out of step: not to be reused
 };
 
 // BEGIN ... COMMIT, rolled back on destruction unless committed.
@@ -129,6 +168,8 @@ class PgTransaction {
   // statement of a read call.
   enum Kind { kWrite, kSnapshot };
   static StatusOr<PgTransaction> Begin(PgConnection& conn, Kind kind);
+  // The transaction a statement the caller sent (a pipeline's BEGIN) has begun on `conn`.
+  static PgTransaction Begun(PgConnection& conn) { return PgTransaction(&conn); }
   ~PgTransaction();
   PgTransaction(PgTransaction&& o) noexcept : conn_(o.conn_) { o.conn_ = nullptr; }
   PgTransaction& operator=(PgTransaction&&) = delete;
@@ -136,6 +177,9 @@ class PgTransaction {
   PgTransaction& operator=(const PgTransaction&) = delete;
 
   Status Commit();
+  // The caller's own statement (a pipeline's COMMIT) ended the transaction, committed or not:
+  // nothing is left to roll back.
+  void Ended() { conn_ = nullptr; }
 
  private:
   explicit PgTransaction(PgConnection* conn) : conn_(conn) {}

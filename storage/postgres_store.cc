@@ -208,7 +208,9 @@ PostgresStore::PostgresStore(std::string uri, StoreOptions options)
     : uri_(std::move(uri)),
       description_(RedactUri(uri_)),
       options_(std::move(options)),
-      workspaces_(std::make_unique<WorkspaceCache>()) {}
+      workspaces_(std::make_unique<WorkspaceCache>()),
+      submits_(std::make_unique<GroupCommitQueue<PendingSubmit>>(kSubmitLeaders, kMaxSubmitGroup)) {
+}
 
 PostgresStore::~PostgresStore() = default;
 

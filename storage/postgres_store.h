@@ -6,7 +6,11 @@
 //
 // Durability and concurrency. Every write is one transaction that returns only once committed,
 // so it is as durable as the server makes commits (synchronous_commit, the default, waits for
-// the WAL flush). Writers in one process or several do not queue on each other: idempotent
+// the WAL flush). Single submits that arrive while kSubmitLeaders groups of them are being
+// stored are stored together in the next transaction (group commit, as on SQLite: a savepoint
+// each, so that one failing submit fails alone; each acknowledged only after that commit), its
+// statements sent in one round trip (libpq's pipeline mode); a batch's inserts are pipelined the
+// same way. Other writers in one process or several do not queue on each other: idempotent
 // submits rely on the unique client_request_id and structure (workspace, grid) keys, with
 // INSERT ... ON CONFLICT, so two stores racing on one request store it once; the model registry's
 // writes (upload, promote) take one transaction-scoped advisory lock, so versions and the one
@@ -15,7 +19,9 @@
 // ComputeStatistics read in pages of 500 rows within that snapshot, so memory stays flat.
 //
 // Connections come from a pool (StoreOptions::max_idle_readers idle ones kept; more opened on
-// demand). A server that goes away makes the calls that need it fail with UNAVAILABLE naming the
+// demand). Each prepares the constant statements it runs (once per connection), so a pooler in
+// front of the server must keep a client on one server connection or support prepared
+// statements (PgBouncer 1.21 and later do). A server that goes away makes the calls that need it fail with UNAVAILABLE naming the
 // operation; the lost connections are dropped (and the idle ones with them), and the next call
 // connects again, so the store recovers on its own when the server is back. A transaction that
 // was in progress is rolled back by the server: nothing is half-written.
@@ -27,6 +33,7 @@
 // migrations run under an advisory lock, so stores starting at once migrate once.
 #pragma once
 
+#include <cstddef>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -39,6 +46,8 @@ namespace robotteam::storage {
 namespace internal {
 class PgConnection;
 class WorkspaceCache;
+template <typename T>
+class GroupCommitQueue;
 }  // namespace internal
 
 class PostgresStore final : public Store {
@@ -97,6 +106,12 @@ class PostgresStore final : public Store {
   // A pooled connection for the caller's exclusive use until the lease goes away.
   class Lease;
 
+  // Groups of single submits stored at once, each on its own connection (while that many are
+  // under way, submits queue for the next group); and the most submits one group holds, which
+  // keeps a group's savepoints within the server's cache of a transaction's subtransactions (64).
+  static constexpr int kSubmitLeaders = 1;
+  static constexpr size_t kMaxSubmitGroup = 64;
+
  private:
   PostgresStore(std::string uri, StoreOptions options);
 
@@ -106,6 +121,9 @@ class PostgresStore final : public Store {
   // The workspace `id` ("" = "default"): from the cache, else read on a pooled connection.
   StatusOr<WorkspaceRecord> Workspace(const std::string& id);
   StatusOr<WorkspaceRecord> WorkspaceOn(internal::PgConnection& conn, const std::string& id);
+  // The group commit of single submits: one transaction, a savepoint each, pipelined.
+  struct PendingSubmit;
+  void CommitGroup(const std::vector<PendingSubmit*>& group);
 
   const std::string uri_;
   const std::string description_;  // the URI without its password
@@ -114,6 +132,8 @@ class PostgresStore final : public Store {
 
   std::mutex pool_mu_;  // guards idle_
   std::vector<std::unique_ptr<internal::PgConnection>> idle_;
+
+  const std::unique_ptr<internal::GroupCommitQueue<PendingSubmit>> submits_;
 };
 
 }  // namespace robotteam::storage

@@ -83,7 +83,6 @@ struct SqliteStore::PendingSubmit {
   const Demonstration* demo;
   const std::string* client_request_id;
   StatusOr<SubmitResult> result = Status::Internal("submit: not run");
-  bool done = false;  // guarded by queue_mu_
 };
 
 StatusOr<SubmitResult> SqliteStore::SubmitDemonstration(const std::string& workspace_id,
@@ -94,24 +93,7 @@ StatusOr<SubmitResult> SqliteStore::SubmitDemonstration(const std::string& works
   RT_RETURN_IF_ERROR(CheckSubmission(*ws, demo, client_request_id));
 
   PendingSubmit mine{&*ws, &demo, &client_request_id};
-  std::unique_lock<std::mutex> lock(queue_mu_);
-  queue_.push_back(&mine);
-  while (!mine.done) {
-    if (committing_) {
-      queue_cv_.wait(lock);
-      continue;
-    }
-    // Lead: take everything queued (at least this one) and store it in one transaction.
-    committing_ = true;
-    std::vector<PendingSubmit*> group;
-    group.swap(queue_);
-    lock.unlock();
-    CommitGroup(group);
-    lock.lock();
-    for (PendingSubmit* p : group) p->done = true;
-    committing_ = false;
-    queue_cv_.notify_all();
-  }
+  submits_->Join(&mine, [this](const std::vector<PendingSubmit*>& group) { CommitGroup(group); });
   return std::move(mine.result);
 }
 

@@ -142,7 +142,8 @@ SqliteStore::SqliteStore(std::string path, StoreOptions options, std::unique_ptr
     : path_(std::move(path)),
       options_(std::move(options)),
       workspaces_(std::make_unique<WorkspaceCache>()),
-      writer_(std::move(writer)) {}
+      writer_(std::move(writer)),
+      submits_(std::make_unique<internal::GroupCommitQueue<PendingSubmit>>(1, 0)) {}
 
 // Readers close before the writer (members are destroyed in reverse order), so the writer is
 // the last connection and checkpoints the WAL into the database as it closes.

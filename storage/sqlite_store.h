@@ -22,7 +22,6 @@
 // Schema. PRAGMA user_version records the last migration applied (sqlite_store.cc).
 #pragma once
 
-#include <condition_variable>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -35,6 +34,8 @@ namespace robotteam::storage {
 namespace internal {
 class Connection;
 class WorkspaceCache;
+template <typename T>
+class GroupCommitQueue;
 }  // namespace internal
 
 class SqliteStore final : public Store {
@@ -114,8 +115,9 @@ class SqliteStore final : public Store {
     return
         [this](internal::Connection& conn, const std::string& id) { return WorkspaceOn(conn, id); };
   }
-  // Group commit of single submits: one submitter at a time (the leader) takes every queued
-  // submit and stores them in one transaction, a savepoint each, while the others wait.
+  // Group commit of single submits (internal::GroupCommitQueue): one submitter at a time (the
+  // leader) takes every queued submit and stores them in one transaction, a savepoint each,
+  // while the others wait.
   struct PendingSubmit;
   void CommitGroup(const std::vector<PendingSubmit*>& group);
 
@@ -129,10 +131,7 @@ class SqliteStore final : public Store {
   std::mutex read_mu_;  // guards idle_readers_
   std::vector<std::unique_ptr<internal::Connection>> idle_readers_;
 
-  std::mutex queue_mu_;  // guards queue_, committing_ and PendingSubmit::done
-  std::condition_variable queue_cv_;
-  std::vector<PendingSubmit*> queue_;  // submits waiting for the next group
-  bool committing_ = false;            // a leader is storing a group
+  const std::unique_ptr<internal::GroupCommitQueue<PendingSubmit>> submits_;  // one leader
 };
 
 }  // namespace robotteam::storage

@@ -1,9 +1,12 @@
 // Internal to storage/: what both backends (SQLite, PostgreSQL) share. The checks a write makes
 // before it touches the database, the encodings of block types and actions, the SQL of filters
 // (constant fragments and bound values only), the row decoders (over any row with Int, Text and
-// Blob), the workspace cache, and the statistics' accumulation. Not for use outside storage/.
+// Blob), the workspace cache, the statistics' accumulation, and the group commit of single
+// submits. Not for use outside storage/.
 #pragma once
 
+#include <condition_variable>
+#include <cstddef>
 #include <cstdint>
 #include <map>
 #include <mutex>
@@ -251,6 +254,66 @@ class StatisticsBuilder {
   std::vector<std::vector<int>> orders_;  // of the current structure
   double agreement_sum_ = 0;
   double modal_sum_ = 0;
+};
+
+// Group commit. Callers that arrive while `max_leaders` groups are being stored queue; the next
+// caller to lead takes up to `max_group` of the queued items (0: all of them) and stores them
+// together with commit(group), then wakes the others. Each caller returns once the group that
+// held its item has been stored, by itself or by another leader, so every item is acknowledged
+// only after its group's commit, and concurrent callers share one commit (one disk flush)
+// instead of waiting for one each. commit sets each item's outcome itself.
+//
+//   GroupCommitQueue<PendingSubmit> queue(/*max_leaders=*/1, /*max_group=*/0);
+//   PendingSubmit mine{...};
+//   queue.Join(&mine, [&](const std::vector<PendingSubmit*>& group) { CommitGroup(group); });
+template <typename T>
+class GroupCommitQueue {
+ public:
+  GroupCommitQueue(int max_leaders, size_t max_group)
+      : max_leaders_(max_leaders < 1 ? 1 : max_leaders), max_group_(max_group) {}
+
+  template <typename Commit>
+  void Join(T* item, const Commit& commit) {
+    Waiter mine{item};
+    std::unique_lock<std::mutex> lock(mu_);
+    queue_.push_back(&mine);
+    while (!mine.done) {
+      // Nothing left to lead (this item is in a group another leader is storing), or enough
+      // groups under way: wait.
+      if (queue_.empty() || leaders_ >= max_leaders_) {
+        cv_.wait(lock);
+        continue;
+      }
+      // Lead: take the oldest queued items (this one among them unless the group is full; then
+      // it waits for a later group, which it may lead itself).
+      ++leaders_;
+      const size_t n = max_group_ == 0 || queue_.size() < max_group_ ? queue_.size() : max_group_;
+      std::vector<Waiter*> taken(queue_.begin(), queue_.begin() + static_cast<ptrdiff_t>(n));
+      queue_.erase(queue_.begin(), queue_.begin() + static_cast<ptrdiff_t>(n));
+      lock.unlock();
+      std::vector<T*> group;
+      group.reserve(taken.size());
+      for (Waiter* w : taken) group.push_back(w->item);
+      commit(group);
+      lock.lock();
+      for (Waiter* w : taken) w->done = true;
+      --leaders_;
+      cv_.notify_all();
+    }
+  }
+
+ private:
+  struct Waiter {
+    T* item;
+    bool done = false;  // guarded by mu_
+  };
+
+  const int max_leaders_;
+  const size_t max_group_;
+  std::mutex mu_;  // guards queue_, leaders_ and Waiter::done
+  std::condition_variable cv_;
+  std::vector<Waiter*> queue_;  // items waiting for a group, oldest first
+  int leaders_ = 0;             // groups being stored
 };
 
 }  // namespace robotteam::storage::internal

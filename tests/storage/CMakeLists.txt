@@ -8,6 +8,7 @@ add_executable(storage_tests
   store_demonstrations_test.cc
   store_models_test.cc
   store_open_test.cc
+  store_postgres_group_test.cc
   store_postgres_test.cc
   store_sqlite_test.cc
   store_statistics_test.cc

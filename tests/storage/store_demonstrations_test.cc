@@ -174,6 +174,89 @@ TEST_P(StoreTest, BatchEachItemStoresTheGoodOnesAndReportsTheBad) {
   EXPECT_EQ(CountAll(), 4);
 }
 
+// Batches longer than one pipeline chunk (PostgreSQL sends a batch's inserts 256 statements a
+// round trip): a line that fails in the database (a trigger) fails the batch naming the line,
+// in either mode, and nothing of it stays.
+TEST_P(StoreTest, ALongBatchWithALineFailingInTheDatabaseStoresNothing) {
+  if (backend() == Backend::kPostgres) {
+    RawExec(
+        "CREATE FUNCTION inject() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN "
+        "IF NEW.demonstrator = 'bad' THEN RAISE EXCEPTION 'injected'; END IF; RETURN NEW; END $$;"
+        "CREATE TRIGGER inject BEFORE INSERT ON demonstrations FOR EACH ROW "
+        "EXECUTE FUNCTION inject()");
+  } else {
+    RawExec(
+        "CREATE TRIGGER inject BEFORE INSERT ON demonstrations WHEN NEW.demonstrator = 'bad' "
+        "BEGIN SELECT RAISE(ABORT, 'injected'); END");
+  }
+  std::vector<Store::BatchItem> items;
+  for (int i = 0; i < 600; ++i) {
+    items.push_back({MakeDemo(NthGrid(i)), "r-" + std::to_string(i), i + 1});
+  }
+  items[400].demo.demonstrator = "bad";
+  for (bool all_or_nothing : {true, false}) {
+    EXPECT_EQ(store_->SubmitBatch("default", items, all_or_nothing).status(),
+              Status::Internal("line 401: insert demonstration: injected"))
+        << "all_or_nothing " << all_or_nothing;
+    EXPECT_EQ(CountAll(), 0);
+    EXPECT_EQ(CountStructures(), 0);
+  }
+  // The last line failing, and the first.
+  items[400].demo.demonstrator = "p01";
+  items[599].demo.demonstrator = "bad";
+  EXPECT_EQ(store_->SubmitBatch("default", items, false).status(),
+            Status::Internal("line 600: insert demonstration: injected"));
+  items[599].demo.demonstrator = "p01";
+  items[0].demo.demonstrator = "bad";
+  EXPECT_EQ(store_->SubmitBatch("default", items, true).status(),
+            Status::Internal("line 1: insert demonstration: injected"));
+  EXPECT_EQ(CountAll(), 0);
+  items[0].demo.demonstrator = "p01";
+  StatusOr<Store::BatchOutcome> fixed = store_->SubmitBatch("default", items, true);
+  ASSERT_TRUE(fixed.ok()) << fixed.status().ToString();
+  EXPECT_EQ(fixed->stored, 600);
+  EXPECT_EQ(CountAll(), 600);
+}
+
+// A long batch with duplicates of its own lines and of an earlier submit stores each request
+// once and gives every line the id its request is stored under.
+TEST_P(StoreTest, ALongBatchStoresEachRequestOnce) {
+  StatusOr<SubmitResult> earlier =
+      store_->SubmitDemonstration("default", MakeDemo(NthGrid(5)), "r-5");
+  ASSERT_TRUE(earlier.ok()) << earlier.status().ToString();
+  std::vector<Store::BatchItem> items;
+  for (int i = 0; i < 600; ++i) {
+    const int request = i < 500 ? i : i - 500;  // the last 100 lines repeat the first 100
+    items.push_back({MakeDemo(NthGrid(request)), "r-" + std::to_string(request), i + 1});
+  }
+  items.push_back({MakeDemo(NthGrid(700)), "", 601});  // no request id: always new
+  StatusOr<Store::BatchOutcome> r = store_->SubmitBatch("default", items, false);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ(r->stored, 500);  // r-0 .. r-499 but r-5, and line 601
+  EXPECT_EQ(r->duplicates, 101);
+  EXPECT_TRUE(r->errors.empty());
+  ASSERT_EQ(r->ids.size(), 601u);
+  EXPECT_EQ(r->ids[5], earlier->record.id);
+  for (size_t j = 0; j < 100; ++j) EXPECT_EQ(r->ids[500 + j], r->ids[j]) << j;
+  std::set<int64_t> distinct(r->ids.begin(), r->ids.end());
+  EXPECT_EQ(distinct.size(), 501u);
+  for (size_t i : {0u, 255u, 256u, 499u, 600u}) {
+    StatusOr<DemonstrationRecord> d = store_->GetDemonstration(r->ids[i]);
+    ASSERT_TRUE(d.ok()) << d.status().ToString();
+    EXPECT_EQ(d->demo, items[i].demo);
+    EXPECT_EQ(d->client_request_id, items[i].client_request_id);
+  }
+  EXPECT_EQ(CountAll(), 501);
+
+  items.pop_back();
+  StatusOr<Store::BatchOutcome> again = store_->SubmitBatch("default", items, true);
+  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  EXPECT_EQ(again->stored, 0);
+  EXPECT_EQ(again->duplicates, 600);
+  EXPECT_EQ(again->ids, std::vector<int64_t>(r->ids.begin(), r->ids.end() - 1));
+  EXPECT_EQ(CountAll(), 501);
+}
+
 class ListTest : public StoreTest {
  protected:
   void SetUp() override {
