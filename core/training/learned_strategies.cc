@@ -55,6 +55,49 @@ std::vector<StrategyPolicy> LearnedStrategies::Policies() const {
   return policies;
 }
 
+std::vector<StrategyPolicy> StrategyNetworks::Policies() const {
+  std::vector<StrategyPolicy> policies;
+  for (const Strategy& s : strategies) {
+    const TrainedNetwork& n = networks[static_cast<size_t>(s.network)];
+    policies.emplace_back(n.model, n.input, s.person);
+  }
+  return policies;
+}
+
+Status StrategyNetworks::Validate() const {
+  for (size_t i = 0; i < strategies.size(); ++i) {
+    const std::string where = "strategies[" + std::to_string(i) + "]";
+    const Strategy& s = strategies[i];
+    if (s.network < 0 || static_cast<size_t>(s.network) >= networks.size()) {
+      return Status::InvalidArgument(where + ": network " + std::to_string(s.network) + " of " +
+                                     std::to_string(networks.size()));
+    }
+    const ModelInput& input = networks[static_cast<size_t>(s.network)].input;
+    if (s.person.empty() ? input.uses_person()
+                         : std::find(input.demonstrators.begin(), input.demonstrators.end(),
+                                     s.person) == input.demonstrators.end()) {
+      return Status::InvalidArgument(
+          where + ": person \"" + s.person + "\" is not a row of network " +
+          std::to_string(s.network) + "'s embedding" +
+          (s.person.empty() ? " (a network with an embedding is asked as one of its rows)" : ""));
+    }
+  }
+  return Status::Ok();
+}
+
+StrategyNetworks LearnedStrategies::TakeNetworks() && {
+  StrategyNetworks out;
+  for (TrainingOutcome& n : networks) {
+    out.networks.push_back({.model = std::move(n.model), .input = std::move(n.input)});
+  }
+  for (size_t k = 0; k < persons.size(); ++k) {
+    out.strategies.push_back(
+        {.network = networks.size() == 1 ? 0 : static_cast<int>(k), .person = persons[k]});
+  }
+  networks.clear();
+  return out;
+}
+
 StatusOr<std::vector<int>> ClusterByRules(const std::vector<Demonstration>& demonstrations, int k,
                                           uint64_t seed) {
   if (k < 1) return Status::InvalidArgument("strategies: " + std::to_string(k) + " is not positive");

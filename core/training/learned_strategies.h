@@ -36,6 +36,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <string>
 #include <span>
 #include <vector>
 
@@ -74,6 +75,25 @@ class StrategyPolicy final : public NextActionPolicy {
   std::string person_;
 };
 
+// Learned strategies as a model holds and serves them: networks, and per strategy the network it
+// is and the person it is asked as (empty: a network of its own; otherwise a row of that
+// network's strategy embedding, one of its input's demonstrators).
+struct StrategyNetworks {
+  struct Strategy {
+    int network = 0;
+    std::string person;
+  };
+  std::vector<TrainedNetwork> networks;
+  std::vector<Strategy> strategies;
+
+  bool empty() const { return strategies.empty(); }
+  // Per strategy, its policy; they read `networks`, which must stay where they are.
+  std::vector<StrategyPolicy> Policies() const;
+  // OK, or INVALID_ARGUMENT naming the strategy ("strategies[2]: network 5 of 1", "strategies[0]:
+  // person \"x\" is not a row of network 0's embedding").
+  Status Validate() const;
+};
+
 struct LearnedStrategies {
   // K, each fed as the network options say; or one, with a strategy embedding.
   std::vector<TrainingOutcome> networks;
@@ -87,6 +107,9 @@ struct LearnedStrategies {
   // they were assigned to, and how many demonstrations moved.
   std::vector<double> mean_log_likelihood;
   std::vector<int> moved;
+
+  // The strategies as a model holds them (the networks moved there).
+  StrategyNetworks TakeNetworks() &&;
 };
 
 // Called with the strategy's index and each epoch's report; returns false to cancel.

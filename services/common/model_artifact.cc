@@ -146,12 +146,64 @@ void MixtureToProto(const training::StrategyMixture& m, v1::StrategyMixture* out
   out->set_slip(m.slip);
   out->set_switch_rate(m.switch_rate);
   out->set_network_prior(m.network_prior);
+  out->set_learned_prior(m.learned_prior);
+}
+
+constexpr char kOwnNetwork[] = "network";
+constexpr char kEmbeddingRow[] = "embedding_row";
+
+void LearnedToProto(const training::StrategyNetworks& learned, v1::StrategyMixture* out) {
+  for (const training::TrainedNetwork& n : learned.networks) {
+    v1::EnsembleMember* member = out->add_learned_networks();
+    ArchitectureToProto(n.model.architecture(), n.input, member->mutable_architecture());
+    TensorsToProto(n.model, member->mutable_tensors());
+  }
+  for (const training::StrategyNetworks::Strategy& s : learned.strategies) {
+    v1::LearnedStrategy* strategy = out->add_learned();
+    strategy->set_kind(s.person.empty() ? kOwnNetwork : kEmbeddingRow);
+    strategy->set_network(s.network);
+    strategy->set_person(s.person);
+  }
+}
+
+// Errors name the field under "strategy_mixture".
+StatusOr<training::StrategyNetworks> LearnedFromProto(const v1::StrategyMixture& proto,
+                                                      const WorkspaceSpec& spec) {
+  training::StrategyNetworks learned;
+  for (int i = 0; i < proto.learned_networks_size(); ++i) {
+    const std::string where = "strategy_mixture.learned_networks[" + std::to_string(i) + "]";
+    const v1::EnsembleMember& member = proto.learned_networks(i);
+    StatusOr<training::TrainedNetwork> network =
+        NetworkFromProto(member.architecture(), member.tensors(), spec);
+    if (!network.ok()) return network.status().WithContext(where);
+    if (!network->input.uses_history()) {
+      return Status::InvalidArgument(where + ": the network does not read the history");
+    }
+    learned.networks.push_back(std::move(*network));
+  }
+  for (int i = 0; i < proto.learned_size(); ++i) {
+    const v1::LearnedStrategy& s = proto.learned(i);
+    const std::string where = "strategy_mixture.learned[" + std::to_string(i) + "]";
+    if (s.kind() != kOwnNetwork && s.kind() != kEmbeddingRow) {
+      return Status::InvalidArgument(where + ".kind: \"" + s.kind() +
+                                     "\" is not a known kind of learned strategy (network, "
+                                     "embedding_row)");
+    }
+    if ((s.kind() == kOwnNetwork) != s.person().empty()) {
+      return Status::InvalidArgument(where + ": a strategy of kind " + s.kind() +
+                                     (s.person().empty() ? " names no person" : " names a person"));
+    }
+    learned.strategies.push_back({.network = s.network(), .person = s.person()});
+  }
+  RT_RETURN_IF_ERROR(learned.Validate().WithContext("strategy_mixture.learned"));
+  return learned;
 }
 
 StatusOr<training::StrategyMixture> MixtureFromProto(const v1::StrategyMixture& proto,
                                                      const training::ModelInput& input) {
   training::StrategyMixture m{.slip = proto.slip(), .switch_rate = proto.switch_rate(),
-                              .network_prior = proto.network_prior()};
+                              .network_prior = proto.network_prior(),
+                              .learned_prior = proto.learned_prior()};
   for (int i = 0; i < proto.rules_size(); ++i) {
     StatusOr<training::OrderingRule> rule = training::OrderingRule::Parse(proto.rules(i));
     if (!rule.ok()) return rule.status().WithContext("strategy_mixture.rules[" + std::to_string(i) + "]");
@@ -170,7 +222,7 @@ training::ModelPolicy LoadedModel::Policy() const {
   std::vector<training::NetworkPolicy> members;
   members.emplace_back(model, input);
   for (const training::TrainedNetwork& n : ensemble) members.emplace_back(n.model, n.input);
-  return training::ModelPolicy(std::move(members), mixture);
+  return training::ModelPolicy(std::move(members), mixture, learned.Policies());
 }
 
 
@@ -178,7 +230,8 @@ StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const Works
                                              v1::ModelPayload metadata,
                                              const training::ModelInput& input,
                                              std::span<const training::TrainedNetwork> ensemble,
-                                             const std::optional<training::StrategyMixture>& mixture) {
+                                             const std::optional<training::StrategyMixture>& mixture,
+                                             const training::StrategyNetworks& learned) {
   RT_RETURN_IF_ERROR(CheckFits(model, spec, input));
   ArchitectureToProto(model.architecture(), input, metadata.mutable_architecture());
   convert::SpecToProto(spec, metadata.mutable_workspace());
@@ -199,6 +252,16 @@ StatusOr<std::string> SerializeModelArtifact(const nn::Model& model, const Works
     v1::StrategyMixture* out = metadata.mutable_strategy_mixture();
     MixtureToProto(*mixture, out);
     RT_RETURN_IF_ERROR(MixtureFromProto(*out, input).status());
+    RT_RETURN_IF_ERROR(learned.Validate().WithContext("strategy_mixture.learned"));
+    for (size_t i = 0; i < learned.networks.size(); ++i) {
+      const training::TrainedNetwork& n = learned.networks[i];
+      RT_RETURN_IF_ERROR(CheckFits(n.model, spec, n.input)
+                             .WithContext("strategy_mixture.learned_networks[" +
+                                          std::to_string(i) + "]"));
+    }
+    LearnedToProto(learned, out);
+  } else if (!learned.empty()) {
+    return Status::InvalidArgument("strategy_mixture.learned: learned strategies without a mixture");
   }
   v1::ModelArtifact artifact;
   artifact.set_format_version(kFormatVersion);
@@ -250,16 +313,22 @@ StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes) {
     ensemble.push_back(std::move(*network));
   }
   std::optional<training::StrategyMixture> mixture;
+  training::StrategyNetworks learned;
   if (payload.has_strategy_mixture()) {
     StatusOr<training::StrategyMixture> m =
         MixtureFromProto(payload.strategy_mixture(), first->input);
     if (!m.ok()) return m.status().WithContext("artifact");
     mixture = std::move(*m);
+    StatusOr<training::StrategyNetworks> l = LearnedFromProto(payload.strategy_mixture(), *spec);
+    if (!l.ok()) return l.status().WithContext("artifact");
+    learned = std::move(*l);
+    payload.mutable_strategy_mixture()->clear_learned_networks();
   }
   payload.clear_tensors();
   payload.clear_ensemble();
   return LoadedModel{.model = std::move(first->model), .input = std::move(first->input),
                      .ensemble = std::move(ensemble), .mixture = std::move(mixture),
+                     .learned = std::move(learned),
                      .spec = *spec,
                      .metadata = std::move(payload), .sha256 = Sha256Hex(bytes)};
 }

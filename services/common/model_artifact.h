@@ -23,6 +23,7 @@
 #include "core/training/model_input.h"
 #include "core/training/model_policy.h"
 #include "core/training/policy.h"
+#include "core/training/learned_strategies.h"
 #include "core/training/strategy_mixture.h"
 #include "core/workspace.h"
 #include "robotteam/v1/model.pb.h"
@@ -40,6 +41,8 @@ struct LoadedModel {
   std::vector<training::TrainedNetwork> ensemble;
   // The strategy mixture around the networks, when the model has one (history-aware models).
   std::optional<training::StrategyMixture> mixture;
+  // The mixture's learned strategies (learned_strategies.h), when it has them.
+  training::StrategyNetworks learned;
   WorkspaceSpec spec;
   v1::ModelPayload metadata;  // everything but the tensors
   std::string sha256;         // of the whole artifact, as the registry records it
@@ -57,12 +60,14 @@ struct LoadedModel {
 // a model does not take its input in the spec (input channels, embedding rows, output size),
 // when an ensemble member's input differs from `input` ("ensemble[0]: ..."), or for a mixture
 // that is out of range or around a model that does not read the history
-// ("strategy_mixture: ...").
+// ("strategy_mixture: ...") or whose learned strategies are not (no mixture, a network that
+// does not fit, "strategy_mixture.learned[0]: ...").
 StatusOr<std::string> SerializeModelArtifact(
     const nn::Model& model, const WorkspaceSpec& spec, v1::ModelPayload metadata,
     const training::ModelInput& input = {},
     std::span<const training::TrainedNetwork> ensemble = {},
-    const std::optional<training::StrategyMixture>& mixture = std::nullopt);
+    const std::optional<training::StrategyMixture>& mixture = std::nullopt,
+    const training::StrategyNetworks& learned = {});
 
 // Errors, each naming what is wrong:
 //   DATA_LOSS "artifact: not a model artifact (unparsable)" / "... payload checksum mismatch"
@@ -74,6 +79,8 @@ StatusOr<std::string> SerializeModelArtifact(
 //     "artifact: ensemble[0]: ..." (a member's architecture or tensors, or an input that
 //     differs from the first network's), "artifact: strategy_mixture: ..." (a rule name, a value
 //     out of range, or a model that does not read the history),
+//     "artifact: strategy_mixture.learned[0].kind: \"tree\" is not a known kind of learned
+//     strategy (network, embedding_row)", "artifact: strategy_mixture.learned_networks[0]: ...",
 //     "artifact: the architecture does not fit the workspace (...)", "artifact: tensor ...: ..."
 StatusOr<LoadedModel> ParseModelArtifact(std::string_view bytes);
 

@@ -13,6 +13,7 @@
 #include "core/training/evaluation.h"
 #include "core/training/holdout.h"
 #include "core/training/model_policy.h"
+#include "core/training/learned_strategies.h"
 #include "core/training/strategy_mixture.h"
 #include "core/training/search.h"
 #include "core/training/training.h"
@@ -401,22 +402,46 @@ StatusOr<training::FittedRule> FitRuleToBeat(const ValidationSplit& split,
   return rule;
 }
 
-// For networks that read the history: the strategy mixture around them, when it beats them on
-// the validation structures (with a note saying so).
+// For networks that read the history: the strategy mixture around them, with the learned
+// strategies when there are any, when it beats them on the validation structures (with a note
+// saying so, and one saying whether the learned strategies were kept). `learned` is emptied
+// when the served mixture does not use them.
 StatusOr<std::optional<training::StrategyMixture>> MixtureIfBetter(
     const std::vector<training::NetworkPolicy>& networks, const ValidationSplit& split,
-    double* validation_top1, std::vector<std::string>* notes) {
+    training::StrategyNetworks* learned, double* validation_top1,
+    std::vector<std::string>* notes) {
   using Found = std::optional<training::StrategyMixture>;
-  if (!networks[0].input().uses_history() || split.validation.empty()) return Found();
+  if (!networks[0].input().uses_history() || split.validation.empty()) {
+    *learned = {};
+    return Found();
+  }
   const training::EnsemblePolicy mean(networks);
-  StatusOr<training::FittedMixture> fit = training::FitStrategyMixture(mean, split.validation);
+  const std::vector<training::StrategyPolicy> strategies = learned->Policies();
+  std::vector<const training::NextActionPolicy*> pointers;
+  for (const training::StrategyPolicy& s : strategies) pointers.push_back(&s);
+  StatusOr<training::FittedMixture> fit =
+      training::FitStrategyMixture(mean, split.validation, pointers);
   if (!fit.ok()) return fit.status().WithContext("fitting the strategy mixture");
+  const bool uses_learned = fit->better && fit->mixture.learned_prior > 0;
+  if (!learned->empty()) {
+    char text[400];
+    snprintf(text, sizeof text,
+             "%zu learned strategies: the mixture with them validates at top-1 %.1f %% against "
+             "%.1f %% without them and %.1f %% for the networks alone; %s",
+             learned->strategies.size(), 100 * fit->top1, 100 * fit->without_learned_top1,
+             100 * fit->network_top1,
+             uses_learned ? "served" : "not served (the mixture did not give them weight or "
+                                       "did not beat the networks by a point)");
+    notes->push_back(text);
+  }
+  if (!uses_learned) *learned = {};
   if (!fit->better) return Found();
   char text[300];
   snprintf(text, sizeof text,
-           "the model follows the order so far through a mixture of %zu ordering rules and its "
+           "the model follows the order so far through a mixture of %zu ordering rules%s and its "
            "networks: validation top-1 %.1f %% against %.1f %% for the networks alone",
-           fit->mixture.rules.size(), 100 * fit->top1, 100 * fit->network_top1);
+           fit->mixture.rules.size(), uses_learned ? ", its learned strategies" : "",
+           100 * fit->top1, 100 * fit->network_top1);
   notes->push_back(text);
   *validation_top1 = fit->top1;
   return Found(fit->mixture);
@@ -532,8 +557,22 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   const ValidationSplit split =
       SplitByValidation(best.validation_groups, train_demos, data->train_groups);
   double validation_top1 = found->validation_top1;
+  training::StrategyNetworks learned;
+  if (candidate_set->learned_strategies > 0 && best.input.uses_history() &&
+      !best.input.uses_person() && !split.validation.empty()) {
+    training::TrainingOptions network = found->rows[static_cast<size_t>(best_index)].options;
+    StatusOr<training::LearnedStrategies> em = training::LearnStrategies(
+        spec, split.fit, network, best.model.flat_parameters(),
+        {.strategies = candidate_set->learned_strategies, .seed = network.seed},
+        [&](int, const training::EpochReport&) { return !stop(); });
+    if (!em.ok()) return em.status().WithContext("learning strategies");
+    learned = std::move(*em).TakeNetworks();
+  } else if (candidate_set->learned_strategies > 0) {
+    notes.push_back("learned strategies not tried: they need a model that reads the history, "
+                    "without a person embedding, and validation structures");
+  }
   RT_ASSIGN_OR_RETURN(std::optional<training::StrategyMixture> mixture,
-                      MixtureIfBetter(networks, split, &validation_top1, &notes));
+                      MixtureIfBetter(networks, split, &learned, &validation_top1, &notes));
   StatusOr<training::FittedRule> rule = FitRuleToBeat(split, validation_top1, &notes);
   if (!rule.ok()) return rule.status();
   for (const std::string& n : notes) spdlog::warn("{}: {}", name, n);
@@ -542,7 +581,7 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   evaluating.set_phase(v1::TrainingProgress::EVALUATING);
   AddProgress(name, evaluating);
   const std::vector<Demonstration>& eval_set = test_demos.empty() ? train_demos : test_demos;
-  const training::ModelPolicy policy(std::move(networks), mixture);
+  const training::ModelPolicy policy(std::move(networks), mixture, learned.Policies());
   StatusOr<training::EvaluationWithBaselines> result =
       training::EvaluateWithBaselines(policy, eval_set, rule->rule);
   if (!result.ok()) return result.status().WithContext("evaluation");
@@ -556,13 +595,15 @@ Status JobManager::Execute(const std::string& name, v1::TrainingJob job) {
   v1::ModelPayload payload;
   v1::TrainingConfig effective =
       ConfigFromOptions(found->rows[static_cast<size_t>(best_index)].options);
+  effective.set_learned_strategies(candidate_set->learned_strategies);
   *payload.mutable_config() = effective;
   payload.set_training_job(name);
   Stamp(payload.mutable_create_time());
   *payload.mutable_metrics() = metrics;
   for (auto& row : search) *payload.add_search() = row;
   StatusOr<std::string> bytes =
-      artifact::SerializeModelArtifact(best.model, spec, payload, best.input, ensemble, mixture);
+      artifact::SerializeModelArtifact(best.model, spec, payload, best.input, ensemble, mixture,
+                                       learned);
   if (!bytes.ok()) return bytes.status();
   const v1::Model meta = RegistryEntry(name, job, metrics, best);
   const v1::EvaluationMetrics& summary = meta.metrics();

@@ -187,6 +187,13 @@ StatusOr<CandidateSet> Candidates(const v1::TrainingConfig& config) {
     return Negative("config.search_budget_seconds", config.search_budget_seconds());
   }
   out.budget_seconds = config.search_budget_seconds();
+  if (config.learned_strategies() != 0 &&
+      (config.learned_strategies() < 2 || config.learned_strategies() > 16)) {
+    return Status::InvalidArgument("config.learned_strategies: " +
+                                   std::to_string(config.learned_strategies()) +
+                                   " is not 0 or in 2..16");
+  }
+  out.learned_strategies = config.learned_strategies();
   const v1::ModelArchitecture& a = config.architecture();
   out.is_default = config.search_size() == 0 && a.conv_channels_size() == 0 &&
                    a.dense_units_size() == 0 && a.head() == v1::MODEL_HEAD_UNSPECIFIED;

@@ -29,6 +29,7 @@ struct CandidateSet {
   std::vector<training::TrainingOptions> candidates;
   double budget_seconds = 0;  // 0: none
   bool is_default = false;    // the default search (the config named no network)
+  int learned_strategies = 0;  // config.learned_strategies: 0, or 2..16
 };
 
 // What to train: the default candidates of the config's kind (training/search.h) with the

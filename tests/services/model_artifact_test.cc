@@ -268,6 +268,96 @@ TEST(ModelArtifactTest, AStrategyMixtureRoundTripsAndIsServed) {
   EXPECT_THAT(refused.status().message(), HasSubstr("artifact: strategy_mixture.rules[3]: "));
 }
 
+// Learned strategies (a network of its own, and two rows of a strategy network's embedding)
+// round-trip inside the mixture and are served; an artifact without them (every older one)
+// still loads; a strategy of an unknown kind, or a row its network does not have, is refused
+// naming it.
+TEST(ModelArtifactTest, LearnedStrategiesRoundTripAndUnknownKindsAreRefused) {
+  const WorkspaceSpec& spec = WorkspaceSpec::Default();
+  const training::ModelInput history{.encoding = training::InputEncoding::kStateAndHistory};
+  const nn::Architecture shape = SmallModel(spec).architecture();
+  const nn::Model model = *nn::Model::Create(history.ArchitectureFor(spec, shape), 3);
+  training::ModelInput rows = history;
+  rows.embedding_dim = 2;
+  rows.demonstrators = {"strategy 1", "strategy 2"};
+  training::StrategyNetworks learned;
+  learned.networks.push_back(
+      {.model = *nn::Model::Create(history.ArchitectureFor(spec, shape), 4), .input = history});
+  learned.networks.push_back(
+      {.model = *nn::Model::Create(rows.ArchitectureFor(spec, shape), 5), .input = rows});
+  learned.strategies = {{.network = 0}, {.network = 1, .person = "strategy 1"},
+                        {.network = 1, .person = "strategy 2"}};
+  const training::StrategyMixture mixture{.slip = 0.2, .switch_rate = 0.03,
+                                          .network_prior = 0.4, .learned_prior = 0.6};
+  StatusOr<std::string> bytes =
+      SerializeModelArtifact(model, spec, {}, history, {}, mixture, learned);
+  ASSERT_TRUE(bytes.ok()) << bytes.status().ToString();
+  StatusOr<LoadedModel> loaded = ParseModelArtifact(*bytes);
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  ASSERT_TRUE(loaded->mixture.has_value());
+  EXPECT_DOUBLE_EQ(loaded->mixture->learned_prior, 0.6);
+  EXPECT_TRUE(loaded->mixture->rules.empty());
+  ASSERT_EQ(loaded->learned.networks.size(), 2u);
+  ASSERT_EQ(loaded->learned.strategies.size(), 3u);
+  EXPECT_EQ(loaded->learned.strategies[2].person, "strategy 2");
+  EXPECT_EQ(loaded->metadata.strategy_mixture().learned_networks_size(), 0);  // weights not kept twice
+  // What it serves is the mixture of the loaded network and the three strategies.
+  const training::ModelPolicy policy = loaded->Policy();
+  const training::NetworkPolicy network(model, history);
+  const std::vector<training::StrategyPolicy> strategies = learned.Policies();
+  const training::StrategyMixturePolicy direct(
+      &network, mixture, {&strategies[0], &strategies[1], &strategies[2]});
+  std::mt19937_64 rng(5);
+  const Structure target = RandomValidStructure(spec, rng, 0.6);
+  bool complete = false;
+  const std::vector<int> order = training::GreedyRollout(network, target, true, &complete);
+  State state(target);
+  std::vector<float> a(90), b(90);
+  for (size_t t = 0; t < order.size(); ++t) {
+    const training::PolicyContext context{.history = std::span(order).subspan(0, t)};
+    policy.Distribution(state, context, true, a.data());
+    direct.Distribution(state, context, true, b.data());
+    for (int i = 0; i < 90; ++i) EXPECT_NEAR(a[i], b[i], 1e-6);
+    state.ApplyUnchecked(order[t]);
+  }
+  // An artifact written before learned strategies: the mixture alone.
+  const training::StrategyMixture older{.rules = training::AllOrderingRules()};
+  StatusOr<LoadedModel> old = ParseModelArtifact(
+      *SerializeModelArtifact(model, spec, {}, history, {}, older));
+  ASSERT_TRUE(old.ok()) << old.status().ToString();
+  EXPECT_TRUE(old->learned.empty());
+  EXPECT_DOUBLE_EQ(old->mixture->learned_prior, 0);
+
+  auto edited = [&](auto edit) {
+    v1::ModelArtifact artifact;
+    EXPECT_TRUE(artifact.ParseFromString(*bytes));
+    v1::ModelPayload payload;
+    EXPECT_TRUE(payload.ParseFromString(artifact.payload()));
+    edit(*payload.mutable_strategy_mixture());
+    artifact.set_payload(payload.SerializeAsString());
+    artifact.set_payload_sha256(Sha256Hex(artifact.payload()));
+    return ParseModelArtifact(artifact.SerializeAsString());
+  };
+  StatusOr<LoadedModel> refused =
+      edited([](v1::StrategyMixture& m) { m.mutable_learned(1)->set_kind("decision_tree"); });
+  EXPECT_EQ(refused.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(refused.status().message(),
+              HasSubstr("artifact: strategy_mixture.learned[1].kind: \"decision_tree\" is not a "
+                        "known kind of learned strategy"));
+  refused = edited([](v1::StrategyMixture& m) { m.mutable_learned(2)->set_person("strategy 9"); });
+  EXPECT_THAT(refused.status().message(),
+              HasSubstr("strategy_mixture.learned: strategies[2]: person \"strategy 9\" is not a "
+                        "row of network 1's embedding"));
+  refused = edited([](v1::StrategyMixture& m) { m.mutable_learned(0)->set_network(7); });
+  EXPECT_THAT(refused.status().message(), HasSubstr("strategies[0]: network 7 of 2"));
+  refused = edited([](v1::StrategyMixture& m) { m.mutable_learned_networks(0)->clear_tensors(); });
+  EXPECT_THAT(refused.status().message(),
+              HasSubstr("artifact: strategy_mixture.learned_networks[0]: tensors hold 0 values"));
+  EXPECT_THAT(SerializeModelArtifact(model, spec, {}, history, {}, std::nullopt, learned)
+                  .status().message(),
+              HasSubstr("learned strategies without a mixture"));
+}
+
 // An artifact of a head this build does not know (a newer build's) is refused naming it.
 TEST(ModelArtifactTest, UnknownHeadIsRefusedNamingIt) {
   StatusOr<LoadedModel> loaded = ParseModelArtifact(TamperedArtifact([](v1::ModelPayload& p) {

@@ -198,6 +198,42 @@ TEST_F(TrainerTest, BadConfigAndBadSelfTrainingGridAreRefusedNamingTheField) {
   EXPECT_THAT(s.error_message(), HasSubstr("config.architecture.demonstrators: set by the trainer"));
 }
 
+// Asked to learn strategies, the trainer tries them in a history model's mixture and says in
+// the notes whether they were served, which is what the artifact holds; a count out of range is
+// refused naming the field.
+TEST_F(TrainerTest, LearnedStrategiesAreTriedAndTheNotesSayWhetherTheyAreServed) {
+  TrainerServer trainer(store_.address(), dir_.path());
+  v1::TrainingJob job;
+  *job.mutable_config() = TinyConfig();
+  job.mutable_config()->mutable_architecture()->set_input_encoding(v1::STATE_AND_HISTORY);
+  job.mutable_config()->set_learned_strategies(1);
+  v1::TrainingJob created;
+  grpc::Status s = trainer.Create(job, &created);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("config.learned_strategies: 1 is not 0 or in 2..16"));
+
+  job.mutable_config()->set_learned_strategies(2);
+  ASSERT_TRUE(trainer.Create(job, &created).ok());
+  trainer.Follow(created.name());
+  v1::TrainingJob done = trainer.Get(created.name());
+  ASSERT_EQ(done.state(), v1::TrainingJob::SUCCEEDED) << done.error();
+  bool tried = false, served = false;
+  for (const std::string& n : done.notes()) {
+    if (n.find("2 learned strategies: the mixture with them validates at top-1") == 0) {
+      tried = true;
+      served = n.find("; served") != std::string::npos;
+    }
+  }
+  EXPECT_TRUE(tried);
+  server::StoreClient client({.address = store_.address(), .max_message_bytes = 64 << 20});
+  auto downloaded = client.DownloadModel(done.model());
+  ASSERT_TRUE(downloaded.ok());
+  auto loaded = artifact::ParseModelArtifact(downloaded->artifact);
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  EXPECT_EQ(served, !loaded->learned.empty());
+  EXPECT_EQ(loaded->metadata.config().learned_strategies(), 2);
+}
+
 // End to end: the trainer trains a history-aware, personalised model from the store; the
 // artifact says what it needs (and carries the strategy mixture when the notes say it beat the
 // networks); the predictor serves it, refusing a request without the order.
