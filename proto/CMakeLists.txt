@@ -10,6 +10,7 @@ set(ROBOTTEAM_PROTOS
   robotteam/v1/trainer.proto
   robotteam/v1/predictor.proto
   robotteam/v1/gateway.proto
+  robotteam/v1/robotcell.proto
 )
 set(GEN_DIR ${CMAKE_CURRENT_BINARY_DIR}/gen)
 file(MAKE_DIRECTORY ${GEN_DIR})

@@ -3,6 +3,7 @@
 add_library(rt_robots STATIC
   allocation.cc
   arm.cc
+  cell.cc
   fetch_sequence.cc
   geometry.cc
   navigation.cc

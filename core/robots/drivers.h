@@ -6,9 +6,8 @@
 // start), and the executor polls Feedback() every step to learn when an action has succeeded or
 // failed, like a Nav2 action client. Stop() must halt the hardware at once (an emergency stop)
 // and leave it idle. Advance(dt) is for simulations only: a real driver ignores it, its hardware
-// moves in real time. A real team also needs a world model (the overhead camera's block poses
-// instead of SimWorld) and a traffic rule between its robots equivalent to navigation.h's
-// reservations.
+// moves in real time. The drivers and a world model together make the robot cell (cell.h) the
+// executor is given.
 #pragma once
 
 #include "core/robots/arm.h"
@@ -28,6 +27,8 @@ struct MobileFeedback {
   int held_block = -1;             // block id in the gripper, -1 none
   double odometer = 0.0;           // metres driven in total
   bool waiting = false;            // held up by the other robot
+  int path_fallbacks = 0;          // lattice (A*) fallbacks of its planner so far (diagnostics;
+                                   // 0 where the driver does not count them)
 };
 
 class MobileRobotDriver {

@@ -36,7 +36,7 @@ bool FetchSequence::Start(size_t task) {
   run.home_wait.reset();
   run.dock_wait = false;
   run.state = RobotState::kBusy;
-  BlockState* b = x.world_->Find(block);
+  const BlockState* b = x.world().Find(block);
   run.heading = heading;
   x.traffic_.HoldLane(r_, b->pose.position(), heading);
   run.phase = FetchPhase::kToPreGrip;
@@ -56,7 +56,7 @@ void FetchSequence::Tick() {
     BetweenTasks();
     return;
   }
-  const MobileFeedback fb = x.robots_[static_cast<size_t>(r_)]->Feedback();
+  const MobileFeedback fb = x.cell_->mobile(r_).Feedback();
   if (fb.activity == DriverActivity::kRunning) {
     // Held up on the way to its slot by the other robot standing in that slot's approach.
     if (run.phase == FetchPhase::kToPreDrop && run.navigating && run.waited > 1.0) {
@@ -82,7 +82,7 @@ void FetchSequence::Tick() {
 void FetchSequence::BetweenTasks() {
   TeamExecutor& x = team_;
   TeamExecutor::RobotRun& run = x.rr_[static_cast<size_t>(r_)];
-  MobileRobotDriver& d = *x.robots_[static_cast<size_t>(r_)];
+  MobileRobotDriver& d = x.cell_->mobile(r_);
   // The queue's next task, and whether the material area has a block for it now.
   while (!run.queue.empty() && x.task_state_[run.queue.front()] != TeamExecutor::kQueued) {
     run.queue.pop_front();
@@ -160,8 +160,8 @@ void FetchSequence::Check(const Task& t, const Status& s) {
 void FetchSequence::Advance(Task& t, const MobileFeedback& fb) {
   TeamExecutor& x = team_;
   TeamExecutor::RobotRun& run = x.rr_[static_cast<size_t>(r_)];
-  MobileRobotDriver& d = *x.robots_[static_cast<size_t>(r_)];
-  BlockState* b = x.world_->Find(run.block);
+  MobileRobotDriver& d = x.cell_->mobile(r_);
+  const BlockState* b = x.world().Find(run.block);
   switch (run.phase) {
     case FetchPhase::kToPreGrip:
       if (AtPreGrip(*b)) break;
@@ -248,7 +248,7 @@ void FetchSequence::ChooseSlot(Task& t, const MobileFeedback& fb) {
   int empty = 0;
   for (int s = 0; s < n; ++s) {
     bool used = false;
-    for (const BlockState& blk : x.world_->blocks) {
+    for (const BlockState& blk : x.world().blocks) {
       used = used || (blk.area == BlockArea::kUnloading && blk.slot == s);
     }
     for (int o = 0; o < kRobotCount; ++o) {
@@ -267,7 +267,7 @@ void FetchSequence::ChooseSlot(Task& t, const MobileFeedback& fb) {
   const bool own_earlier = std::any_of(run.queue.begin(), run.queue.end(), [&](size_t q) {
     return x.task_state_[q] == TeamExecutor::kQueued && x.tasks_[q].step < t.step;
   });
-  MobileRobotDriver& d = *x.robots_[static_cast<size_t>(r_)];
+  MobileRobotDriver& d = x.cell_->mobile(r_);
   if (slot < 0 && !in_window && own_earlier) {
     // It holds a later block while an earlier step is its own to fetch (after a fault moved
     // it here): set this block down where it stands and fetch the earlier one first.

@@ -44,6 +44,13 @@ void ObstacleMap::RemoveBlock(int id) {
   std::erase_if(blocks_, [id](const Block& b) { return b.id == id; });
 }
 
+std::vector<int> ObstacleMap::block_ids() const {
+  std::vector<int> ids;
+  ids.reserve(blocks_.size());
+  for (const Block& b : blocks_) ids.push_back(b.id);
+  return ids;
+}
+
 bool ObstacleMap::HasBlock(int id) const {
   return std::any_of(blocks_.begin(), blocks_.end(), [id](const Block& b) { return b.id == id; });
 }

@@ -65,6 +65,8 @@ class ObstacleMap {
   void RemoveBlock(int id);
   bool HasBlock(int id) const;
   int block_count() const { return static_cast<int>(blocks_.size()); }
+  // The blocks' ids in the order the map holds them.
+  std::vector<int> block_ids() const;
 
   // Whether `fp` lies inside the table and overlaps no static obstacle and (when `blocks`) no
   // block other than `ignore_block` (-1: none).

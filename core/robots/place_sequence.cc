@@ -21,7 +21,7 @@ void PlaceSequence::StartManual(int block, const Cell& cell, std::vector<ArmWayp
   task_ = -1;
   phase_ = PlacePhase::kMoving;
   manual_cell_ = cell;
-  (void)team_.sim_arm_->MoveTo(plan_[0].target, plan_[0].duration);
+  (void)team_.cell_->arm().MoveTo(plan_[0].target, plan_[0].duration);
 }
 
 TeamEvent PlaceSequence::Event(EventKind k, const BlockState* b, const Task* t) const {
@@ -48,7 +48,7 @@ void PlaceSequence::StartNext(const JointAngles& joints) {
   // PLACE task of this step: 2*step+1 in the allocation's numbering.
   const size_t ti = static_cast<size_t>(2 * x.next_place_ + 1);
   Task& t = x.tasks_[ti];
-  const BlockState* b = x.world_->Find(block);
+  const BlockState* b = x.world().Find(block);
   const bool cube = x.config_.spec->BlockName(t.action.block) == "CUBE";
   StatusOr<std::vector<ArmWaypoint>> plan =
       PlanPlacement(x.arm_, joints, UnloadingSlots()[static_cast<size_t>(b->slot)], b->pose.theta,
@@ -72,12 +72,12 @@ void PlaceSequence::StartNext(const JointAngles& joints) {
   x.task_state_[ti] = TeamExecutor::kRunning;
   x.Emit(e);
   const ArmWaypoint& w = plan_[0];
-  (void)x.sim_arm_->MoveTo(w.target, w.duration);
+  (void)x.cell_->arm().MoveTo(w.target, w.duration);
   busy_ += w.duration;
 }
 
 void PlaceSequence::Tick() {
-  const ArmFeedback fb = team_.sim_arm_->Feedback();
+  const ArmFeedback fb = team_.cell_->arm().Feedback();
   if (phase_ == PlacePhase::kIdle) {
     StartNext(fb.joints);
     return;
@@ -86,10 +86,13 @@ void PlaceSequence::Tick() {
   if (phase_ == PlacePhase::kMoving && plan_[leg_].magnet_on != fb.magnet_on) {
     // The move took duration - magnet_time; now switch the magnet.
     phase_ = PlacePhase::kSwitchingMagnet;
-    (void)team_.sim_arm_->SetMagnet(plan_[leg_].magnet_on, team_.arm_.config().magnet_time);
+    (void)team_.cell_->arm().SetMagnet(plan_[leg_].magnet_on, team_.arm_.config().magnet_time);
     return;
   }
-  BlockState* b = team_.world_->Find(block_);
+  // A copy the steps below change and report to the cell (RobotCell::UpdateBlock).
+  std::optional<BlockState> moved;
+  if (const BlockState* found = team_.world().Find(block_)) moved = *found;
+  BlockState* b = moved ? &*moved : nullptr;
   const Task* t = task_ >= 0 ? &team_.tasks_[static_cast<size_t>(task_)] : nullptr;
   if (phase_ == PlacePhase::kSwitchingMagnet) {
     phase_ = PlacePhase::kMoving;
@@ -107,7 +110,7 @@ void PlaceSequence::Picked(BlockState* b, const Task* t) {
   b->area = BlockArea::kCarried;
   b->carrier = kArmRobot;
   b->slot = -1;
-  team_.world_->map.RemoveBlock(b->id);
+  team_.cell_->UpdateBlock(*b);
   team_.Emit(Event(EventKind::kBlockPicked, b, t));
 }
 
@@ -120,6 +123,7 @@ void PlaceSequence::Placed(BlockState* b, const Task* t) {
   b->cell = cell;
   b->pose = {c.x, c.y, 0.0};
   b->z = kBlockSize * cell.level;
+  x.cell_->UpdateBlock(*b);
   x.built_.Set(cell, b->type);
   if (x.state_ && t != nullptr) {
     Status s = x.state_->Apply(t->action);
@@ -139,13 +143,14 @@ void PlaceSequence::NextLeg(BlockState* b, const Task* t, const JointAngles& joi
     const ToolPose tp = x.arm_.Forward(joints);
     b->pose = {tp.tip.x, tp.tip.y, tp.yaw};
     b->z = tp.tip.z - kBlockSize;
+    x.cell_->UpdateBlock(*b);
   }
   ++leg_;
   if (leg_ < plan_.size()) {
     const ArmWaypoint& nw = plan_[leg_];
     const bool switches = nw.magnet_on != plan_[leg_ - 1].magnet_on;
     const double move = nw.duration - (switches ? x.arm_.config().magnet_time : 0.0);
-    (void)x.sim_arm_->MoveTo(nw.target, std::max(move, 1e-6));
+    (void)x.cell_->arm().MoveTo(nw.target, std::max(move, 1e-6));
     busy_ += nw.duration;
     return;
   }

@@ -6,25 +6,8 @@
 
 namespace robotteam::robots {
 
-const char* BlockAreaName(BlockArea a) {
-  switch (a) {
-    case BlockArea::kMaterial: return "material";
-    case BlockArea::kUnloading: return "unloading";
-    case BlockArea::kCarried: return "carried";
-    case BlockArea::kConstruction: return "construction";
-  }
-  return "?";
-}
-
-BlockState* SimWorld::Find(int id) {
-  for (BlockState& b : blocks) {
-    if (b.id == id) return &b;
-  }
-  return nullptr;
-}
-
 // ---------------------------------------------------------------------------------------------
-SimMobileRobot::SimMobileRobot(int index, SimWorld* world, SimTiming timing)
+SimMobileRobot::SimMobileRobot(int index, WorldModel* world, SimTiming timing)
     : index_(index), world_(world), timing_(timing), nav_(timing.limits, timing.nav) {
   Teleport(RobotHome(index));
 }
@@ -103,6 +86,7 @@ Status SimMobileRobot::Release() {
 MobileFeedback SimMobileRobot::Feedback() const {
   MobileFeedback f = fb_;
   f.waiting = action_ == Action::kNavigate && nav_.waiting();
+  f.path_fallbacks = astar_done_ + nav_.stats().astar_runs;
   return f;
 }
 
@@ -210,7 +194,7 @@ void SimMobileRobot::Advance(double dt) {
 }
 
 // ---------------------------------------------------------------------------------------------
-SimArm::SimArm(const ArmKinematics* arm, SimWorld* world) : arm_(arm), world_(world) {
+SimArm::SimArm(const ArmKinematics* arm, WorldModel* world) : arm_(arm), world_(world) {
   Teleport(arm->Ready());
 }
 
@@ -265,6 +249,28 @@ void SimArm::Advance(double dt) {
       fb_.activity = DriverActivity::kSucceeded;
     }
   }
+}
+
+// ---------------------------------------------------------------------------------------------
+SimCell::SimCell(SimTiming timing, const ArmKinematics* arm)
+    : timing_(timing), kinematics_(arm) {
+  (void)Reset({}, arm->Ready());
+}
+
+void SimCell::Advance(double dt) {
+  for (auto& r : robots_) r->Advance(dt);
+  arm_->Advance(dt);
+}
+
+Status SimCell::Reset(const std::vector<BlockState>& blocks, const JointAngles& arm_ready) {
+  world_ = std::make_unique<WorldModel>();
+  for (const BlockState& b : blocks) world_->Put(b);
+  for (int r = 0; r < kRobotCount; ++r) {
+    robots_[static_cast<size_t>(r)] = std::make_unique<SimMobileRobot>(r, world_.get(), timing_);
+  }
+  arm_ = std::make_unique<SimArm>(kinematics_, world_.get());
+  arm_->Teleport(arm_ready);
+  return Status::Ok();
 }
 
 }  // namespace robotteam::robots

@@ -1,47 +1,22 @@
-// The simulated cell: the world the simulated drivers act on (blocks, robots' poses and
-// reservations) and the drivers themselves, one implementation of drivers.h. TeamExecutor
-// (team.h) runs on them.
+// The simulated cell: the simulated drivers (one implementation of drivers.h) acting on a
+// WorldModel that is the physical truth, and SimCell, which puts them together as the RobotCell
+// (cell.h) a TeamExecutor (team.h) runs on by default.
 #pragma once
 
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <vector>
 
 #include "core/robots/arm.h"
+#include "core/robots/cell.h"
 #include "core/robots/drivers.h"
 #include "core/robots/geometry.h"
 #include "core/robots/navigation.h"
 #include "core/status.h"
 
 namespace robotteam::robots {
-
-enum class BlockArea { kMaterial, kUnloading, kCarried, kConstruction };
-const char* BlockAreaName(BlockArea a);  // "material", "unloading", "carried", "construction"
-
-struct BlockState {
-  int id = 0;
-  int type = 0;
-  Pose2 pose;                 // on the table (the carrier's gripper position while carried)
-  double z = 0.0;             // bottom face height
-  BlockArea area = BlockArea::kMaterial;
-  int carrier = -1;           // robot index, kArmRobot for the arm, -1 none
-  int slot = -1;              // unloading slot
-  std::optional<Cell> cell;   // construction cell
-  int64_t drop_seq = -1;      // order of arrival in the unloading area (oldest: smallest)
-};
-
-// The physical truth the simulated drivers act on: blocks, robots' poses and reservations.
-struct SimWorld {
-  ObstacleMap map;
-  std::vector<BlockState> blocks;
-  std::array<Pose2, kRobotCount> robot_pose{};
-  std::array<bool, kRobotCount> robot_carrying{};
-  std::array<std::vector<Obb>, kRobotCount> reservation{};
-  std::array<bool, kRobotCount> waiting{};  // held up by the other robot
-  int64_t drops = 0;
-  BlockState* Find(int id);
-};
 
 struct SimTiming {
   RobotLimits limits;
@@ -54,7 +29,7 @@ struct SimTiming {
 // Simulated mobile robot `index` in `world` (not owned; must outlive it).
 class SimMobileRobot : public MobileRobotDriver {
  public:
-  SimMobileRobot(int index, SimWorld* world, SimTiming timing);
+  SimMobileRobot(int index, WorldModel* world, SimTiming timing);
   Status NavigateTo(const Pose2& goal) override;
   Status DriveStraight(double metres, int touch_block) override;
   Status Grip(int block_id) override;
@@ -63,8 +38,6 @@ class SimMobileRobot : public MobileRobotDriver {
   void Stop() override;
   void Advance(double dt) override;
   const NavStats& nav_stats() const { return nav_.stats(); }
-  // Lattice (A*) fallbacks over the robot's whole life.
-  int astar_total() const { return astar_done_ + nav_.stats().astar_runs; }
   // Puts the robot at `p`, idle, battery full (Reset).
   void Teleport(const Pose2& p);
 
@@ -72,7 +45,7 @@ class SimMobileRobot : public MobileRobotDriver {
   enum class Action { kNone, kNavigate, kGrip, kRelease };
   NavContext Context() const;
   int index_;
-  SimWorld* world_;
+  WorldModel* world_;
   SimTiming timing_;
   Navigator nav_;
   Action action_ = Action::kNone;
@@ -86,7 +59,7 @@ class SimMobileRobot : public MobileRobotDriver {
 
 class SimArm : public ArmDriver {
  public:
-  SimArm(const ArmKinematics* arm, SimWorld* world);
+  SimArm(const ArmKinematics* arm, WorldModel* world);
   Status MoveTo(const JointAngles& target, double seconds) override;
   Status SetMagnet(bool on, double seconds) override;
   ArmFeedback Feedback() const override { return fb_; }
@@ -96,12 +69,35 @@ class SimArm : public ArmDriver {
 
  private:
   const ArmKinematics* arm_;
-  SimWorld* world_;
+  WorldModel* world_;
   JointAngles from_, to_;
   double move_total_ = 0.0, move_done_ = 0.0;
   double magnet_left_ = 0.0;
   bool magnet_target_ = false;
   ArmFeedback fb_;
+};
+
+// The simulated cell: a WorldModel and the drivers acting on it, all advanced together.
+class SimCell : public RobotCell {
+ public:
+  // `arm` must outlive the cell. The world starts empty (Reset lays out its blocks).
+  SimCell(SimTiming timing, const ArmKinematics* arm);
+  MobileRobotDriver& mobile(int r) override { return *robots_[static_cast<size_t>(r)]; }
+  ArmDriver& arm() override { return *arm_; }
+  const WorldModel& world() const override { return *world_; }
+  void UpdateBlock(const BlockState& b) override { world_->Put(b); }
+  void AddBlock(const BlockState& b) override { world_->Put(b); }
+  void RemoveBlock(int id) override { world_->Erase(id); }
+  // The mobile robots in index order, then the arm (the order is part of the outcome).
+  void Advance(double dt) override;
+  Status Reset(const std::vector<BlockState>& blocks, const JointAngles& arm_ready) override;
+
+ private:
+  SimTiming timing_;
+  const ArmKinematics* kinematics_;
+  std::unique_ptr<WorldModel> world_;
+  std::array<std::unique_ptr<SimMobileRobot>, kRobotCount> robots_;
+  std::unique_ptr<SimArm> arm_;
 };
 
 }  // namespace robotteam::robots

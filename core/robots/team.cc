@@ -73,34 +73,36 @@ std::string Describe(const TeamEvent& e) {
 }
 
 // ---------------------------------------------------------------------------------------------
-TeamExecutor::TeamExecutor(TeamConfig config)
-    : config_(std::move(config)), arm_(config_.arm), built_(*config_.spec) {}
+TeamExecutor::TeamExecutor(TeamConfig config, std::unique_ptr<RobotCell> cell)
+    : config_(std::move(config)), arm_(config_.arm), cell_(std::move(cell)), built_(*config_.spec) {
+  if (cell_ == nullptr) cell_ = std::make_unique<SimCell>(config_.timing, &arm_);
+}
 
 TeamExecutor::~TeamExecutor() = default;
 
-StatusOr<std::unique_ptr<TeamExecutor>> TeamExecutor::Create(TeamConfig config) {
+StatusOr<std::unique_ptr<TeamExecutor>> TeamExecutor::Create(TeamConfig config,
+                                                              std::unique_ptr<RobotCell> cell) {
   if (!(config.step > 0) || !(config.pose_period > 0)) {
     return Status::InvalidArgument("step and pose_period must be positive");
   }
-  std::unique_ptr<TeamExecutor> t(new TeamExecutor(std::move(config)));
-  RT_RETURN_IF_ERROR(t->Init(t->config_.seed));
+  std::unique_ptr<TeamExecutor> t(new TeamExecutor(std::move(config), std::move(cell)));
+  RT_RETURN_IF_ERROR(t->Init(t->config_.seed, t->config_.block_counts));
   return t;
 }
 
-Status TeamExecutor::Init(uint64_t seed) {
+Status TeamExecutor::Init(uint64_t seed, const std::vector<int>& block_counts) {
   // The area always has kMaterialCapacity places: fewer blocks are laid out as a full area with
   // stand-ins (an extra type) whose places start free. The default 24 blocks need none, so their
   // layout is exactly GenerateMaterialLayout's.
-  std::vector<int> counts = config_.block_counts;
+  std::vector<int> counts = block_counts;
   int total = 0;
   for (int c : counts) total += std::max(c, 0);
   const int stand_in = static_cast<int>(counts.size());
   if (total < kMaterialCapacity) counts.push_back(kMaterialCapacity - total);
   StatusOr<std::vector<BlockInfo>> layout = GenerateMaterialLayout(counts, seed);
   if (!layout.ok()) return layout.status();
-  config_.seed = seed;
-  world_ = std::make_unique<SimWorld>();
-  places_.clear();
+  std::vector<Place> places;
+  std::vector<BlockState> blocks;
   int next_id = kFirstBlockMarkerId;
   for (const BlockInfo& b : *layout) {
     Place place;
@@ -110,19 +112,18 @@ Status TeamExecutor::Init(uint64_t seed) {
       s.id = next_id++;  // ids without gaps where stand-ins were
       s.type = b.type;
       s.pose = b.pose;
-      world_->blocks.push_back(s);
-      world_->map.SetBlock(s.id, BlockFootprint(b.pose));
+      blocks.push_back(s);
       place.block = s.id;
     }
-    places_.push_back(place);
+    places.push_back(place);
   }
+  RT_RETURN_IF_ERROR(cell_->Reset(blocks, arm_.Ready()));
+  config_.seed = seed;
+  config_.block_counts = block_counts;
+  places_ = std::move(places);
   supply_busy_until_ = 0.0;
   homing_ = false;
-  for (int r = 0; r < kRobotCount; ++r) {
-    robots_[static_cast<size_t>(r)] = std::make_unique<SimMobileRobot>(r, world_.get(), config_.timing);
-    rr_[static_cast<size_t>(r)] = RobotRun{};
-  }
-  sim_arm_ = std::make_unique<SimArm>(&arm_, world_.get());
+  for (RobotRun& run : rr_) run = RobotRun{};
   time_ = carry_ = 0.0;
   traffic_.Reset();
   ticks_ = 0;
@@ -141,7 +142,7 @@ Status TeamExecutor::Init(uint64_t seed) {
   return Status::Ok();
 }
 
-Status TeamExecutor::Reset(uint64_t seed) {
+Status TeamExecutor::Reset(uint64_t seed, std::optional<std::vector<int>> block_counts) {
   if (run_ == RunState::kRunning) {
     return Status::FailedPrecondition("a run is in progress; cancel it before a reset");
   }
@@ -149,7 +150,7 @@ Status TeamExecutor::Reset(uint64_t seed) {
     return Status::FailedPrecondition(
         "the emergency stop is latched; clear it first (nothing was reset)");
   }
-  return Init(seed);
+  return Init(seed, block_counts ? *block_counts : config_.block_counts);
 }
 
 void TeamExecutor::Emit(TeamEvent e) {
@@ -162,7 +163,7 @@ void TeamExecutor::EmitPoses() {
     TeamEvent e;
     e.kind = EventKind::kRobotPose;
     e.robot = r;
-    e.pose = robots_[static_cast<size_t>(r)]->Feedback().pose;
+    e.pose = cell_->mobile(r).Feedback().pose;
     e.task = rr_[static_cast<size_t>(r)].task;
     if (e.task >= 0) e.step = tasks_[static_cast<size_t>(e.task)].step;
     Emit(e);
@@ -170,14 +171,14 @@ void TeamExecutor::EmitPoses() {
   TeamEvent a;
   a.kind = EventKind::kRobotPose;
   a.robot = kArmRobot;
-  const JointAngles q = sim_arm_->Feedback().joints;
+  const JointAngles q = cell_->arm().Feedback().joints;
   for (size_t j = 0; j < static_cast<size_t>(kArmJoints); ++j) a.joints_deg[j] = Deg(q.q[j]);
   Emit(a);
 }
 
 std::vector<BlockInfo> TeamExecutor::MaterialBlocks() const {
   std::vector<BlockInfo> material;
-  for (const BlockState& b : world_->blocks) {
+  for (const BlockState& b : world().blocks) {
     if (b.area == BlockArea::kMaterial) material.push_back({b.id, b.type, b.pose});
   }
   return material;
@@ -224,7 +225,7 @@ Status TeamExecutor::StartPlan(const std::vector<Action>& plan) {
     }
   }
   std::array<Pose2, kRobotCount> poses;
-  for (int r = 0; r < kRobotCount; ++r) poses[static_cast<size_t>(r)] = robots_[static_cast<size_t>(r)]->Feedback().pose;
+  for (int r = 0; r < kRobotCount; ++r) poses[static_cast<size_t>(r)] = cell_->mobile(r).Feedback().pose;
   AllocationTimes times;
   times.limits = config_.timing.limits;
   times.grip_time = config_.timing.grip_time;
@@ -244,7 +245,7 @@ Status TeamExecutor::StartPlan(const std::vector<Action>& plan) {
     // a type the supply refills (short at the start, or any type an operator may restock), at
     // any place.
     std::vector<std::vector<Vec2>> sources(static_cast<size_t>(config_.spec->type_count()));
-    for (const BlockState& b : world_->blocks) {
+    for (const BlockState& b : world().blocks) {
       if (b.area == BlockArea::kMaterial) sources[static_cast<size_t>(b.type)].push_back(b.pose.position());
     }
     for (size_t t = 0; t < sources.size(); ++t) {
@@ -254,7 +255,7 @@ Status TeamExecutor::StartPlan(const std::vector<Action>& plan) {
       if (!refilled) continue;
       for (const Place& p : places_) sources[t].push_back(p.pose.position());
     }
-    StatusOr<double> bound = MakespanLowerBound(plan, sources, poses, arm_, sim_arm_->Feedback().joints, times);
+    StatusOr<double> bound = MakespanLowerBound(plan, sources, poses, arm_, cell_->arm().Feedback().joints, times);
     if (!bound.ok()) return bound.status();
     report_.estimate.lower_bound = *bound;
   }
@@ -295,7 +296,7 @@ void TeamExecutor::Step(double dt) {
   if (estop_ || paused_ || !(dt > 0)) return;
   carry_ += dt;
   const double h = config_.step;
-  while (carry_ >= h - 1e-12) {
+  while (carry_ >= h - 1e-12 && !estop_) {  // a lost cell stops the team mid-step
     carry_ -= h;
     Tick();
   }
@@ -324,8 +325,8 @@ Status TeamExecutor::RunToEnd(double max_seconds) {
 void TeamExecutor::Tick() {
   ++ticks_;
   time_ = static_cast<double>(ticks_) * config_.step;
-  for (auto& r : robots_) r->Advance(config_.step);
-  sim_arm_->Advance(config_.step);
+  cell_->Advance(config_.step);
+  if (Status health = cell_->Health(); !health.ok()) return LoseCell(health);
   traffic_.ReleaseLanes();
   if (run_ == RunState::kRunning || manual_) {
     traffic_.ResolveDeadlock();
@@ -341,7 +342,7 @@ void TeamExecutor::Tick() {
       RobotRun& run = rr_[static_cast<size_t>(r)];
       if (run.task >= 0 || run.state == RobotState::kFault || run.state == RobotState::kStopped) continue;
       fetch_[static_cast<size_t>(r)].Tick();
-      const bool driving = robots_[static_cast<size_t>(r)]->Feedback().activity == DriverActivity::kRunning;
+      const bool driving = cell_->mobile(r).Feedback().activity == DriverActivity::kRunning;
       homing_ = homing_ || driving || run.phase == FetchPhase::kGoingHome || run.yielding;
     }
   }
@@ -365,9 +366,10 @@ void TeamExecutor::EndRun(RunState s, std::string message) {
   report_.arm_idle = report_.makespan - place_.busy();
   report_.distance_driven = 0.0;
   report_.astar_fallbacks = 0;
-  for (const auto& r : robots_) {
-    report_.distance_driven += r->Feedback().odometer;
-    report_.astar_fallbacks += r->astar_total();
+  for (int r = 0; r < kRobotCount; ++r) {
+    const MobileFeedback fb = cell_->mobile(r).Feedback();
+    report_.distance_driven += fb.odometer;
+    report_.astar_fallbacks += fb.path_fallbacks;
   }
   TeamEvent e;
   e.kind = EventKind::kRunFinished;
@@ -377,7 +379,7 @@ void TeamExecutor::EndRun(RunState s, std::string message) {
 
 void TeamExecutor::FailRobot(int r, const std::string& why) {
   RobotRun& run = rr_[static_cast<size_t>(r)];
-  robots_[static_cast<size_t>(r)]->Stop();
+  cell_->mobile(r).Stop();
   run.state = RobotState::kFault;
   run.fault_pending = false;
   run.fault_reason = why;
@@ -520,8 +522,8 @@ void TeamExecutor::Resume() {
 
 void TeamExecutor::Cancel() {
   if (run_ != RunState::kRunning) return;
-  for (auto& r : robots_) r->Stop();
-  sim_arm_->Stop();
+  for (int r = 0; r < kRobotCount; ++r) cell_->mobile(r).Stop();
+  cell_->arm().Stop();
   for (RobotRun& run : rr_) {
     if (run.state != RobotState::kFault) run.state = RobotState::kStopped;
   }
@@ -530,8 +532,8 @@ void TeamExecutor::Cancel() {
 
 void TeamExecutor::EmergencyStop() {
   homing_ = false;
-  for (auto& r : robots_) r->Stop();
-  sim_arm_->Stop();
+  for (int r = 0; r < kRobotCount; ++r) cell_->mobile(r).Stop();
+  cell_->arm().Stop();
   const bool was = estop_;
   estop_ = true;
   for (RobotRun& run : rr_) {
@@ -545,6 +547,23 @@ void TeamExecutor::EmergencyStop() {
   }
   if (run_ == RunState::kRunning) StopRun(RunState::kAborted, "emergency stop", "emergency stop");
   manual_ = false;
+}
+
+void TeamExecutor::LoseCell(const Status& why) {
+  const bool running = run_ == RunState::kRunning;
+  homing_ = false;
+  manual_ = false;
+  estop_ = true;
+  for (int r = 0; r < kRobotCount; ++r) cell_->mobile(r).Stop();
+  cell_->arm().Stop();
+  for (RobotRun& run : rr_) {
+    if (run.state != RobotState::kFault) run.state = RobotState::kStopped;
+  }
+  TeamEvent e;
+  e.kind = EventKind::kEmergencyStop;
+  e.message = "robot cell lost: " + why.message() + "; every robot stopped; latched until cleared";
+  Emit(e);
+  if (running) StopRun(RunState::kFailed, "robot cell lost", "robot cell lost: " + why.message());
 }
 
 void TeamExecutor::ClearEmergencyStop() {
@@ -562,7 +581,7 @@ TeamStatus TeamExecutor::Snapshot() const {
   s.paused = paused_;
   s.estop_latched = estop_;
   for (int r = 0; r < kRobotCount; ++r) {
-    const MobileFeedback fb = robots_[static_cast<size_t>(r)]->Feedback();
+    const MobileFeedback fb = cell_->mobile(r).Feedback();
     RobotStatus& rs = s.robots[static_cast<size_t>(r)];
     rs.name = RobotName(r);
     rs.pose = fb.pose;
@@ -572,10 +591,10 @@ TeamStatus TeamExecutor::Snapshot() const {
     rs.battery = fb.battery;
     rs.held_block = fb.held_block;
   }
-  const JointAngles q = sim_arm_->Feedback().joints;
+  const JointAngles q = cell_->arm().Feedback().joints;
   for (size_t j = 0; j < static_cast<size_t>(kArmJoints); ++j) s.arm_joints_deg[j] = Deg(q.q[j]);
   s.arm_task = place_.task();
-  s.blocks = world_->blocks;
+  s.blocks = world().blocks;
   s.construction = built_;
   s.placed = built_.block_count();
   s.total_steps = steps_;

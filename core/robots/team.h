@@ -1,5 +1,5 @@
-// The robot team: the executor that runs a plan's tasks in simulated time on the drivers of
-// drivers.h (the simulated ones of sim_drivers.h).
+// The robot team: the executor that runs a plan's tasks in fixed time steps on a robot cell
+// (cell.h: the drivers of drivers.h and a world model), by default the simulated one.
 //
 //   StatusOr<std::unique_ptr<TeamExecutor>> team = TeamExecutor::Create(TeamConfig{.seed = 7});
 //   (*team)->SetEventSink([](const TeamEvent& e) { std::cout << Describe(e) << "\n"; });
@@ -8,8 +8,9 @@
 //   TeamStatus st = (*team)->Snapshot();   // poses, tasks, batteries, blocks, construction
 //
 // ## The driver seam
-// drivers.h: MobileRobotDriver and ArmDriver, what the executor asks of hardware; sim_drivers.h:
-// the simulated implementation over SimWorld.
+// cell.h: RobotCell, what the executor is given: MobileRobotDriver and ArmDriver (drivers.h),
+// what it asks of hardware, and the WorldModel it reads. sim_drivers.h: SimCell, the simulation
+// in process (the default); services/robotsim: a cell in another process over gRPC.
 //
 // ## Parts
 // The executor coordinates (plans, time, faults, cancel and stop, status); each step it ticks the
@@ -50,6 +51,7 @@
 
 #include "core/robots/allocation.h"
 #include "core/robots/arm.h"
+#include "core/robots/cell.h"
 #include "core/robots/drivers.h"
 #include "core/robots/fetch_sequence.h"
 #include "core/robots/geometry.h"
@@ -184,9 +186,11 @@ struct RunReport {
 
 class TeamExecutor {
  public:
-  // Lays out the material area (GenerateMaterialLayout with config.seed) and parks the team.
-  // Errors are the layout's.
-  static StatusOr<std::unique_ptr<TeamExecutor>> Create(TeamConfig config);
+  // Lays out the material area (GenerateMaterialLayout with config.seed) and parks the team, on
+  // `cell` (nullptr: a SimCell with config.timing). Errors are the layout's and the cell's
+  // Reset's.
+  static StatusOr<std::unique_ptr<TeamExecutor>> Create(TeamConfig config,
+                                                        std::unique_ptr<RobotCell> cell = nullptr);
   ~TeamExecutor();
 
   void SetEventSink(std::function<void(const TeamEvent&)> sink) { sink_ = std::move(sink); }
@@ -240,10 +244,12 @@ class TeamExecutor {
   // FAILED_PRECONDITION when no block is waiting.
   Status ManualPlace(const Cell& cell, int block_id = -1);
 
-  // Everything back to the start: a new layout from `seed`, robots home and healthy, arm ready,
-  // construction empty, time 0. FAILED_PRECONDITION, changing nothing, while a run is in
-  // progress (Cancel first) or the emergency stop is latched (clear it first).
-  Status Reset(uint64_t seed);
+  // Everything back to the start: a new layout from `seed` (of `block_counts` blocks per type
+  // when given, else those of the last layout), robots home and healthy, arm ready, construction
+  // empty, time 0. FAILED_PRECONDITION, changing nothing, while a run is in progress (Cancel
+  // first) or the emergency stop is latched (clear it first); the layout's errors (counts the
+  // area cannot hold) and the cell's change nothing either.
+  Status Reset(uint64_t seed, std::optional<std::vector<int>> block_counts = std::nullopt);
 
   // An operator puts counts[t] blocks of type t into free material places (new marker ids;
   // places nearest the middle of the area first, clear of both robots), during a run or not.
@@ -265,8 +271,7 @@ class TeamExecutor {
   const Structure& construction() const { return built_; }
   const ArmKinematics& arm() const { return arm_; }
   const TeamConfig& config() const { return config_; }
-  const SimWorld& world() const { return *world_; }
-  const SimMobileRobot& sim_robot(int r) const { return *robots_[static_cast<size_t>(r)]; }
+  const WorldModel& world() const { return cell_->world(); }
 
  private:
   // The executor's parts (each in its own file, with its contract): they read and write the
@@ -275,8 +280,11 @@ class TeamExecutor {
   friend class PlaceSequence;
   friend class Traffic;
 
-  explicit TeamExecutor(TeamConfig config);
-  Status Init(uint64_t seed);
+  TeamExecutor(TeamConfig config, std::unique_ptr<RobotCell> cell);
+  Status Init(uint64_t seed, const std::vector<int>& block_counts);
+  // The cell stopped answering (RobotCell::Health): the team stops as at an emergency stop and
+  // the run fails with the reason.
+  void LoseCell(const Status& why);
   void Tick();
   void Emit(TeamEvent e);
   void EmitPoses();
@@ -325,9 +333,7 @@ class TeamExecutor {
 
   TeamConfig config_;
   ArmKinematics arm_;
-  std::unique_ptr<SimWorld> world_;
-  std::array<std::unique_ptr<SimMobileRobot>, kRobotCount> robots_;
-  std::unique_ptr<SimArm> sim_arm_;
+  std::unique_ptr<RobotCell> cell_;
   std::function<void(const TeamEvent&)> sink_;
 
   double time_ = 0.0;         // ticks_ * step: no drift from adding steps

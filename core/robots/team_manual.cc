@@ -57,9 +57,9 @@ StatusOr<int> TeamExecutor::ManualFetch(int robot, int block_type) {
     return Status::Aborted("manual fetch by " + RobotName(robot) + " failed: " + report_.message);
   }
   // Park out of the way of the other robot.
-  (void)robots_[static_cast<size_t>(robot)]->NavigateTo(RobotHome(robot));
+  (void)cell_->mobile(robot).NavigateTo(RobotHome(robot));
   RT_RETURN_IF_ERROR(RunManual(
-      [&] { return robots_[static_cast<size_t>(robot)]->Feedback().activity != DriverActivity::kRunning; },
+      [&] { return cell_->mobile(robot).Feedback().activity != DriverActivity::kRunning; },
       "parking"));
   return block;
 }
@@ -74,8 +74,8 @@ Status TeamExecutor::ManualPlace(const Cell& cell, int block_id) {
                                    "x" + std::to_string(spec.cols()) + " workspace");
   }
   // The requested block, or the one that has waited longest.
-  BlockState* b = nullptr;
-  for (BlockState& s : world_->blocks) {
+  const BlockState* b = nullptr;
+  for (const BlockState& s : world().blocks) {
     if (s.area != BlockArea::kUnloading) continue;
     if (block_id >= 0 ? s.id == block_id : (b == nullptr || s.drop_seq < b->drop_seq)) b = &s;
   }
@@ -98,14 +98,14 @@ Status TeamExecutor::ManualPlace(const Cell& cell, int block_id) {
   }
   RT_RETURN_IF_ERROR(check.Check(a));
   StatusOr<std::vector<ArmWaypoint>> plan =
-      PlanPlacement(arm_, sim_arm_->Feedback().joints, UnloadingSlots()[static_cast<size_t>(b->slot)],
+      PlanPlacement(arm_, cell_->arm().Feedback().joints, UnloadingSlots()[static_cast<size_t>(b->slot)],
                     b->pose.theta, spec.BlockName(b->type) == "CUBE", cell);
   if (!plan.ok()) return plan.status();
   manual_ = true;
   place_.StartManual(b->id, cell, std::move(*plan));
   const int id = b->id;
   RT_RETURN_IF_ERROR(RunManual([&] { return !manual_; }, "manual place"));
-  const BlockState* placed = world_->Find(id);
+  const BlockState* placed = world().Find(id);
   if (placed->area != BlockArea::kConstruction) return Status::Internal("the block was not placed");
   return Status::Ok();
 }

@@ -13,7 +13,7 @@ std::vector<int> TeamExecutor::Shortfall() const {
   std::vector<int> need(types, 0);
   if (run_ != RunState::kRunning) return need;
   auto material = [&](int id) {
-    const BlockState* b = const_cast<SimWorld&>(*world_).Find(id);
+    const BlockState* b = world().Find(id);
     return b != nullptr && b->area == BlockArea::kMaterial;
   };
   for (size_t i = 0; i < tasks_.size(); ++i) {
@@ -27,7 +27,7 @@ std::vector<int> TeamExecutor::Shortfall() const {
     const size_t t = static_cast<size_t>(tasks_[i].action.block);
     if (pending && t < types) ++need[t];
   }
-  for (const BlockState& b : world_->blocks) {
+  for (const BlockState& b : world().blocks) {
     if (b.area != BlockArea::kMaterial || b.type < 0 || static_cast<size_t>(b.type) >= types) continue;
     // A block only a failed robot's body fences in is no supply (ChooseBlock skips it).
     bool usable = false;
@@ -49,12 +49,12 @@ std::string TeamExecutor::DescribeWait(int type) const {
 bool TeamExecutor::PlaceUnderRobot(const Pose2& p) const {
   const Obb fp = BlockFootprint(p).Inflated(0.02);
   for (int r = 0; r < kRobotCount; ++r) {
-    const RobotBody body = BodyAt(world_->robot_pose[static_cast<size_t>(r)],
-                                  world_->robot_carrying[static_cast<size_t>(r)]);
+    const RobotBody body = BodyAt(world().robot_pose[static_cast<size_t>(r)],
+                                  world().robot_carrying[static_cast<size_t>(r)]);
     for (int k = 0; k < body.count; ++k) {
       if (Intersects(fp, body.parts[k])) return true;
     }
-    for (const Obb& o : world_->reservation[static_cast<size_t>(r)]) {
+    for (const Obb& o : world().reservation[static_cast<size_t>(r)]) {
       if (Intersects(fp, o)) return true;
     }
   }
@@ -63,7 +63,7 @@ bool TeamExecutor::PlaceUnderRobot(const Pose2& p) const {
 
 int TeamExecutor::FreeMarkerId() const {
   for (int id = kFirstBlockMarkerId; id <= kLastBlockMarkerId; ++id) {
-    if (const_cast<SimWorld&>(*world_).Find(id) == nullptr) return id;
+    if (world().Find(id) == nullptr) return id;
   }
   return -1;
 }
@@ -73,8 +73,7 @@ void TeamExecutor::FillPlace(size_t k, int type) {
   s.id = FreeMarkerId();
   s.type = type;
   s.pose = places_[k].pose;
-  world_->blocks.push_back(s);
-  world_->map.SetBlock(s.id, BlockFootprint(s.pose));
+  cell_->AddBlock(s);
   places_[k].block = s.id;
 }
 
@@ -168,7 +167,7 @@ void TeamExecutor::TickSupply() {
         ++need[static_cast<size_t>(tasks_[i].action.block)];
       }
     }
-    for (const BlockState& b : world_->blocks) {
+    for (const BlockState& b : world().blocks) {
       if (b.area == BlockArea::kMaterial) ++spare[static_cast<size_t>(b.type)];
     }
     for (size_t t = 0; t < spare.size(); ++t) spare[t] -= need[t];
@@ -176,15 +175,13 @@ void TeamExecutor::TickSupply() {
   for (size_t k = 0; k < places_.size(); ++k) {
     const int id = places_[k].block;
     if (id < 0) continue;
-    const BlockState* b = world_->Find(id);
+    const BlockState* b = world().Find(id);
     if (b == nullptr || spare[static_cast<size_t>(b->type)] <= 0 || PlaceUnderRobot(b->pose)) continue;
     bool targeted = false;
     for (const RobotRun& run : rr_) targeted = targeted || (run.task >= 0 && run.block == id);
     if (targeted) continue;
     const int type = b->type;
-    world_->map.RemoveBlock(id);
-    world_->blocks.erase(std::find_if(world_->blocks.begin(), world_->blocks.end(),
-                                      [&](const BlockState& x) { return x.id == id; }));
+    cell_->RemoveBlock(id);
     places_[k].block = -1;
     places_[k].free_since = time_;
     supply_busy_until_ = time_ + refill;
@@ -233,7 +230,7 @@ Status TeamExecutor::Restock(const std::vector<int>& counts) {
              : ")"));
   }
   int ids = 0;
-  for (int id = kFirstBlockMarkerId; id <= kLastBlockMarkerId; ++id) ids += world_->Find(id) ? 0 : 1;
+  for (int id = kFirstBlockMarkerId; id <= kLastBlockMarkerId; ++id) ids += world().Find(id) ? 0 : 1;
   if (total > ids) {
     return Status::InvalidArgument("counts: " + std::to_string(total) +
                                    " blocks need more marker ids than are unused (" +

@@ -44,8 +44,8 @@ void Traffic::HoldLane(int robot, Vec2 block, double heading) {
 bool Traffic::FailedRobotIn(int robot, const Obb& box) const {
   for (int o = 0; o < kRobotCount; ++o) {
     if (o == robot || team_.rr_[static_cast<size_t>(o)].state != RobotState::kFault) continue;
-    const RobotBody body = BodyAt(team_.world_->robot_pose[static_cast<size_t>(o)],
-                                  team_.world_->robot_carrying[static_cast<size_t>(o)]);
+    const RobotBody body = BodyAt(team_.world().robot_pose[static_cast<size_t>(o)],
+                                  team_.world().robot_carrying[static_cast<size_t>(o)]);
     for (int k = 0; k < body.count; ++k) {
       if (Intersects(box, body.parts[k])) return true;
     }
@@ -56,7 +56,7 @@ bool Traffic::FailedRobotIn(int robot, const Obb& box) const {
 bool Traffic::ReservedByOther(int robot, std::span<const Obb> boxes) const {
   for (int o = 0; o < kRobotCount; ++o) {
     if (o == robot) continue;
-    for (const Obb& part : team_.world_->reservation[static_cast<size_t>(o)]) {
+    for (const Obb& part : team_.world().reservation[static_cast<size_t>(o)]) {
       for (const Obb& box : boxes) {
         if (Intersects(box, part)) return true;
       }
@@ -67,7 +67,7 @@ bool Traffic::ReservedByOther(int robot, std::span<const Obb> boxes) const {
 
 bool Traffic::Obstructed(int robot, const BlockState& b) const {
   const Vec2 p = b.pose.position();
-  const double h = GripHeadingFor(p, team_.robots_[static_cast<size_t>(robot)]->Feedback().pose.position());
+  const double h = GripHeadingFor(p, team_.cell_->mobile(robot).Feedback().pose.position());
   const std::array<Obb, 2> lane = ApproachLane(p, h, 0.19);  // room to turn at the pre-grip pose
   return FailedRobotIn(robot, lane[0]);
 }
@@ -79,8 +79,8 @@ void Traffic::ReleaseLanes() {
     // Held from the fetch's start until it has gripped and left (a robot moved aside before it
     // gripped comes back, so it keeps the lane meanwhile).
     if (run.task >= 0 && run.phase <= FetchPhase::kGripping) continue;
-    const RobotBody body = BodyAt(team_.world_->robot_pose[static_cast<size_t>(r)],
-                                  team_.world_->robot_carrying[static_cast<size_t>(r)]);
+    const RobotBody body = BodyAt(team_.world().robot_pose[static_cast<size_t>(r)],
+                                  team_.world().robot_carrying[static_cast<size_t>(r)]);
     bool inside = false;
     for (int k = 0; k < body.count; ++k) inside = inside || Intersects(LaneBox(run.lane), body.parts[k]);
     if (!inside) run.lane = -1;
@@ -98,7 +98,7 @@ int Traffic::ChooseBlock(int robot, int type, int preferred, double* heading,
   };
   // A block whose approach a failed robot blocks is skipped.
   auto obstructed = [&](const BlockState& b) { return Obstructed(robot, b); };
-  const Vec2 at = team_.robots_[static_cast<size_t>(robot)]->Feedback().pose.position();
+  const Vec2 at = team_.cell_->mobile(robot).Feedback().pose.position();
   const int other = 1 - robot;
   const int held = team_.rr_[static_cast<size_t>(other)].state == RobotState::kFault
                        ? -1 : team_.rr_[static_cast<size_t>(other)].lane;
@@ -118,7 +118,7 @@ int Traffic::ChooseBlock(int robot, int type, int preferred, double* heading,
     if (heading) *heading = *h;
     return true;
   };
-  for (const BlockState& b : team_.world_->blocks) {
+  for (const BlockState& b : team_.world().blocks) {
     if (b.id == preferred && b.area == BlockArea::kMaterial && !targeted(b.id) && !obstructed(b) &&
         choose(b)) {
       return b.id;
@@ -126,14 +126,14 @@ int Traffic::ChooseBlock(int robot, int type, int preferred, double* heading,
   }
   int best = -1;
   double best_d = std::numeric_limits<double>::infinity();
-  for (const BlockState& b : team_.world_->blocks) {
+  for (const BlockState& b : team_.world().blocks) {
     if (b.type != type || b.area != BlockArea::kMaterial || targeted(b.id) || obstructed(b)) continue;
     if (!grip_heading(b)) continue;
     const double d = Distance(b.pose.position(), at);
     if (d < best_d) best_d = d, best = b.id;
   }
   if (best >= 0) {
-    for (const BlockState& b : team_.world_->blocks) {
+    for (const BlockState& b : team_.world().blocks) {
       if (b.id == best) choose(b);
     }
   }
@@ -141,7 +141,7 @@ int Traffic::ChooseBlock(int robot, int type, int preferred, double* heading,
 }
 
 bool Traffic::SlotUsable(int slot, int robot) const {
-  for (const BlockState& b : team_.world_->blocks) {
+  for (const BlockState& b : team_.world().blocks) {
     if (b.area == BlockArea::kUnloading && b.slot == slot) return false;
   }
   // A failed robot parked near the slot's approach makes it unusable.
@@ -175,7 +175,7 @@ bool Traffic::SwitchSlot(int r) {
     run.slot = s;
     team_.tasks_[static_cast<size_t>(run.task)].slot = s;
     run.dock_wait = false;
-    team_.robots_[static_cast<size_t>(r)]->Stop();
+    team_.cell_->mobile(r).Stop();
     const DropSlot& ds = UnloadingSlots()[static_cast<size_t>(s)];
     (void)Navigate(r, PreGripPose(ds.position, ds.approach_heading));
     return true;
@@ -189,8 +189,8 @@ Pose2 Traffic::HomeFor(int r) const {
 }
 
 Pose2 Traffic::HomeFallback(int r) const {
-  const Pose2 at = team_.world_->robot_pose[static_cast<size_t>(r)];
-  const NavContext ctx = ContextFor(team_.world_->robot_carrying[static_cast<size_t>(r)], nullptr, false);
+  const Pose2 at = team_.world().robot_pose[static_cast<size_t>(r)];
+  const NavContext ctx = ContextFor(team_.world().robot_carrying[static_cast<size_t>(r)], nullptr, false);
   const Navigator planner(team_.config_.timing.limits, team_.config_.timing.nav);
   const Pose2 home = RobotHome(r);
   for (double d : {0.02, 0.04, 0.06, 0.08, 0.10, 0.15, 0.20}) {
@@ -203,7 +203,7 @@ Pose2 Traffic::HomeFallback(int r) const {
 
 NavContext Traffic::ContextFor(bool carrying, const Pose2* other, bool other_carrying) const {
   NavContext ctx;
-  ctx.map = &team_.world_->map;
+  ctx.map = &team_.world().map;
   ctx.carrying = carrying;
   if (other) {
     const RobotBody b = BodyAt(*other, other_carrying);
@@ -215,7 +215,7 @@ NavContext Traffic::ContextFor(bool carrying, const Pose2* other, bool other_car
 bool Traffic::Fits(const Pose2& pose, const NavContext& ctx) const {
   const RobotBody b = BodyAt(pose, ctx.carrying);
   for (int k = 0; k < b.count; ++k) {
-    if (!team_.world_->map.Free(b.parts[k], -1, /*blocks=*/k == 0)) return false;  // lifted block
+    if (!team_.world().map.Free(b.parts[k], -1, /*blocks=*/k == 0)) return false;  // lifted block
     for (const Obb& other : ctx.others) {
       if (Intersects(b.parts[k], other)) return false;
     }
@@ -226,7 +226,7 @@ bool Traffic::Fits(const Pose2& pose, const NavContext& ctx) const {
 bool Traffic::ResumeAfterYield(int r) {
   TeamExecutor::RobotRun& run = team_.rr_[static_cast<size_t>(r)];
   if (!run.yielding) return false;
-  const MobileFeedback fb = team_.robots_[static_cast<size_t>(r)]->Feedback();
+  const MobileFeedback fb = team_.cell_->mobile(r).Feedback();
   if (fb.activity == DriverActivity::kRunning) return true;
   run.yielding = false;
   // Parked out of the way for a moment; now carry on where it left off. A parking pose found
@@ -246,7 +246,7 @@ Status Traffic::Navigate(int r, const Pose2& goal) {
   run.nav_goal = goal;
   run.drive_goal = goal;
   run.navigating = true;
-  return team_.robots_[static_cast<size_t>(r)]->NavigateTo(goal);
+  return team_.cell_->mobile(r).NavigateTo(goal);
 }
 
 // The traffic rule on top of navigation's reservations: when the robots hold each other up, one
@@ -268,7 +268,7 @@ Status Traffic::Navigate(int r, const Pose2& goal) {
 void Traffic::ResolveDeadlock() {
   for (int r = 0; r < kRobotCount; ++r) {
     TeamExecutor::RobotRun& run = team_.rr_[static_cast<size_t>(r)];
-    const MobileFeedback fb = team_.robots_[static_cast<size_t>(r)]->Feedback();
+    const MobileFeedback fb = team_.cell_->mobile(r).Feedback();
     run.waited = fb.waiting ? run.waited + team_.config_.step : 0.0;
     // Where it has been: poses it occupied are free of walls and blocks (it was there), so they
     // are the likeliest parking poses when the way forward is blocked.
@@ -280,7 +280,7 @@ void Traffic::ResolveDeadlock() {
   // Whether robot r is on a NavigateTo drive now (which it resumes after making way).
   auto driving = [&](int r) {
     return team_.rr_[static_cast<size_t>(r)].navigating &&
-           team_.robots_[static_cast<size_t>(r)]->Feedback().activity == DriverActivity::kRunning;
+           team_.cell_->mobile(r).Feedback().activity == DriverActivity::kRunning;
   };
   // Whether robot r may be moved aside now. A robot already making way may move again (its
   // first parking pose did not help); the budget bounds how often.
@@ -297,7 +297,7 @@ void Traffic::ResolveDeadlock() {
     // Already driving home (to wait for a slot, or parked there by this rule before): sending it
     // home again changes nothing, and would keep the parking search below from ever running.
     if (driving(r) && Distance(run.nav_goal.position(), RobotHome(r).position()) < 1e-6) return false;
-    const Pose2 at = team_.robots_[static_cast<size_t>(r)]->Feedback().pose;
+    const Pose2 at = team_.cell_->mobile(r).Feedback().pose;
     return Distance(at.position(), RobotHome(r).position()) > 0.05;
   };
   const bool w0 = team_.rr_[0].waited > 0.5, w1 = team_.rr_[1].waited > 0.5;
@@ -308,7 +308,7 @@ void Traffic::ResolveDeadlock() {
     candidates = {1, 0};
   } else {
     const int other = team_.rr_[0].waited > 3.0 ? 1 : 0;
-    const MobileFeedback fb = team_.robots_[static_cast<size_t>(other)]->Feedback();
+    const MobileFeedback fb = team_.cell_->mobile(other).Feedback();
     if (fb.activity != DriverActivity::kRunning) candidates = {other};
   }
   int yielder = -1;
@@ -322,10 +322,10 @@ void Traffic::ResolveDeadlock() {
   for (int y : candidates) {
     if (!can_move(y) || yielder >= 0) continue;
     const int o = 1 - y;
-    const Pose2 ypose = team_.world_->robot_pose[static_cast<size_t>(y)];
-    const Pose2 opose = team_.world_->robot_pose[static_cast<size_t>(o)];
-    const bool ycarry = team_.world_->robot_carrying[static_cast<size_t>(y)];
-    const bool ocarry = team_.world_->robot_carrying[static_cast<size_t>(o)];
+    const Pose2 ypose = team_.world().robot_pose[static_cast<size_t>(y)];
+    const Pose2 opose = team_.world().robot_pose[static_cast<size_t>(o)];
+    const bool ycarry = team_.world().robot_carrying[static_cast<size_t>(y)];
+    const bool ocarry = team_.world().robot_carrying[static_cast<size_t>(o)];
     // Where the other robot is heading: its current drive (home, when it is making way itself).
     // A robot standing still is not going anywhere: any pose the yielder can reach helps.
     const TeamExecutor::RobotRun& orun = team_.rr_[static_cast<size_t>(o)];
@@ -385,7 +385,7 @@ void Traffic::ResolveDeadlock() {
     return;
   }
   TeamExecutor::RobotRun& run = team_.rr_[static_cast<size_t>(yielder)];
-  MobileRobotDriver& d = *team_.robots_[static_cast<size_t>(yielder)];
+  MobileRobotDriver& d = team_.cell_->mobile(yielder);
   const Pose2 resume = run.nav_goal;
   // Waiting to dock counts as driving: it drives back to its pre-grip pose afterwards.
   const bool was_navigating = driving(yielder) || run.dock_wait;

@@ -81,6 +81,12 @@ constexpr std::array kMethodRetries = {
     MethodRetry{"robotteam.v1.RobotGateway/GetManualSession", kNoSideEffects},
     MethodRetry{"robotteam.v1.RobotGateway/ListManualSessions", kNoSideEffects},
     MethodRetry{"robotteam.v1.RobotGateway/EndManualSession", kNever},
+    // A robot cell's commands act, and Advance moves time: none of them may be sent twice.
+    MethodRetry{"robotteam.v1.RobotCell/ResetCell", kNever},
+    MethodRetry{"robotteam.v1.RobotCell/CommandMobile", kNever},
+    MethodRetry{"robotteam.v1.RobotCell/CommandArm", kNever},
+    MethodRetry{"robotteam.v1.RobotCell/ChangeBlock", kNever},
+    MethodRetry{"robotteam.v1.RobotCell/Advance", kNever},
 
     MethodRetry{"grpc.health.v1.Health/Check", kNoSideEffects},
     MethodRetry{"grpc.health.v1.Health/Watch", kNoSideEffects},

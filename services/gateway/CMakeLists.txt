@@ -4,5 +4,5 @@ target_link_libraries(rt_gateway PUBLIC rt_server rt_robots rt_vision PRIVATE op
 robotteam_warnings(rt_gateway)
 
 add_executable(gateway main.cc)
-target_link_libraries(gateway PRIVATE rt_gateway rt_service_main CLI11::CLI11)
+target_link_libraries(gateway PRIVATE rt_gateway rt_robotsim rt_service_main CLI11::CLI11)
 robotteam_warnings(gateway)

@@ -1,7 +1,9 @@
-// gateway: the RobotGateway service over the simulated robot team (core/robots), planning
-// through the predictor and recording manual builds in the store.
+// gateway: the RobotGateway service over the robot team (core/robots), simulated in process or
+// driven in another process over the RobotCell protocol (--robot-cell), planning through the
+// predictor and recording manual builds in the store.
 //
 //   gateway --store 127.0.0.1:50051 --predictor 127.0.0.1:50053 --listen 127.0.0.1:50054
+//           [--robot-cell 127.0.0.1:50055]
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
@@ -12,6 +14,7 @@
 #include "services/gateway/camera_map.h"
 #include "services/gateway/gateway_service.h"
 #include "services/gateway/team_control.h"
+#include "services/robotsim/remote_cell.h"
 
 namespace robotteam {
 namespace {
@@ -21,6 +24,10 @@ class Gateway : public server::Service {
   void AddFlags(server::ServiceFlags& flags) override {
     flags.AddPeer("store", "Demonstration store", &store_options_);
     flags.AddPeer("predictor", "Predictor", &predictor_options_);
+    flags.AddPeer("robot-cell",
+                  "Robot cell in another process (robotsim, or a bridge to hardware); empty: the "
+                  "team is simulated in this process;",
+                  &cell_options_);
     flags.Add("tls-ca-out", store_options_.tls_ca_file,
               "CA bundle to verify the store and predictor (TLS)");
     flags.Add("speed", team_options_.speed, "Simulated seconds per wall-clock second")
@@ -110,11 +117,14 @@ class Gateway : public server::Service {
     config.seed = team_options_.layout_seed;
     config.supply.mode =
         supply_ == "operator" ? robots::SupplyMode::kOperator : robots::SupplyMode::kAutomatic;
-    return robots::TeamExecutor::Create(config);
+    std::unique_ptr<robots::RobotCell> cell;  // nullptr: simulated in process
+    if (!cell_options_.address.empty()) cell = std::make_unique<robotsim::RemoteCell>(cell_options_);
+    return robots::TeamExecutor::Create(config, std::move(cell));
   }
 
   server::ChannelOptions store_options_{.address = "127.0.0.1:50051"};
   server::ChannelOptions predictor_options_{.address = "127.0.0.1:50053"};
+  server::ChannelOptions cell_options_;
   gateway::TeamControlOptions team_options_;
   std::vector<std::string> faults_;
   std::string camera_ = "sim";

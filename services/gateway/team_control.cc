@@ -368,14 +368,9 @@ StatusOr<v1::TeamStatus> TeamControl::ResetWorkspace(const v1::ResetWorkspaceReq
       if (count < 0) return Status::InvalidArgument("material: " + name + ": negative count");
       counts[static_cast<size_t>(*type)] = count;
     }
-    robots::TeamConfig config = team_->config();  // its supply and timing stay
-    config.seed = seed;
-    config.block_counts = counts;
-    config.spec = &spec_;
-    StatusOr<std::unique_ptr<robots::TeamExecutor>> fresh = robots::TeamExecutor::Create(config);
-    if (!fresh.ok()) return fresh.status().WithContext("material");
-    team_ = std::move(*fresh);
-    team_->SetEventSink([this](const robots::TeamEvent& e) { OnEvent(e); });
+    const Status s = team_->Reset(seed, counts);
+    if (s.code() == StatusCode::kInvalidArgument) return s.WithContext("material");
+    RT_RETURN_IF_ERROR(s);
   } else {
     RT_RETURN_IF_ERROR(team_->Reset(seed));
   }

@@ -104,9 +104,19 @@ set_tests_properties(RtctlTrainPlan.TrainStreamsProgressRegistersAndPlanBuildsTh
   PROPERTIES TIMEOUT 300)
 
 add_executable(gateway_tests gateway_test.cc)
-target_link_libraries(gateway_tests PRIVATE rt_gateway rt_tablet rt_predictor rt_demostore rt_synth GTest::gmock GTest::gtest_main)
+target_link_libraries(gateway_tests PRIVATE rt_gateway rt_robotsim rt_tablet rt_predictor rt_demostore rt_synth GTest::gmock GTest::gtest_main)
 robotteam_warnings(gateway_tests)
 gtest_discover_tests(gateway_tests DISCOVERY_TIMEOUT 60)
+# The same suite with the robots in a robot cell driven over the RobotCell protocol.
+gtest_discover_tests(gateway_tests DISCOVERY_TIMEOUT 60 TEST_PREFIX "remote_cell."
+  PROPERTIES ENVIRONMENT ROBOTTEAM_TEST_ROBOT_CELL=remote)
+
+add_executable(robotsim_tests robotsim_test.cc)
+target_link_libraries(robotsim_tests PRIVATE rt_robotsim GTest::gmock GTest::gtest_main)
+target_compile_definitions(robotsim_tests PRIVATE ROBOTSIM_BINARY="$<TARGET_FILE:robotsim>")
+add_dependencies(robotsim_tests robotsim)
+robotteam_warnings(robotsim_tests)
+gtest_discover_tests(robotsim_tests DISCOVERY_TIMEOUT 30)
 
 # Issue 9, item 3: each limit breached over loopback is refused with the limit named.
 add_executable(limits_tests limits_test.cc)

@@ -23,6 +23,7 @@
 #include "robotteam/v1/demostore.grpc.pb.h"
 #include "robotteam/v1/gateway.grpc.pb.h"
 #include "robotteam/v1/predictor.grpc.pb.h"
+#include "robotteam/v1/robotcell.grpc.pb.h"
 #include "robotteam/v1/trainer.grpc.pb.h"
 
 namespace robotteam {
@@ -39,7 +40,7 @@ namespace pb = google::protobuf;
 const pb::Descriptor* const kLinked[] = {
     v1::GetWorkspaceRequest::descriptor(), v1::CreateTrainingJobRequest::descriptor(),
     v1::PredictNextRequest::descriptor(), v1::BuildRequest::descriptor(),
-    grpc::health::v1::HealthCheckRequest::descriptor()};
+    v1::AdvanceRequest::descriptor(), grpc::health::v1::HealthCheckRequest::descriptor()};
 
 // Every method of every service in proto/robotteam/v1/*.proto and of the health service, as
 // "package.Service/Method".
@@ -68,9 +69,9 @@ std::map<std::string, const pb::MethodDescriptor*> ProtoMethods() {
 }
 
 TEST(MethodRetriesTest, EveryMethodOfEveryServiceIsClassifiedExactlyOnce) {
-  ASSERT_EQ(std::size(kLinked), 5u);
+  ASSERT_EQ(std::size(kLinked), 6u);
   const auto methods = ProtoMethods();
-  ASSERT_GE(methods.size(), 50u);  // the four services and health, as of this writing
+  ASSERT_GE(methods.size(), 55u);  // the four services, the robot cell and health, as of this writing
   std::map<std::string, int> classified;
   for (const server::MethodRetry& m : server::MethodRetries()) ++classified[std::string(m.method)];
   for (const auto& [name, method] : methods) {

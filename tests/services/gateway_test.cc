@@ -1,5 +1,7 @@
 // The RobotGateway through real gRPC channels: a real store, a real predictor serving a small
-// trained model, and the gateway over the simulated team.
+// trained model, and the gateway over the simulated team. With ROBOTTEAM_TEST_ROBOT_CELL=remote
+// (ctest runs the suite both ways) the team's robots are driven over the RobotCell protocol, in a
+// robot simulator service on its own loopback port, instead of in process.
 #include <gmock/gmock.h>
 #include <google/protobuf/util/message_differencer.h>
 #include <grpcpp/grpcpp.h>
@@ -21,6 +23,8 @@
 #include "services/gateway/gateway_service.h"
 #include "services/gateway/job_log.h"
 #include "services/gateway/team_control.h"
+#include "services/robotsim/remote_cell.h"
+#include "services/robotsim/robotsim_service.h"
 #include "tests/services/service_fixtures.h"
 
 namespace robotteam {
@@ -39,7 +43,16 @@ class GatewayServer {
         planner_({.address = predictor_address}, std::chrono::seconds(5)) {
     robots::TeamConfig config{.seed = 3};
     config.supply.mode = supply;
-    auto executor = robots::TeamExecutor::Create(config);
+    std::unique_ptr<robots::RobotCell> cell;  // nullptr: simulated in process
+    if (const char* mode = std::getenv("ROBOTTEAM_TEST_ROBOT_CELL"); mode && std::string(mode) == "remote") {
+      cell_host_ = std::make_unique<server::ServiceHost>("robotsim", server::ServerOptions{});
+      cell_service_ = std::make_unique<robotsim::RobotSimService>(config.timing, config.arm,
+                                                                  cell_host_->authorizer());
+      cell_host_->AddService(cell_service_.get(), v1::RobotCell::service_full_name());
+      if (Status s = cell_host_->Start(); !s.ok()) throw std::runtime_error(s.ToString());
+      cell = std::make_unique<robotsim::RemoteCell>(server::ChannelOptions{.address = cell_host_->address()});
+    }
+    auto executor = robots::TeamExecutor::Create(config, std::move(cell));
     if (!executor.ok()) throw std::runtime_error(executor.status().ToString());
     if (camera) {
       auto map = gateway::CameraMap::Create(WorkspaceSpec::Default(), {});
@@ -59,7 +72,10 @@ class GatewayServer {
     stub_ = v1::RobotGateway::NewStub(
         grpc::CreateChannel(host_->address(), grpc::InsecureChannelCredentials()));
   }
-  ~GatewayServer() { host_->Shutdown(); }
+  ~GatewayServer() {
+    host_->Shutdown();
+    if (cell_host_) cell_host_->Shutdown();
+  }
 
   v1::RobotGateway::Stub& stub() { return *stub_; }
 
@@ -139,6 +155,8 @@ class GatewayServer {
   }
 
  private:
+  std::unique_ptr<server::ServiceHost> cell_host_;  // the remote robot cell, when tested
+  std::unique_ptr<robotsim::RobotSimService> cell_service_;
   server::StoreClient store_;
   gateway::StoreSink sink_;
   gateway::PredictorPlanSource planner_;
