@@ -49,8 +49,11 @@ namespace robotteam::training {
 
 struct StrategyLearningOptions {
   int strategies = 4;  // K, at least 2
-  int iterations = 2;  // E-steps, each followed by an M-step (0: the initial clusters' networks)
-  int epochs = 4;      // of each network's training per M-step (laid over the network options)
+  // E-steps, each followed by an M-step (0: the initial clusters' networks), and each network's
+  // epochs per M-step (laid over the network options). 4 and 6 validated best of 2-4 and 4-6 on
+  // the crowd (docs/results.md).
+  int iterations = 4;
+  int epochs = 6;
   uint64_t seed = 1;   // of the initial clustering
   // 0: K networks of their own, each started from `start`. Otherwise one network with a
   // strategy embedding of this size (`start` unused: the first M-step trains it for the

@@ -10,7 +10,7 @@
 //       [--weight-decay 0] [--patience 0] [--conv 32,64] [--dense 256] [--head dense|per-cell]
 //       [--context 0|1] [--cell-features 0|1] [--learning-rate 1e-3] [--batch 64]
 //       [--embedding-dim 8] [--kinds state,history,person] [--masked-loss 1]
-//       [--learned-strategies 0] [--em-iterations 2] [--em-epochs 4] [--strategy-embedding 0]
+//       [--learned-strategies 0] [--em-iterations 4] [--em-epochs 6] [--strategy-embedding 0]
 // --learned-strategies K (history kind): K networks specialised by EM over the training
 // demonstrations (learned_strategies.h) become strategies of the strategy mixture, which is
 // fitted and judged on the validation structures as the trainer does; the mixture of the rules
