@@ -109,7 +109,7 @@ class PostgresStore final : public Store {
   // Groups of single submits stored at once, each on its own connection (while that many are
   // under way, submits queue for the next group); and the most submits one group holds, which
   // keeps a group's savepoints within the server's cache of a transaction's subtransactions (64).
-  static constexpr int kSubmitLeaders = 1;
+  static constexpr int kSubmitLeaders = 4;
   static constexpr size_t kMaxSubmitGroup = 64;
 
  private:

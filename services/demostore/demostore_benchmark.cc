@@ -6,6 +6,8 @@
 //
 //   build/services/demostore/demostore_benchmark [--reps 5] [--batch 1000] [--demos 20000]
 //   build/services/demostore/demostore_benchmark --address 127.0.0.1:50051
+//   build/services/demostore/demostore_benchmark --address 127.0.0.1:50051 --demos 0 --no-replay
+//       (single submits alone, e.g. to measure each process's CPU per submit)
 #include <grpcpp/grpcpp.h>
 #include <stdlib.h>
 
@@ -87,6 +89,7 @@ struct Server {
 int Run(int argc, char** argv) {
   int reps = 5, batch = 1000, demos = 20000, singles = 1000, threads = 4, chunk = 1024;
   std::string address;
+  bool no_replay = false;
   CLI::App app{"demostore ingest and replay benchmark"};
   app.add_option("--address", address,
                  "Load a store running at HOST:PORT instead of an in-process one on SQLite");
@@ -97,6 +100,7 @@ int Run(int argc, char** argv) {
   app.add_option("--singles", singles, "Single submits per repetition")->capture_default_str();
   app.add_option("--threads", threads, "Concurrent single-submit clients")->capture_default_str();
   app.add_option("--chunk", chunk, "Replay pairs per chunk")->capture_default_str();
+  app.add_flag("--no-replay", no_replay, "Skip the replay stream (it reads everything stored)");
   CLI11_PARSE(app, argc, argv);
   server::InitLogging("bench", "text", "warn").ok();
 
@@ -150,31 +154,37 @@ int Run(int argc, char** argv) {
       single_rate.push_back(singles / Seconds(start));
 
       // Replay of everything stored.
-      start = Clock::now();
-      grpc::ClientContext ctx;
-      v1::StreamReplayRequest request;
-      request.set_chunk_size(chunk);
-      auto reader = s.stub->StreamReplay(&ctx, request);
-      v1::StreamReplayResponse m;
-      int64_t pairs = 0;
-      while (reader->Read(&m)) {
-        for (const auto& group : m.chunk().demonstrations()) pairs += group.pairs_size();
+      if (!no_replay) {
+        start = Clock::now();
+        grpc::ClientContext ctx;
+        v1::StreamReplayRequest request;
+        request.set_chunk_size(chunk);
+        auto reader = s.stub->StreamReplay(&ctx, request);
+        v1::StreamReplayResponse m;
+        int64_t pairs = 0;
+        while (reader->Read(&m)) {
+          for (const auto& group : m.chunk().demonstrations()) pairs += group.pairs_size();
+        }
+        if (!reader->Finish().ok()) abort();
+        replay_rate.push_back(pairs / Seconds(start));
+        pairs_streamed = pairs;
       }
-      if (!reader->Finish().ok()) abort();
-      replay_rate.push_back(pairs / Seconds(start));
-      pairs_streamed = pairs;
     }
     std::filesystem::remove_all(dir);
   }
   printf("machine: %u hardware threads; %d repetitions; medians; store: %s\n",
          std::thread::hardware_concurrency(), reps,
          address.empty() ? "in-process, SQLite" : address.c_str());
-  printf("batched ingest   %8.0f demonstrations/s  (%d per batch, %d per repetition)\n",
-         Median(batched_rate), batch, demos);
+  if (demos > 0) {
+    printf("batched ingest   %8.0f demonstrations/s  (%d per batch, %d per repetition)\n",
+           Median(batched_rate), batch, demos);
+  }
   printf("single submits   %8.0f demonstrations/s  (%d clients, a durable commit each)\n",
          Median(single_rate), threads);
-  printf("replay stream    %8.0f pairs/s           (%lld pairs per repetition, chunks of %d)\n",
-         Median(replay_rate), static_cast<long long>(pairs_streamed), chunk);
+  if (!no_replay) {
+    printf("replay stream    %8.0f pairs/s           (%lld pairs per repetition, chunks of %d)\n",
+           Median(replay_rate), static_cast<long long>(pairs_streamed), chunk);
+  }
   return 0;
 }
 

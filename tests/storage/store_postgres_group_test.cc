@@ -130,8 +130,9 @@ TEST_F(PostgresGroupCommitTest, OneBadSubmitInAGroupFailsAloneWithItsMessage) {
   EXPECT_EQ(r[1].status(), Status::Internal("insert demonstration: injected for bad-2"));
   EXPECT_EQ(r[4].status(), Status::Internal("insert demonstration: injected for bad-5"));
   EXPECT_EQ(TransactionsOf("good-%"), 1) << "the group was not stored as one transaction";
-  EXPECT_EQ(CountAll(), 1 + 3);
-  EXPECT_EQ(CountStructures(), 1 + 3);  // the bad ones' structures were undone with them
+  constexpr int64_t kLeaders = PostgresStore::kSubmitLeaders;  // the slow submits
+  EXPECT_EQ(CountAll(), kLeaders + 3);
+  EXPECT_EQ(CountStructures(), kLeaders + 3);  // the bad ones' structures were undone with them
   // The failed requests left nothing behind: sent again without the fault, they are new.
   StatusOr<SubmitResult> again =
       store_->SubmitDemonstration("default", MakeDemo(NthGrid(2), "fixed-2"), "g-2");
@@ -169,7 +170,8 @@ TEST_F(PostgresGroupCommitTest, DuplicatesInsideOneGroupAreStoredOnce) {
   EXPECT_EQ(r[2]->record.create_time_ms, old->record.create_time_ms);
   EXPECT_FALSE(r[3]->duplicate);
   EXPECT_EQ(TransactionsOf("g-%"), 1) << "the group was not stored as one transaction";
-  EXPECT_EQ(CountAll(), 1 + 1 + 2);  // the slow leader, "old", "twice", g-d
+  // The slow leaders' submits, "old", "twice" and g-d.
+  EXPECT_EQ(CountAll(), PostgresStore::kSubmitLeaders + 1 + 2);
 }
 
 // The backend's server process is killed while a group's transaction is under way (some of its
