@@ -149,14 +149,16 @@ Status RemoteCell::Take(const v1::CellState& state) {
 void RemoteCell::UpdateBlock(const robots::BlockState& b) {
   v1::BlockChange change;
   BlockToProto(b, change.mutable_put());
-  v1::CellState reply;
-  (void)Call(EveryRobot(), [&](grpc::ClientContext* ctx) { return stub_->ChangeBlock(ctx, change, &reply); },
-             [&]() -> const v1::CellState& { return reply; });
+  SendChange(change);
 }
 
 void RemoteCell::RemoveBlock(int id) {
   v1::BlockChange change;
   change.set_remove(id);
+  SendChange(change);
+}
+
+void RemoteCell::SendChange(const v1::BlockChange& change) {
   v1::CellState reply;
   (void)Call(EveryRobot(), [&](grpc::ClientContext* ctx) { return stub_->ChangeBlock(ctx, change, &reply); },
              [&]() -> const v1::CellState& { return reply; });

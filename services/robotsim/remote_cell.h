@@ -56,6 +56,8 @@ class RemoteCell : public robots::RobotCell {
   template <typename Invoke, typename State>
   Status Call(const std::string& who, Invoke invoke, State state);
   Status Take(const v1::CellState& state);
+  // A block change the executor made (a lost cell is reported by Health).
+  void SendChange(const v1::BlockChange& change);
 
   server::ChannelOptions options_;
   std::chrono::milliseconds timeout_;
