@@ -219,7 +219,8 @@ bool Succeeded(const PGresult* res) {
 }
 
 Status NotRun(std::string_view op) {
-  return Status::Aborted(std::string(op) + ": not run: an earlier statement of its pipeline failed");
+  return Status::Aborted(std::string(op) +
+                         ": not run: an earlier statement of its pipeline failed");
 }
 
 // One queued command's result in pipeline mode: libpq gives its result(s) and then a null (none
@@ -255,8 +256,8 @@ StatusOr<PgResult> PgConnection::Query(std::string_view sql, const std::vector<P
     PQclear(res);
     name = &prepared_.emplace(std::move(key), std::move(fresh)).first->second;
   }
-  PGresult* res = PQexecPrepared(conn_, name->c_str(), b.count(), b.values.data(),
-                                 b.lengths.data(), b.formats.data(), /*resultFormat=*/1);
+  PGresult* res = PQexecPrepared(conn_, name->c_str(), b.count(), b.values.data(), b.lengths.data(),
+                                 b.formats.data(), /*resultFormat=*/1);
   if (!Succeeded(res)) {
     Status s = Error(res, op);
     PQclear(res);

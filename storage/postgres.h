@@ -126,8 +126,8 @@ class PgConnection {
   // statement. The server runs them in order; the first that fails stops the rest, which come
   // back as ABORTED "OP: not run: an earlier statement of its pipeline failed". Inside a
   // transaction that failure leaves the transaction aborted: roll it back, or back to a
-  // savepoint, before anything else. A lost connection fails every statement not yet answered
-  // (UNAVAILABLE).
+  // savepoint, before anything else. A lost connection is the failure (UNAVAILABLE) of the
+  // first statement not yet answered, and the connection is not reused.
   struct PipelineResult {
     std::vector<StatusOr<PgResult>> results;  // one per statement
     int failed = -1;                          // the statement that failed, or -1

@@ -218,10 +218,10 @@ void PostgresStore::CommitGroup(const std::vector<PendingSubmit*>& group) {
     return;
   }
 
-  std::vector<std::unique_ptr<AtOnce>> submits;
-  submits.reserve(group.size());
+  std::vector<std::unique_ptr<AtOnce>> inserts;
+  inserts.reserve(group.size());
   for (PendingSubmit* p : group) {
-    submits.push_back(
+    inserts.push_back(
         std::make_unique<AtOnce>(*p->workspace, *p->demo, *p->client_request_id, now));
   }
   // Duplicates store nothing; their earlier submits are read once the group has committed.
@@ -236,7 +236,7 @@ void PostgresStore::CommitGroup(const std::vector<PendingSubmit*>& group) {
     const size_t first = statements.size();
     for (size_t i = next; i < group.size(); ++i) {
       statements.push_back({"SAVEPOINT submit", {}, "submit: savepoint"});
-      statements.push_back(submits[i]->Statement());
+      statements.push_back(inserts[i]->Statement());
       statements.push_back({"RELEASE submit", {}, "submit: release savepoint"});
     }
     statements.push_back({"COMMIT", {}, "submit: commit"});
@@ -252,7 +252,7 @@ void PostgresStore::CommitGroup(const std::vector<PendingSubmit*>& group) {
       if (!run.results[at].ok()) return fail_all(run.results[at].status());
       if (insert.ok()) {
         if (!run.results[at + 2].ok()) return fail_all(run.results[at + 2].status());
-        if (std::optional<SubmitResult> stored = submits[i]->Stored(*insert)) {
+        if (std::optional<SubmitResult> stored = inserts[i]->Stored(*insert)) {
           group[i]->result = std::move(*stored);
         } else {
           duplicate[i] = true;

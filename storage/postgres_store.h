@@ -4,27 +4,30 @@
 //   StatusOr<std::unique_ptr<PostgresStore>> store =
 //       PostgresStore::Open("postgresql://robotteam@/robotteam?host=/run/postgresql&port=5432");
 //
-// Durability and concurrency. Every write is one transaction that returns only once committed,
-// so it is as durable as the server makes commits (synchronous_commit, the default, waits for
-// the WAL flush). Single submits that arrive while kSubmitLeaders groups of them are being
-// stored are stored together in the next transaction (group commit, as on SQLite: a savepoint
-// each, so that one failing submit fails alone; each acknowledged only after that commit), its
-// statements sent in one round trip (libpq's pipeline mode); a batch's inserts are pipelined the
-// same way. Other writers in one process or several do not queue on each other: idempotent
-// submits rely on the unique client_request_id and structure (workspace, grid) keys, with
-// INSERT ... ON CONFLICT, so two stores racing on one request store it once; the model registry's
-// writes (upload, promote) take one transaction-scoped advisory lock, so versions and the one
-// production model per workspace stay consistent across processes. Reads use REPEATABLE READ
-// READ ONLY transactions: each read call sees one snapshot. ForEachDemonstration and
-// ComputeStatistics read in pages of 500 rows within that snapshot, so memory stays flat.
+// Durability and concurrency. Every write is one transaction that returns only once committed, so
+// it is as durable as the server makes commits (synchronous_commit, the default, waits for the WAL
+// flush). Single submits that arrive while kSubmitLeaders groups of them are being stored are
+// stored together in the next transaction (group commit, as on SQLite: a savepoint each, so that
+// one failing submit fails alone; each acknowledged only after that commit), its statements sent in
+// one round trip (libpq's pipeline mode); a batch's inserts are pipelined the same way. Two groups
+// (or batches) in different processes that insert the same new structures or client_request_ids in
+// opposite orders can deadlock; the server breaks that after its deadlock_timeout (1 s by default),
+// and the submit (or batch) it chose fails with UNAVAILABLE, for the client to retry. Other writers
+// in one process or several do not queue on each other: idempotent submits rely on the unique
+// client_request_id and structure (workspace, grid) keys, with INSERT ... ON CONFLICT, so two
+// stores racing on one request store it once; the model registry's writes (upload, promote) take
+// one transaction-scoped advisory lock, so versions and the one production model per workspace stay
+// consistent across processes. Reads use REPEATABLE READ READ ONLY transactions: each read call
+// sees one snapshot. ForEachDemonstration and ComputeStatistics read in pages of 500 rows within
+// that snapshot, so memory stays flat.
 //
 // Connections come from a pool (StoreOptions::max_idle_readers idle ones kept; more opened on
 // demand). Each prepares the constant statements it runs (once per connection), so a pooler in
-// front of the server must keep a client on one server connection or support prepared
-// statements (PgBouncer 1.21 and later do). A server that goes away makes the calls that need it fail with UNAVAILABLE naming the
-// operation; the lost connections are dropped (and the idle ones with them), and the next call
-// connects again, so the store recovers on its own when the server is back. A transaction that
-// was in progress is rolled back by the server: nothing is half-written.
+// front of the server must keep a client on one server connection or support prepared statements
+// (PgBouncer 1.21 and later do). A server that goes away makes the calls that need it fail with
+// UNAVAILABLE naming the operation; the lost connections are dropped (and the idle ones with them),
+// and the next call connects again, so the store recovers on its own when the server is back. A
+// transaction that was in progress is rolled back by the server: nothing is half-written.
 //
 // Not supported: StoreOptions::max_db_bytes (INVALID_ARGUMENT at Open; the server's disk and
 // quotas limit the database).

@@ -66,10 +66,9 @@ bool WaitForSleepers(const std::string& uri, int64_t n) {
 // Occupies every leader with a slow submit of its own, then submits `group` from one thread
 // each: they queue, and the first leader free stores them as one group. The group's results,
 // in order; the slow submits are checked here.
-std::vector<StatusOr<SubmitResult>> SubmitAsOneGroup(Store& store, const std::string& uri,
-                                                     const std::vector<Submission>& group,
-                                                     const std::function<void()>& while_stored =
-                                                         nullptr) {
+std::vector<StatusOr<SubmitResult>> SubmitAsOneGroup(
+    Store& store, const std::string& uri, const std::vector<Submission>& group,
+    const std::function<void()>& while_stored = nullptr) {
   std::vector<std::thread> slow;
   for (int i = 0; i < PostgresStore::kSubmitLeaders; ++i) {
     slow.emplace_back([&store, i] {
@@ -83,8 +82,7 @@ std::vector<StatusOr<SubmitResult>> SubmitAsOneGroup(Store& store, const std::st
   std::vector<std::thread> threads;
   for (size_t i = 0; i < group.size(); ++i) {
     threads.emplace_back([&, i] {
-      results[i] =
-          store.SubmitDemonstration("default", group[i].demo, group[i].client_request_id);
+      results[i] = store.SubmitDemonstration("default", group[i].demo, group[i].client_request_id);
     });
   }
   for (std::thread& t : slow) t.join();
@@ -151,7 +149,8 @@ TEST_F(PostgresGroupCommitTest, DuplicatesInsideOneGroupAreStoredOnce) {
                                          {MakeDemo(NthGrid(9), "g-d"), ""},
                                          {MakeDemo(NthGrid(1), "g-e"), "twice"}};
   std::vector<StatusOr<SubmitResult>> r = SubmitAsOneGroup(*store_, location_, group);
-  for (size_t i = 0; i < r.size(); ++i) ASSERT_TRUE(r[i].ok()) << i << ": " << r[i].status().ToString();
+  for (size_t i = 0; i < r.size(); ++i)
+    ASSERT_TRUE(r[i].ok()) << i << ": " << r[i].status().ToString();
   // "twice" (three times): one stored, the others its duplicates, all with its id and demo.
   int fresh = 0;
   for (size_t i : {0u, 1u, 4u}) {
@@ -210,7 +209,8 @@ TEST(PostgresGroupCommitOutageTest, AServerKilledMidGroupFailsTheGroupAndStoresN
     ASSERT_EQ(kill(static_cast<pid_t>(killed), SIGKILL), 0);
   });
   for (size_t i = 0; i < r.size(); ++i) {
-    EXPECT_EQ(r[i].status().code(), StatusCode::kUnavailable) << i << ": " << r[i].status().ToString();
+    EXPECT_EQ(r[i].status().code(), StatusCode::kUnavailable)
+        << i << ": " << r[i].status().ToString();
   }
 
   // The server recovers on its own; the store reconnects.
