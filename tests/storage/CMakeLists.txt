@@ -5,6 +5,7 @@
 # skip, saying so.
 find_package(PostgreSQL REQUIRED)  # imported targets are per folder
 add_executable(storage_tests
+  group_commit_queue_test.cc
   store_demonstrations_test.cc
   store_models_test.cc
   store_open_test.cc
