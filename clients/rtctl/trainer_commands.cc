@@ -31,6 +31,7 @@ struct TrainFlags {
   double budget = 0;
   std::string encoding = "state";  // or "history"
   int embedding_dim = 0;
+  int learned_strategies = 0;
   std::string unlabelled;
   std::string request_id;
   std::string curve;
@@ -143,6 +144,7 @@ Result Train(const Client& client, const TrainFlags& f) {
   config->mutable_architecture()->set_input_encoding(f.encoding == "history" ? v1::STATE_AND_HISTORY
                                                                              : v1::STATE_ONLY);
   config->mutable_architecture()->set_demonstrator_embedding_dim(f.embedding_dim);
+  config->set_learned_strategies(f.learned_strategies);
   config->set_search_budget_seconds(f.budget);
   // Naming the network opts out of the default search.
   if (f.paper || f.network == "paper") {
@@ -296,6 +298,10 @@ void AddTrainerCommands(CLI::App& app, Runner& run) {
   train->add_option("--person-embedding", f.embedding_dim,
                     "Learn a per-demonstrator embedding of this size (0: none)")
       ->check(CLI::Range(0, 256));
+  train->add_option("--learned-strategies", f.learned_strategies,
+                    "With --input history: also learn this many strategies from the "
+                    "demonstrations (2..16) and serve them only when they validate better "
+                    "(0: none)");
   train->add_option("--demonstrator", f.demonstrators, "Train only on these people's data");
   train->add_option("--request-id", f.request_id, "Makes a retried train command idempotent");
   train->add_option("--curve", f.curve, "With --wait: write the training curve to this PNG");
