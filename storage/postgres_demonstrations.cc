@@ -30,6 +30,18 @@ StatusOr<std::optional<DemonstrationRecord>> FindRequest(PgConnection& conn,
   return std::optional<DemonstrationRecord>(std::move(*earlier));
 }
 
+// The earlier submit of a client_request_id whose insert stored nothing.
+StatusOr<SubmitResult> EarlierSubmit(PgConnection& conn, const WorkspaceOf& workspace_of,
+                                     const std::string& client_request_id) {
+  StatusOr<std::optional<DemonstrationRecord>> earlier =
+      FindRequest(conn, workspace_of, client_request_id);
+  if (!earlier.ok()) return earlier.status();
+  if (!earlier->has_value()) {
+    return Status::Unavailable("insert demonstration: lost a race; try again");
+  }
+  return SubmitResult{std::move(**earlier), true};
+}
+
 // Stores one checked demonstration (or finds the earlier one with its client_request_id) inside
 // the caller's write transaction. A duplicate found only at the insert (another store committed
 // the same request meanwhile) sets *raced: the caller should not keep a structure it inserted.
@@ -65,14 +77,9 @@ StatusOr<SubmitResult> InsertDemo(PgConnection& conn, const WorkspaceOf& workspa
       "insert demonstration");
   if (!insert.ok()) return insert.status();
   if (insert->rows() == 0) {
-    StatusOr<std::optional<DemonstrationRecord>> earlier =
-        FindRequest(conn, workspace_of, client_request_id);
-    if (!earlier.ok()) return earlier.status();
-    if (!earlier->has_value()) {
-      return Status::Unavailable("insert demonstration: lost a race; try again");
-    }
-    *raced = inserted;
-    return SubmitResult{std::move(**earlier), true};
+    StatusOr<SubmitResult> earlier = EarlierSubmit(conn, workspace_of, client_request_id);
+    if (earlier.ok()) *raced = inserted;
+    return earlier;
   }
   SubmitResult result;
   result.record.id = insert->row(0).Int(0);
@@ -82,18 +89,6 @@ StatusOr<SubmitResult> InsertDemo(PgConnection& conn, const WorkspaceOf& workspa
   result.record.create_time_ms = now_ms;
   result.record.client_request_id = client_request_id;
   return result;
-}
-
-// The earlier submit of a client_request_id whose insert stored nothing.
-StatusOr<SubmitResult> EarlierSubmit(PgConnection& conn, const WorkspaceOf& workspace_of,
-                                     const std::string& client_request_id) {
-  StatusOr<std::optional<DemonstrationRecord>> earlier =
-      FindRequest(conn, workspace_of, client_request_id);
-  if (!earlier.ok()) return earlier.status();
-  if (!earlier->has_value()) {
-    return Status::Unavailable("insert demonstration: lost a race; try again");
-  }
-  return SubmitResult{std::move(**earlier), true};
 }
 
 // One statement, one round trip: the structure found or inserted and the demonstration inserted
