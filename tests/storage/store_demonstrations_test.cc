@@ -178,17 +178,7 @@ TEST_P(StoreTest, BatchEachItemStoresTheGoodOnesAndReportsTheBad) {
 // round trip): a line that fails in the database (a trigger) fails the batch naming the line,
 // in either mode, and nothing of it stays.
 TEST_P(StoreTest, ALongBatchWithALineFailingInTheDatabaseStoresNothing) {
-  if (backend() == Backend::kPostgres) {
-    RawExec(
-        "CREATE FUNCTION inject() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN "
-        "IF NEW.demonstrator = 'bad' THEN RAISE EXCEPTION 'injected'; END IF; RETURN NEW; END $$;"
-        "CREATE TRIGGER inject BEFORE INSERT ON demonstrations FOR EACH ROW "
-        "EXECUTE FUNCTION inject()");
-  } else {
-    RawExec(
-        "CREATE TRIGGER inject BEFORE INSERT ON demonstrations WHEN NEW.demonstrator = 'bad' "
-        "BEGIN SELECT RAISE(ABORT, 'injected'); END");
-  }
+  FailInsertsOfDemonstrator("bad");
   std::vector<Store::BatchItem> items;
   for (int i = 0; i < 600; ++i) {
     items.push_back({MakeDemo(NthGrid(i)), "r-" + std::to_string(i), i + 1});

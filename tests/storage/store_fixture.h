@@ -139,6 +139,21 @@ class StoreFixture : public ::testing::Test {
     sqlite3_close(db);
   }
 
+  // A trigger that makes inserting a demonstration by `demonstrator` fail in the database
+  // ("injected"), after anything else the same statement or transaction inserted.
+  void FailInsertsOfDemonstrator(const std::string& demonstrator) {
+    if (backend() == Backend::kPostgres) {
+      RawExec("CREATE FUNCTION inject() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN "
+              "IF NEW.demonstrator = '" + demonstrator +
+              "' THEN RAISE EXCEPTION 'injected'; END IF; RETURN NEW; END $$;"
+              "CREATE TRIGGER inject BEFORE INSERT ON demonstrations FOR EACH ROW "
+              "EXECUTE FUNCTION inject()");
+    } else {
+      RawExec("CREATE TRIGGER inject BEFORE INSERT ON demonstrations WHEN NEW.demonstrator = '" +
+              demonstrator + "' BEGIN SELECT RAISE(ABORT, 'injected'); END");
+    }
+  }
+
   // SQLite's integrity check on a SQLite store (PostgreSQL has no cheap equivalent).
   void ExpectIntact() {
     if (auto* sqlite = dynamic_cast<SqliteStore*>(store_.get())) {

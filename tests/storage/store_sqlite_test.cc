@@ -105,17 +105,7 @@ TEST_P(StoreTest, ConcurrentRetriesOfOneRequestStoreItOnce) {
 // A trigger makes inserting a demonstration fail after its structure was inserted: every path
 // must then leave nothing behind, and in a group commit only the failing submit fails.
 TEST_P(StoreTest, AFailedInsertLeavesNothingBehind) {
-  if (backend() == Backend::kPostgres) {
-    RawExec(
-        "CREATE FUNCTION inject() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN "
-        "IF NEW.demonstrator = 'bad' THEN RAISE EXCEPTION 'injected'; END IF; RETURN NEW; END $$;"
-        "CREATE TRIGGER inject BEFORE INSERT ON demonstrations FOR EACH ROW "
-        "EXECUTE FUNCTION inject()");
-  } else {
-    RawExec(
-        "CREATE TRIGGER inject BEFORE INSERT ON demonstrations WHEN NEW.demonstrator = 'bad' "
-        "BEGIN SELECT RAISE(ABORT, 'injected'); END");
-  }
+  FailInsertsOfDemonstrator("bad");
   const Demonstration bad = MakeDemo(NthGrid(1000), "bad");
   EXPECT_EQ(store_->SubmitDemonstration("default", bad, "").status(),
             Status::Internal("insert demonstration: injected"));
