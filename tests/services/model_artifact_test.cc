@@ -211,6 +211,24 @@ TEST(ModelArtifactTest, AnEnsembleMemberOfAnotherInputIsRefusedNamingIt) {
   EXPECT_TRUE(edited([](v1::EnsembleMember&) {}).ok());
 }
 
+// The served policy gives the same masked distributions as `direct` at every step of the
+// network's greedy roll-out of `target`, each with the order so far as its history.
+void ExpectSameAlongRollout(const training::NextActionPolicy& served,
+                            const training::NextActionPolicy& direct,
+                            const training::NextActionPolicy& network, const Structure& target) {
+  bool complete = false;
+  const std::vector<int> order = training::GreedyRollout(network, target, true, &complete);
+  State state(target);
+  std::vector<float> a(90), b(90);
+  for (size_t t = 0; t < order.size(); ++t) {
+    const training::PolicyContext context{.history = std::span(order).subspan(0, t)};
+    served.Distribution(state, context, true, a.data());
+    direct.Distribution(state, context, true, b.data());
+    for (int i = 0; i < 90; ++i) EXPECT_NEAR(a[i], b[i], 1e-6);
+    state.ApplyUnchecked(order[t]);
+  }
+}
+
 // A history-aware model's strategy mixture round-trips and is what the loaded model serves; one
 // around a state-only model, or out of range, is refused naming the field.
 TEST(ModelArtifactTest, AStrategyMixtureRoundTripsAndIsServed) {
@@ -235,19 +253,9 @@ TEST(ModelArtifactTest, AStrategyMixtureRoundTripsAndIsServed) {
   // What it serves is the mixture's, around the loaded network.
   std::mt19937_64 rng(3);
   const Structure target = RandomValidStructure(spec, rng, 0.6);
-  bool complete = false;
   const training::NetworkPolicy network(model, history);
-  const std::vector<int> order = training::GreedyRollout(network, target, true, &complete);
   const training::StrategyMixturePolicy direct(&network, mixture);
-  State state(target);
-  std::vector<float> a(90), b(90);
-  for (size_t t = 0; t < order.size(); ++t) {
-    const training::PolicyContext context{.history = std::span(order).subspan(0, t)};
-    policy.Distribution(state, context, true, a.data());
-    direct.Distribution(state, context, true, b.data());
-    for (int i = 0; i < 90; ++i) EXPECT_NEAR(a[i], b[i], 1e-6);
-    state.ApplyUnchecked(order[t]);
-  }
+  ExpectSameAlongRollout(policy, direct, network, target);
 
   EXPECT_THAT(SerializeModelArtifact(SmallModel(spec), spec, {}, {}, {}, mixture).status().message(),
               HasSubstr("strategy_mixture: the model does not read the history"));
@@ -309,17 +317,7 @@ TEST(ModelArtifactTest, LearnedStrategiesRoundTripAndUnknownKindsAreRefused) {
       &network, mixture, {&strategies[0], &strategies[1], &strategies[2]});
   std::mt19937_64 rng(5);
   const Structure target = RandomValidStructure(spec, rng, 0.6);
-  bool complete = false;
-  const std::vector<int> order = training::GreedyRollout(network, target, true, &complete);
-  State state(target);
-  std::vector<float> a(90), b(90);
-  for (size_t t = 0; t < order.size(); ++t) {
-    const training::PolicyContext context{.history = std::span(order).subspan(0, t)};
-    policy.Distribution(state, context, true, a.data());
-    direct.Distribution(state, context, true, b.data());
-    for (int i = 0; i < 90; ++i) EXPECT_NEAR(a[i], b[i], 1e-6);
-    state.ApplyUnchecked(order[t]);
-  }
+  ExpectSameAlongRollout(policy, direct, network, target);
   // An artifact written before learned strategies: the mixture alone.
   const training::StrategyMixture older{.rules = training::AllOrderingRules()};
   StatusOr<LoadedModel> old = ParseModelArtifact(
